@@ -1,0 +1,1 @@
+"""superb_experiments."""

@@ -1,0 +1,17 @@
+# State of one CiA 402 drive axis, decoded by drive_node.
+
+string joint_name           # e.g. "psi_1"
+uint8 node_id               # CANopen node id
+uint16 statusword           # CiA 402 statusword (0x6041), raw
+string state                # decoded CiA 402 state, e.g. OPERATION_ENABLED, FAULT, SWITCH_ON_DISABLED
+int8 mode_of_operation      # 0x6061 display; 8 = cyclic synchronous position
+bool enabled                # power stage enabled (OPERATION_ENABLED)
+bool locked                 # idle axis locked mechanically (confirmed) and held disabled
+bool fault                  # drive in FAULT or FAULT_REACTION_ACTIVE
+uint16 last_emcy_code       # last EMCY error code received (0 = none)
+float64 position            # rad, actuator angle q_k
+float64 velocity            # rad/s
+float64 effort              # Nm, actual torque
+float64 position_setpoint   # rad, last commanded position
+float64 following_error     # rad, setpoint minus actual
+bool heartbeat_ok           # drive heartbeat seen within its timeout
