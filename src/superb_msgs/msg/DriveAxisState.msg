@@ -1,6 +1,6 @@
 # State of one CiA 402 drive axis, decoded by drive_node.
 
-string joint_name           # e.g. "psi_1"
+string joint_name           # "actuator_1" or "actuator_2" (docs/graph.md)
 uint8 node_id               # CANopen node id
 uint16 statusword           # CiA 402 statusword (0x6041), raw
 string state                # decoded CiA 402 state, e.g. OPERATION_ENABLED, FAULT, SWITCH_ON_DISABLED

@@ -1,0 +1,26 @@
+"""The docs that are generated from the sources are current."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_interfaces_doc_is_generated_from_the_current_definitions() -> None:
+    result = subprocess.run([sys.executable, "scripts/gen_interfaces_doc.py", "--check"],
+                            cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+
+
+def test_every_interface_file_is_listed_in_cmakelists() -> None:
+    cmake = (ROOT / "src/superb_msgs/CMakeLists.txt").read_text()
+    files = sorted(
+        str(p.relative_to(ROOT / "src/superb_msgs"))
+        for kind in ("msg", "srv", "action")
+        for p in (ROOT / "src/superb_msgs" / kind).glob(f"*.{kind}")
+    )
+    missing = [f for f in files if f'"{f}"' not in cmake]
+    assert missing == []
