@@ -31,33 +31,59 @@ Point = tuple[float, float] | np.ndarray | str
 
 @dataclass(frozen=True, eq=False)
 class _Selectors:
-    """Precomputed pair/source selections per DoF (cached with the body table)."""
+    """Mass-weighted products of term vectors, aggregated per ordered pair of angle sources.
+
+    For terms t, u of one body with sources s, r: alpha = m v_t . v_u, beta = m v_t x v_u. Then
+    U_t . U_u = cos(x) alpha + sin(x) beta and U_t x U_u = cos(x) beta + sin(x) alpha with
+    x = phi_r - phi_s, which is all the mass matrix, the bias torques and the moment need.
+    """
 
     table: BodyTable
-    pair_mk: np.ndarray      # (P, 2, 2) weight of pair p in M[k, l]
-    pair_tau: np.ndarray     # (P, 2) weight of pair p in tau[k]
+    src_s: np.ndarray        # (P,) first source of each pair
+    src_r: np.ndarray        # (P,) second source (never the constant one)
+    alpha: np.ndarray        # (P,)
+    beta: np.ndarray         # (P,)
+    w_mass: np.ndarray       # (P, 4) weight of d_s d_r C1 in M[k, l] (flattened k*2+l)
+    w_tau: np.ndarray        # (P, 2) weight of pair p in tau[k] (dof of s)
     src_dof_inertia: np.ndarray  # (S, 2) I_s for the DoF of source s
-    term_dof: np.ndarray     # (T,) dof of each term (-1 constant -> 0, masked by d = 0)
+    term_dof: np.ndarray     # (T,) dof of each term (constant terms -> 0, masked by d = 0)
 
 
 @lru_cache(maxsize=64)
 def _selectors(params: ModelParams, build: str) -> _Selectors:
     tab = body_table(params, check_build(build))
     tdof = SOURCE_DOF[tab.term_source]
-    P = len(tab.pair_t)
-    mk = np.zeros((P, 2, 2))
-    tau = np.zeros((P, 2))
-    for i, (t, u, w) in enumerate(zip(tab.pair_t, tab.pair_u, tab.pair_w)):
-        kt, ku = tdof[t], tdof[u]
-        if kt >= 0 and ku >= 0:
-            mk[i, kt, ku] = w
-        if kt >= 0:
-            tau[i, kt] = w
+    alpha = np.zeros((N_SOURCES, N_SOURCES))
+    beta = np.zeros((N_SOURCES, N_SOURCES))
+    for t, u, w in zip(tab.pair_t, tab.pair_u, tab.pair_w):
+        vt, vu = tab.term_vec[t], tab.term_vec[u]
+        s, r = tab.term_source[t], tab.term_source[u]
+        alpha[s, r] += w * (vt[0] * vu[0] + vt[1] * vu[1])
+        beta[s, r] += w * (vt[0] * vu[1] - vt[1] * vu[0])
+    pairs = [(s, r) for s in range(N_SOURCES) for r in range(N_SOURCES)
+             if r != CONST and (alpha[s, r] != 0.0 or beta[s, r] != 0.0)]
+    ss = np.array([p[0] for p in pairs], dtype=int)
+    rr = np.array([p[1] for p in pairs], dtype=int)
+    w_mass = np.zeros((len(pairs), 4))
+    w_tau = np.zeros((len(pairs), 2))
+    for i, (s, r) in enumerate(pairs):
+        ks, kr = SOURCE_DOF[s], SOURCE_DOF[r]
+        if ks >= 0:
+            w_mass[i, 2 * ks + kr] = 1.0
+            w_tau[i, ks] = 1.0
     sdi = np.zeros((N_SOURCES, 2))
     for s in range(N_SOURCES):
         if SOURCE_DOF[s] >= 0:
             sdi[s, SOURCE_DOF[s]] = tab.source_inertia[s]
-    return _Selectors(tab, mk, tau, sdi, np.maximum(tdof, 0))
+    return _Selectors(tab, ss, rr, alpha[ss, rr], beta[ss, rr], w_mass, w_tau, sdi,
+                      np.maximum(tdof, 0))
+
+
+def _pair_products(sel: _Selectors, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """C1 = sum m U_t . U_u and C2 = sum m U_t x U_u per source pair, each (N, P)."""
+    x = phi[:, sel.src_r] - phi[:, sel.src_s]
+    c, s = np.cos(x), np.sin(x)
+    return c * sel.alpha + s * sel.beta, c * sel.beta + s * sel.alpha
 
 
 def _sources(params: ModelParams, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -106,21 +132,20 @@ def _terms(sel: _Selectors, phi: np.ndarray, d: np.ndarray, dd: np.ndarray):
 def _mass_and_bias(params: ModelParams, q: np.ndarray, qd: np.ndarray | None,
                    build: str) -> tuple[np.ndarray, np.ndarray]:
     sel = _selectors(params, build)
-    tab = sel.table
     phi, d, dd = _sources(params, q)
-    _, D, DD = _terms(sel, phi, d, dd)
-    Dt, Du = D[:, tab.pair_t], D[:, tab.pair_u]
-    dots = np.einsum("npc,npc->np", Dt, Du)
-    M = np.einsum("np,pkl->nkl", dots, sel.pair_mk)
-    M += np.einsum("ns,sk->nk", d * d, sel.src_dof_inertia)[:, :, None] * np.eye(2)
+    c1, c2 = _pair_products(sel, phi)
+    ds, dr = d[:, sel.src_s], d[:, sel.src_r]
+    M = ((ds * dr * c1) @ sel.w_mass).reshape(-1, 2, 2)
+    rot = (d * d) @ sel.src_dof_inertia
+    M[:, 0, 0] += rot[:, 0]
+    M[:, 1, 1] += rot[:, 1]
     if qd is None:
         return M, np.zeros_like(q)
-    qd_t = qd[:, sel.term_dof]
-    A0 = DD * (qd_t * qd_t)[:, :, None]
-    bias = np.einsum("np,pk->nk", np.einsum("npc,npc->np", Dt, A0[:, tab.pair_u]),
-                     sel.pair_tau)
     rs = _src_rates(qd)
-    bias += np.einsum("ns,sk->nk", d * dd * rs * rs, sel.src_dof_inertia)
+    rate = d * rs
+    acc0 = dd * rs * rs
+    bias = (ds * (acc0[:, sel.src_r] * c1 - rate[:, sel.src_r] ** 2 * c2)) @ sel.w_tau
+    bias += (d * acc0) @ sel.src_dof_inertia
     return M, bias
 
 
@@ -261,17 +286,13 @@ def base_reactions(params: ModelParams, q: np.ndarray, qd: np.ndarray, qdd: np.n
     rx, ry = c * vx - s * vy, s * vx + c * vy
     max_ = np.sum(-acc * ry - rate * rate * rx, axis=-1)
     may = np.sum(acc * rx - rate * rate * ry, axis=-1)
-    # Moment about O: sum over bodies of m r x a, from term pairs, plus I alpha.
-    U, D, DD = _terms(sel, phi, d, dd)
-    qd_t = qdf[:, sel.term_dof]
-    qdd_t = qddf[:, sel.term_dof]
-    A = D * qdd_t[:, :, None] + DD * (qd_t * qd_t)[:, :, None]
-    Ut, Au = U[:, tab.pair_t], A[:, tab.pair_u]
-    rxa = np.einsum("np,p->n", Ut[..., 0] * Au[..., 1] - Ut[..., 1] * Au[..., 0], tab.pair_w)
+    # Moment about O: sum over bodies of m r x a (source-pair products) plus I alpha.
+    c1, c2 = _pair_products(sel, phi)
+    rxa = np.sum(acc[:, sel.src_r] * c1 - rate[:, sel.src_r] ** 2 * c2, axis=-1)
     i_alpha = acc @ tab.source_inertia
     mz_o = -(rxa + i_alpha)
     # frame M -> base frame: rotate by 180 deg (force flips sign, moment unchanged)
-    fx, fy = max_, may  # -(-sum m a)
+    fx, fy = max_, may  # on the base in M: -sum m a; rotated into the base frame: +sum m a
     cpt = _point(params, point)
     mz = mz_o - (cpt[0] * fy - cpt[1] * fx)
     return fx.reshape(lead), fy.reshape(lead), mz.reshape(lead)
