@@ -47,7 +47,8 @@ def ros_graph(request: pytest.FixtureRequest) -> Iterator[object]:
     log_dir = LOG_ROOT / safe
     (log_dir / "ros").mkdir(parents=True, exist_ok=True)
     domain_id = allocate_domain_id()
-    graph = RosGraph(domain_id=domain_id, log_dir=log_dir, env=graph_environment(domain_id, log_dir))
+    env = graph_environment(domain_id, log_dir)
+    graph = RosGraph(domain_id=domain_id, log_dir=log_dir, env=env)
     try:
         yield graph
     finally:

@@ -216,7 +216,8 @@ class RosGraph:
     def call(self, client: Any, request: Any, timeout: float = 20.0) -> Any:
         """Call a service (waiting for it first) and return the response."""
         self.wait_for_service(client, timeout)
-        return self.wait_future(client.call_async(request), timeout, f"response of {client.srv_name}")
+        future = client.call_async(request)
+        return self.wait_future(future, timeout, f"response of {client.srv_name}")
 
     # --- teardown --------------------------------------------------------------------------------
     def close(self) -> None:
