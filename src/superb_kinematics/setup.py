@@ -13,10 +13,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/params", glob("params/*.yaml")),
+        (f"share/{PACKAGE}/params", glob(f"{PACKAGE}/params/*.yaml")),
     ],
     package_data={PACKAGE: ["params/*.yaml"]},
-    install_requires=["setuptools"],
+    install_requires=["setuptools", "numpy", "pyyaml", "ruckig"],
     zip_safe=True,
     maintainer="Super-B rig maintainers",
     maintainer_email="maintainers@users.noreply.github.com",
@@ -24,7 +24,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            # filled in by the model work (issue 3)
+            "model_report = superb_kinematics.model_report:main",
+            "predict = superb_kinematics.predict:main",
+            "kinematics_node = superb_kinematics.kinematics_node:main",
         ],
     },
 )

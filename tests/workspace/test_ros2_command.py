@@ -42,7 +42,7 @@ def test_each_python_package_has_executables_with_help(package: str) -> None:
     names = executables(package)
     assert names, f"{package} has no executables"
     for exe in names:
-        result = in_env(f"ros2 run {package} {exe} --help")
+        result = in_env(f"ros2 run {package} {exe} --help", timeout=30)
         assert result.returncode == 0, f"{package} {exe} --help failed:\n{result.stderr}"
         assert "usage" in result.stdout.lower(), f"{package} {exe} --help printed no usage"
 

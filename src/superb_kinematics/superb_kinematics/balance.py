@@ -8,7 +8,7 @@ inverted four-bar of DoF k has link 1 pointing opposite to the imaginary beam's 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -238,7 +238,7 @@ def solve_counter_masses(params: ModelParams) -> ModelParams:
     solved = []
     for dof in (1, 2):
         fb = params.four_bars[dof - 1]
-        base = case_ii(replace(params), dof)  # i_c and mg_pg do not depend on counter-masses
+        base = case_ii(params, dof)  # i_c and mg_pg do not depend on the counter-masses
         c, l3 = fb.coupler, fb.link3
         p2s, p3s = fb.coupler_cm.position, fb.link3_cm.position
         if math.isclose(p2s, fb.l2) or math.isclose(p3s, 0.0, abs_tol=1e-12):

@@ -55,7 +55,7 @@ def _rot(angle: float, v: tuple[float, float]) -> tuple[float, float]:
 
 
 def body_list(params: ModelParams, build: str = "balanced") -> tuple[Body, ...]:
-    """All moving bodies for the build ("unbalanced": no beams 3*/4*, no four-bar counter-masses)."""
+    """All moving bodies of ``build`` ("unbalanced": no beams 3*/4*, no four-bar counter-masses)."""
     check_build(build)
     geo = geometry(params)
     b = params.beams

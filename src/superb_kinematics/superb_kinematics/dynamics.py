@@ -34,7 +34,7 @@ class _Selectors:
     """Mass-weighted products of term vectors, aggregated per ordered pair of angle sources.
 
     For terms t, u of one body with sources s, r: alpha = m v_t . v_u, beta = m v_t x v_u. Then
-    U_t . U_u = cos(x) alpha + sin(x) beta and U_t x U_u = cos(x) beta + sin(x) alpha with
+    U_t . U_u = cos(x) alpha - sin(x) beta and U_t x U_u = cos(x) beta + sin(x) alpha with
     x = phi_r - phi_s, which is all the mass matrix, the bias torques and the moment need.
     """
 
@@ -55,7 +55,7 @@ def _selectors(params: ModelParams, build: str) -> _Selectors:
     tdof = SOURCE_DOF[tab.term_source]
     alpha = np.zeros((N_SOURCES, N_SOURCES))
     beta = np.zeros((N_SOURCES, N_SOURCES))
-    for t, u, w in zip(tab.pair_t, tab.pair_u, tab.pair_w):
+    for t, u, w in zip(tab.pair_t, tab.pair_u, tab.pair_w, strict=True):
         vt, vu = tab.term_vec[t], tab.term_vec[u]
         s, r = tab.term_source[t], tab.term_source[u]
         alpha[s, r] += w * (vt[0] * vu[0] + vt[1] * vu[1])
@@ -83,7 +83,7 @@ def _pair_products(sel: _Selectors, phi: np.ndarray) -> tuple[np.ndarray, np.nda
     """C1 = sum m U_t . U_u and C2 = sum m U_t x U_u per source pair, each (N, P)."""
     x = phi[:, sel.src_r] - phi[:, sel.src_s]
     c, s = np.cos(x), np.sin(x)
-    return c * sel.alpha + s * sel.beta, c * sel.beta + s * sel.alpha
+    return c * sel.alpha - s * sel.beta, c * sel.beta + s * sel.alpha
 
 
 def _sources(params: ModelParams, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -153,7 +153,7 @@ def mass_matrix(params: ModelParams, q: np.ndarray, build: str = "balanced") -> 
     """Mass matrix (..., 2, 2) in kg m^2 at actuator angles q, rotor inertia included."""
     qf, lead = _flat(q)
     M, _ = _mass_and_bias(params, qf, None, build)
-    return M.reshape(lead + (2, 2))
+    return M.reshape((*lead, 2, 2))
 
 
 def reduced_inertia(params: ModelParams, q: np.ndarray, build: str = "balanced") -> np.ndarray:
@@ -197,7 +197,7 @@ def bias_torque(params: ModelParams, q: np.ndarray, qd: np.ndarray, build: str =
     _, h = _mass_and_bias(params, qf, qdf, build)
     if friction:
         h = h + friction_torque(params, qdf)
-    return h.reshape(lead + (2,))
+    return h.reshape((*lead, 2))
 
 
 def inverse_dynamics(params: ModelParams, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
@@ -210,7 +210,7 @@ def inverse_dynamics(params: ModelParams, q: np.ndarray, qd: np.ndarray, qdd: np
     tau = np.einsum("nkl,nl->nk", M, qddf) + h
     if friction:
         tau = tau + friction_torque(params, qdf)
-    return tau.reshape(lead + (2,))
+    return tau.reshape((*lead, 2))
 
 
 def forward_dynamics(params: ModelParams, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
@@ -226,7 +226,7 @@ def forward_dynamics(params: ModelParams, q: np.ndarray, qd: np.ndarray, tau: np
     a, b, c, e = M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1]
     det = a * e - b * c
     qdd = np.stack(((e * r[:, 0] - b * r[:, 1]) / det, (-c * r[:, 0] + a * r[:, 1]) / det), -1)
-    return qdd.reshape(lead + (2,))
+    return qdd.reshape((*lead, 2))
 
 
 def centre_of_mass(params: ModelParams, q: np.ndarray, build: str = "balanced") -> np.ndarray:
@@ -239,7 +239,7 @@ def centre_of_mass(params: ModelParams, q: np.ndarray, build: str = "balanced") 
     mx = np.sum(c * vx - s * vy, axis=-1)
     my = np.sum(s * vx + c * vy, axis=-1)
     com = -np.stack((mx, my), -1) / tab.total_mass  # minus: frame M -> base frame
-    return com.reshape(lead + (2,))
+    return com.reshape((*lead, 2))
 
 
 def load_cell_reference(params: ModelParams) -> np.ndarray:

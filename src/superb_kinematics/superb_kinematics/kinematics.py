@@ -223,6 +223,9 @@ def inverse_kinematics(params: ModelParams, xy: np.ndarray, xy_d: np.ndarray | N
     xy = np.asarray(xy, dtype=float)
     theta = theta_from_tip(params, xy)
     q = q_from_theta(params, theta)
+    if xy_d is None and xy_dd is None:  # positions only: skip the rate computations
+        z = np.zeros_like(q)
+        return KinematicState(q, z, z, theta, z, z, xy, z, z)
     xy_d = np.zeros_like(xy) if xy_d is None else np.asarray(xy_d, dtype=float)
     xy_dd = np.zeros_like(xy) if xy_dd is None else np.asarray(xy_dd, dtype=float)
     L = geometry(params).lengths
@@ -249,7 +252,7 @@ def jacobian(params: ModelParams, q: np.ndarray) -> np.ndarray:
     L = geometry(params).lengths
     c, s = np.cos(fs.theta), np.sin(fs.theta)
     col = L * fs.dtheta
-    jac = np.empty(fs.theta.shape[:-1] + (2, 2))
+    jac = np.empty((*fs.theta.shape[:-1], 2, 2))
     jac[..., 0, :] = col * s
     jac[..., 1, :] = -col * c
     return jac

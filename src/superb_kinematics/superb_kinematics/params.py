@@ -8,10 +8,11 @@ Angles given in degrees in YAML are converted to radians here, once.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -342,5 +343,5 @@ def with_counter_masses(params: ModelParams,
                                               tuple[CounterMass, CounterMass]]) -> ModelParams:
     """Copy of ``params`` with ((coupler, link3) for dof1, (coupler, link3) for dof2) replaced."""
     fbs = tuple(replace(fb, coupler_cm=cm[0], link3_cm=cm[1])
-                for fb, cm in zip(params.four_bars, counter_masses))
+                for fb, cm in zip(params.four_bars, counter_masses, strict=True))
     return replace(params, four_bars=fbs)

@@ -1,0 +1,258 @@
+"""kinematics_node: serves the Super-B model over ROS 2.
+
+Services: ``forward_kinematics``, ``inverse_kinematics``, ``plan_profile``, ``predict_reactions``
+(superb_msgs). Publishes ``end_effector_state`` from ``joint_states``. Bad requests answer
+success=false with a reason; no request can stop the node.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Point, Vector3
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from superb_kinematics.dynamics import base_reactions, shaking
+from superb_kinematics.kinematics import (
+    forward_kinematics,
+    inverse_kinematics,
+    q_from_theta,
+    singularity_margin,
+)
+from superb_kinematics.params import ParamsError, load_params
+from superb_kinematics.profiles import (
+    G,
+    ProfileLimitError,
+    ProfileLimits,
+    Trajectory,
+    chirp_profile,
+    plan_end_effector,
+    plan_single_actuator,
+)
+from superb_kinematics.workspace import in_workspace
+from superb_msgs.msg import EndEffectorState, ProfileSpec
+from superb_msgs.srv import ForwardKinematics, InverseKinematics, PlanProfile, PredictReactions
+
+
+def _finite(*values) -> bool:
+    return all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in values)
+
+
+class KinematicsNode(Node):
+    """Thin ROS wrapper around the numpy model; all maths lives in the library."""
+
+    def __init__(self) -> None:
+        super().__init__("kinematics_node")
+        self.declare_parameter("params", "superb", ParameterDescriptor(
+            description="parameter set: superb, ds4 or a YAML file path", read_only=True))
+        self.declare_parameter("counter_mass_reading", "corrected", ParameterDescriptor(
+            description="Table I counter-mass reading: corrected or printed", read_only=True))
+        self.declare_parameter("joint_names", ["actuator_1", "actuator_2"], ParameterDescriptor(
+            description="joint_states names of actuator 1 (q1) and actuator 2 (q2)"))
+        params_name = self.get_parameter("params").value
+        reading = self.get_parameter("counter_mass_reading").value
+        self.model = load_params(params_name, counter_mass_reading=reading)
+        self.create_service(ForwardKinematics, "kinematics/forward", self._on_fk)
+        self.create_service(InverseKinematics, "kinematics/inverse", self._on_ik)
+        self.create_service(PlanProfile, "kinematics/plan_profile", self._on_plan)
+        self.create_service(PredictReactions, "kinematics/predict_reactions", self._on_predict)
+        self._last: tuple[float, np.ndarray] | None = None  # (stamp s, qd) for qdd estimate
+        self._pub = self.create_publisher(EndEffectorState, "end_effector_state", 10)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, 10)
+        self.get_logger().info(f"kinematics_node serving params={self.model.name}")
+
+    # --- services -----------------------------------------------------------------------
+    def _on_fk(self, request, response):
+        try:
+            q, qd, qdd = (np.asarray(v, dtype=float) for v in
+                          (request.q, request.q_dot, request.q_ddot))
+            if not _finite(q, qd, qdd):
+                raise ValueError("q, q_dot and q_ddot must be finite")
+            fk = forward_kinematics(self.model, q, qd, qdd)
+            response.theta = fk.theta.tolist()
+            response.position = Point(x=float(fk.xy[0]), y=float(fk.xy[1]), z=0.0)
+            response.velocity = Vector3(x=float(fk.xy_d[0]), y=float(fk.xy_d[1]), z=0.0)
+            response.acceleration = Vector3(x=float(fk.xy_dd[0]), y=float(fk.xy_dd[1]), z=0.0)
+            response.singularity_margin = singularity_margin(self.model, q).tolist()
+            inside = bool(in_workspace(self.model, fk.theta))
+            response.success = True
+            response.message = "" if inside else "outside the workspace limits"
+        except Exception as exc:
+            response.success, response.message = False, f"invalid request: {exc}"
+        return response
+
+    def _on_ik(self, request, response):
+        try:
+            xy = np.array([request.position.x, request.position.y], dtype=float)
+            if not _finite(xy):
+                raise ValueError("position must be finite")
+            ik = inverse_kinematics(self.model, xy)
+            if not in_workspace(self.model, ik.theta):
+                response.success = False
+                response.message = (f"unreachable: theta = {np.degrees(ik.theta).round(3)} deg "
+                                    "is outside the workspace limits")
+                return response
+            response.theta = ik.theta.tolist()
+            response.q = ik.q.tolist()
+            response.success, response.message = True, ""
+        except Exception as exc:
+            response.success, response.message = False, f"unreachable: {exc}"
+        return response
+
+    def _on_plan(self, request, response):
+        try:
+            traj = self._plan(request.spec)
+            response.trajectory = self._to_msg(traj)
+            response.duration = traj.duration
+            response.peak_torque = traj.peak_torque_nm
+            response.peak_tip_accel_g = traj.peak_tip_accel_g
+            response.success, response.message = True, ""
+        except ProfileLimitError as exc:
+            response.success, response.message = False, str(exc)
+        except Exception as exc:
+            response.success, response.message = False, f"invalid request: {exc}"
+        return response
+
+    def _plan(self, spec: ProfileSpec) -> Trajectory:
+        build = spec.build or "balanced"
+        rate = spec.sample_rate if spec.sample_rate > 0 else 1000.0
+        g = spec.peak_tip_accel_g if spec.peak_tip_accel_g > 0 else None
+        limits = None
+        if spec.max_velocity > 0 or spec.max_acceleration > 0 or spec.max_jerk > 0:
+            limits = ProfileLimits(
+                max_velocity=spec.max_velocity or self.model.actuators.velocity_limit,
+                max_acceleration=spec.max_acceleration or 200.0,
+                max_jerk=spec.max_jerk or 2.0e4)
+        th0, th1 = np.asarray(spec.start_theta), np.asarray(spec.goal_theta)
+        if spec.mode == ProfileSpec.MODE_SINGLE_ACTUATOR:
+            return plan_single_actuator(self.model, int(spec.dof), th0, th1, g, limits, rate,
+                                        build)
+        if spec.mode == ProfileSpec.MODE_END_EFFECTOR:
+            if limits is not None:
+                raise ProfileLimitError("input", "end-effector moves take peak_tip_accel_g only")
+            x0 = forward_kinematics(self.model, q_from_theta(self.model, th0)).xy
+            x1 = forward_kinematics(self.model, q_from_theta(self.model, th1)).xy
+            return plan_end_effector(self.model, x0, x1, g, None, rate, build)
+        if spec.mode == ProfileSpec.MODE_CHIRP:
+            return chirp_profile(self.model, int(spec.dof), th0, spec.chirp_f0, spec.chirp_f1,
+                                 spec.chirp_duration, spec.chirp_amplitude, rate, build)
+        raise ProfileLimitError("input", f"unknown mode {spec.mode}")
+
+    def _to_msg(self, traj: Trajectory) -> JointTrajectory:
+        msg = JointTrajectory()
+        msg.joint_names = list(self.get_parameter("joint_names").value)
+        for i, t in enumerate(traj.t):
+            pt = JointTrajectoryPoint()
+            pt.positions = traj.q[i].tolist()
+            pt.velocities = traj.qd[i].tolist()
+            pt.accelerations = traj.qdd[i].tolist()
+            pt.effort = traj.tau_ff[i].tolist()
+            sec = math.floor(t)
+            pt.time_from_start.sec = int(sec)
+            pt.time_from_start.nanosec = round((t - sec) * 1e9) % 1_000_000_000
+            msg.points.append(pt)
+        return msg
+
+    def _on_predict(self, request, response):
+        try:
+            pts = request.trajectory.points
+            if not pts:
+                raise ValueError("trajectory has no points")
+            q = np.array([p.positions for p in pts], dtype=float)
+            qd = np.array([p.velocities for p in pts], dtype=float)
+            qdd = np.array([p.accelerations for p in pts], dtype=float)
+            if q.shape[1:] != (2,) or qd.shape != q.shape or qdd.shape != q.shape:
+                raise ValueError("every point needs 2 positions, velocities and accelerations")
+            if not _finite(q, qd, qdd):
+                raise ValueError("trajectory values must be finite")
+            t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in pts])
+            c = request.moment_point
+            point = (float(c.x), float(c.y))
+            if not _finite(point):
+                raise ValueError("moment_point must be finite")
+            out = {}
+            for build in ("balanced", "unbalanced"):
+                fx, fy, mz = base_reactions(self.model, q, qd, qdd, build, point=point)
+                out[build] = (fx, fy, mz, shaking(fx, fy, mz))
+            response.time = t.tolist()
+            response.balanced_fx, response.balanced_fy, response.balanced_mz = (
+                v.tolist() for v in out["balanced"][:3])
+            response.unbalanced_fx, response.unbalanced_fy, response.unbalanced_mz = (
+                v.tolist() for v in out["unbalanced"][:3])
+            sb, su = out["balanced"][3], out["unbalanced"][3]
+            response.balanced_max_force, response.balanced_max_moment = (
+                sb.max_force_n, sb.max_moment_nm)
+            response.unbalanced_max_force, response.unbalanced_max_moment = (
+                su.max_force_n, su.max_moment_nm)
+            response.force_reduction = (1 - sb.max_force_n / su.max_force_n
+                                        if su.max_force_n > 0 else 0.0)
+            response.moment_reduction = (1 - sb.max_moment_nm / su.max_moment_nm
+                                         if su.max_moment_nm > 0 else 0.0)
+            response.success, response.message = True, ""
+        except Exception as exc:
+            response.success, response.message = False, f"invalid request: {exc}"
+        return response
+
+    # --- topic --------------------------------------------------------------------------
+    def _on_joint_states(self, msg: JointState) -> None:
+        try:
+            names = list(self.get_parameter("joint_names").value)
+            idx = [list(msg.name).index(n) for n in names]
+            q = np.array([msg.position[i] for i in idx], dtype=float)
+            qd = np.array([msg.velocity[i] if len(msg.velocity) > i else 0.0 for i in idx])
+            if not _finite(q, qd):
+                return
+            # joint_states carries no acceleration: difference successive velocities
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            qdd = np.zeros(2)
+            if self._last is not None and 0.0 < stamp - self._last[0] < 0.1:
+                qdd = (qd - self._last[1]) / (stamp - self._last[0])
+            self._last = (stamp, qd)
+            fk = forward_kinematics(self.model, q, qd, qdd)
+        except (ValueError, IndexError):
+            return  # a message without our joints (or malformed) is ignored
+        out = EndEffectorState()
+        out.header = msg.header
+        out.position = Point(x=float(fk.xy[0]), y=float(fk.xy[1]), z=0.0)
+        out.velocity = Vector3(x=float(fk.xy_d[0]), y=float(fk.xy_d[1]), z=0.0)
+        out.acceleration = Vector3(x=float(fk.xy_dd[0]), y=float(fk.xy_dd[1]), z=0.0)
+        out.acceleration_g = float(np.hypot(*fk.xy_dd) / G)
+        out.theta = fk.theta.tolist()
+        self._pub.publish(out)
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    argparse.ArgumentParser(
+        prog="kinematics_node",
+        description="Serve the Super-B model: kinematics/forward, kinematics/inverse, "
+        "kinematics/plan_profile and kinematics/predict_reactions services, and "
+        "end_effector_state computed from joint_states. ROS parameters: params "
+        "(superb|ds4|FILE), counter_mass_reading (corrected|printed), joint_names "
+        "(pass them as --ros-args -p name:=value).",
+    ).parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)  # Jazzy's rclpy.init() is not a context manager yet
+    try:
+        try:
+            node = KinematicsNode()
+        except ParamsError as exc:
+            print(f"kinematics_node: {exc}", file=sys.stderr)
+            return 2
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,81 @@
+"""kinematics_node over real DDS: services answer, bad input is refused, state flows."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from superb_kinematics.kinematics import q_from_theta, tip_position
+from superb_kinematics.params import load_params
+
+from superb_msgs.msg import EndEffectorState, ProfileSpec
+from superb_msgs.srv import ForwardKinematics, InverseKinematics, PlanProfile, PredictReactions
+
+pytestmark = pytest.mark.topic
+
+
+def test_services_and_end_effector_state(ros_graph) -> None:
+    proc = ros_graph.start("superb_kinematics", "kinematics_node")
+    node = ros_graph.node
+    params = load_params("superb")
+    theta = np.radians([45.0, 135.0])
+    q = q_from_theta(params, theta)
+
+    fk = ros_graph.call(node.create_client(ForwardKinematics, "kinematics/forward"),
+                        ForwardKinematics.Request(q=q.tolist()))
+    assert fk.success
+    np.testing.assert_allclose(fk.theta, theta, atol=1e-9)
+    np.testing.assert_allclose([fk.position.x, fk.position.y], tip_position(params, theta),
+                               atol=1e-9)
+
+    bad = ros_graph.call(node.create_client(ForwardKinematics, "kinematics/forward"),
+                         ForwardKinematics.Request(q=[math.nan, 0.0]))
+    assert not bad.success and bad.message
+
+    ik_client = node.create_client(InverseKinematics, "kinematics/inverse")
+    unreachable = InverseKinematics.Request()
+    unreachable.position.y = -5.0
+    res = ros_graph.call(ik_client, unreachable)
+    assert not res.success and "unreachable" in res.message
+
+    spec = ProfileSpec(mode=ProfileSpec.MODE_SINGLE_ACTUATOR, dof=2, peak_tip_accel_g=1.6,
+                       start_theta=np.radians([45.0, 150.0]).tolist(),
+                       goal_theta=np.radians([45.0, 120.0]).tolist(), sample_rate=1000.0)
+    plan = ros_graph.call(node.create_client(PlanProfile, "kinematics/plan_profile"),
+                          PlanProfile.Request(spec=spec))
+    assert plan.success, plan.message
+    assert abs(plan.peak_tip_accel_g - 1.6) < 0.05
+    assert len(plan.trajectory.points) > 100 and 0 < plan.peak_torque < 131.0
+
+    too_far = ProfileSpec(mode=ProfileSpec.MODE_SINGLE_ACTUATOR, dof=2, peak_tip_accel_g=1.6,
+                          start_theta=np.radians([45.0, 150.0]).tolist(),
+                          goal_theta=np.radians([45.0, 250.0]).tolist())
+    refused = ros_graph.call(node.create_client(PlanProfile, "kinematics/plan_profile"),
+                             PlanProfile.Request(spec=too_far))
+    assert not refused.success and refused.message
+
+    predict = ros_graph.call(
+        node.create_client(PredictReactions, "kinematics/predict_reactions"),
+        PredictReactions.Request(trajectory=plan.trajectory), timeout=60)
+    assert predict.success, predict.message
+    assert len(predict.time) == len(plan.trajectory.points)
+    assert predict.unbalanced_max_force > 10 * predict.balanced_max_force
+    assert 0.9 < predict.force_reduction <= 1.0
+
+    states: list[EndEffectorState] = []
+    node.create_subscription(EndEffectorState, "end_effector_state", states.append, 10)
+    pub = node.create_publisher(JointState, "joint_states", 10)
+
+    def published_and_received() -> bool:
+        msg = JointState(name=["actuator_1", "actuator_2"], position=q.tolist(),
+                         velocity=[0.0, 0.0])
+        msg.header.stamp = node.get_clock().now().to_msg()
+        pub.publish(msg)
+        return bool(states)
+
+    ros_graph.wait_until(published_and_received, 20, "an end_effector_state")
+    np.testing.assert_allclose([states[-1].position.x, states[-1].position.y],
+                               tip_position(params, theta), atol=1e-9)
+    assert proc.alive(), "kinematics_node died on input"
