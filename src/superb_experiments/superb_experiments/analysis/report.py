@@ -1,0 +1,122 @@
+"""Reports of a campaign: the JSON document, Markdown tables and CSV files."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from superb_experiments.analysis.campaign import CampaignResult
+
+RUN_COLUMNS = ("id", "dof", "build", "kind", "peak_tip_accel_g", "planned_peak_tip_accel_g",
+               "max_force_n", "max_moment_nm", "max_force_raw_n", "max_moment_raw_nm",
+               "max_force_filtered_n", "max_moment_filtered_nm", "rms_force_n", "rms_moment_nm",
+               "model_max_force_n", "model_max_moment_nm", "residual_rms_force_n",
+               "residual_rms_moment_nm", "saturated", "saturated_samples", "lost_samples",
+               "gaps", "samples")
+RED_COLUMNS = ("dof", "peak_tip_accel_g", "force_reduction", "moment_reduction",
+               "model_force_reduction", "model_moment_reduction", "saturated")
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    return v
+
+
+def to_json(res: CampaignResult) -> dict[str, Any]:
+    """The document of issue 7: runs, reductions, sweeps (plus errors and per-run details)."""
+    runs = []
+    for r in res.runs:
+        s = r.summary()
+        if s.get("sweep"):
+            s["sweep"] = {k: v for k, v in s["sweep"].items() if k != "channels"} | {
+                "peaks_hz": {c: v["peaks_hz"] for c, v in r.sweep["channels"].items()}}
+        runs.append(s)
+    return _clean({"runs": runs, "reductions": [x.summary() for x in res.reductions],
+                   "sweeps": res.sweeps, "errors": res.errors,
+                   "baseline_runs": [r.id for r in res.baseline_runs]})
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f} %"
+
+
+def markdown(res: CampaignResult) -> str:
+    out = ["## Runs", "",
+           "| run | DoF | build | peak tip acc. [g] | max abs F [N] | max abs Mz [N m] | "
+           "model F [N] | model Mz [N m] | RMS residual F [N] | saturated | lost samples |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in res.runs:
+        out.append("| " + " | ".join(_fmt(x) for x in (
+            r.id, r.dof, r.build, r.peak_tip_accel_g, r.max_force_n, r.max_moment_nm,
+            r.model_max_force_n, r.model_max_moment_nm, r.residual_rms_force_n, r.saturated,
+            r.lost_samples)) + " |")
+    out += ["", "## Reductions (1 - balanced / unbalanced)", "",
+            "| DoF | peak tip acc. [g] | force | moment | model force | model moment | note |",
+            "|---|---|---|---|---|---|---|"]
+    for x in res.reductions:
+        note = "unbalanced saturated: lower bound" if x.saturated else ""
+        out.append(f"| {x.dof} | {_fmt(x.peak_tip_accel_g)} | {_pct(x.force_reduction)} | "
+                   f"{_pct(x.moment_reduction)} | {_pct(x.model_force_reduction)} | "
+                   f"{_pct(x.model_moment_reduction)} | {note} |")
+    if res.sweeps:
+        out += ["", "## Frequency sweeps", "", "| run | DoF | eigenfrequencies [Hz] | input |",
+                "|---|---|---|---|"]
+        for s in res.sweeps:
+            fr = ", ".join(f"{f:.1f}" for f in s["eigenfrequencies_hz"]) or "none found"
+            out.append(f"| {s['id']} | {s['dof']} | {fr} | {s['source']} |")
+    if res.errors:
+        out += ["", "## Errors", ""] + [f"- {e}" for e in res.errors]
+    notes = [(r.id, n) for r in res.runs for n in r.notes]
+    if notes:
+        out += ["", "## Notes", ""] + [f"- {i}: {n}" for i, n in notes]
+    return "\n".join(out) + "\n"
+
+
+def write_csv(res: CampaignResult, folder: str | Path) -> list[Path]:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    with (folder / "runs.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(RUN_COLUMNS)
+        for r in res.runs:
+            w.writerow([getattr(r, c) for c in RUN_COLUMNS])
+    written.append(folder / "runs.csv")
+    with (folder / "reductions.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(RED_COLUMNS)
+        for x in res.reductions:
+            w.writerow([getattr(x, c) for c in RED_COLUMNS])
+    written.append(folder / "reductions.csv")
+    if res.sweeps:
+        with (folder / "sweeps.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(("id", "dof", "eigenfrequencies_hz"))
+            for s in res.sweeps:
+                w.writerow((s["id"], s["dof"], " ".join(f"{f:.2f}" for f in
+                                                        s["eigenfrequencies_hz"])))
+        written.append(folder / "sweeps.csv")
+    return written

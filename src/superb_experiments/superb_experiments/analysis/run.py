@@ -1,0 +1,634 @@
+"""Per-run analysis: one streaming pass over a bag, then the figures of docs/analysis.md.
+
+Load-cell blocks are copied into a fixed segment buffer and reduced segment by segment
+(vectorized): tare, |F| = hypot(Fx, Fy), |Mz|, per-1 ms-bin sums and maxima
+(:class:`~superb_experiments.analysis.streams.BinnedSeries`), and optionally a zero-phase
+low-pass. Nothing per sample is kept beyond the bins, so memory is bounded. Joint states
+(250 Hz) and drive setpoints (1 kHz) are kept whole as float64 arrays (40x and 10x fewer values
+than the load cells).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy import signal
+
+from superb_experiments.analysis import model
+from superb_experiments.analysis.bagsource import (
+    TOPIC_BLOCKS,
+    TOPIC_JOINTS,
+    TOPIC_METADATA,
+    TOPIC_SETPOINTS,
+    BagError,
+    RunSource,
+    open_run,
+)
+from superb_experiments.analysis.streams import BinnedSeries, SegmentedFiltFilt
+
+JOINT_NAMES = ("actuator_1", "actuator_2")
+
+
+@dataclass
+class AnalysisOptions:
+    """Settings of the per-run analysis (docs/analysis.md gives the defaults' reasons)."""
+
+    tare_s: float = 0.1              # tare window at the start of the recording, s (0: no tare)
+    lowpass_hz: float = 0.0          # zero-phase Butterworth cutoff, filtered figures (0: off)
+    lowpass_order: int = 4
+    bin_s: float = 1e-3              # bin width of the stored series, s
+    motion_fraction: float = 0.05    # motion = |qd_k| above this fraction of its peak
+    motion_min_rad_s: float = 0.01   # ... and above this absolute speed
+    pre_s: float = 0.05              # window starts this long before the motion
+    post_s: float = 0.3              # ... and ends this long after it (ringing, settling)
+    accel_window_s: float = 0.03     # Savitzky-Golay window for qdd from qd, s
+    setpoint_rate: float = 1000.0    # Hz, spacing of the cycles batched in one drive/setpoints msg
+    segment: int = 1 << 15           # load-cell samples per vectorized segment
+    model_params: str = "superb"
+    sweep_nperseg_s: float = 1.0     # Welch segment length for sweeps, s
+    sweep_min_coherence: float = 0.8
+    sweep_prominence_db: float = 6.0  # a resonance stands this far above its surroundings
+
+
+@dataclass
+class RunResult:
+    """Figures of one run (SI units). ``None``: not available (reason in ``notes``)."""
+
+    id: str
+    path: str
+    campaign: str
+    dof: int | None
+    build: str | None
+    kind: str
+    profile: dict[str, Any]
+    planned_peak_tip_accel_g: float | None
+    peak_tip_accel_g: float | None
+    samples: int
+    sample_rate: float
+    duration_s: float
+    motion_window_s: tuple[float, float] | None
+    window_s: tuple[float, float]
+    tare_n: tuple[float, float, float]
+    max_force_n: float
+    max_moment_nm: float
+    max_force_raw_n: float
+    max_moment_raw_nm: float
+    max_force_filtered_n: float | None
+    max_moment_filtered_nm: float | None
+    rms_force_n: float
+    rms_moment_nm: float
+    t_max_force_s: float
+    t_max_moment_s: float
+    saturated: bool
+    saturated_samples: int
+    saturated_cells: list[int]
+    lost_samples: int
+    gaps: int
+    unflagged_gaps: int
+    model_max_force_n: float | None
+    model_max_moment_nm: float | None
+    residual_rms_force_n: float | None
+    residual_rms_moment_nm: float | None
+    notes: list[str] = field(default_factory=list)
+    sweep: dict[str, Any] | None = None
+    series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready dict (no time series)."""
+        out = {k: v for k, v in self.__dict__.items() if k != "series"}
+        for k in ("motion_window_s", "window_s", "tare_n"):
+            if out[k] is not None:
+                out[k] = list(out[k])
+        return out
+
+
+# ----------------------------------------------------------------------------- streaming
+class _LoadCellStream:
+    """Per-block checks and copying; per-segment vectorized reduction."""
+
+    def __init__(self, bag: Path, opts: AnalysisOptions) -> None:
+        self.bag = bag
+        self.opts = opts
+        self._fx: list[Any] = []
+        self._fy: list[Any] = []
+        self._mz: list[Any] = []
+        self._sat: list[Any] = []
+        self.pos = 0  # samples pending in the lists above
+        self.block_counts: list[int] = []
+        self.block_stamps: list[int] = []  # ns since t0
+        self.t0_ns: int | None = None
+        self.fs: float | None = None
+        self.next_index: int | None = None
+        self.samples = 0
+        self.blocks = 0
+        self.lost = 0
+        self.gaps = 0
+        self.unflagged = 0
+        self.sat_samples = 0
+        self.sat_bits = 0
+        self.first_t = 0.0
+        self.last_t = 0.0
+        self.tare: np.ndarray | None = None
+        self._tare_buf: list[tuple[np.ndarray, np.ndarray]] = []
+        self._tare_n = 0
+        fields = {"sfx": "sum", "sfy": "sum", "smz": "sum", "fmax": "max", "mmax": "max",
+                  "f2": "sum", "m2": "sum"}
+        if opts.lowpass_hz > 0:
+            fields.update(ffmax="max", fmmax="max")
+        self.bins = BinnedSeries(opts.bin_s, fields)
+        self.lp: SegmentedFiltFilt | None = None
+        self._lp_bins_t: list[np.ndarray] = []
+
+    def add(self, msg: Any) -> None:
+        n = int(msg.sample_count)
+        fx, fy, mz, sat = msg.fx, msg.fy, msg.mz, msg.saturation
+        if not (len(fx) == len(fy) == len(mz) == n) or len(sat) not in (0, n):
+            raise BagError(f"{self.bag}: LoadCellBlock #{self.blocks} (first sample "
+                           f"{msg.first_sample_index}) has sample_count {n} but fx/fy/mz/"
+                           f"saturation hold {len(fx)}/{len(fy)}/{len(mz)}/{len(sat)} entries")
+        fs = float(msg.sample_rate)
+        if self.fs is None:
+            if not fs > 0:
+                raise BagError(f"{self.bag}: LoadCellBlock sample_rate {fs} is not positive")
+            self.fs = fs
+        elif abs(fs - self.fs) > 1e-6 * self.fs:
+            raise BagError(f"{self.bag}: sample_rate changes from {self.fs} to {fs} Hz within "
+                           "one run")
+        first = int(msg.first_sample_index)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.t0_ns is None:
+            self.t0_ns = stamp_ns
+        elif first < self.next_index:  # type: ignore[operator]
+            raise BagError(f"{self.bag}: LoadCellBlock #{self.blocks} starts at sample {first}, "
+                           f"before the end of the previous block ({self.next_index}): "
+                           "duplicated or reordered blocks")
+        else:
+            jump = first - self.next_index  # type: ignore[operator]
+            flagged = int(msg.gap_before)
+            lost = max(jump, flagged)
+            if lost:
+                self.gaps += 1
+                self.lost += lost
+                if flagged < jump:
+                    self.unflagged += 1
+        self.next_index = first + n
+        self.blocks += 1
+        if n == 0:
+            return
+        # keep references only; one concatenate per segment (bounded: ``segment`` samples)
+        self._fx.append(fx)
+        self._fy.append(fy)
+        self._mz.append(mz)
+        self._sat.append(sat if len(sat) else np.zeros(n, np.uint8))
+        self.block_counts.append(n)
+        self.block_stamps.append(stamp_ns - self.t0_ns)
+        self.pos += n
+        self.samples += n
+        if self.pos >= self.opts.segment:
+            self._flush()
+
+    def _flush(self) -> None:
+        n = self.pos
+        if n == 0:
+            return
+        counts = np.asarray(self.block_counts)
+        starts = np.cumsum(counts) - counts
+        t = np.repeat(np.asarray(self.block_stamps, dtype=np.float64) * 1e-9, counts) \
+            + (np.arange(n) - np.repeat(starts, counts)) / self.fs
+        x = np.empty((n, 3))
+        x[:, 0] = np.concatenate(self._fx)
+        x[:, 1] = np.concatenate(self._fy)
+        x[:, 2] = np.concatenate(self._mz)
+        sat = np.concatenate(self._sat)
+        for lst in (self._fx, self._fy, self._mz, self._sat, self.block_counts,
+                    self.block_stamps):
+            lst.clear()
+        self.pos = 0
+        nz = np.count_nonzero(sat)
+        if nz:
+            self.sat_samples += int(nz)
+            self.sat_bits |= int(np.bitwise_or.reduce(sat[sat != 0]))
+        if self.samples == n:
+            self.first_t = float(t[0])
+        self.last_t = float(t[-1])
+        self._tared(t, x)
+
+    def _tared(self, t: np.ndarray, x: np.ndarray) -> None:
+        """Hold samples until the tare window is complete, then reduce everything after it."""
+        if self.tare is None:
+            need = max(1, round(self.opts.tare_s * self.fs)) if self.opts.tare_s > 0 else 0
+            if need == 0:
+                self.tare = np.zeros(3)
+            else:
+                self._tare_buf.append((t, x))
+                self._tare_n += t.size
+                if self._tare_n < need:
+                    return
+                t = np.concatenate([a for a, _ in self._tare_buf])
+                x = np.concatenate([b for _, b in self._tare_buf])
+                self._tare_buf.clear()
+                self.tare = x[:need].mean(axis=0)
+        x = x - self.tare
+        self._reduce(t, x)
+        if self.opts.lowpass_hz > 0:
+            if self.lp is None:
+                self.lp = SegmentedFiltFilt(self.opts.lowpass_hz, self.fs,
+                                            order=self.opts.lowpass_order)
+            for tt, y in self.lp.push(t, x):
+                self._reduce_filtered(tt, y)
+
+    def _reduce(self, t: np.ndarray, x: np.ndarray) -> None:
+        f = np.hypot(x[:, 0], x[:, 1])
+        m = np.abs(x[:, 2])
+        self.bins.add(t, {"sfx": x[:, 0], "sfy": x[:, 1], "smz": x[:, 2], "fmax": f,
+                          "mmax": m, "f2": f * f, "m2": m * m})
+
+    def _reduce_filtered(self, t: np.ndarray, y: np.ndarray) -> None:
+        # the bins already count these samples: add only the filtered maxima
+        b = self.bins
+        rel = t - b.t0
+        idx = np.floor(rel / b.dt).astype(np.int64)
+        idx = np.clip(idx, 0, b.capacity - 1)
+        starts = np.flatnonzero(np.concatenate(([True], idx[1:] != idx[:-1])))
+        ub = idx[starts]
+        for k, v in (("ffmax", np.hypot(y[:, 0], y[:, 1])), ("fmmax", np.abs(y[:, 2]))):
+            arr = b.data[k]
+            arr[ub] = np.maximum(arr[ub], np.maximum.reduceat(v, starts))
+
+    def finish(self) -> None:
+        self._flush()
+        if self.tare is None and self._tare_buf:
+            # recording shorter than the tare window: tare on what there is
+            t = np.concatenate([a for a, _ in self._tare_buf])
+            x = np.concatenate([b for _, b in self._tare_buf])
+            self._tare_buf.clear()
+            self.tare = x.mean(axis=0)
+            self._reduce(t, x - self.tare)
+            if self.opts.lowpass_hz > 0:
+                self.lp = SegmentedFiltFilt(self.opts.lowpass_hz, self.fs,
+                                            order=self.opts.lowpass_order)
+                list(self.lp.push(t, x - self.tare))
+        if self.lp is not None:
+            for tt, y in self.lp.finish():
+                self._reduce_filtered(tt, y)
+
+
+class _JointStream:
+    """joint_states or drive/setpoints (batched) as float64 arrays (t, q (n,2), qd, effort).
+
+    Rows go into a growable (n, 7) buffer [t, q1, q2, qd1, qd2, tau1, tau2]; the common case
+    (names in order actuator_1, actuator_2, one cycle per message) is a single row assignment.
+    """
+
+    def __init__(self, bag: Path, topic: str, rate: float | None = None) -> None:
+        self.bag = bag
+        self.topic = topic
+        self.rate = rate or 1000.0
+        self.buf = np.empty((4096, 7))
+        self.n = 0
+        self._names: list[str] | None = None
+        self._idx: np.ndarray | None = None  # reorder of the names, None: already in order
+        self._pend: list[tuple[int, int, int]] = []
+        self._pend_p: list[Any] = []
+        self._pend_v: list[Any] = []
+        self._pend_e: list[Any] = []
+
+    def _index(self, names: list[str]) -> None:
+        try:
+            idx = np.array([names.index(j) for j in JOINT_NAMES])
+        except ValueError as err:
+            raise BagError(f"{self.bag}: {self.topic} message without joint names "
+                           f"{JOINT_NAMES} (has {names})") from err
+        self._names = list(names)
+        self._idx = None if (len(names) == 2 and idx.tolist() == [0, 1]) else idx
+
+    def add(self, msg: Any, t0_ns: int) -> None:
+        names = msg.name
+        pos = msg.position
+        if names == self._names and self._idx is None and len(pos) % 2 == 0 and len(pos):
+            # fast path: keep references, convert up to 1024 messages at once (bounded)
+            st = msg.header.stamp
+            self._pend.append((st.sec, st.nanosec, len(pos) // 2))
+            self._pend_p.append(pos)
+            self._pend_v.append(msg.velocity)
+            self._pend_e.append(msg.effort)
+            if len(self._pend) >= 1024:
+                self._flush(t0_ns)
+            return
+        self._flush(t0_ns)
+        if names != self._names:
+            self._index(names)
+            if self._idx is None and len(pos) % 2 == 0 and len(pos):
+                self.add(msg, t0_ns)
+                return
+        self._add_slow(msg, t0_ns)
+
+    def _grow(self, rows: int) -> None:
+        if self.n + rows > self.buf.shape[0]:
+            self.buf = np.concatenate((self.buf, np.empty((max(rows, self.buf.shape[0]), 7))))
+
+    def _flush(self, t0_ns: int) -> None:
+        if not self._pend:
+            return
+        st = np.array(self._pend, dtype=np.int64)
+        cycles = st[:, 2]
+        m = int(cycles.sum())
+        self._grow(m)
+        rows = self.buf[self.n: self.n + m]
+        stamp = ((st[:, 0] * 1_000_000_000 + st[:, 1]) - t0_ns) * 1e-9
+        if m == len(self._pend):
+            rows[:, 0] = stamp
+        else:  # batched cycles, 1 / rate apart from the message stamp
+            first = np.cumsum(cycles) - cycles
+            rows[:, 0] = np.repeat(stamp, cycles) + (np.arange(m) - np.repeat(first, cycles)) \
+                / self.rate
+        rows[:, 1:3] = np.concatenate(self._pend_p).reshape(m, 2)
+        for col, lst in ((3, self._pend_v), (5, self._pend_e)):
+            flat = np.concatenate(lst) if lst else np.zeros(0)
+            if flat.size == 2 * m:
+                rows[:, col: col + 2] = flat.reshape(m, 2)
+            else:  # some messages without velocity/effort
+                r = 0
+                for c, v in zip(cycles, lst, strict=True):
+                    rows[r: r + c, col: col + 2] = np.asarray(v).reshape(c, 2) \
+                        if len(v) == 2 * c else np.nan
+                    r += c
+        self.n += m
+        self._pend.clear()
+        self._pend_p.clear()
+        self._pend_v.clear()
+        self._pend_e.clear()
+
+    def _add_slow(self, msg: Any, t0_ns: int) -> None:
+        names = msg.name
+        stamp = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec - t0_ns) * 1e-9
+        pos, vel, eff = msg.position, msg.velocity, msg.effort
+        nj = len(names)
+        cycles = len(pos) // nj if nj else 0
+        if cycles == 0 or len(pos) != cycles * nj:
+            raise BagError(f"{self.bag}: {self.topic} message with {nj} names and {len(pos)} "
+                           "positions")
+        self._grow(cycles)
+        idx = self._idx if self._idx is not None else np.arange(2)
+        rows = self.buf[self.n: self.n + cycles]
+        rows[:, 0] = stamp + np.arange(cycles) / self.rate
+        rows[:, 1:3] = np.asarray(pos).reshape(cycles, nj)[:, idx]
+        rows[:, 3:5] = np.asarray(vel).reshape(cycles, nj)[:, idx] if len(vel) == len(pos) \
+            else np.nan
+        rows[:, 5:7] = np.asarray(eff).reshape(cycles, nj)[:, idx] if len(eff) == len(pos) \
+            else np.nan
+        self.n += cycles
+
+    def arrays(self, t0_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        self._flush(t0_ns)
+        b = self.buf[: self.n]
+        order = np.argsort(b[:, 0], kind="stable")
+        b = b[order]
+        return b[:, 0], b[:, 1:3], b[:, 3:5], b[:, 5:7]
+
+
+# ----------------------------------------------------------------------------- figures
+def flatten_metadata(meta: dict[str, Any]) -> dict[str, Any]:
+    """The recorder nests the sequencer's run metadata under ``run`` (run.yaml, docs/recording.md):
+    lift its keys (dof, build, kind, profile, ...) to the top level, existing keys winning."""
+    out = dict(meta)
+    inner = meta.get("run")
+    if isinstance(inner, dict):
+        for k, v in inner.items():
+            out.setdefault(k, v)
+    return out
+
+
+def _meta_value(meta: dict[str, Any], key: str) -> Any:
+    if key in meta:
+        return meta[key]
+    prof = meta.get("profile") or {}
+    return prof.get(key) if isinstance(prof, dict) else None
+
+
+def _uniform(t: np.ndarray, *cols: np.ndarray) -> tuple[float, np.ndarray, list[np.ndarray]]:
+    """Resample columns onto a uniform grid at the median sample spacing (linear)."""
+    dt = float(np.median(np.diff(t)))
+    grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    out = [np.stack([np.interp(grid, t, c[:, j]) for j in range(c.shape[1])], axis=1)
+           for c in cols]
+    return dt, grid, out
+
+
+def _acceleration(qd: np.ndarray, dt: float, window_s: float) -> np.ndarray:
+    win = max(5, round(window_s / dt) | 1)
+    if qd.shape[0] < win:
+        return np.gradient(qd, dt, axis=0)
+    return signal.savgol_filter(qd, win, 2, deriv=1, delta=dt, axis=0)
+
+
+def _active(qd: np.ndarray, qdd: np.ndarray, margin: int) -> np.ndarray:
+    """Rows where the mechanism moves (any qd or qdd not ~0), widened by ``margin`` rows.
+
+    The model has no gravity (horizontal plane): at rest its reactions and tip acceleration are
+    exactly zero, so only the moving rows need evaluating.
+    """
+    moving = (np.abs(qd) > 1e-6).any(axis=1) | (np.abs(qdd) > 1e-4).any(axis=1)
+    if margin > 0 and moving.any():
+        moving = np.convolve(moving, np.ones(2 * margin + 1), mode="same") > 0
+    return moving
+
+
+def _chunked(fn: Any, active: np.ndarray, n_out: int,
+             chunk: int = 16384) -> tuple[np.ndarray, ...]:
+    """Evaluate ``fn(index array) -> n_out arrays`` on the active rows in bounded chunks; 0 else."""
+    out = tuple(np.zeros(active.size) for _ in range(n_out))
+    idx = np.flatnonzero(active)
+    for a in range(0, idx.size, chunk):
+        sel = idx[a: a + chunk]
+        for o, v in zip(out, fn(sel), strict=True):
+            o[sel] = v
+    return out
+
+
+def motion_window(t: np.ndarray, qd: np.ndarray, k: int,
+                  opts: AnalysisOptions) -> tuple[float, float] | None:
+    """First and last time |qd_k| exceeds the motion threshold (None: the rig did not move)."""
+    speed = np.abs(qd[:, k])
+    peak = float(np.nanmax(speed)) if speed.size else 0.0
+    thr = max(opts.motion_fraction * peak, opts.motion_min_rad_s)
+    moving = np.flatnonzero(speed > thr)
+    if peak <= opts.motion_min_rad_s or moving.size == 0:
+        return None
+    return float(t[moving[0]]), float(t[moving[-1]])
+
+
+def analyze_run(path: str | Path, opts: AnalysisOptions | None = None) -> RunResult:
+    """Analyse one run folder; raise :class:`BagError` if the bag cannot be analysed."""
+    opts = opts or AnalysisOptions()
+    src = open_run(path)
+    try:
+        src.require(TOPIC_BLOCKS, TOPIC_JOINTS)
+        return _analyze(src, opts)
+    finally:
+        src.close()
+
+
+def _analyze(src: RunSource, opts: AnalysisOptions) -> RunResult:
+    bag = src.bag_dir
+    lc = _LoadCellStream(bag, opts)
+    js = _JointStream(bag, TOPIC_JOINTS)
+    sp = _JointStream(bag, TOPIC_SETPOINTS, rate=opts.setpoint_rate)
+    meta = flatten_metadata(src.metadata)
+    pending: list[tuple[str, Any]] = []  # joint messages seen before the first block
+    topics = [TOPIC_BLOCKS, TOPIC_JOINTS, TOPIC_METADATA]
+    if str(meta.get("kind") or "sweep") == "sweep":  # setpoints are only needed for sweeps
+        topics.append(TOPIC_SETPOINTS)
+    for topic, _stamp, msg in src.messages(topics):
+        if topic == TOPIC_BLOCKS:
+            lc.add(msg)
+            if pending:
+                for ptopic, pmsg in pending:
+                    (js if ptopic == TOPIC_JOINTS else sp).add(pmsg, lc.t0_ns)
+                pending.clear()
+        elif topic == TOPIC_METADATA:
+            try:
+                bag_meta = yaml.safe_load(msg.metadata_yaml or "") or {}
+            except yaml.YAMLError as err:
+                raise BagError(f"{bag}: experiment/metadata holds invalid YAML: {err}") from err
+            if isinstance(bag_meta, dict):
+                for k, v in flatten_metadata(bag_meta).items():
+                    meta.setdefault(k, v)
+            meta.setdefault("campaign", msg.campaign)
+            meta.setdefault("run_id", msg.run_id)
+        elif lc.t0_ns is None:
+            pending.append((topic, msg))
+        else:
+            (js if topic == TOPIC_JOINTS else sp).add(msg, lc.t0_ns)
+    if lc.samples == 0:
+        raise BagError(f"{bag}: loadcell/blocks holds no samples")
+    lc.finish()
+    return _figures(src, meta, lc, js, sp, opts)
+
+
+def _figures(src: RunSource, meta: dict[str, Any], lc: _LoadCellStream, js: _JointStream,
+             sp: _JointStream, opts: AnalysisOptions) -> RunResult:
+    bag = src.bag_dir
+    notes: list[str] = []
+    tj, qj, qdj, _ = js.arrays(lc.t0_ns)
+    if tj.size < 4:
+        raise BagError(f"{bag}: joint_states holds {tj.size} messages, too few to analyse")
+    dof = _meta_value(meta, "dof")
+    dof = int(dof) if dof is not None else None
+    if np.isnan(qdj).all():  # no velocities recorded: differentiate positions
+        qdj = np.gradient(qj, tj, axis=0)
+        notes.append("joint_states carry no velocity: differentiated positions")
+    k = dof - 1 if dof in (1, 2) else int(np.argmax(np.ptp(qj, axis=0)))
+    if dof not in (1, 2):
+        notes.append(f"dof not in the metadata: moving actuator taken as {k + 1}")
+        dof = k + 1
+    build = meta.get("build")
+    kind = str(meta.get("kind") or ("sweep" if _meta_value(meta, "mode") == "chirp"
+                                      else "profile"))
+    prof = meta.get("profile") if isinstance(meta.get("profile"), dict) else {}
+    planned_g = _meta_value(meta, "peak_tip_accel_g")
+    planned_g = float(planned_g) if planned_g not in (None, "") else None
+
+    mw = motion_window(tj, qdj, k, opts)
+    t_first, t_last = lc.first_t, lc.last_t
+    if mw is None:
+        notes.append("no motion found in joint_states: the window is the whole recording")
+        win = (t_first, t_last)
+    else:
+        win = (max(t_first, mw[0] - opts.pre_s), min(t_last, mw[1] + opts.post_s))
+        if opts.tare_s > 0 and mw[0] < t_first + opts.tare_s:
+            notes.append("motion starts inside the tare window: the tare is not at rest")
+    bins = lc.bins
+    tb = bins.times()
+    cnt = bins.get("count")
+    sel = (tb + bins.dt > win[0]) & (tb <= win[1]) & (cnt > 0)
+    if not sel.any():
+        raise BagError(f"{bag}: no load-cell samples inside the motion window {win}")
+
+    def _wmax(name: str) -> tuple[float, float]:
+        v = np.where(sel, bins.get(name), -np.inf)
+        i = int(np.argmax(v))
+        return float(v[i]), float(tb[i])
+
+    fmax, t_f = _wmax("fmax")
+    mmax, t_m = _wmax("mmax")
+    n_win = float(cnt[sel].sum())
+    rms_f = math.sqrt(float(bins.get("f2")[sel].sum()) / n_win)
+    rms_m = math.sqrt(float(bins.get("m2")[sel].sum()) / n_win)
+    ffmax = fmmax = None
+    if opts.lowpass_hz > 0:
+        ffmax, _ = _wmax("ffmax")
+        fmmax, _ = _wmax("fmmax")
+    # measured series (bin means) for plots, residuals and sweeps
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = {c: bins.get("s" + c) / cnt for c in ("fx", "fy", "mz")}
+    tc = tb + 0.5 * bins.dt
+    ok = cnt > 0
+    series: dict[str, np.ndarray] = {"t": tc[ok], **{c: v[ok] for c, v in mean.items()}}
+
+    # trajectory through the model
+    peak_g = model_f = model_m = res_f = res_m = None
+    try:
+        p = model.params(opts.model_params)
+        lo, hi = win
+        jsel = (tj >= lo - 0.1) & (tj <= hi + 0.1)
+        if jsel.sum() >= 8:
+            dt, grid, (q, qd) = _uniform(tj[jsel], qj[jsel], qdj[jsel])
+            qdd = _acceleration(qd, dt, opts.accel_window_s)
+            active = _active(qd, qdd, 1 + round(opts.accel_window_s / dt))
+            ax, ay = _chunked(lambda s_: tuple(model.tip_acceleration(
+                p, q[s_], qd[s_], qdd[s_]).T), active, 2)
+            inwin = (grid >= lo) & (grid <= hi)
+            peak_g = float(np.max(np.hypot(ax[inwin], ay[inwin]))) / model.G
+            series.update(model_t=grid, q=q, qd=qd, qdd=qdd)
+            if build in ("balanced", "unbalanced"):
+                fx, fy, mz = _chunked(lambda s_: model.base_reactions(
+                    p, q[s_], qd[s_], qdd[s_], build), active, 3)
+                model_f = float(np.max(np.hypot(fx, fy)[inwin]))
+                model_m = float(np.max(np.abs(mz)[inwin]))
+                series.update(model_fx=fx, model_fy=fy, model_mz=mz)
+                mfx = np.interp(grid, series["t"], series["fx"])
+                mfy = np.interp(grid, series["t"], series["fy"])
+                mmz = np.interp(grid, series["t"], series["mz"])
+                res_f = float(np.sqrt(np.mean(((mfx - fx) ** 2 + (mfy - fy) ** 2)[inwin])))
+                res_m = float(np.sqrt(np.mean(((mmz - mz) ** 2)[inwin])))
+            else:
+                notes.append(f"build {build!r} is not balanced/unbalanced: no model reactions")
+        else:
+            notes.append("too few joint states in the window for the model")
+    except model.ModelUnavailable as err:
+        notes.append(f"model unavailable: {err}")
+
+    if lc.unflagged:
+        notes.append(f"{lc.unflagged} gap(s) not flagged by the DAQ (blocks lost on the way "
+                     "to the bag)")
+    use_f = opts.lowpass_hz > 0
+    result = RunResult(
+        id=str(meta.get("run_id") or src.path.name),
+        path=str(src.path),
+        campaign=str(meta.get("campaign") or src.path.parent.name),
+        dof=dof, build=build, kind=kind, profile=dict(prof or {}),
+        planned_peak_tip_accel_g=planned_g, peak_tip_accel_g=peak_g,
+        samples=lc.samples, sample_rate=float(lc.fs), duration_s=t_last - t_first,
+        motion_window_s=mw, window_s=win, tare_n=tuple(float(x) for x in lc.tare),
+        max_force_n=float(ffmax if use_f else fmax),
+        max_moment_nm=float(fmmax if use_f else mmax),
+        max_force_raw_n=fmax, max_moment_raw_nm=mmax,
+        max_force_filtered_n=ffmax, max_moment_filtered_nm=fmmax,
+        rms_force_n=rms_f, rms_moment_nm=rms_m, t_max_force_s=t_f, t_max_moment_s=t_m,
+        saturated=lc.sat_samples > 0, saturated_samples=lc.sat_samples,
+        saturated_cells=[c for c in range(3) if lc.sat_bits & (1 << c)],
+        lost_samples=lc.lost, gaps=lc.gaps, unflagged_gaps=lc.unflagged,
+        model_max_force_n=model_f, model_max_moment_nm=model_m,
+        residual_rms_force_n=res_f, residual_rms_moment_nm=res_m, notes=notes, series=series)
+    if kind == "sweep":
+        from superb_experiments.analysis.sweep import analyze_sweep
+
+        ts, qs, _, _ = sp.arrays(lc.t0_ns)
+        result.sweep = analyze_sweep(result, k, (tj, qj, qdj), (ts, qs), opts)
+    return result

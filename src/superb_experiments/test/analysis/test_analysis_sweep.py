@@ -1,0 +1,54 @@
+"""Frequency sweeps: the analysis finds the modes put into the synthetic rig."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from superb_experiments.analysis.campaign import analyze_campaign
+from superb_experiments.analysis.plots import plot_campaign
+from superb_experiments.analysis.run import analyze_run
+from superb_experiments.synthetic_bags import Mode, SyntheticRunSpec, write_run
+
+MODES = {1: (108.0, 146.0), 2: (91.0, 122.0)}
+
+
+def _spec(dof: int, build: str, **kw: object) -> SyntheticRunSpec:
+    # without counter-masses the rigid reactions are far larger, and so is the modes' share
+    g = 10.0 if build == "unbalanced" else 1.0
+    return SyntheticRunSpec(
+        run_id=f"sweep_dof{dof}_{build}", dof=dof, build=build, kind="sweep", noise_n=0.05,
+        chirp_duration=6.0, chirp_amplitude=5e-5,
+        modes=tuple(Mode(f, zeta=0.02, gain_fx=2e-3 * g, gain_fy=1e-3 * g, gain_mz=4e-4 * g)
+                    for f in MODES[dof]), **kw)
+
+
+@pytest.mark.parametrize(("dof", "build"), [(1, "balanced"), (2, "unbalanced")])
+def test_sweep_finds_the_modes(tmp_path: Path, dof: int, build: str) -> None:
+    tr = write_run(tmp_path, _spec(dof, build))
+    r = analyze_run(tr.path)
+    assert r.kind == "sweep" and not r.saturated
+    assert r.sweep["source"] == "drive/setpoints"
+    found = r.sweep["eigenfrequencies_hz"]
+    assert len(found) == len(MODES[dof]), found
+    for want, got in zip(MODES[dof], found, strict=True):
+        assert got == pytest.approx(want, abs=2.0)
+
+
+def test_sweep_from_joint_states_only(tmp_path: Path) -> None:
+    """Without drive/setpoints the 250 Hz joint states limit the band (noted), 91 Hz is found."""
+    tr = write_run(tmp_path, _spec(2, "balanced", setpoint_batch=0))
+    r = analyze_run(tr.path)
+    assert r.sweep["source"] == "joint_states"
+    assert r.sweep["band_hz"][1] < 125.0
+    assert any("only up to" in n for n in r.sweep["notes"])
+    assert r.sweep["eigenfrequencies_hz"][0] == pytest.approx(91.0, abs=2.0)
+
+
+def test_sweep_campaign_and_bode_plot(tmp_path: Path) -> None:
+    write_run(tmp_path, _spec(1, "balanced"))
+    res = analyze_campaign(tmp_path / "synthetic")
+    [sw] = res.sweeps
+    assert sw["dof"] == 1 and sw["eigenfrequencies_hz"][0] == pytest.approx(108.0, abs=2.0)
+    [png] = plot_campaign(res, tmp_path / "fig")
+    assert png.name == "bode_sweep_dof1_balanced.png" and png.stat().st_size > 20_000
