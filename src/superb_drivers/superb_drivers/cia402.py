@@ -11,7 +11,7 @@ Object indices, mode numbers and EMCY codes of the profile are collected here to
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 # --- object indices (CiA 301 communication profile + CiA 402 device profile) ----------------------
 DEVICE_TYPE = 0x1000
@@ -111,7 +111,7 @@ CMD_DISABLE_OPERATION = 0x0007
 CMD_FAULT_RESET = 0x0080
 
 
-class State(str, Enum):
+class State(StrEnum):
     """The CiA 402 power-drive-system states (value = name, as published on ``drive/state``)."""
 
     NOT_READY_TO_SWITCH_ON = "NOT_READY_TO_SWITCH_ON"

@@ -1,0 +1,7 @@
+"""Drive driver core (no ROS): CANopen CiA 402 master for the two Super-B direct drives.
+
+- :mod:`.units`: units on the bus;
+- :mod:`.limits`: actuator limits and the trajectory check done before any motion;
+- :mod:`.bus`: creating the python-can bus (incl. the loopback socket bridge for simulation);
+- :mod:`.master`: the CANopen master (NMT, PDO mapping over SDO, SYNC, heartbeat, EMCY, CSP).
+"""

@@ -1,0 +1,211 @@
+"""Creating the python-can bus, and a loopback bridge that lets a CAN bus cross processes.
+
+``make_bus(interface, channel, bitrate)`` gives a python-can bus for any python-can interface
+(``socketcan``, ``pcan``, ``kvaser``, ... on real hardware; ``virtual`` inside one process) plus
+``interface="unix"``: a client of a :class:`BusBridge`, where ``channel`` is the path of a UNIX
+socket. python-can's virtual bus only works inside one process; the bridge joins a virtual bus of
+one process (e.g. ``sim_drives`` hosting the simulated drives) with clients in other processes
+(e.g. ``drive_node``), so that killing a client really cuts its CAN traffic. It is a plain byte
+relay of whole CAN frames, no protocol logic, loopback only (a filesystem socket).
+
+Wire format: 16 bytes per frame, ``<IIB3x`` (arbitration id, flags, dlc) + 8 data bytes... packed
+as ``FRAME`` below.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import select
+import socket
+import struct
+import threading
+import time
+
+import can
+
+LOG = logging.getLogger(__name__)
+
+FRAME = struct.Struct("<IBB2x8s")  # id, flags, dlc, data -> 16 bytes
+F_EXTENDED, F_REMOTE, F_ERROR = 1, 2, 4
+
+
+def pack_frame(msg: can.Message) -> bytes:
+    flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
+             | (F_ERROR if msg.is_error_frame else 0))
+    data = bytes(msg.data)[:8]
+    return FRAME.pack(msg.arbitration_id, flags, min(msg.dlc, 8), data.ljust(8, b"\0"))
+
+
+def unpack_frame(raw: bytes) -> can.Message:
+    arb, flags, dlc, data = FRAME.unpack(raw)
+    return can.Message(arbitration_id=arb, is_extended_id=bool(flags & F_EXTENDED),
+                       is_remote_frame=bool(flags & F_REMOTE),
+                       is_error_frame=bool(flags & F_ERROR), dlc=dlc,
+                       data=data[:dlc] if not flags & F_REMOTE else None,
+                       timestamp=time.time())
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytes | None:
+    buf = b""
+    while len(buf) < n:
+        chunk = sock.recv(n - len(buf))
+        if not chunk:
+            return None
+        buf += chunk
+    return buf
+
+
+class UnixSocketBus(can.BusABC):
+    """A python-can bus that is a client of a :class:`BusBridge` (``channel`` = socket path)."""
+
+    def __init__(self, channel: str, connect_timeout: float = 5.0, **kwargs: object) -> None:
+        self.channel_info = f"unix bridge {channel}"
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        deadline = time.monotonic() + connect_timeout
+        while True:
+            try:
+                self._sock.connect(channel)
+                break
+            except (FileNotFoundError, ConnectionRefusedError):
+                if time.monotonic() > deadline:
+                    raise can.CanInitializationError(
+                        f"no CAN bridge listening on {channel}") from None
+                time.sleep(0.05)
+        self._send_lock = threading.Lock()
+        self._rx = b""
+        super().__init__(channel=channel, **kwargs)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        try:
+            with self._send_lock:
+                self._sock.sendall(pack_frame(msg))
+        except OSError as exc:
+            raise can.CanOperationError(f"bridge send failed: {exc}") from exc
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        while len(self._rx) < FRAME.size:
+            ready, _, _ = select.select([self._sock], [], [], timeout)
+            if not ready:
+                return None, False
+            try:
+                chunk = self._sock.recv(4096)
+            except OSError as exc:
+                raise can.CanOperationError(f"bridge receive failed: {exc}") from exc
+            if not chunk:
+                raise can.CanOperationError("CAN bridge closed the connection")
+            self._rx += chunk
+        raw, self._rx = self._rx[:FRAME.size], self._rx[FRAME.size:]
+        return unpack_frame(raw), False
+
+    def shutdown(self) -> None:
+        with contextlib.suppress(OSError):
+            self._sock.close()
+        super().shutdown()
+
+
+class BusBridge:
+    """Relays frames between a local python-can bus and UNIX-socket clients (see module doc).
+
+    Every frame from a client goes to the local bus and to the other clients; every frame seen on
+    the local bus goes to all clients.
+    """
+
+    def __init__(self, path: str, local_bus: can.BusABC) -> None:
+        self.path = path
+        self.bus = local_bus
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self._server.bind(path)
+        self._server.listen(8)
+        self._clients: list[socket.socket] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._threads = [threading.Thread(target=self._accept, daemon=True, name="bridge-accept"),
+                         threading.Thread(target=self._from_bus, daemon=True, name="bridge-bus")]
+        for t in self._threads:
+            t.start()
+
+    @property
+    def client_count(self) -> int:
+        with self._lock:
+            return len(self._clients)
+
+    def _accept(self) -> None:
+        self._server.settimeout(0.2)
+        while not self._stop.is_set():
+            try:
+                conn, _ = self._server.accept()
+            except (TimeoutError, OSError):
+                continue
+            with self._lock:
+                self._clients.append(conn)
+            threading.Thread(target=self._from_client, args=(conn,), daemon=True,
+                             name="bridge-client").start()
+
+    def _broadcast(self, raw: bytes, skip: socket.socket | None) -> None:
+        with self._lock:
+            clients = list(self._clients)
+        for c in clients:
+            if c is skip:
+                continue
+            try:
+                c.sendall(raw)
+            except OSError:
+                self._drop(c)
+
+    def _drop(self, conn: socket.socket) -> None:
+        with self._lock:
+            if conn in self._clients:
+                self._clients.remove(conn)
+        with contextlib.suppress(OSError):
+            conn.close()
+
+    def _from_client(self, conn: socket.socket) -> None:
+        while not self._stop.is_set():
+            try:
+                raw = _recv_exact(conn, FRAME.size)
+            except OSError:
+                raw = None
+            if raw is None:
+                break
+            try:
+                self.bus.send(unpack_frame(raw))
+            except (can.CanError, ValueError) as exc:
+                LOG.warning("bridge: frame not relayed: %s", exc)
+            self._broadcast(raw, conn)
+        self._drop(conn)
+
+    def _from_bus(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.bus.recv(0.2)
+            except can.CanError:
+                continue
+            if msg is not None:
+                self._broadcast(pack_frame(msg), None)
+
+    def close(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=1.0)
+        with self._lock:
+            clients, self._clients = self._clients, []
+        for c in clients:
+            with contextlib.suppress(OSError):
+                c.close()
+        with contextlib.suppress(OSError):
+            self._server.close()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+
+
+def make_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusABC:
+    """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``."""
+    if interface == "unix":
+        return UnixSocketBus(channel)
+    if interface == "virtual":
+        return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    return can.Bus(interface=interface, channel=channel, bitrate=bitrate)

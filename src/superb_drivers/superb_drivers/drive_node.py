@@ -1,0 +1,398 @@
+"""drive_node: the ROS 2 face of the CiA 402 drive master (superb_drivers.drive.master).
+
+Publishes ``joint_states`` (250 Hz), ``drive/state`` (20 Hz), ``drive/setpoints`` (every SYNC
+cycle while an axis is enabled, published in batches) and ``diagnostics`` (1 Hz); serves
+``drive/command``, ``drive/set_lock`` and the ``drive/run_profile`` action. All safety logic
+lives in the master; this node converts messages and parameters.
+
+Runs against real hardware (``interface:=socketcan channel:=can0``), against ``sim_drives`` in
+another process (``interface:=unix channel:=/tmp/superb_can.sock``), or composed in ``sim_rig``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+
+from superb_drivers.drive.bus import make_bus
+from superb_drivers.drive.limits import (
+    AxisLimits,
+    TrajectoryRejected,
+    model_axis_limits,
+    resample,
+)
+from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
+from superb_msgs.action import RunProfile
+from superb_msgs.msg import DriveAxisState, DriveState
+from superb_msgs.srv import DriveCommand, SetAxisLock
+
+NODE_NAME = "drive_node"
+
+
+def _float(desc: str, lo: float, hi: float) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        description=desc, type=ParameterType.PARAMETER_DOUBLE,
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+def _int(desc: str, lo: int, hi: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=desc, type=ParameterType.PARAMETER_INTEGER,
+                               integer_range=[IntegerRange(from_value=lo, to_value=hi)])
+
+
+def _str(desc: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=desc, type=ParameterType.PARAMETER_STRING)
+
+
+PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
+    "interface": ("virtual", _str("python-can interface (socketcan, pcan, ...), virtual (one "
+                                  "process) or unix (bridge to sim_drives)")),
+    "channel": ("superb_can", _str("python-can channel (can0, ...; socket path for unix)")),
+    "bitrate": (1_000_000, _int("CAN bitrate, bit/s", 10_000, 1_000_000)),
+    "node_ids": ([1, 2], ParameterDescriptor(
+        description="CANopen node ids of the drives, in joint order",
+        type=ParameterType.PARAMETER_INTEGER_ARRAY)),
+    "joint_names": (["actuator_1", "actuator_2"], ParameterDescriptor(
+        description="joint names of the drives (docs/graph.md)",
+        type=ParameterType.PARAMETER_STRING_ARRAY)),
+    "eds_path": ("", _str("EDS file of the drives; empty = the one installed with the package")),
+    "master_node_id": (127, _int("node id of this master's heartbeat", 1, 127)),
+    "sync_rate": (1000.0, _float("SYNC / setpoint rate, Hz", 10.0, 5000.0)),
+    "joint_state_rate": (250.0, _float("joint_states publish rate, Hz", 1.0, 1000.0)),
+    "state_rate": (20.0, _float("drive/state publish rate, Hz", 0.5, 200.0)),
+    "params_set": ("superb", _str("model parameter set (name or path) for the actuator ranges")),
+    "range_margin": (0.0, _float("rad removed from both ends of each actuator range", 0.0, 0.5)),
+    "velocity_limit": (0.0, _float("rad/s; 0 = model actuator limit", 0.0, 1000.0)),
+    "acceleration_limit": (3000.0, _float("rad/s^2 actuator acceleration limit", 1.0, 1e6)),
+    "torque_limit": (0.0, _float("Nm feedforward / drive max torque; 0 = model limit", 0.0,
+                                 1000.0)),
+    "following_error_limit": (0.05, _float("rad; beyond it the drives are quick-stopped", 1e-5,
+                                           1.0)),
+    "drive_following_error_window": (0.2, _float("rad, 0x6065: the drive faults beyond it",
+                                                 1e-5, 3.0)),
+    "lock_tolerance": (0.002, _float("rad a locked axis may move before the run faults", 1e-5,
+                                     0.5)),
+    "start_tolerance": (0.01, _float("rad between the axis and the first trajectory point",
+                                     1e-5, 0.5)),
+    "drive_heartbeat_period": (0.02, _float("s, heartbeat producer time of the drives", 0.001,
+                                            1.0)),
+    "drive_heartbeat_timeout": (0.2, _float("s without a drive heartbeat before stopping",
+                                            0.005, 5.0)),
+    "master_heartbeat_period": (0.02, _float("s, this master's heartbeat period", 0.001, 1.0)),
+    "drive_consumer_timeout": (0.2, _float("s, the drives stop when our heartbeat is missing "
+                                           "this long (0x1016)", 0.005, 5.0)),
+    "rpdo_deadline": (0.05, _float("s, RPDO deadline monitored by the drives (0x1400 sub 5)",
+                                   0.0, 1.0)),
+    "quick_stop_deceleration": (100.0, _float("rad/s^2, drive quick stop ramp (0x6085)", 1.0,
+                                              1e5)),
+    "cancel_deceleration": (200.0, _float("rad/s^2, controlled stop of a cancelled profile",
+                                          1.0, 1e5)),
+    "servo_gains": ([0.0], ParameterDescriptor(
+        description="[kp Nm/rad, kd Nm s/rad, ki Nm/(rad s)] written to 0x2000-0x2002; [0] = "
+                    "keep the drive's own", type=ParameterType.PARAMETER_DOUBLE_ARRAY)),
+    "auto_confirm_lock": (False, ParameterDescriptor(
+        description="treat every lock request as confirmed (simulation only)",
+        type=ParameterType.PARAMETER_BOOL)),
+    "setpoint_batch": (50, _int("SYNC cycles collected per drive/setpoints burst (each cycle "
+                                "is one JointState message)", 1, 1000)),
+}
+
+
+class DriveNode(Node):
+    """ROS interface of :class:`DriveMaster`."""
+
+    def __init__(self, bus_factory: Callable[[str, str, int], object] | None = None,
+                 lock_actuator: Callable[[int, bool], None] | None = None,
+                 name: str = NODE_NAME, **kwargs: object) -> None:
+        super().__init__(name, **kwargs)
+        for pname, (default, desc) in PARAMETERS.items():
+            self.declare_parameter(pname, default, desc)
+        g = self.get_parameter
+        joint_names = tuple(g("joint_names").value)
+        node_ids = tuple(int(v) for v in g("node_ids").value)
+        self.period = 1.0 / float(g("sync_rate").value)
+        limits = self._limits(joint_names)
+        gains = [float(v) for v in g("servo_gains").value]
+        if gains not in ([], [0.0]) and len(gains) != 3:
+            raise ValueError("servo_gains must be [kp, kd, ki] or [0]")
+        torque = float(g("torque_limit").value) or min(lim.torque for lim in limits.values())
+        cfg = MasterConfig(
+            joint_names=joint_names, node_ids=node_ids, limits=limits,
+            eds=g("eds_path").value or None, sync_period=self.period,
+            master_node_id=int(g("master_node_id").value),
+            master_heartbeat_period=float(g("master_heartbeat_period").value),
+            drive_heartbeat_period=float(g("drive_heartbeat_period").value),
+            drive_heartbeat_timeout=float(g("drive_heartbeat_timeout").value),
+            drive_consumer_timeout=float(g("drive_consumer_timeout").value),
+            rpdo_deadline=float(g("rpdo_deadline").value),
+            following_error_limit=float(g("following_error_limit").value),
+            drive_following_error_window=float(g("drive_following_error_window").value),
+            lock_tolerance=float(g("lock_tolerance").value),
+            start_tolerance=float(g("start_tolerance").value),
+            quick_stop_deceleration=float(g("quick_stop_deceleration").value),
+            cancel_deceleration=float(g("cancel_deceleration").value),
+            max_torque=torque,
+            servo_gains=tuple(gains) if len(gains) == 3 else None,  # type: ignore[arg-type]
+        )
+        self.auto_confirm = bool(g("auto_confirm_lock").value)
+        interface, channel = g("interface").value, g("channel").value
+        bus = (bus_factory or make_bus)(interface, channel, int(g("bitrate").value))
+        self._setpoints: deque[tuple[float, list[float], list[float]]] = deque(maxlen=20_000)
+        self._setpoints_dropped = 0
+        self.master = DriveMaster(cfg, bus, lock_actuator=lock_actuator,  # type: ignore[arg-type]
+                                  on_event=lambda m: self.get_logger().warning(m))
+        self.master.on_setpoints = self._on_setpoints
+        self.master.start()
+        self.get_logger().info(
+            f"drives {list(node_ids)} on {interface}:{channel} configured, SYNC "
+            f"{1 / self.period:.0f} Hz; ranges "
+            + ", ".join(f"{n} [{lim.position_min:.3f}, {lim.position_max:.3f}] rad"
+                        for n, lim in limits.items()))
+        qos = QoSProfile(depth=100)
+        self.pub_js = self.create_publisher(JointState, "joint_states", qos)
+        self.pub_state = self.create_publisher(DriveState, "drive/state", 10)
+        self.pub_sp = self.create_publisher(JointState, "drive/setpoints", QoSProfile(depth=2000))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        cb = ReentrantCallbackGroup()
+        self.create_service(DriveCommand, "drive/command", self._on_command, callback_group=cb)
+        self.create_service(SetAxisLock, "drive/set_lock", self._on_lock, callback_group=cb)
+        self._action = ActionServer(
+            self, RunProfile, "drive/run_profile", execute_callback=self._execute,
+            goal_callback=lambda _g: GoalResponse.ACCEPT,
+            cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
+        self.create_timer(1.0 / float(g("joint_state_rate").value), self._publish_joint_states)
+        self.create_timer(1.0 / float(g("state_rate").value), self._publish_state)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(int(g("setpoint_batch").value) * self.period, self._publish_setpoints)
+        self._last_lost = 0
+
+    def _limits(self, joint_names: tuple[str, ...]) -> dict[str, AxisLimits]:
+        from superb_kinematics.params import load_params
+
+        g = self.get_parameter
+        params = load_params(g("params_set").value)
+        lims = model_axis_limits(params, velocity=float(g("velocity_limit").value) or None,
+                                 acceleration=float(g("acceleration_limit").value),
+                                 torque=float(g("torque_limit").value) or None,
+                                 margin=float(g("range_margin").value))
+        if len(joint_names) > 2:
+            raise ValueError("the Super-B has two actuators")
+        return dict(zip(joint_names, lims, strict=False))
+
+    # --- publishing ------------------------------------------------------------------------------
+    def _on_setpoints(self, stamp: float, positions: list[float], torques: list[float]) -> None:
+        if len(self._setpoints) == self._setpoints.maxlen:
+            self._setpoints_dropped += 1  # reported in diagnostics, never silent
+        self._setpoints.append((stamp, positions, torques))
+
+    def _publish_joint_states(self) -> None:
+        snap = self.master.snapshot()
+        msg = JointState()
+        stamp = min((a.feedback_stamp for a in snap.axes), default=0.0)
+        if stamp > 0:  # the time the feedback was received, not the time of publishing
+            sec = int(stamp)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, int((stamp - sec) * 1e9)
+        else:
+            msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = [a.joint_name for a in snap.axes]
+        msg.position = [float(a.position) for a in snap.axes]
+        msg.velocity = [float(a.velocity) for a in snap.axes]
+        msg.effort = [float(a.effort) for a in snap.axes]
+        self.pub_js.publish(msg)
+
+    def _publish_setpoints(self) -> None:
+        names = list(self.master.config.joint_names)
+        sent = 0
+        while self._setpoints and sent < self._setpoints.maxlen:
+            stamp, pos, tq = self._setpoints.popleft()
+            msg = JointState()
+            sec = int(stamp)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, int((stamp - sec) * 1e9)
+            msg.name = names
+            msg.position = pos
+            msg.effort = tq
+            self.pub_sp.publish(msg)
+            sent += 1
+
+    def _publish_state(self) -> None:
+        snap = self.master.snapshot()
+        msg = DriveState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.armed = snap.armed
+        msg.running_profile = snap.running_profile
+        for a in snap.axes:
+            s = DriveAxisState()
+            s.joint_name = a.joint_name
+            s.node_id = a.node_id
+            s.statusword = int(a.statusword)
+            s.state = a.state.value
+            s.mode_of_operation = int(a.mode) if a.mode else 8
+            s.enabled = a.enabled
+            s.locked = a.locked
+            s.fault = a.fault
+            s.last_emcy_code = int(a.last_emcy_code)
+            s.position = float(a.position)
+            s.velocity = float(a.velocity)
+            s.effort = float(a.effort)
+            s.position_setpoint = float(a.position_setpoint)
+            s.following_error = float(a.following_error)
+            s.heartbeat_ok = a.heartbeat_ok
+            msg.axes.append(s)
+        msg.malformed_frames = snap.malformed_frames
+        msg.unexpected_frames = snap.unexpected_frames
+        msg.lost_sync_cycles = snap.lost_sync_cycles
+        msg.sync_period = snap.sync_period
+        self.pub_state.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        snap = self.master.snapshot()
+        periods = self.master.sync_periods()[-1000:]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        bus = DiagnosticStatus(name=f"{self.get_name()}: CAN bus", hardware_id="drive_bus")
+        lost_now = snap.lost_sync_cycles - self._last_lost
+        self._last_lost = snap.lost_sync_cycles
+        bus.level = DiagnosticStatus.OK if lost_now == 0 else DiagnosticStatus.WARN
+        bus.message = "ok" if lost_now == 0 else f"{lost_now} SYNC cycles lost in the last second"
+        p50, p99 = (np.percentile(periods, [50, 99]) if periods.size else (0.0, 0.0))
+        bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("malformed_frames", snap.malformed_frames),
+            ("unexpected_frames", snap.unexpected_frames),
+            ("lost_sync_cycles", snap.lost_sync_cycles),
+            ("sync_period_nominal_s", snap.sync_period),
+            ("sync_period_p50_s", f"{p50:.6f}"), ("sync_period_p99_s", f"{p99:.6f}"),
+            ("cycles", snap.cycles), ("setpoint_messages_dropped", self._setpoints_dropped),
+            ("last_safety_stop", snap.safety_message))]
+        arr.status.append(bus)
+        for a in snap.axes:
+            st = DiagnosticStatus(name=f"{self.get_name()}: {a.joint_name}",
+                                  hardware_id=f"canopen node {a.node_id}")
+            if a.fault or not a.heartbeat_ok:
+                st.level = DiagnosticStatus.ERROR
+            else:
+                st.level = DiagnosticStatus.OK
+            st.message = a.state.value + ("" if a.heartbeat_ok else " (no heartbeat)")
+            st.values = [KeyValue(key=k, value=str(v)) for k, v in (
+                ("statusword", f"0x{a.statusword:04X}"), ("last_emcy", f"0x{a.last_emcy_code:04X}"),
+                ("locked", a.locked), ("following_error_rad", f"{a.following_error:.6f}"))]
+            arr.status.append(st)
+        self.pub_diag.publish(arr)
+
+    # --- services and action ---------------------------------------------------------------------
+    def _on_command(self, req: DriveCommand.Request, res: DriveCommand.Response
+                    ) -> DriveCommand.Response:
+        try:
+            res.message = self.master.command(int(req.command), list(req.joint_names))
+            res.success = True
+        except DriveError as exc:
+            res.success, res.message = False, str(exc)
+        self.get_logger().info(f"drive/command {req.command}: {res.message}")
+        return res
+
+    def _on_lock(self, req: SetAxisLock.Request, res: SetAxisLock.Response
+                 ) -> SetAxisLock.Response:
+        try:
+            res.message = self.master.set_lock(req.joint_name, bool(req.lock),
+                                               bool(req.confirmed) or self.auto_confirm)
+            res.success = True
+        except DriveError as exc:
+            res.success, res.message = False, str(exc)
+        self.get_logger().info(f"drive/set_lock {req.joint_name} {req.lock}: {res.message}")
+        return res
+
+    def _execute(self, goal_handle) -> RunProfile.Result:
+        traj_msg = goal_handle.request.trajectory
+        result = RunProfile.Result()
+        try:
+            names = list(traj_msg.joint_names)
+            pts = traj_msg.points
+            times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in pts]
+            if any(len(p.positions) != len(names) for p in pts):
+                raise TrajectoryRejected("every point needs one position per joint name")
+            efforts = [list(p.effort) for p in pts]
+            has_ff = any(efforts)
+            if has_ff and any(len(e) != len(names) for e in efforts):
+                raise TrajectoryRejected("effort must be empty or one value per joint in every "
+                                         "point")
+            traj = resample(names, times, np.array([list(p.positions) for p in pts]),
+                            np.array(efforts) if has_ff else None, self.period)
+            run = self.master.start_profile(traj)
+        except (TrajectoryRejected, ValueError) as exc:
+            self.get_logger().warning(f"profile refused: {exc}")
+            goal_handle.abort()
+            result.success, result.message = False, f"refused: {exc}"
+            return result
+        self.get_logger().info(f"profile started: {traj.samples} samples on {names}")
+        feedback = RunProfile.Feedback()
+        while not run.done.wait(0.05):
+            if goal_handle.is_cancel_requested:
+                self.master.cancel_profile(run)
+            feedback.progress = float(run.progress)
+            feedback.tracking_error = float(run.tracking_error)
+            feedback.samples_sent = int(run.samples_sent)
+            goal_handle.publish_feedback(feedback)
+        result.success = run.success
+        result.message = run.message
+        result.max_tracking_error = float(run.max_tracking_error)
+        result.samples_sent = int(run.samples_sent)
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif run.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        self.get_logger().info(f"profile finished: {run.message} (max tracking error "
+                               f"{run.max_tracking_error:.2e} rad)")
+        return result
+
+    def destroy_node(self) -> None:
+        self.master.close()
+        super().destroy_node()
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="drive_node", description="CiA 402 drive node of the Super-B (CANopen over "
+        "python-can). Parameters (--ros-args -p name:=value): " + ", ".join(PARAMETERS))
+    return parser.parse_args(argv)
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)  # (rclpy.init is not a context manager in this Jazzy)
+    node = None
+    try:
+        node = DriveNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,253 @@
+"""The simulated Super-B mechanism: 2-DoF rigid-body dynamics the simulated drives act on.
+
+No ROS, no CAN, no clock: the plant advances only when :meth:`Plant.step` is called, so a
+simulation is deterministic and can run in lock-step with SYNC (the simulated drives step it by
+one SYNC period at every SYNC) or faster than real time (tests, benchmarks).
+
+Model (``superb_kinematics``): state-dependent mass matrix M(q) (rotor inertia included) and bias
+h(q, qd) for the balanced or unbalanced build, joint friction, applied actuator torques ``tau``:
+``M qdd = tau - h - f(qd)``. The bias is quadratic in qd; M(q) and the coefficients of that
+quadratic form are re-evaluated every ``model_period`` of simulated time (4 ms by default: the
+library call costs ~0.1 ms, and M changes by well under 1 % in 4 ms at the rig's speeds), h and
+friction are evaluated from them at every sub-step (0.1 ms, the drive servo rate). Integration
+is semi-implicit Euler.
+
+Mechanical lock: a locked axis is held (qd = qdd = 0) whatever the torques; the lock reaction is
+implicit. :meth:`force_motion` is a test hook that moves a locked axis anyway (a slipping lock),
+a smooth (cosine) displacement of ``delta`` rad over ``duration`` s.
+
+Listeners for other simulated devices (the simulated DAQ computes base reactions from the true
+state): ``plant.add_step_listener(fn)`` calls ``fn(t, q, qd, qdd)`` after every sub-step (10 kHz of
+simulated time; q, qd, qdd are fresh numpy arrays of shape (2,)); ``plant.state()`` returns a
+:class:`PlantState` snapshot. Both are thread-safe with respect to :meth:`step`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from superb_drivers.drive.units import COUNTS_PER_RAD
+
+StepListener = Callable[[float, np.ndarray, np.ndarray, np.ndarray], None]
+
+BUILDS = ("balanced", "unbalanced")
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """True state of the mechanism at simulated time ``t`` (s); arrays of shape (2,)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    locked: tuple[bool, bool]
+
+
+class ModelDynamics:
+    """M(q), h(q, qd) and friction from ``superb_kinematics`` (one place that knows its API)."""
+
+    def __init__(self, params: object, build: str, friction: bool = True) -> None:
+        from superb_kinematics import dynamics
+
+        if build not in BUILDS:
+            raise ValueError(f"build must be one of {BUILDS}, got {build!r}")
+        self._dyn = dynamics
+        self.params = params
+        self.build = build
+        self.friction_on = friction
+        f = params.friction  # type: ignore[attr-defined]
+        self._viscous, self._coulomb, self._smooth = f.viscous, f.coulomb, f.smoothing
+
+    def mass_and_bias(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M (2,2), h (2,)) without friction."""
+        M = self._dyn.mass_matrix(self.params, q, self.build)
+        h = self._dyn.bias_torque(self.params, q, qd, self.build, friction=False)
+        return np.asarray(M, dtype=float), np.asarray(h, dtype=float)
+
+    def model_terms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M (2,2), G (3,2)) at q: the bias is quadratic in qd,
+        h = G[0] qd0^2 + G[1] qd1^2 + G[2] qd0 qd1 (two library calls, batched)."""
+        M = np.asarray(self._dyn.mass_matrix(self.params, q, self.build), dtype=float)
+        qs = np.broadcast_to(q, (3, 2))
+        unit = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+        h = np.asarray(self._dyn.bias_torque(self.params, qs, unit, self.build, friction=False))
+        G = np.stack((h[0], h[1], h[2] - h[0] - h[1]))
+        return M, G
+
+    def friction(self, qd: float) -> float:
+        if not self.friction_on:
+            return 0.0
+        return self._viscous * qd + self._coulomb * math.tanh(qd / self._smooth)
+
+
+class Plant:
+    """Deterministically steppable 2-DoF Super-B (see module docstring)."""
+
+    def __init__(self, dynamics: ModelDynamics, q0: tuple[float, float],
+                 substep: float = 1e-4, counts_per_rad: float = COUNTS_PER_RAD,
+                 model_period: float = 4e-3) -> None:
+        if substep <= 0 or model_period < 0:
+            raise ValueError("substep must be > 0 and model_period >= 0")
+        self.model_period = model_period
+        self._model_t = -math.inf
+        self._M = np.eye(2)
+        self._G = np.zeros((3, 2))
+        self.dynamics = dynamics
+        self.substep = substep
+        self.counts_per_rad = counts_per_rad
+        self._lock = threading.RLock()
+        self._t = 0.0
+        self._q = [float(q0[0]), float(q0[1])]
+        self._qd = [0.0, 0.0]
+        self._qdd = [0.0, 0.0]
+        self._tau = [0.0, 0.0]
+        self._locked = [False, False]
+        self._forced: list[tuple[float, float, float, float] | None] = [None, None]
+        self._listeners: list[StepListener] = []
+
+    # --- listeners / inspection ------------------------------------------------------------------
+    def add_step_listener(self, fn: StepListener) -> None:
+        """Call ``fn(t, q, qd, qdd)`` after every sub-step (from the stepping thread)."""
+        with self._lock:
+            self._listeners.append(fn)
+
+    def remove_step_listener(self, fn: StepListener) -> None:
+        with self._lock:
+            self._listeners.remove(fn)
+
+    def state(self) -> PlantState:
+        with self._lock:
+            return PlantState(self._t, np.array(self._q), np.array(self._qd), np.array(self._qdd),
+                              np.array(self._tau), (self._locked[0], self._locked[1]))
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    def position(self, axis: int) -> float:
+        return self._q[axis]
+
+    def velocity(self, axis: int) -> float:
+        return self._qd[axis]
+
+    def encoder_counts(self, axis: int) -> int:
+        """Quantised encoder reading (increments) of an axis."""
+        return math.floor(self._q[axis] * self.counts_per_rad + 0.5)
+
+    # --- lock ------------------------------------------------------------------------------------
+    def set_locked(self, axis: int, locked: bool) -> None:
+        """Fit (True) or remove (False) the mechanical lock of an axis (0 or 1)."""
+        with self._lock:
+            self._locked[axis] = bool(locked)
+            if locked:
+                self._qd[axis] = 0.0
+                self._qdd[axis] = 0.0
+            self._forced[axis] = None
+
+    def locked(self, axis: int) -> bool:
+        return self._locked[axis]
+
+    def force_motion(self, axis: int, delta: float, duration: float = 0.05) -> None:
+        """Test hook: move a locked axis by ``delta`` rad over ``duration`` s (a slipping lock)."""
+        if duration <= 0:
+            raise ValueError("duration must be > 0")
+        with self._lock:
+            if not self._locked[axis]:
+                raise ValueError(f"axis {axis} is not locked")
+            self._forced[axis] = (self._t, duration, self._q[axis], float(delta))
+
+    # --- integration -----------------------------------------------------------------------------
+    def step(self, torque_fn: Callable[[float], tuple[float, float]], duration: float) -> None:
+        """Advance by ``duration`` s in sub-steps; ``torque_fn(t)`` gives the actuator torques.
+
+        ``torque_fn`` is called once per sub-step (the drives' servo loops read the encoders
+        through :meth:`encoder_counts` inside it).
+        """
+        n = max(1, round(duration / self.substep))
+        dt = duration / n
+        with self._lock:
+            if self._t - self._model_t >= self.model_period - 1e-12:
+                self._M, self._G = self.dynamics.model_terms(np.array(self._q))
+                self._model_t = self._t
+            M, G = self._M, self._G
+            m00, m01, m10, m11 = float(M[0, 0]), float(M[0, 1]), float(M[1, 0]), float(M[1, 1])
+            g00, g01, g10, g11, g20, g21 = (float(x) for x in G.ravel())
+            fr = self.dynamics.friction
+            for _ in range(n):
+                t0, t1 = torque_fn(self._t)
+                self._tau = [t0, t1]
+                v0, v1 = self._qd
+                h0 = g00 * v0 * v0 + g10 * v1 * v1 + g20 * v0 * v1
+                h1 = g01 * v0 * v0 + g11 * v1 * v1 + g21 * v0 * v1
+                r0 = t0 - h0 - fr(v0)
+                r1 = t1 - h1 - fr(v1)
+                held = [self._locked[0], self._locked[1]]
+                acc = [0.0, 0.0]
+                forced_state = [self._forced_motion(k, self._t + dt) for k in (0, 1)]
+                if held[0] and held[1]:
+                    pass
+                elif held[0]:
+                    a0 = forced_state[0][2] if forced_state[0] else 0.0
+                    acc = [a0, (r1 - m10 * a0) / m11]
+                elif held[1]:
+                    a1 = forced_state[1][2] if forced_state[1] else 0.0
+                    acc = [(r0 - m01 * a1) / m00, a1]
+                else:
+                    det = m00 * m11 - m01 * m10
+                    acc = [(m11 * r0 - m01 * r1) / det, (-m10 * r0 + m00 * r1) / det]
+                for k in (0, 1):
+                    if held[k]:
+                        fs = forced_state[k]
+                        if fs is not None:
+                            self._q[k], self._qd[k], self._qdd[k] = fs
+                        else:
+                            self._qd[k] = 0.0
+                            self._qdd[k] = 0.0
+                    else:
+                        self._qdd[k] = acc[k]
+                        self._qd[k] += acc[k] * dt
+                        self._q[k] += self._qd[k] * dt
+                self._t += dt
+                if self._listeners:
+                    q = np.array(self._q)
+                    qd = np.array(self._qd)
+                    qdd = np.array(self._qdd)
+                    for fn in self._listeners:
+                        fn(self._t, q, qd, qdd)
+
+    def _forced_motion(self, axis: int, t: float) -> tuple[float, float, float] | None:
+        """(q, qd, qdd) of a forced locked-axis motion at time t, or None."""
+        f = self._forced[axis]
+        if f is None:
+            return None
+        t_start, duration, q_start, delta = f
+        s = min(max((t - t_start) / duration, 0.0), 1.0)
+        w = math.pi / duration
+        q = q_start + 0.5 * delta * (1.0 - math.cos(math.pi * s))
+        if s >= 1.0:
+            return q, 0.0, 0.0
+        qd = 0.5 * delta * w * math.sin(math.pi * s)
+        qdd = 0.5 * delta * w * w * math.cos(math.pi * s)
+        return q, qd, qdd
+
+
+def make_plant(params: str | object = "superb", build: str = "balanced",
+               q0: tuple[float, float] | None = None, friction: bool = True,
+               substep: float = 1e-4) -> Plant:
+    """A plant for a parameter set name/path (or a ModelParams), at ``q0`` (default: the thesis
+    start pose for psi_2 moves, theta = (45, 150) deg)."""
+    from superb_kinematics.kinematics import q_from_theta
+    from superb_kinematics.params import load_params
+
+    p = load_params(params) if isinstance(params, str) else params
+    if q0 is None:
+        q = q_from_theta(p, np.radians([45.0, 150.0]))
+        q0 = (float(q[0]), float(q[1]))
+    return Plant(ModelDynamics(p, build, friction), q0, substep=substep)

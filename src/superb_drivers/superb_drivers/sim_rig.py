@@ -1,0 +1,250 @@
+"""sim_rig: the whole simulated rig in ONE process (python-can's virtual bus is per process).
+
+Hosts the plant, the simulated CiA 402 drives, the production ``drive_node`` against them, and -
+when their modules exist - the simulated load-cell DAQ and the production ``loadcell_node``, all
+on one executor. ``sim_rig`` is a node too: it declares the simulation parameters and serves the
+test hook topic ``sim/force_lock_slip`` (sensor_msgs/JointState: ``name`` = [joint], ``position``
+= [delta rad]; moves a locked axis as if its lock slipped).
+
+Composition: :func:`build_sim_rig` returns a :class:`SimRig` holding the plant, the simulated
+drives, ``components`` (extra simulated devices with ``start()``/``stop()``) and ``nodes``.
+Other simulated devices plug in at :func:`add_loadcells` (the documented hook): it creates
+``superb_drivers.sim.daq.SimulatedDaq.for_plant(plant)`` and
+``superb_drivers.loadcell_node.LoadCellNode(daq=...)``; anything else fed by the plant uses
+``plant.add_step_listener`` or ``plant.state()`` (see ``superb_drivers.sim.plant``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from superb_drivers.drive.bus import make_bus
+from superb_drivers.sim.drive import SimulatedDriveSet
+from superb_drivers.sim.plant import Plant, make_plant
+
+START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
+RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
+                    Parameter("drive_consumer_timeout", value=1.0),
+                    Parameter("rpdo_deadline", value=0.5)]
+
+
+def _desc(text: str, ptype: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, type=ptype)
+
+
+class SimRigNode(Node):
+    """Simulation parameters and test hooks of the simulated rig."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim_rig", **kwargs)
+        S, B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL
+        self.declare_parameter("build", "balanced",
+                               _desc("balanced (counter-masses fitted) or unbalanced", S))
+        self.declare_parameter("params_set", "superb", _desc("model parameter set or path", S))
+        self.declare_parameter("start_pose", "psi_2", _desc(
+            "initial pose: psi_2 (theta 45, 150 deg), psi_1 (theta 30, 135 deg) or "
+            "'theta1_deg,theta2_deg'", S))
+        self.declare_parameter("auto_confirm_lock", True,
+                               _desc("lock requests count as confirmed (no operator here)", B))
+        self.declare_parameter("with_loadcells", True,
+                               _desc("add the simulated DAQ and loadcell_node if available", B))
+        self.declare_parameter("relaxed_timeouts", True, _desc(
+            "simulation on a shared machine: drive_node heartbeat timeouts 1 s and RPDO "
+            "deadline 0.5 s instead of the hardware defaults (0.2 s, 0.05 s)", B))
+        self.declare_parameter("drive_node_ids", [1, 2], _desc(
+            "node ids of the simulated drives", ParameterType.PARAMETER_INTEGER_ARRAY))
+        self.plant: Plant | None = None
+        self.create_subscription(JointState, "sim/force_lock_slip", self._on_slip, 10)
+
+    def value(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _on_slip(self, msg: JointState) -> None:
+        if self.plant is None or len(msg.name) != len(msg.position):
+            self.get_logger().warning("sim/force_lock_slip: need one position per name")
+            return
+        joints = ["actuator_1", "actuator_2"]
+        for name, delta in zip(msg.name, msg.position, strict=True):
+            if name not in joints:
+                self.get_logger().warning(f"sim/force_lock_slip: unknown joint {name}")
+                continue
+            try:
+                self.plant.force_motion(joints.index(name), float(delta), 0.02)
+                self.get_logger().warning(f"simulated lock slip on {name}: {delta:+.4f} rad")
+            except ValueError as exc:
+                self.get_logger().warning(f"sim/force_lock_slip: {exc}")
+
+
+@dataclass
+class SimRig:
+    """Everything of one simulated rig; :meth:`close` stops it in reverse order."""
+
+    plant: Plant
+    drives: SimulatedDriveSet
+    channel: str
+    nodes: list[Node] = field(default_factory=list)
+    components: list[Any] = field(default_factory=list)
+
+    def close(self) -> None:
+        for n in reversed(self.nodes):
+            n.destroy_node()
+        for comp in reversed(self.components):
+            comp.stop()
+        self.drives.stop()
+
+
+def start_q0(params: Any, pose: str) -> tuple[float, float]:
+    from superb_kinematics.kinematics import q_from_theta
+
+    if pose in START_POSES_DEG:
+        theta = START_POSES_DEG[pose]
+    else:
+        try:
+            theta = tuple(float(v) for v in pose.split(","))
+        except ValueError:
+            raise ValueError(f"start_pose {pose!r}: psi_1, psi_2 or 'theta1,theta2'") from None
+        if len(theta) != 2:
+            raise ValueError(f"start_pose {pose!r} needs two angles")
+    q = q_from_theta(params, np.radians(theta))
+    return float(q[0]), float(q[1])
+
+
+def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
+    """HOOK for the load-cell side: simulated DAQ fed by the plant + the production node."""
+    try:
+        from superb_drivers.loadcell_node import LoadCellNode
+        from superb_drivers.sim.daq import SimulatedDaq
+    except ImportError as exc:
+        control.get_logger().info(f"load cells not simulated ({exc})")
+        return
+    daq = SimulatedDaq.for_plant(rig.plant, channel=f"{rig.channel}_loadcell")
+    daq.start()
+    rig.components.append(daq)
+    rig.nodes.append(LoadCellNode(daq=daq))
+
+
+def build_sim_rig(control: SimRigNode) -> SimRig:
+    """Plant, simulated drives, drive_node (and load cells) from the sim_rig parameters."""
+    from superb_kinematics.params import load_params
+
+    from superb_drivers.drive_node import DriveNode
+
+    build = control.value("build")
+    params = load_params(control.value("params_set"))
+    plant = make_plant(params, build, start_q0(params, control.value("start_pose")))
+    control.plant = plant
+    channel = f"superb_sim_{os.getpid()}"
+    ids = tuple(int(v) for v in control.value("drive_node_ids"))
+    drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
+    rig = SimRig(plant, drives, channel)
+    rig.nodes.append(control)
+    drive = DriveNode(
+        bus_factory=lambda _i, _c, _b: make_bus("virtual", channel),
+        lock_actuator=plant.set_locked,
+        parameter_overrides=[
+            Parameter("interface", value="virtual"), Parameter("channel", value=channel),
+            Parameter("node_ids", value=list(ids)),
+            Parameter("params_set", value=control.value("params_set")),
+            Parameter("auto_confirm_lock", value=bool(control.value("auto_confirm_lock"))),
+            *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
+        ])
+    rig.nodes.append(drive)
+    if control.value("with_loadcells"):
+        add_loadcells(rig, control)
+    control.get_logger().info(
+        f"simulated rig up: build {build}, q0 = ({plant.position(0):.4f}, "
+        f"{plant.position(1):.4f}) rad, nodes {[n.get_name() for n in rig.nodes]}")
+    return rig
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="sim_rig", description="The simulated Super-B rig in one process: plant, "
+        "simulated CiA 402 drives, drive_node (and the simulated DAQ + loadcell_node). "
+        "Parameters of node sim_rig: build, params_set, start_pose, auto_confirm_lock, "
+        "with_loadcells, relaxed_timeouts, drive_node_ids; drive_node/loadcell_node take "
+        "theirs as usual (--ros-args --params-file config/sim_rig.yaml).")
+    return parser.parse_args(list(argv))
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    sys.setswitchinterval(5e-4)  # many threads share one GIL: keep the SYNC thread on time
+    rclpy.init(args=argv)  # (rclpy.init is not a context manager in this Jazzy)
+    rig = None
+    try:
+        control = SimRigNode()
+        rig = build_sim_rig(control)
+        # 2 threads: the profile action blocks one; more threads cost CPU for nothing
+        executor = MultiThreadedExecutor(num_threads=2)
+        for n in rig.nodes:
+            executor.add_node(n)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if rig is not None:
+            rig.close()
+        rclpy.try_shutdown()
+    return 0
+
+
+def sim_drives_main(args: list[str] | None = None) -> int:
+    """sim_drives: plant + simulated drives behind a UNIX-socket CAN bridge (no ROS).
+
+    For running drive_node in another process (``interface:=unix channel:=SOCKET``), e.g. to
+    test that killing drive_node stops the drives.
+    """
+    import signal
+    import threading
+
+    from superb_kinematics.params import load_params
+
+    from superb_drivers.drive.bus import BusBridge
+
+    parser = argparse.ArgumentParser(
+        prog="sim_drives", description="Plant and simulated CiA 402 drives on a CAN bus that "
+        "other processes join through a UNIX socket (drive_node: interface:=unix "
+        "channel:=SOCKET).")
+    parser.add_argument("--socket", default="/tmp/superb_can.sock", help="bridge socket path")
+    parser.add_argument("--build", default="balanced", choices=("balanced", "unbalanced"))
+    parser.add_argument("--params-set", default="superb", help="model parameter set or path")
+    parser.add_argument("--start-pose", default="psi_2", help="psi_1, psi_2 or 'th1,th2' deg")
+    parser.add_argument("--node-ids", default="1,2", help="comma-separated node ids")
+    ns = parser.parse_args(sys.argv[1:] if args is None else args)
+    sys.setswitchinterval(5e-4)
+    params = load_params(ns.params_set)
+    plant = make_plant(params, ns.build, start_q0(params, ns.start_pose))
+    channel = f"superb_sim_drives_{os.getpid()}"
+    ids = tuple(int(v) for v in ns.node_ids.split(","))
+    drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
+    bridge = BusBridge(ns.socket, make_bus("virtual", channel))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_a: stop.set())
+    print(f"sim_drives: nodes {list(ids)} on {ns.socket} (build {ns.build})", flush=True)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        bridge.close()
+        drives.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""Fixtures for the drive master tests: simulated drives + the production master on one bus."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import can
+import pytest
+from superb_drivers.drive.limits import model_axis_limits
+from superb_drivers.drive.master import DriveMaster, MasterConfig
+from superb_drivers.sim.drive import SimulatedDriveSet
+from superb_drivers.sim.plant import Plant, make_plant
+
+_CHANNELS = itertools.count()
+JOINTS = ("actuator_1", "actuator_2")
+
+
+def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
+    deadline = time.monotonic() + timeout
+    while True:
+        value = cond()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.005)
+
+
+class Rig:
+    """Plant + simulated drives + master on one virtual bus."""
+
+    def __init__(self, **config: Any) -> None:
+        self.channel = f"drivetest-{next(_CHANNELS)}-{time.monotonic_ns()}"
+        self.plant: Plant = make_plant("superb", "balanced")
+        self.sim = SimulatedDriveSet(
+            self.plant, can.Bus(interface="virtual", channel=self.channel), (1, 2)).start()
+        from superb_kinematics.params import load_params
+
+        l1, l2 = model_axis_limits(load_params("superb"))
+        self.limits = {"actuator_1": l1, "actuator_2": l2}
+        self.events: list[str] = []
+        # generous communication timeouts: the test machine is shared and often overloaded
+        config = {"drive_heartbeat_timeout": 0.5, "drive_consumer_timeout": 0.5,
+                  "rpdo_deadline": 0.2, **config}
+        cfg = MasterConfig(joint_names=JOINTS, node_ids=(1, 2), limits=self.limits, **config)
+        self.master = DriveMaster(cfg, can.Bus(interface="virtual", channel=self.channel),
+                                  lock_actuator=self.plant.set_locked,
+                                  on_event=self.events.append).start()
+
+    def close(self) -> None:
+        self.master.close()
+        self.sim.stop()
+
+
+@pytest.fixture
+def rig_factory() -> Iterator[Callable[..., Rig]]:
+    rigs: list[Rig] = []
+
+    def make(**config: Any) -> Rig:
+        rig = Rig(**config)
+        rigs.append(rig)
+        return rig
+
+    yield make
+    for r in rigs:
+        r.close()
+
+
+@pytest.fixture
+def rig(rig_factory) -> Rig:
+    return rig_factory()
+
+
+@pytest.fixture
+def wait() -> Callable[..., Any]:
+    return wait_for

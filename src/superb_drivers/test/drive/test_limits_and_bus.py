@@ -1,0 +1,74 @@
+"""Trajectory resampling/checks and the UNIX-socket CAN bridge."""
+
+import itertools
+import time
+
+import can
+import numpy as np
+import pytest
+from superb_drivers.drive.bus import BusBridge, UnixSocketBus
+from superb_drivers.drive.limits import AxisLimits, TrajectoryRejected, check_trajectory, resample
+
+LIM = {"a": AxisLimits(-1.0, 1.0, 10.0, 100.0, 5.0)}
+
+
+def test_resample_onto_the_sync_grid():
+    tr = resample(["a"], [0.0, 0.0105], [[0.0], [1.05]], None, 1e-3)
+    assert tr.samples == 12  # 0..10 ms plus the exact final point
+    assert tr.positions[-1, 0] == pytest.approx(1.05)
+    assert np.allclose(tr.positions[:11, 0], np.arange(11) * 0.1)
+    assert np.all(tr.torques == 0)
+
+
+@pytest.mark.parametrize("args, reason", [
+    ((["a"], [0.0], [[0.0]], None), "at least 2 points"),
+    ((["a"], [0.0, 0.0], [[0.0], [0.1]], None), "strictly increasing"),
+    ((["a"], [0.0, 1.0], [[0.0], [np.nan]], None), "NaN"),
+    ((["a", "a"], [0.0, 1.0], [[0, 0], [0, 0]], None), "duplicate"),
+    ((["a"], [0.0, 1.0], [[0.0, 1.0], [0.0, 1.0]], None), "positions"),
+    ((["a"], [0.0, 1.0], [[0.0], [0.1]], [[1.0]]), "effort"),
+])
+def test_resample_rejects_bad_input(args, reason):
+    with pytest.raises(TrajectoryRejected, match=reason):
+        resample(*args, 1e-3)
+
+
+def test_check_names_the_broken_limit():
+    t = np.arange(0, 1.0001, 1e-3)
+    ok = resample(["a"], t, (0.5 * np.sin(np.pi * t))[:, None], None, 1e-3)
+    check_trajectory(ok, LIM, {"a": 0.0}, 0.01)
+    with pytest.raises(TrajectoryRejected, match="starts at"):
+        check_trajectory(ok, LIM, {"a": 0.3}, 0.01)
+    far = resample(["a"], t, (1.5 * np.sin(np.pi * t))[:, None], None, 1e-3)
+    with pytest.raises(TrajectoryRejected, match=r"a: position 1\.0.* outside"):
+        check_trajectory(far, LIM, {}, 0.01)
+    tq = resample(["a"], t, np.zeros((t.size, 1)), np.full((t.size, 1), 6.0), 1e-3)
+    with pytest.raises(TrajectoryRejected, match=r"feedforward torque 6\.000 Nm"):
+        check_trajectory(tq, LIM, {}, 0.01)
+
+
+_N = itertools.count()
+
+
+def test_bridge_relays_frames_between_processes_clients(tmp_path):
+    channel = f"bridge-{next(_N)}-{time.monotonic_ns()}"
+    local = can.Bus(interface="virtual", channel=channel)
+    bridge = BusBridge(str(tmp_path / "s.sock"), can.Bus(interface="virtual", channel=channel))
+    a, b = UnixSocketBus(str(tmp_path / "s.sock")), UnixSocketBus(str(tmp_path / "s.sock"))
+    try:
+        deadline = time.monotonic() + 2
+        while bridge.client_count < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        a.send(can.Message(arbitration_id=0x181, data=b"\x01\x02", is_extended_id=False))
+        got_b, got_local = b.recv(2.0), local.recv(2.0)
+        assert got_b.arbitration_id == 0x181 and bytes(got_b.data) == b"\x01\x02"
+        assert got_local.arbitration_id == 0x181
+        local.send(can.Message(arbitration_id=0x12345, data=b"x", is_extended_id=True))
+        for bus in (a, b):
+            m = bus.recv(2.0)
+            assert m.is_extended_id and m.arbitration_id == 0x12345
+    finally:
+        a.shutdown()
+        b.shutdown()
+        bridge.close()
+        local.shutdown()

@@ -1,0 +1,200 @@
+"""Topic-level tests of drive_node on the simulated rig (real processes, real DDS)."""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import pytest
+
+pytestmark = pytest.mark.topic
+
+Q2_START = -3.1059755  # actuator_2 at theta = (45, 150) deg (start_pose psi_2)
+Q1_START = -0.2961002
+
+
+def trajectory(joint: str, q0: float, delta: float, duration: float, points: int = 101):
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory()
+    msg.joint_names = [joint]
+    for k in range(points):
+        t = duration * k / (points - 1)
+        p = JointTrajectoryPoint()
+        p.positions = [q0 + 0.5 * delta * (1 - math.cos(math.pi * t / duration))]
+        p.time_from_start = Duration(sec=int(t), nanosec=round((t - int(t)) * 1e9))
+        msg.points.append(p)
+    return msg
+
+
+class Client:
+    """Subscriptions, service and action clients of one test."""
+
+    def __init__(self, graph) -> None:
+        from rclpy.action import ActionClient
+        from sensor_msgs.msg import JointState
+
+        from superb_msgs.action import RunProfile
+        from superb_msgs.msg import DriveState
+        from superb_msgs.srv import DriveCommand, SetAxisLock
+
+        node = graph.node
+        self.graph = graph
+        self.joint_states: list = []
+        self.setpoints: list = []
+        self.states: list = []
+        node.create_subscription(JointState, "joint_states", self.joint_states.append, 100)
+        node.create_subscription(JointState, "drive/setpoints", self.setpoints.append, 2000)
+        node.create_subscription(DriveState, "drive/state", self.states.append, 10)
+        self.command = node.create_client(DriveCommand, "drive/command")
+        self.lock = node.create_client(SetAxisLock, "drive/set_lock")
+        self.action = ActionClient(node, RunProfile, "drive/run_profile")
+        self.DriveCommand, self.SetAxisLock, self.RunProfile = DriveCommand, SetAxisLock, RunProfile
+
+    def position(self, joint: str) -> float:
+        msg = self.joint_states[-1]
+        return msg.position[list(msg.name).index(joint)]
+
+    def send_command(self, command: int, joints=()):
+        req = self.DriveCommand.Request(command=command, joint_names=list(joints))
+        return self.graph.call(self.command, req, timeout=20.0)
+
+    def run(self, traj, timeout: float = 20.0):
+        g = self.graph
+        g.wait_for_action_server(self.action, 20.0)
+        goal = g.wait_future(self.action.send_goal_async(self.RunProfile.Goal(trajectory=traj)),
+                             10.0, "goal accepted")
+        return goal, g.wait_future(goal.get_result_async(), timeout, "profile result").result
+
+
+def start_rig(ros_graph):
+    ros_graph.start("superb_drivers", "sim_rig", ros_args=["-p", "with_loadcells:=false"])
+    client = Client(ros_graph)
+    ros_graph.wait_until(lambda: client.joint_states, 30.0, "joint_states")
+    return client
+
+
+def test_enable_run_profile_joint_states_follow(ros_graph):
+    c = start_rig(ros_graph)
+    ros_graph.wait_until(lambda: c.states, 10.0, "drive/state")
+    assert not c.states[-1].armed
+    res = c.send_command(1)
+    assert res.success, res.message
+    ros_graph.wait_until(lambda: c.states[-1].armed and all(
+        a.state == "OPERATION_ENABLED" for a in c.states[-1].axes), 5.0, "armed state")
+    q0 = c.position("actuator_2")
+    assert abs(q0 - Q2_START) < 1e-3
+    c.joint_states.clear()
+    c.setpoints.clear()
+    _goal, result = c.run(trajectory("actuator_2", q0, 0.3, 0.6))
+    assert result.success, result.message
+    assert result.samples_sent == 601
+    assert 0 < result.max_tracking_error < 5e-3
+    ros_graph.wait_until(lambda: abs(c.position("actuator_2") - (q0 + 0.3)) < 1e-3, 5.0,
+                         "joint_states at the goal")
+    # joint_states follow the per-cycle setpoints (compared at equal stamps)
+    ros_graph.wait_until(lambda: len(c.setpoints) > 601, 10.0, "the setpoints of every cycle")
+    sp = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.position[1])
+          for m in c.setpoints]
+    compared = 0
+    for js in c.joint_states:
+        t = js.header.stamp.sec + js.header.stamp.nanosec * 1e-9
+        # the position fed back at t is a setpoint sent up to a few cycles before t (CSP
+        # latency, plus scheduling latency of two processes on a loaded machine: +-20 ms)
+        window = [s[1] for s in sp if abs(s[0] - t) <= 0.02]
+        if window:
+            assert min(abs(js.position[1] - v) for v in window) < 5e-3
+            compared += 1
+    assert compared > 50
+
+
+def test_profile_past_a_limit_is_refused_before_motion(ros_graph):
+    c = start_rig(ros_graph)
+    assert c.send_command(1).success
+    q0 = c.position("actuator_2")
+    n_before = len(c.setpoints)
+    _goal, result = c.run(trajectory("actuator_2", q0, 1.5, 2.0))  # beyond -2.216 rad
+    assert not result.success
+    assert "outside the actuator range" in result.message
+    assert result.samples_sent == 0
+    ros_graph.spin_for(0.3)
+    assert abs(c.position("actuator_2") - q0) < 1e-4
+    assert all(abs(m.position[1] - q0) < 1e-4 for m in c.setpoints[n_before:])
+
+
+def test_locked_axis_holds_and_a_slip_faults_the_run(ros_graph):
+    from sensor_msgs.msg import JointState
+
+    c = start_rig(ros_graph)
+    res = ros_graph.call(c.lock, c.SetAxisLock.Request(joint_name="actuator_1", lock=True,
+                                                       confirmed=False))
+    assert res.success and "locked" in res.message  # auto-confirmed in simulation
+    assert c.send_command(1).success
+    ros_graph.wait_until(lambda: c.states and c.states[-1].axes[0].locked
+                         and not c.states[-1].axes[0].enabled
+                         and c.states[-1].axes[1].enabled, 5.0, "axis 1 locked, axis 2 enabled")
+    q1_locked = c.position("actuator_1")
+    _goal, result = c.run(trajectory("actuator_2", c.position("actuator_2"), 0.3, 0.5))
+    assert result.success, result.message
+    assert abs(c.position("actuator_1") - q1_locked) < 1e-5  # did not move
+    # now the lock slips during a run
+    slip = ros_graph.node.create_publisher(JointState, "sim/force_lock_slip", 10)
+    ros_graph.wait_until(lambda: slip.get_subscription_count() > 0, 10.0, "slip hook")
+    goal_future = c.action.send_goal_async(c.RunProfile.Goal(
+        trajectory=trajectory("actuator_2", c.position("actuator_2"), -0.3, 2.0)))
+    goal = ros_graph.wait_future(goal_future, 10.0, "goal accepted")
+    ros_graph.wait_until(lambda: abs(c.joint_states[-1].velocity[1]) > 0.05, 5.0, "moving")
+    slip.publish(JointState(name=["actuator_1"], position=[0.01]))
+    result = ros_graph.wait_future(goal.get_result_async(), 10.0, "result").result
+    assert not result.success
+    assert "locked axis actuator_1 moved" in result.message
+    ros_graph.wait_until(lambda: not c.states[-1].armed, 5.0, "disarmed")
+
+
+def test_killing_drive_node_stops_the_drives(ros_graph, tmp_path):
+    """sim_drives and drive_node in two processes joined by the UNIX-socket CAN bridge."""
+    import canopen
+    from superb_drivers.drive.bus import UnixSocketBus
+    from superb_drivers.sim.drive import default_eds_path
+
+    from superb_drivers import cia402
+
+    sock = str(tmp_path / "can.sock")
+    ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
+    drive = ros_graph.start("superb_drivers", "drive_node",
+                            ros_args=["-p", "interface:=unix", "-p", f"channel:={sock}",
+                                      # as sim_rig's relaxed_timeouts (shared, loaded CPU)
+                                      "-p", "drive_heartbeat_timeout:=1.0",
+                                      "-p", "drive_consumer_timeout:=1.0",
+                                      "-p", "rpdo_deadline:=0.5"])
+    c = Client(ros_graph)
+    ros_graph.wait_until(lambda: c.joint_states, 30.0, "joint_states")
+    assert c.send_command(1).success
+    q0 = c.position("actuator_2")
+    goal_future = c.action.send_goal_async(c.RunProfile.Goal(
+        trajectory=trajectory("actuator_2", q0, 0.8, 2.0)))
+    ros_graph.wait_future(goal_future, 10.0, "goal accepted")
+    ros_graph.wait_until(lambda: abs(c.joint_states[-1].velocity[1]) > 0.3, 10.0, "moving fast")
+    ros_graph._expect_exit = True
+    drive.send_signal(signal.SIGKILL)
+    drive.wait(5.0)
+    t_kill = time.monotonic()
+    # look at the drive through the bus, as any CANopen tool would
+    net = canopen.Network(UnixSocketBus(sock))
+    net.NOTIFIER_CYCLE = 0.1
+    net.connect()
+    try:
+        node = canopen.RemoteNode(2, str(default_eds_path()))
+        net.add_node(node)
+        ros_graph.wait_until(
+            lambda: cia402.decode_statusword(node.sdo[cia402.STATUSWORD].raw)
+            == cia402.State.FAULT, 8.0, "drive 2 in FAULT after the master died")
+        assert node.sdo[cia402.ERROR_CODE].raw in (cia402.EMCY_HEARTBEAT,
+                                                   cia402.EMCY_RPDO_TIMEOUT)
+        velocity = abs(node.sdo[cia402.VELOCITY_ACTUAL].raw) / (2**20 / (2 * math.pi))
+        assert velocity < 0.05
+        assert time.monotonic() - t_kill < 8.0
+    finally:
+        net.disconnect()
