@@ -9,10 +9,18 @@ complete segment as one rosbag2 bag (several ``relative_file_paths``), is atomic
 at any instant the run folder is a readable bag holding everything but the open segment: a SIGKILL
 loses at most one segment (plus what was still queued in the middleware). ``recover_bag`` rebuilds
 ``metadata.yaml`` from the segment files and marks the run as crashed. See docs/recording.md.
+
+Speed: the segment files are written through rosbags' storage plugins (``Writer.STORAGE_PLUGINS``,
+the storage protocol rosbags' ``Writer`` itself uses) rather than a ``Writer`` per segment, because
+``Writer`` serializes its metadata and every connection's QoS with ruamel.yaml at each open and
+close, which at two segments a second cost more CPU than the messages. The frequent rewrites of
+``metadata.yaml`` are emitted as JSON (a subset of YAML that rosbag2's yaml-cpp and rosbags read);
+the final one at a clean stop is block YAML for humans.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -23,8 +31,15 @@ from io import StringIO
 from pathlib import Path
 from typing import Any
 
-from rosbags.interfaces import Qos
+from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag2,
+    MessageDefinition,
+    MessageDefinitionFormat,
+    Qos,
+)
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
@@ -62,6 +77,11 @@ def dump_yaml(data: Any) -> str:
     return stream.getvalue()
 
 
+def dump_json_yaml(data: Any) -> str:
+    """YAML in JSON syntax: fast to emit, read by every YAML 1.2 parser."""
+    return json.dumps(data, indent=1) + "\n"
+
+
 def write_text_atomic(path: Path, text: str, fsync: bool = False) -> None:
     """Replace ``path`` with ``text`` so that readers see the old or the new file, never half."""
     tmp = path.with_name(path.name + ".tmp")
@@ -92,6 +112,7 @@ class TopicSpec:
     qos: list[Qos] = field(default_factory=list)
     count: int = 0
     nbytes: int = 0
+    qos_text: str = ""  # offered_qos_profiles as stored in each segment file (dumped once)
 
 
 @dataclass
@@ -155,6 +176,63 @@ def bag_metadata(
     }
 
 
+class _SegmentFile:
+    """One segment being written: a rosbags storage plugin writing one .mcap/.db3 file."""
+
+    def __init__(self, directory: Path, plugin: StoragePlugin, topics: dict[str, TopicSpec]
+                 ) -> None:
+        directory.mkdir(parents=True)
+        self.directory = directory
+        self.storage = Writer.STORAGE_PLUGINS[plugin](directory, CompressionMode.NONE)
+        self.conns: dict[str, Connection] = {}
+        self.counts: dict[str, int] = {}
+        self.msgtypes: set[str] = set()
+        self.start_ns = 2**63 - 1
+        self.end_ns = 0
+        self.count = 0
+        for spec in topics.values():
+            self.add(spec)
+
+    def add(self, spec: TopicSpec) -> None:
+        conn = Connection(
+            id=len(self.conns) + 1,
+            topic=spec.topic,
+            msgtype=spec.msgtype,
+            msgdef=MessageDefinition(MessageDefinitionFormat.MSG, spec.msgdef),
+            digest=spec.rihs01,
+            msgcount=0,
+            ext=ConnectionExtRosbag2(serialization_format="cdr",
+                                     offered_qos_profiles=list(spec.qos)),
+            owner=None,
+        )
+        if spec.msgtype not in self.msgtypes:
+            self.storage.add_msgtype(conn)
+            self.msgtypes.add(spec.msgtype)
+        self.storage.add_connection(conn, spec.qos_text)
+        self.conns[spec.topic] = conn
+        self.counts[spec.topic] = 0
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
+        self.storage.write(self.conns[topic], timestamp_ns, data)
+        self.counts[topic] += 1
+        self.count += 1
+        self.start_ns = min(self.start_ns, timestamp_ns)
+        self.end_ns = max(self.end_ns, timestamp_ns)
+
+    def close(self, storage: str, topics: dict[str, TopicSpec]) -> Path:
+        """Finish the file (index, summary); returns its path."""
+        info = SegmentInfo(self.storage.path.name, self.start_ns, self.end_ns, self.count)
+        meta = bag_metadata(
+            storage, [info],
+            [(t, s.msgtype, s.qos, s.rihs01, self.counts.get(t, 0)) for t, s in topics.items()],
+        )["rosbag2_bagfile_information"]
+        self.storage.close(BAG_VERSION, json.dumps(meta))
+        return Path(self.storage.path)
+
+    def abort(self) -> None:
+        self.storage.abort()
+
+
 class SegmentedBagWriter:
     """Write one run folder as a rosbag2 bag of short, individually complete segment files.
 
@@ -186,12 +264,9 @@ class SegmentedBagWriter:
         self.clock = clock
         self.topics: dict[str, TopicSpec] = {}
         self.segments: list[SegmentInfo] = []
-        self._writer: Writer | None = None
-        self._conns: dict[str, Any] = {}
+        self._seg: _SegmentFile | None = None
+        self._seg_stem = ""
         self._seg_opened_at = 0.0
-        self._seg_start = 2**63 - 1
-        self._seg_end = 0
-        self._seg_count = 0
         self._next_index = 0
         self.is_open = False
 
@@ -221,31 +296,29 @@ class SegmentedBagWriter:
         except Exception as exc:
             raise RecordingError(f"no message definition for {msgtype} ({topic}): {exc}") from exc
         spec = TopicSpec(topic, msgtype, msgdef, rihs01, list(qos))
+        spec.qos_text = dump_yaml(dump_qos_v9(spec.qos)).strip()
         self.topics[topic] = spec
-        if self._writer is not None:
-            self._add_connection(spec)
+        if self._seg is not None:
+            self._seg.add(spec)
         return spec
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized message (receive time ``timestamp_ns``) to the open segment."""
         if not self.is_open:
             raise RecordingError("the bag is not open")
-        if self._writer is not None and self.clock() - self._seg_opened_at >= self.segment_duration:
+        if self._seg is not None and self.clock() - self._seg_opened_at >= self.segment_duration:
             self.close_segment()
-        if self._writer is None:
+        if self._seg is None:
             self._open_segment()
-        assert self._writer is not None
+        assert self._seg is not None
         spec = self.topics[topic]
-        self._writer.write(self._conns[topic], timestamp_ns, data)
+        self._seg.write(topic, timestamp_ns, data)
         spec.count += 1
         spec.nbytes += len(data)
-        self._seg_count += 1
-        self._seg_start = min(self._seg_start, timestamp_ns)
-        self._seg_end = max(self._seg_end, timestamp_ns)
 
     def maybe_rotate(self) -> bool:
         """Close the open segment if it is older than ``segment_duration`` (call from a timer)."""
-        if self._writer is not None and self.clock() - self._seg_opened_at >= self.segment_duration:
+        if self._seg is not None and self.clock() - self._seg_opened_at >= self.segment_duration:
             self.close_segment()
             return True
         return False
@@ -255,23 +328,23 @@ class SegmentedBagWriter:
         if not self.is_open:
             return self.segments
         try:
-            self.close_segment()
+            self.close_segment(update_metadata=False)
         finally:
             self.is_open = False
-            self.write_metadata()
+            self.write_metadata(final=True)
             shutil.rmtree(self.run_dir / PARTIAL_DIR, ignore_errors=True)
         return self.segments
 
     def abort(self) -> None:
         """Stop without closing the open segment (its data is lost); earlier segments stay."""
-        if self._writer is not None:
-            try:
-                self._writer.abort()
-            finally:
-                self._writer = None
+        seg, self._seg = self._seg, None
+        if seg is not None:
+            for topic, n in seg.counts.items():
+                self.topics[topic].count -= n
+            seg.abort()
         if self.is_open:
             self.is_open = False
-            self.write_metadata()
+            self.write_metadata(final=True)
 
     # --- accounting ----------------------------------------------------------------------------
     @property
@@ -287,77 +360,46 @@ class SegmentedBagWriter:
         """Messages in complete segments (what a crash now would keep)."""
         return sum(s.count for s in self.segments)
 
-    def write_metadata(self) -> None:
+    def write_metadata(self, final: bool = False) -> None:
         """Atomically replace ``metadata.yaml`` with the list of complete segments."""
-        counts: dict[str, int] = {name: 0 for name in self.topics}
-        # per-topic counts of complete segments only: total minus what the open segment holds
-        for name, spec in self.topics.items():
-            counts[name] = spec.count - self._open_counts.get(name, 0)
+        open_counts = self._seg.counts if self._seg is not None else {}
         meta = bag_metadata(
             self.storage,
             self.segments,
-            [(t.topic, t.msgtype, t.qos, t.rihs01, counts[t.topic]) for t in self.topics.values()],
+            [(t.topic, t.msgtype, t.qos, t.rihs01, t.count - open_counts.get(t.topic, 0))
+             for t in self.topics.values()],
             self.custom_data,
         )
-        write_text_atomic(self.run_dir / "metadata.yaml", dump_yaml(meta), fsync=self.fsync)
+        text = dump_yaml(meta) if final else dump_json_yaml(meta)
+        write_text_atomic(self.run_dir / "metadata.yaml", text, fsync=self.fsync)
 
     # --- segments --------------------------------------------------------------------------------
-    @property
-    def _open_counts(self) -> dict[str, int]:
-        if self._writer is None:
-            return {}
-        return {
-            topic: self._writer.counts[conn.id] for topic, conn in self._conns.items()
-        }
-
-    def _add_connection(self, spec: TopicSpec) -> None:
-        assert self._writer is not None
-        self._conns[spec.topic] = self._writer.add_connection(
-            spec.topic,
-            spec.msgtype,
-            msgdef=spec.msgdef,
-            rihs01=spec.rihs01,
-            offered_qos_profiles=spec.qos,
-        )
-
     def _open_segment(self) -> None:
         index = self._next_index
         self._next_index += 1
-        stem = Path(segment_name(self.run_dir, index, "")).name
-        writer = Writer(
-            self.run_dir / PARTIAL_DIR / stem, version=BAG_VERSION, storage_plugin=self.plugin
-        )
-        writer.open()
-        self._writer = writer
-        self._conns = {}
-        for spec in self.topics.values():
-            self._add_connection(spec)
+        self._seg_stem = segment_name(self.run_dir, index, "")
+        self._seg = _SegmentFile(self.run_dir / PARTIAL_DIR / self._seg_stem, self.plugin,
+                                 self.topics)
         self._seg_opened_at = self.clock()
-        self._seg_start = 2**63 - 1
-        self._seg_end = 0
-        self._seg_count = 0
-        self._seg_stem = stem
 
-    def close_segment(self) -> SegmentInfo | None:
+    def close_segment(self, update_metadata: bool = True) -> SegmentInfo | None:
         """Close the open segment, move it into the run folder and update ``metadata.yaml``."""
-        writer = self._writer
-        if writer is None:
+        seg, self._seg = self._seg, None
+        if seg is None:
             return None
-        stem = self._seg_stem
         try:
-            writer.close()
+            produced = seg.close(self.storage, self.topics)
         except BaseException:
-            self._writer = None
+            for topic, n in seg.counts.items():  # not committed: do not count it
+                self.topics[topic].count -= n
             raise
-        self._writer = None
-        self._conns = {}
-        tmp_dir = self.run_dir / PARTIAL_DIR / stem
-        final = self.run_dir / f"{stem}{self.suffix}"
-        (tmp_dir / f"{stem}{self.suffix}").replace(final)
+        final = self.run_dir / f"{self._seg_stem}{self.suffix}"
+        produced.replace(final)
         if self.fsync:
             _fsync_path(final)
-        shutil.rmtree(tmp_dir, ignore_errors=True)
-        info = SegmentInfo(final.name, self._seg_start, self._seg_end, self._seg_count)
+        shutil.rmtree(seg.directory, ignore_errors=True)
+        info = SegmentInfo(final.name, seg.start_ns, seg.end_ns, seg.count)
         self.segments.append(info)
-        self.write_metadata()
+        if update_metadata:
+            self.write_metadata()
         return info

@@ -1,0 +1,629 @@
+"""The bag recorder: raw subscriptions written to crash-safe segmented rosbag2 bags, one per run.
+
+Service mode (used by the sequencer): ``recorder/start`` (superb_msgs/StartRecording) opens
+``<bags_root>/<campaign>/<run_id>/``, ``recorder/stop`` (superb_msgs/StopRecording) closes it.
+CLI mode: ``recorder --campaign C --run R [--duration S]`` records at once until the duration
+elapses or SIGINT/SIGTERM. Messages are received serialized (``raw=True``) on an EventsExecutor
+and written as bytes by ``recorder_core.SegmentedBagWriter`` (see docs/recording.md). The run
+metadata (superb_msgs/RunMetadata) is published latched on ``experiment/metadata``, written into
+the bag at start and stop, and kept beside the bag as ``run.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import importlib
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML, YAMLError
+
+from superb_experiments.bagio import custom_types
+from superb_experiments.recorder_core import (
+    RecordingError,
+    RunExistsError,
+    SegmentedBagWriter,
+    dump_yaml,
+    write_text_atomic,
+)
+from superb_msgs.msg import RunMetadata
+from superb_msgs.srv import StartRecording, StopRecording
+
+METADATA_TOPIC = "experiment/metadata"
+#: Types of the rig's topics (docs/graph.md); other topics may be given as "name:pkg/msg/Type".
+KNOWN_TYPES = {
+    "joint_states": "sensor_msgs/msg/JointState",
+    "drive/state": "superb_msgs/msg/DriveState",
+    "drive/setpoints": "sensor_msgs/msg/JointState",
+    "loadcell/blocks": "superb_msgs/msg/LoadCellBlock",
+    "loadcell/wrench": "geometry_msgs/msg/WrenchStamped",
+    "end_effector_state": "superb_msgs/msg/EndEffectorState",
+    "experiment/status": "superb_msgs/msg/ExperimentStatus",
+    "experiment/metadata": "superb_msgs/msg/RunMetadata",
+    "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+DEFAULT_TOPICS = list(KNOWN_TYPES)
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.\-]*")
+METADATA_QOS = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+def checkout_root() -> Path:
+    """The checkout: $SUPERB_ROOT (set by scripts/env.sh), else the working directory."""
+    return Path(os.environ.get("SUPERB_ROOT") or os.getcwd())
+
+
+def git_commit(root: Path) -> str:
+    """``git rev-parse HEAD`` of ``root`` (with ``+dirty`` for local changes), or ''."""
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+            timeout=5, check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=5,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return head + ("+dirty" if dirty else "")
+
+
+def software_version() -> str:
+    try:
+        return importlib_metadata.version("superb_experiments")
+    except importlib_metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def free_mb(path: Path) -> float:
+    """Free space (MB) of the file system holding ``path`` (or its nearest existing parent)."""
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return shutil.disk_usage(probe).free / 1e6
+
+
+def import_msg_type(msgtype: str) -> Any:
+    """The Python class of ``pkg/msg/Type``."""
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _qtime(duration: Any) -> QosTime:
+    ns = int(duration.nanoseconds)
+    return QosTime(ns // 10**9, ns % 10**9)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """rclpy QoSProfile -> rosbags Qos (what the bag stores as offered_qos_profiles)."""
+
+    def enum(cls: Any, value: Any) -> Any:
+        try:
+            return cls[value.name]
+        except KeyError:
+            return cls.UNKNOWN
+
+    return Qos(
+        history=enum(QosHistory, profile.history),
+        depth=int(profile.depth),
+        reliability=enum(QosReliability, profile.reliability),
+        durability=enum(QosDurability, profile.durability),
+        deadline=_qtime(profile.deadline),
+        lifespan=_qtime(profile.lifespan),
+        liveliness=enum(QosLiveliness, profile.liveliness),
+        liveliness_lease_duration=_qtime(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def parse_topic_entry(entry: str) -> tuple[str, str | None]:
+    """``name`` or ``name:pkg/msg/Type`` -> (relative name, type or None)."""
+    name, _, msgtype = entry.partition(":")
+    name = name.strip().lstrip("/")
+    if not name:
+        raise ValueError(f"empty topic name in {entry!r}")
+    msgtype = msgtype.strip() or KNOWN_TYPES.get(name)
+    if msgtype and msgtype.count("/") != 2:
+        raise ValueError(f"type of {entry!r} must look like pkg/msg/Type")
+    return name, msgtype
+
+
+@dataclass
+class Recording:
+    """The run being recorded."""
+
+    campaign: str
+    run_id: str
+    run_dir: Path
+    writer: SegmentedBagWriter
+    metadata: Any
+    start_reason: str
+    started_wall: float
+    started_mono: float
+    rename_note: str = ""
+    user_meta: Any = None
+    last_progress: dict[str, int] = field(default_factory=dict)
+
+
+class Recorder(Node):
+    """Subscribes raw to the configured topics and records runs on request."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        root = checkout_root()
+        self._declare("topics", DEFAULT_TOPICS, "topics to record: name or name:pkg/msg/Type")
+        self._declare("bags_root", str(root / "bags"), "folder holding <campaign>/<run_id>/")
+        self._declare("storage", "mcap", "rosbag2 storage of the segments: mcap or sqlite3")
+        self._declare("segment_duration", 0.5,
+                      "s, length of a segment file = worst-case data lost on SIGKILL",
+                      FloatingPointRange(from_value=0.05, to_value=60.0))
+        self._declare("min_free_mb", 500.0,
+                      "MB; refuse to start below this free space, stop with 'disk full' during",
+                      FloatingPointRange(from_value=0.0, to_value=1e12))
+        self._declare("queue_depth", 2000, "subscription history depth (messages) per topic",
+                      integer_range=IntegerRange(from_value=1, to_value=100000))
+        self._declare("progress_period", 5.0, "s between progress log lines (0 = off)",
+                      FloatingPointRange(from_value=0.0, to_value=3600.0))
+        self._declare("fsync", True, "fsync each segment when it is closed (power-loss safety)")
+        self._declare("on_exists", "refuse",
+                      "when the run folder exists: refuse, or rename (append _2, _3, ...)")
+        self.add_on_set_parameters_callback(self._check_params)
+
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.typestore.register(custom_types())
+        self.git_commit = git_commit(root)
+        self.software_version = software_version()
+        self.recording: Recording | None = None
+        self.last_stop: dict[str, Any] | None = None
+        self.pending: dict[str, str | None] = {}
+        self.subs: dict[str, Any] = {}
+        self.sub_types: dict[str, str] = {}
+        self.sub_reliability: dict[str, ReliabilityPolicy] = {}
+        for entry in self.get_parameter("topics").value:
+            name, msgtype = parse_topic_entry(entry)
+            if name != METADATA_TOPIC:  # our own output, written directly
+                self.pending[name] = msgtype
+
+        # receive stamps: wall time (cheap) unless the graph runs on sim time
+        sim = self.get_parameter("use_sim_time").value
+        self._now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
+        self._discover_ticks = 0
+        self.meta_pub = self.create_publisher(RunMetadata, METADATA_TOPIC, METADATA_QOS)
+        self.create_service(StartRecording, "recorder/start", self._on_start)
+        self.create_service(StopRecording, "recorder/stop", self._on_stop)
+        self._discover()
+        self.create_timer(1.0, self._discover)
+        seg = float(self.get_parameter("segment_duration").value)
+        self.create_timer(min(0.25, seg / 2), self._rotate)
+        self.create_timer(1.0, self._check_disk)
+        period = float(self.get_parameter("progress_period").value)
+        if period > 0:
+            self.create_timer(period, self._progress)
+        self.get_logger().info(
+            f"recorder ready: {len(self.subs)} topics subscribed, {len(self.pending)} waiting for "
+            f"a publisher, bags in "
+            f"{self.get_parameter('bags_root').value}, commit {self.git_commit or '?'}"
+        )
+
+    # --- parameters ------------------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, text: str,
+                 float_range: FloatingPointRange | None = None,
+                 integer_range: IntegerRange | None = None) -> None:
+        desc = ParameterDescriptor(description=text)
+        if float_range is not None:
+            desc.floating_point_range = [float_range]
+        if integer_range is not None:
+            desc.integer_range = [integer_range]
+        self.declare_parameter(name, default, desc)
+
+    def _check_params(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == "storage" and p.value not in ("mcap", "sqlite3"):
+                return SetParametersResult(successful=False, reason="storage: mcap or sqlite3")
+            if p.name == "on_exists" and p.value not in ("refuse", "rename"):
+                return SetParametersResult(successful=False, reason="on_exists: refuse|rename")
+            if p.name == "topics":
+                try:
+                    [parse_topic_entry(e) for e in p.value]
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    # --- subscriptions -----------------------------------------------------------------------
+    def _publisher_qos(self, name: str) -> list[QoSProfile]:
+        return [i.qos_profile for i in self.get_publishers_info_by_topic(self._fq(name))]
+
+    def _fq(self, name: str) -> str:
+        return self.resolve_topic_name(name)
+
+    def _discover(self) -> None:
+        """Subscribe to configured topics (type known or seen on the graph); adapt reliability."""
+        graph_types: dict[str, list[str]] | None = None
+        for name, msgtype in list(self.pending.items()):
+            if msgtype is None:
+                if graph_types is None:
+                    graph_types = dict(self.get_topic_names_and_types())
+                found = graph_types.get(self._fq(name))
+                if not found:
+                    continue
+                msgtype = found[0]
+            self._subscribe(name, msgtype)
+            del self.pending[name]
+        self._discover_ticks += 1
+        if self._discover_ticks % 3:
+            return  # the reliability check below every 3 s is enough
+        for name in list(self.subs):
+            offered = self._publisher_qos(name)
+            if (
+                self.sub_reliability[name] == ReliabilityPolicy.RELIABLE
+                and any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+            ):
+                self.get_logger().warn(f"{name}: a publisher is best-effort; resubscribing so")
+                self.destroy_subscription(self.subs.pop(name))
+                self._subscribe(name, self.sub_types[name], ReliabilityPolicy.BEST_EFFORT)
+
+    def _subscribe(self, name: str, msgtype: str,
+                   reliability: ReliabilityPolicy | None = None) -> None:
+        try:
+            msg_class = import_msg_type(msgtype)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self.get_logger().error(f"cannot record {name}: type {msgtype} not importable: {exc}")
+            return
+        offered = self._publisher_qos(name)
+        if reliability is None:
+            best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+            reliability = ReliabilityPolicy.BEST_EFFORT if best_effort else \
+                ReliabilityPolicy.RELIABLE
+        latched = bool(offered) and all(
+            q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
+        )
+        qos = QoSProfile(
+            depth=int(self.get_parameter("queue_depth").value),
+            history=HistoryPolicy.KEEP_LAST,
+            reliability=reliability,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        topic = self._fq(name)
+        self.subs[name] = self.create_subscription(
+            msg_class, name, lambda data, t=topic, m=msgtype: self._on_message(t, m, data), qos,
+            raw=True,
+        )
+        self.sub_types[name] = msgtype
+        self.sub_reliability[name] = reliability
+
+    def _on_message(self, topic: str, msgtype: str, data: bytes) -> None:
+        rec = self.recording
+        if rec is None:
+            return
+        try:
+            if topic not in rec.writer.topics:
+                rec.writer.add_topic(topic, msgtype, self._offered(topic))
+            rec.writer.write(topic, self._now_ns(), data)
+        except (OSError, RecordingError) as exc:
+            self._fail(exc)
+
+    def _offered(self, topic: str) -> list[Qos]:
+        return [to_bag_qos(q) for q in self._publisher_qos(topic)]
+
+    # --- start / stop ------------------------------------------------------------------------
+    def start(self, campaign: str, run_id: str, metadata_yaml: str, reason: str) -> tuple[bool,
+                                                                                          str, str]:
+        """Open a run; returns (success, message, bag_path)."""
+        if self.recording is not None:
+            r = self.recording
+            return False, f"already recording {r.campaign}/{r.run_id}", str(r.run_dir)
+        for what, value in (("campaign", campaign), ("run_id", run_id)):
+            if not NAME_RE.fullmatch(value or ""):
+                return False, f"invalid {what} {value!r}: use letters, digits, _ . -", ""
+        try:
+            user_meta = YAML(typ="safe").load(metadata_yaml) if metadata_yaml.strip() else {}
+        except YAMLError as exc:
+            return False, f"metadata_yaml is not valid YAML: {exc}", ""
+        root = Path(str(self.get_parameter("bags_root").value))
+        threshold = float(self.get_parameter("min_free_mb").value)
+        free = free_mb(root)
+        if free < threshold:
+            return False, (f"refused: only {free:.0f} MB free under {root}, below "
+                           f"min_free_mb={threshold:.0f}"), ""
+        run_dir = root / campaign / run_id
+        note = ""
+        if run_dir.exists() and self.get_parameter("on_exists").value == "rename":
+            k = 2
+            while (root / campaign / f"{run_id}_{k}").exists():
+                k += 1
+            run_dir = root / campaign / f"{run_id}_{k}"
+            note = f" (run folder {run_id} exists: recording as {run_dir.name})"
+        writer = SegmentedBagWriter(
+            run_dir, self.typestore,
+            storage=str(self.get_parameter("storage").value),
+            segment_duration=float(self.get_parameter("segment_duration").value),
+            fsync=bool(self.get_parameter("fsync").value),
+            custom_data={"campaign": campaign, "run_id": run_dir.name},
+        )
+        try:
+            writer.open()
+        except RunExistsError as exc:
+            return False, f"refused: {exc}", str(run_dir)
+        except (OSError, RecordingError) as exc:
+            return False, f"cannot create {run_dir}: {exc}", str(run_dir)
+        meta = RunMetadata()
+        meta.header.stamp = self.get_clock().now().to_msg()
+        meta.campaign, meta.run_id, meta.bag_path = campaign, run_dir.name, str(run_dir)
+        meta.software_version, meta.git_commit = self.software_version, self.git_commit
+        meta.start_reason, meta.stop_reason = reason, ""
+        rec = Recording(campaign, run_dir.name, run_dir, writer, meta, reason, time.time(),
+                        time.monotonic(), note, user_meta)
+        meta.metadata_yaml = dump_yaml(self._metadata_doc(rec))
+        self.recording = rec
+        try:
+            for name, msgtype in self.sub_types.items():  # every subscribed topic, even if silent
+                writer.add_topic(self._fq(name), msgtype, self._offered(name))
+            self._emit_metadata(rec)
+            self._write_run_yaml(rec)
+        except (OSError, RecordingError) as exc:
+            self._fail(exc)
+            return False, f"cannot start recording: {exc}", str(run_dir)
+        self.get_logger().info(f"recording {campaign}/{run_dir.name} to {run_dir}{note}")
+        return True, f"recording to {run_dir}{note}", str(run_dir)
+
+    def stop(self, reason: str) -> tuple[bool, str, str, int]:
+        """Close the run; returns (success, message, bag_path, messages_written)."""
+        rec = self.recording
+        if rec is None:
+            if self.last_stop is not None:
+                last = self.last_stop
+                return (False, f"not recording; last run stopped: {last['stop_reason']}",
+                        last["bag_path"], last["messages"])
+            return False, "not recording", "", 0
+        self.recording = None
+        reason = reason or "stopped"
+        rec.metadata.stop_reason = reason
+        rec.metadata.header.stamp = self.get_clock().now().to_msg()
+        ok, message = True, ""
+        rec.metadata.metadata_yaml = dump_yaml(self._metadata_doc(rec, stopped=True))
+        if rec.writer.is_open:
+            try:
+                self._emit_metadata(rec)
+                rec.writer.close()
+            except (OSError, RecordingError) as exc:
+                ok, message = False, f"error closing the bag: {exc}; "
+                rec.writer.abort()
+        else:
+            self.meta_pub.publish(rec.metadata)
+        count = rec.writer.committed_count
+        try:
+            self._write_run_yaml(rec, stopped=True)
+        except OSError as exc:
+            ok, message = False, message + f"cannot write run.yaml: {exc}; "
+        self.last_stop = {"stop_reason": reason, "bag_path": str(rec.run_dir), "messages": count}
+        message += (f"stopped ({reason}): {count} messages, {rec.writer.byte_count / 1e6:.1f} MB "
+                    f"in {len(rec.writer.segments)} segments at {rec.run_dir}")
+        log = self.get_logger().info if ok else self.get_logger().error
+        log(message)
+        return ok, message, str(rec.run_dir), count
+
+    def _fail(self, exc: BaseException) -> None:
+        """A write failed (e.g. disk full): stop, keeping all complete segments."""
+        rec = self.recording
+        if rec is None:
+            return
+        self.get_logger().error(f"write failed on {rec.run_dir}: {exc}")
+        full = isinstance(exc, OSError) and exc.errno == errno.ENOSPC
+        try:
+            rec.writer.abort()
+        except OSError as exc2:
+            self.get_logger().error(f"abort failed too: {exc2}")
+        self.stop(f"disk full: {exc}" if full else f"aborted: write error: {exc}")
+
+    def _metadata_doc(self, rec: Recording, stopped: bool = False) -> dict:
+        params = {
+            name: self.get_parameter(name).value
+            for name in ("topics", "bags_root", "storage", "segment_duration", "min_free_mb",
+                         "queue_depth", "fsync", "on_exists")
+        }
+        params["topics"] = list(params["topics"])
+        doc: dict[str, Any] = {
+            "campaign": rec.campaign,
+            "run_id": rec.run_id,
+            "bag_path": str(rec.run_dir),
+            "software_version": self.software_version,
+            "git_commit": self.git_commit,
+            "start_reason": rec.start_reason,
+            "stop_reason": rec.metadata.stop_reason,
+            "start_time": datetime.fromtimestamp(rec.started_wall, UTC).isoformat(),
+            "host": os.uname().nodename,
+            "recorder": params,
+            "run": rec.user_meta,
+        }
+        if stopped:
+            doc["stop_time"] = datetime.now(UTC).isoformat()
+            doc["duration_s"] = round(time.monotonic() - rec.started_mono, 3)
+            doc["message_counts"] = {t: s.count for t, s in rec.writer.topics.items()}
+            doc["bytes"] = rec.writer.byte_count
+        return doc
+
+    def _emit_metadata(self, rec: Recording) -> None:
+        self.meta_pub.publish(rec.metadata)
+        topic = self._fq(METADATA_TOPIC)
+        rec.writer.add_topic(topic, "superb_msgs/msg/RunMetadata", [to_bag_qos(METADATA_QOS)])
+        rec.writer.write(topic, self._now_ns(), serialize_message(rec.metadata))
+
+    def _write_run_yaml(self, rec: Recording, stopped: bool = False) -> None:
+        doc = self._metadata_doc(rec, stopped)
+        doc["segments"] = [s.name for s in rec.writer.segments]
+        doc["storage"] = rec.writer.storage
+        write_text_atomic(rec.run_dir / "run.yaml", dump_yaml(doc))
+
+    def _on_start(self, req: StartRecording.Request, res: StartRecording.Response
+                  ) -> StartRecording.Response:
+        res.success, res.message, res.bag_path = self.start(
+            req.campaign, req.run_id, req.metadata_yaml, "service recorder/start"
+        )
+        if not res.success:
+            self.get_logger().warn(f"start refused: {res.message}")
+        return res
+
+    def _on_stop(self, req: StopRecording.Request, res: StopRecording.Response
+                 ) -> StopRecording.Response:
+        res.success, res.message, res.bag_path, res.messages_written = self.stop(req.reason)
+        return res
+
+    # --- timers ------------------------------------------------------------------------------
+    def _rotate(self) -> None:
+        rec = self.recording
+        if rec is None:
+            return
+        try:
+            rec.writer.maybe_rotate()
+        except (OSError, RecordingError) as exc:
+            self._fail(exc)
+
+    def _check_disk(self) -> None:
+        rec = self.recording
+        if rec is None:
+            return
+        threshold = float(self.get_parameter("min_free_mb").value)
+        free = free_mb(rec.run_dir)
+        if free < threshold:
+            self.get_logger().error(f"disk full: {free:.0f} MB free < min_free_mb={threshold:.0f}")
+            self.stop(f"disk full: {free:.0f} MB free, below min_free_mb={threshold:.0f}")
+
+    def _progress(self) -> None:
+        rec = self.recording
+        if rec is None:
+            return
+        parts = []
+        for topic, spec in sorted(rec.writer.topics.items()):
+            delta = spec.count - rec.last_progress.get(topic, 0)
+            rec.last_progress[topic] = spec.count
+            parts.append(f"{topic} {spec.count} (+{delta}, {spec.nbytes / 1e6:.1f} MB)")
+        self.get_logger().info(
+            f"{rec.campaign}/{rec.run_id} {time.monotonic() - rec.started_mono:.0f} s, "
+            f"{len(rec.writer.segments)} segments: " + "; ".join(parts)
+        )
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="recorder",
+        description="Record the rig's topics to crash-safe rosbag2 bags (docs/recording.md). "
+        "Without --campaign: wait for recorder/start and recorder/stop service calls.",
+    )
+    parser.add_argument("--campaign", help="record one run now into <bags_root>/CAMPAIGN/RUN/")
+    parser.add_argument("--run", help="run id (with --campaign)")
+    parser.add_argument("--duration", type=float, default=0.0,
+                        help="s; stop after this long (default: until SIGINT/SIGTERM)")
+    parser.add_argument("--metadata-yaml", default="", help="YAML text stored as run metadata")
+    parser.add_argument("--bags-root", help="override the bags_root parameter")
+    parser.add_argument("--storage", choices=["mcap", "sqlite3"], help="override storage")
+    parser.add_argument("--topics", nargs="+", help="override the topics parameter")
+    args = parser.parse_args(list(argv))
+    if bool(args.campaign) != bool(args.run):
+        parser.error("--campaign and --run go together")
+    if args.duration < 0:
+        parser.error("--duration must be >= 0")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    args = parse_args(remove_ros_args(argv)[1:])
+    overrides = []
+    if args.bags_root:
+        overrides += ["-p", f"bags_root:={args.bags_root}"]
+    if args.storage:
+        overrides += ["-p", f"storage:={args.storage}"]
+    if args.topics:
+        overrides += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
+    ros_argv = argv + (["--ros-args", *overrides] if overrides else [])
+    stop_signal: list[str] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop_signal.append(signal.Signals(signum).name)
+
+    rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node = None
+    code = 0
+    try:
+        node = Recorder()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        deadline = None
+        if args.campaign:
+            ok, message, _ = node.start(args.campaign, args.run, args.metadata_yaml,
+                                        f"cli (duration {args.duration:g} s)")
+            if not ok:
+                node.get_logger().error(message)
+                return 2
+            if args.duration > 0:
+                deadline = time.monotonic() + args.duration
+        while rclpy.ok() and not stop_signal:
+            executor.spin_once(timeout_sec=0.1)
+            if deadline is not None and time.monotonic() >= deadline:
+                node.stop("completed: duration elapsed")
+                break
+            if args.campaign and node.recording is None:
+                break  # stopped by itself (disk full, write error) or by service
+        if stop_signal and node.recording is not None:
+            node.stop(f"interrupted: {stop_signal[0]}")
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None and node.recording is not None:
+            node.stop("interrupted")
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Recorder measurements (benchmarks); the recorder itself is superb_experiments.recorder."""

@@ -1,0 +1,203 @@
+"""Measure the recorder: CPU at the full rig rate, and data lost at SIGKILL.
+
+    source scripts/env.sh
+    python -m superb_experiments.recording.benchmark cpu [--seconds 10]
+    python -m superb_experiments.recording.benchmark sigkill [--kills 8]
+
+Starts a real ``recorder`` process (``ros2 run``) on a private ROS domain, publishes the rig's
+topics from this process (100 load-cell blocks/s of 100 samples, joint_states and
+end_effector_state at 250 Hz, wrench 100 Hz, drive/state 20 Hz) and prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from ruamel.yaml import YAML
+from sensor_msgs.msg import JointState
+
+from superb_experiments.bagio import open_run
+from superb_experiments.recover_bag import recover
+from superb_msgs.msg import DriveState, EndEffectorState, LoadCellBlock
+from superb_msgs.srv import StartRecording, StopRecording
+
+BLOCKS = "/loadcell/blocks"
+
+
+def committed(run_dir: Path, topic: str) -> int:
+    try:
+        meta = YAML(typ="safe").load((run_dir / "metadata.yaml").read_text())
+    except Exception:
+        return 0
+    for entry in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if entry["topic_metadata"]["name"] == topic:
+            return int(entry["message_count"])
+    return 0
+
+
+class Rig(Node):
+    """Publishes the rig topics at their nominal rates while ``on``; counts blocks."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder_benchmark")
+        q = QoSProfile(depth=1000)
+        self.pb = self.create_publisher(LoadCellBlock, "loadcell/blocks", q)
+        self.pj = self.create_publisher(JointState, "joint_states", q)
+        self.pe = self.create_publisher(EndEffectorState, "end_effector_state", q)
+        self.pw = self.create_publisher(WrenchStamped, "loadcell/wrench", q)
+        self.pd = self.create_publisher(DriveState, "drive/state", q)
+        self.start = self.create_client(StartRecording, "recorder/start")
+        self.stop = self.create_client(StopRecording, "recorder/stop")
+        n = 100
+        self.block = LoadCellBlock(sample_rate=1e4, sample_count=n)
+        self.block.raw_counts = np.arange(3 * n, dtype=np.int32)
+        self.block.cell_forces = np.ones(3 * n, np.float32)
+        for name in ("fx", "fy", "mz"):
+            setattr(self.block, name, np.ones(n, np.float32))
+        self.block.saturation = np.zeros(n, np.uint8)
+        self.joints = JointState(name=["actuator_1", "actuator_2"], position=[0.0, 0.0],
+                                 velocity=[0.0, 0.0], effort=[0.0, 0.0])
+        self.on = False
+        self.blocks = 0
+        self.ticks = 0
+        self.executor_ = SingleThreadedExecutor()
+        self.executor_.add_node(self)
+        self.create_timer(1 / 250, self.tick)
+
+    def tick(self) -> None:
+        if not self.on:
+            return
+        k = self.ticks
+        self.ticks += 1
+        self.pj.publish(self.joints)
+        self.pe.publish(EndEffectorState())
+        if k % 5 in (0, 2):  # 100 Hz
+            self.block.first_sample_index = self.blocks * 100
+            self.pb.publish(self.block)
+            self.blocks += 1
+            self.pw.publish(WrenchStamped())
+        if k % 12 == 0:
+            self.pd.publish(DriveState())
+
+    def spin_until(self, cond: Any, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline:
+                return False
+            self.executor_.spin_once(timeout_sec=0.005)
+        return True
+
+    def call(self, client: Any, req: Any) -> Any:
+        if not self.spin_until(client.service_is_ready, 30):
+            raise TimeoutError(client.srv_name)
+        future = client.call_async(req)
+        self.spin_until(future.done, 30)
+        return future.result()
+
+
+def start_recorder(bags: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        ["ros2", "run", "superb_experiments", "recorder", "--ros-args", "-p",
+         f"bags_root:={bags}", "-p", "progress_period:=0.0"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def bench_cpu(rig: Rig, seconds: float) -> dict[str, Any]:
+    bags = Path(tempfile.mkdtemp()) / "bags"
+    rec = start_recorder(bags)
+    try:
+        rig.spin_until(lambda: rig.pb.get_subscription_count() > 0, 30)
+        res = rig.call(rig.start, StartRecording.Request(campaign="bench", run_id="cpu"))
+        assert res.success, res.message
+        rig.on = True
+        rig.spin_until(lambda: False, 1.0)  # warm-up
+        c0, w0, b0 = cpu_seconds(rec.pid), time.monotonic(), rig.blocks
+        rig.spin_until(lambda: False, seconds)
+        c1, w1, b1 = cpu_seconds(rec.pid), time.monotonic(), rig.blocks
+        rig.on = False
+        run_dir = bags / "bench" / "cpu"
+        complete = rig.spin_until(lambda: committed(run_dir, BLOCKS) >= rig.blocks, 20)
+        res = rig.call(rig.stop, StopRecording.Request(reason="completed"))
+        with open_run(run_dir) as run:
+            idx = [m.first_sample_index for _, m in run.read("loadcell/blocks")]
+        gaps = int(np.count_nonzero(np.diff(idx) != 100))
+        return {"recorder_cpu_cores": round((c1 - c0) / (w1 - w0), 3),
+                "blocks_per_s": round((b1 - b0) / (w1 - w0), 1),
+                "messages_written": res.messages_written, "blocks_published": rig.blocks,
+                "blocks_recorded": len(idx), "block_gaps": gaps, "all_committed": complete}
+    finally:
+        rec.send_signal(signal.SIGINT)
+        rec.wait(20)
+
+
+def bench_sigkill(rig: Rig, kills: int) -> dict[str, Any]:
+    rng = random.Random(1)
+    losses = []
+    for k in range(kills):
+        bags = Path(tempfile.mkdtemp()) / "bags"
+        rec = start_recorder(bags)
+        rig.spin_until(lambda: rig.start.service_is_ready()
+                       and rig.pb.get_subscription_count() > 0, 30)
+        res = rig.call(rig.start, StartRecording.Request(campaign="kill", run_id=f"r{k}"))
+        if res is None or not res.success:
+            raise RuntimeError(f"kill {k}: start failed: {res and res.message}")
+        rig.blocks = 0
+        rig.on = True
+        rig.spin_until(lambda: False, 1.5 + rng.random())
+        sent = rig.blocks
+        os.killpg(rec.pid, signal.SIGKILL)
+        rec.wait()
+        rig.on = False
+        run_dir = bags / "kill" / f"r{k}"
+        recover(run_dir)
+        with open_run(run_dir) as run:
+            kept = sum(1 for _ in run.messages(topics=["loadcell/blocks"]))
+        losses.append((sent - kept) / 100)
+        # the killed recorder's service lingers in discovery until its lease expires
+        rig.spin_until(lambda: not rig.start.service_is_ready(), 60)
+    return {"kills": kills, "max_loss_s": max(losses), "mean_loss_s": round(
+        float(np.mean(losses)), 3), "losses_s": losses}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("what", choices=["cpu", "sigkill"])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--kills", type=int, default=8)
+    parser.add_argument("--domain", type=int, default=177)
+    args = parser.parse_args(argv)
+    os.environ["ROS_DOMAIN_ID"] = str(args.domain)
+    rclpy.init()
+    try:
+        rig = Rig()
+        out = bench_cpu(rig, args.seconds) if args.what == "cpu" else bench_sigkill(rig, args.kills)
+        print(json.dumps(out))
+    finally:
+        rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

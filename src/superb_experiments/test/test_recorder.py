@@ -1,0 +1,188 @@
+"""The recorder over real DDS: nothing lost, types and metadata right, no overwrite, disk checks."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # pytest runs with --import-mode=importlib
+from superb_experiments.bagio import open_run
+from superb_experiments.recorder import parse_topic_entry
+from test_recorder_helpers import (
+    FakeRig,
+    committed,
+    recorder_clients,
+    run_yaml,
+    start_req,
+    stop_req,
+    wait_recorder_subscribed,
+)
+
+pytestmark = pytest.mark.topic
+BLOCKS = "/loadcell/blocks"
+
+
+def test_topic_entries_parse() -> None:
+    assert parse_topic_entry("loadcell/blocks") == ("loadcell/blocks",
+                                                    "superb_msgs/msg/LoadCellBlock")
+    assert parse_topic_entry("/foo:std_msgs/msg/String") == ("foo", "std_msgs/msg/String")
+    assert parse_topic_entry("unknown") == ("unknown", None)
+    with pytest.raises(ValueError, match="pkg/msg/Type"):
+        parse_topic_entry("foo:String")
+
+
+def start_recorder(ros_graph, bags: Path, *params: str):
+    return ros_graph.start(
+        "superb_experiments", "recorder",
+        ros_args=["-p", f"bags_root:={bags}", "-p", "progress_period:=1.0", *params],
+    )
+
+
+def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path) -> None:
+    rec = start_recorder(ros_graph, tmp_bags)
+    node = ros_graph.node
+    rig = FakeRig(node)
+    start, stop = recorder_clients(node)
+    wait_recorder_subscribed(ros_graph, rig)
+    res = ros_graph.call(start, start_req("camp", "run1", "plan: {dof: 1, build: balanced}\n"))
+    assert res.success, res.message
+    run_dir = Path(res.bag_path)
+    assert run_dir == tmp_bags / "camp" / "run1"
+    rig.running = True
+    ros_graph.wait_until(lambda: rig.sent >= 250, 30, "2.5 s of rig data published")
+    rig.running = False
+    sent = rig.sent
+    # everything published has been committed in closed segments: then stop
+    ros_graph.wait_until(lambda: committed(run_dir, BLOCKS) >= sent, 20, "all blocks committed")
+    res = ros_graph.call(stop, stop_req("completed"))
+    assert res.success, res.message
+    assert res.messages_written >= sent * 3
+
+    with open_run(run_dir, required_topics=[BLOCKS, "/joint_states", "/drive/state",
+                                            "/experiment/metadata", "/diagnostics"]) as run:
+        types = {c.topic: c.msgtype for c in run.connections}
+        assert types[BLOCKS] == "superb_msgs/msg/LoadCellBlock"
+        assert types["/joint_states"] == "sensor_msgs/msg/JointState"
+        assert types["/drive/state"] == "superb_msgs/msg/DriveState"
+        assert types["/experiment/metadata"] == "superb_msgs/msg/RunMetadata"
+        # every definition embedded, custom ones with their dependencies
+        block_conn = next(c for c in run.connections if c.topic == BLOCKS)
+        assert "MSG: std_msgs/Header" in block_conn.msgdef.data
+        drive_conn = next(c for c in run.connections if c.topic == "/drive/state")
+        assert "MSG: superb_msgs/DriveAxisState" in drive_conn.msgdef.data
+        blocks = [m for _, m in run.read(BLOCKS)]
+        metas = [m for _, m in run.read("experiment/metadata")]
+        drives = [m for _, m in run.read("drive/state")]
+        assert run.complete
+    assert len(blocks) == sent
+    assert [b.first_sample_index for b in blocks] == [100 * i for i in range(sent)]
+    assert np.array_equal(blocks[17].raw_counts, (np.arange(300, dtype=np.int32) * 7 + 17))
+    assert blocks[5].header.frame_id == "loadcell_link"
+    assert drives[1].axes[1].joint_name == "actuator_2"
+    assert len(metas) == 2 and metas[0].stop_reason == "" and metas[-1].stop_reason == "completed"
+    assert metas[-1].campaign == "camp" and metas[-1].run_id == "run1"
+    assert "dof: 1" in metas[-1].metadata_yaml and "git_commit" in metas[-1].metadata_yaml
+    meta = run_yaml(run_dir)
+    assert meta["stop_reason"] == "completed"
+    assert meta["message_counts"][BLOCKS] == sent
+    assert meta["run"] == {"plan": {"dof": 1, "build": "balanced"}}
+    assert meta["software_version"] and "git_commit" in meta
+    assert not (run_dir / ".partial").exists()
+    assert "loadcell/blocks" in rec.log_text()  # progress lines name the topics
+
+    # never overwrite: the same run again is refused and the bag is untouched
+    before = sorted((p.name, p.stat().st_size) for p in run_dir.iterdir())
+    res = ros_graph.call(start, start_req("camp", "run1"))
+    assert not res.success and "exists" in res.message
+    assert sorted((p.name, p.stat().st_size) for p in run_dir.iterdir()) == before
+    # bad input is refused clearly
+    res = ros_graph.call(start, start_req("camp", "../evil"))
+    assert not res.success and "invalid run_id" in res.message
+    res = ros_graph.call(start, start_req("camp", "run2", "a: [unclosed"))
+    assert not res.success and "not valid YAML" in res.message
+    res = ros_graph.call(stop, stop_req("again"))
+    assert not res.success and "not recording" in res.message
+
+
+def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    start_recorder(ros_graph, tmp_bags, "-p", "min_free_mb:=1.0")
+    node = ros_graph.node
+    rig = FakeRig(node)
+    start, stop = recorder_clients(node)
+    wait_recorder_subscribed(ros_graph, rig)
+    res = ros_graph.call(start, start_req("camp", "early"))
+    assert res.success, res.message
+    run_dir = Path(res.bag_path)
+    rig.running = True
+    ros_graph.wait_until(lambda: committed(run_dir, BLOCKS) >= 50, 20, "some blocks committed")
+    # the disk "fills up": the free-space threshold rises above what is free
+    set_params = node.create_client(SetParameters, "recorder/set_parameters")
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1e12)
+    result = ros_graph.call(set_params, SetParameters.Request(
+        parameters=[Parameter(name="min_free_mb", value=value)]))
+    assert result.results[0].successful
+    ros_graph.wait_until(lambda: str(run_yaml(run_dir).get("stop_reason", "")).startswith(
+        "disk full"), 20, "the recorder stopping with 'disk full'")
+    rig.running = False
+    res = ros_graph.call(stop, stop_req("late stop"))
+    assert not res.success and "disk full" in res.message and res.bag_path == str(run_dir)
+    # the earlier bag is intact and says why it ended
+    with open_run(run_dir, required_topics=[BLOCKS]) as run:
+        blocks = [m.first_sample_index for _, m in run.read(BLOCKS)]
+        metas = [m for _, m in run.read("experiment/metadata")]
+    assert blocks == [100 * i for i in range(len(blocks))] and len(blocks) >= 50
+    assert metas[-1].stop_reason.startswith("disk full")
+    # and a new run is refused before it starts, creating nothing
+    res = ros_graph.call(start, start_req("camp", "refused"))
+    assert not res.success and "min_free_mb" in res.message
+    assert not (tmp_bags / "camp" / "refused").exists()
+
+
+def test_cli_mode_records_for_a_duration_and_renames_on_request(ros_graph, tmp_bags: Path
+                                                                ) -> None:
+    (tmp_bags / "cli" / "r").mkdir(parents=True)
+    result = ros_graph.run(
+        "superb_experiments", "recorder", "--campaign", "cli", "--run", "r", "--duration", "1",
+        "--bags-root", str(tmp_bags), "--storage", "sqlite3", "--ros-args", "-p",
+        "on_exists:=rename", timeout=60,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    run_dir = tmp_bags / "cli" / "r_2"
+    assert "exists: recording as r_2" in result.stdout + result.stderr
+    assert sorted(p.suffix for p in run_dir.glob("r_2_*")) and all(
+        p.suffix == ".db3" for p in run_dir.glob("r_2_*"))
+    with open_run(run_dir, required_topics=["experiment/metadata"]) as run:
+        metas = [m for _, m in run.read("experiment/metadata")]
+    assert metas[-1].stop_reason == "completed: duration elapsed"
+    assert metas[-1].start_reason.startswith("cli")
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_signal_closes_the_bag_cleanly(ros_graph, tmp_bags: Path, sig: str) -> None:
+    import signal
+
+    node = ros_graph.node
+    rig = FakeRig(node)
+    rec = ros_graph.start("superb_experiments", "recorder", "--campaign", "sig", "--run", sig,
+                          "--bags-root", str(tmp_bags))
+    wait_recorder_subscribed(ros_graph, rig)
+    run_dir = tmp_bags / "sig" / sig
+    rig.running = True
+    ros_graph.wait_until(lambda: committed(run_dir, BLOCKS) >= 30, 30, "blocks committed")
+    ros_graph._expect_exit = True
+    rec.send_signal(getattr(signal, sig))
+    assert rec.wait(20) == 0
+    rig.running = False
+    with open_run(run_dir, required_topics=[BLOCKS]) as run:
+        blocks = [m.first_sample_index for _, m in run.read(BLOCKS)]
+        metas = [m for _, m in run.read("experiment/metadata")]
+        assert run.complete
+    assert metas[-1].stop_reason == f"interrupted: {sig}"
+    assert blocks == list(range(blocks[0], blocks[0] + 100 * len(blocks), 100))
+    assert len(blocks) >= 30 and not (run_dir / ".partial").exists()
