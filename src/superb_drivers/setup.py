@@ -23,6 +23,11 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "loadcell_node = superb_drivers.loadcell_node:main",
+            "sim_daq = superb_drivers.sim_daq:main",
+            "drive_node = superb_drivers.drive_node:main",
+            "sim_rig = superb_drivers.sim_rig:main",
+            "sim_drives = superb_drivers.sim_rig:sim_drives_main",
         ],
     },
 )

@@ -10,6 +10,7 @@ samples as estimated by the caller's clock model, and counts a resync.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -77,7 +78,7 @@ class CounterTracker:
         segments: list[Segment] = []
         breaks = np.flatnonzero(delta > 0)
         bounds = [0, *[int(b) for b in breaks if b > 0], len(frames)]
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        for a, b in itertools.pairwise(bounds):
             gap = int(delta[a])
             segments.append(self._make_segment(frames, a, b, int(starts[a]), gap))
         self.next_index = int(starts[-1] + cnt[-1])

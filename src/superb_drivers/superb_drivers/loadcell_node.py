@@ -1,0 +1,429 @@
+"""loadcell_node: 10 kHz load-cell DAQ -> calibrated, time-stamped blocks, wrench and diagnostics.
+
+Reads CAN FD frames from a DAQ backend (superb_drivers.loadcell.backend), runs the ROS-free
+pipeline (superb_drivers.loadcell.pipeline) every `poll_period` and publishes
+- `loadcell/blocks` (superb_msgs/LoadCellBlock, `block_size` samples, gap-flagged),
+- `loadcell/wrench` (geometry_msgs/WrenchStamped, mean over `wrench_decimation` samples),
+- `diagnostics` (rate, gaps, malformed frames, saturation, tare, DAQ link; ERROR when it is silent),
+and serves `loadcell/tare` (superb_msgs/Tare). See docs/loadcells.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import array
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
+from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
+from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
+from superb_drivers.loadcell.pipeline import Block, LoadCellPipeline
+from superb_msgs.msg import LoadCellBlock
+from superb_msgs.srv import Tare
+
+BLOCK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+def default_calibration_file() -> str:
+    """config/loadcells.yaml of the installed package (source tree as a fallback)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory("superb_drivers")) / "config" / "loadcells.yaml"
+        if path.is_file():
+            return str(path)
+    except (ImportError, LookupError, ValueError):
+        pass
+    return str(Path(__file__).resolve().parents[1] / "config" / "loadcells.yaml")
+
+
+def _fdesc(text: str, lo: float, hi: float) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, floating_point_range=[
+        FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+def _idesc(text: str, lo: int, hi: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, integer_range=[
+        IntegerRange(from_value=lo, to_value=hi, step=1)])
+
+
+def _sdesc(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+def _stamp(t: float) -> Time:
+    sec = int(t // 1.0)
+    return Time(sec=sec, nanosec=min(999_999_999, round((t - sec) * 1e9)))
+
+
+class LoadCellNode(Node):
+    """The load-cell driver node; `daq` is any DaqBackend (default: CanFdDaq from parameters).
+
+    A `superb_drivers.sim.daq.SimulatedDaq` may be passed as well: the node then reads its frames
+    through a CanFdDaq on the simulator's virtual channel (the production CAN FD path). The node
+    starts and stops its backend reader, never the simulated device.
+    """
+
+    def __init__(self, daq: Any = None, **node_kwargs: Any) -> None:
+        super().__init__("loadcell_node", **node_kwargs)
+        p = self._declare_parameters()
+        try:
+            self.calibration = load_calibration(p["calibration_file"])
+        except CalibrationError as exc:
+            raise SystemExit(f"loadcell_node: {exc}") from exc
+        self.sample_rate = float(p["sample_rate"])
+        self.block_size = int(p["block_size"])
+        self.wrench_decimation = int(p["wrench_decimation"])
+        self.link_timeout = float(p["link_timeout"])
+        self.tare_duration = float(p["tare_duration"])
+        self.motion_velocity = float(p["motion_velocity_threshold"])
+        self.motion_timeout = float(p["joint_states_timeout"])
+        self.frame_id = str(p["frame_id"])
+        self.pipeline = LoadCellPipeline(
+            self.calibration, self.block_size, self.sample_rate,
+            tare_history_s=float(p["tare_history"]), tare_max_std_n=float(p["tare_max_std"]),
+            tare_max_ptp_n=float(p["tare_max_peak_to_peak"]))
+        self.daq: DaqBackend = self._make_backend(daq, p)
+        self._blocks_pub = self.create_publisher(LoadCellBlock, "loadcell/blocks", BLOCK_QOS)
+        self._wrench_pub = self.create_publisher(WrenchStamped, "loadcell/wrench", 50)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_service(Tare, "loadcell/tare", self._on_tare)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, 10)
+        self._wrench_acc: list[np.ndarray] = []
+        self._wrench_acc_n = 0
+        self._wrench_first: int | None = None
+        self._last_motion: tuple[float, float] | None = None  # (monotonic, max |velocity|)
+        self._last_frame = None  # monotonic time of the last valid frame
+        self._link_up = False
+        self._link_losses = 0
+        self._start = time.monotonic()
+        self._diag_prev = (time.monotonic(), 0, 0, 0, 0)  # t, samples, gaps, sat, rejected
+        self._last_tare_message = "not tared"
+        self._poll_period = float(p["poll_period"])
+        self._diag_period = 1.0 / float(p["diagnostics_rate"])
+        self._lock = threading.Lock()  # pipeline state: worker thread vs. service callback
+        self._stop = threading.Event()
+        self.daq.start()
+        self._worker = threading.Thread(target=self._run, name="loadcell-worker", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"reading {self.daq.description}: {self.sample_rate:.0f} Hz, blocks of "
+            f"{self.block_size}, calibration {p['calibration_file']}")
+
+    # --- set-up ----------------------------------------------------------------------------------
+    def _declare_parameters(self) -> dict[str, Any]:
+        decl: list[tuple[str, Any, ParameterDescriptor]] = [
+            ("interface", "socketcan", _sdesc("python-can interface of the DAQ link "
+                                              "(socketcan, pcan, kvaser, virtual, ...)")),
+            ("channel", "can0", _sdesc("python-can channel of the DAQ link")),
+            ("fd", True, _sdesc("open the bus in CAN FD mode (required: 64-byte frames)")),
+            ("bitrate", 0, _idesc("nominal (arbitration) bit rate, bit/s; 0 = interface default",
+                                  0, 8_000_000)),
+            ("data_bitrate", 0, _idesc("CAN FD data-phase bit rate, bit/s; 0 = default",
+                                       0, 16_000_000)),
+            ("arbitration_id", DEFAULT_ARBITRATION_ID,
+             _idesc("11-bit CAN id of the DAQ's sample frames", 0, 0x7FF)),
+            ("sample_rate", 10000.0, _fdesc("nominal DAQ sample rate, Hz", 1.0, 100000.0)),
+            ("block_size", 100, _idesc("samples per published block", 1, 10000)),
+            ("calibration_file", default_calibration_file(),
+             _sdesc("YAML calibration file (sensitivity, offset, range, position per cell)")),
+            ("wrench_decimation", 100, _idesc("samples averaged per loadcell/wrench message",
+                                              1, 100000)),
+            ("poll_period", 0.02, _fdesc("how often received frames are processed, s",
+                                         0.001, 0.1)),
+            ("link_timeout", 0.25, _fdesc("no valid frame for this long = DAQ link down, s",
+                                          0.01, 10.0)),
+            ("diagnostics_rate", 1.0, _fdesc("diagnostics publish rate, Hz", 0.1, 10.0)),
+            ("tare_duration", 0.5, _fdesc("default tare averaging window, s", 0.001, 5.0)),
+            ("tare_history", 5.0, _fdesc("history kept for tare (max window), s", 0.1, 60.0)),
+            ("tare_max_std", 0.3, _fdesc("tare refused if a cell's std over the window "
+                                         "exceeds this, N", 0.0, 50.0)),
+            ("tare_max_peak_to_peak", 2.5, _fdesc("tare refused if a cell's peak-to-peak over "
+                                                  "the window exceeds this, N", 0.0, 100.0)),
+            ("motion_velocity_threshold", 0.01,
+             _fdesc("tare refused while any joint_states velocity exceeds this, rad/s",
+                    0.0, 100.0)),
+            ("joint_states_timeout", 0.5, _fdesc("joint_states older than this are ignored "
+                                                 "for the motion check, s", 0.0, 60.0)),
+            ("frame_id", "loadcell_link", _sdesc("frame of the blocks and the wrench")),
+        ]
+        out: dict[str, Any] = {}
+        for name, default, desc in decl:
+            out[name] = self.declare_parameter(name, default, desc).value
+        return out
+
+    def _make_backend(self, daq: Any, p: dict[str, Any]) -> DaqBackend:
+        if daq is not None and hasattr(daq, "read"):
+            return daq
+        if daq is not None and hasattr(daq, "channel") and hasattr(daq, "inject_gap"):
+            return CanFdDaq(interface=daq.interface, channel=daq.channel, fd=True,
+                            arbitration_id=daq.config.arbitration_id)
+        if daq is not None:
+            raise TypeError(f"not a DAQ backend: {daq!r}")
+        kwargs: dict[str, Any] = {}
+        if int(p["bitrate"]) > 0:
+            kwargs["bitrate"] = int(p["bitrate"])
+        if int(p["data_bitrate"]) > 0:
+            kwargs["data_bitrate"] = int(p["data_bitrate"])
+        return CanFdDaq(interface=str(p["interface"]), channel=str(p["channel"]),
+                        fd=bool(p["fd"]), arbitration_id=int(p["arbitration_id"]),
+                        bus_kwargs=kwargs)
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._worker.is_alive():
+            self._worker.join(timeout=2.0)
+        self.daq.stop()
+        super().destroy_node()
+
+    # --- data path -------------------------------------------------------------------------------
+    def _run(self) -> None:
+        """Worker thread: process frames every poll_period, diagnostics every 1/diagnostics_rate.
+
+        A thread of its own, so the data path does not depend on the executor the node is
+        composed into (timers of rclpy's EventsExecutor.spin() do not fire on this Jazzy build).
+        """
+        name_os_thread("lc-worker")
+        next_diag = time.monotonic() + self._diag_period
+        while not self._stop.wait(self._poll_period):
+            try:
+                with self._lock:
+                    self._poll()
+                    if time.monotonic() >= next_diag:
+                        next_diag += self._diag_period
+                        self._publish_diagnostics()
+            except Exception as exc:  # never die silently: log and go on
+                if not self.context.ok():
+                    return  # shutting down
+                self.get_logger().error(f"load-cell worker: {exc!r}")
+
+    def _poll(self) -> None:
+        batch = self.daq.read(0.0)
+        now = time.monotonic()
+        if len(batch.frames):
+            self._last_frame = now
+            if not self._link_up:
+                self._link_up = True
+                self.get_logger().info("DAQ link up")
+        blocks = self.pipeline.process(batch)
+        if self._link_up and (self._last_frame is None or now - self._last_frame
+                              > self.link_timeout):
+            self._link_up = False
+            self._link_losses += 1
+            self.get_logger().error(
+                f"DAQ stopped answering (no valid frame for {self.link_timeout:.2f} s)")
+            blocks.extend(self.pipeline.flush())
+        for b in blocks:
+            self._publish_block(b)
+
+    def _publish_block(self, b: Block) -> None:
+        msg = LoadCellBlock()
+        msg.header.stamp = _stamp(b.stamp)
+        msg.header.frame_id = self.frame_id
+        msg.first_sample_index = b.first_index
+        msg.sample_rate = 1.0 / self.pipeline.clock.period
+        msg.sample_count = b.sample_count
+        msg.gap_before = b.gap_before
+        msg.tared = b.tared
+        msg.raw_counts = array.array("i", b.raw.tobytes())
+        msg.cell_forces = array.array("f", b.cell_forces.tobytes())
+        w = np.ascontiguousarray(b.wrench.T)
+        msg.fx = array.array("f", w[0].tobytes())
+        msg.fy = array.array("f", w[1].tobytes())
+        msg.mz = array.array("f", w[2].tobytes())
+        msg.saturation = array.array("B", b.saturation.tobytes())
+        self._blocks_pub.publish(msg)
+        self._accumulate_wrench(b)
+
+    def _accumulate_wrench(self, b: Block) -> None:
+        if b.gap_before:
+            self._wrench_acc, self._wrench_acc_n, self._wrench_first = [], 0, None
+        if self._wrench_first is None:
+            self._wrench_first = b.first_index
+        self._wrench_acc.append(b.wrench)
+        self._wrench_acc_n += b.sample_count
+        d = self.wrench_decimation
+        if self._wrench_acc_n < d:
+            return
+        allw = np.concatenate(self._wrench_acc) if len(self._wrench_acc) > 1 else b.wrench
+        m = allw.shape[0] // d
+        means = allw[: m * d].reshape(m, d, 3).mean(axis=1)
+        for j in range(m):
+            centre = self._wrench_first + j * d + (d - 1) / 2.0
+            clock = self.pipeline.clock
+            t = clock.time_of(int(centre)) + (centre % 1.0) * clock.period
+            ws = WrenchStamped()
+            ws.header.stamp = _stamp(t)
+            ws.header.frame_id = self.frame_id
+            ws.wrench.force.x = float(means[j, 0])
+            ws.wrench.force.y = float(means[j, 1])
+            ws.wrench.torque.z = float(means[j, 2])
+            self._wrench_pub.publish(ws)
+        rest = allw[m * d :]
+        self._wrench_acc = [rest] if rest.shape[0] else []
+        self._wrench_acc_n = rest.shape[0]
+        self._wrench_first += m * d
+
+    # --- tare ------------------------------------------------------------------------------------
+    def _on_joint_states(self, msg: JointState) -> None:
+        v = max((abs(x) for x in msg.velocity), default=0.0)
+        self._last_motion = (time.monotonic(), v)
+
+    def _moving(self) -> tuple[bool, str]:
+        if self._last_motion is None:
+            return False, ""
+        t, v = self._last_motion
+        if time.monotonic() - t > self.motion_timeout:
+            return False, ""
+        if v > self.motion_velocity:
+            return True, f"joint velocity {v:.3f} rad/s > {self.motion_velocity} rad/s"
+        return False, ""
+
+    def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
+        duration = request.duration if request.duration > 0.0 else self.tare_duration
+        if not self._link_up:
+            result_msg = "refused: the DAQ link is down"
+            response.success = False
+            response.message = result_msg
+            response.offsets = [float(v) for v in self.pipeline.tare.offsets]
+            response.samples_used = 0
+            self.get_logger().warning(f"tare {result_msg}")
+            return response
+        moving, why = self._moving()
+        with self._lock:
+            r = self.pipeline.tare.tare(duration, moving=moving, why_moving=why)
+        response.success = r.success
+        response.message = r.message
+        response.offsets = [float(v) for v in r.offsets]
+        response.samples_used = int(r.samples_used)
+        self._last_tare_message = r.message
+        if r.success:
+            self.get_logger().info(f"tare: {r.message}")
+        else:
+            self.get_logger().warning(f"tare: {r.message}")
+        return response
+
+    # --- diagnostics -----------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        st = self.pipeline.stats
+        cs = self.pipeline.counter.stats
+        now = time.monotonic()
+        rejected = sum(st.rejected.values())
+        t0, s0, g0, sat0, rej0 = self._diag_prev
+        dt = max(now - t0, 1e-9)
+        rate = (st.samples - s0) / dt
+        self._diag_prev = (now, st.samples, cs.gaps, st.saturated_samples, rejected)
+        err = self.daq.error
+        level, summary = DiagnosticStatus.OK, "streaming"
+        problems = []
+        if cs.gaps > g0:
+            problems.append(f"{cs.gaps - g0} counter gap(s)")
+        if rejected > rej0:
+            problems.append(f"{rejected - rej0} malformed frame(s) dropped")
+        if st.saturated_samples > sat0:
+            problems.append(f"{st.saturated_samples - sat0} saturated sample(s)")
+        if st.status_flags:
+            problems.append("DAQ status flags " + ", ".join(sorted(st.status_flags)))
+        if problems:
+            level, summary = DiagnosticStatus.WARN, "; ".join(problems)
+        if err is not None:
+            level, summary = DiagnosticStatus.ERROR, err
+        elif not self._link_up:
+            level = DiagnosticStatus.ERROR
+            summary = ("DAQ not answering" if self._last_frame is not None
+                       else "no frames from the DAQ yet")
+        age = "never" if self._last_frame is None else f"{now - self._last_frame:.3f}"
+        values = {
+            "link": "up" if self._link_up else "down",
+            "daq": self.daq.description,
+            "last_frame_age_s": age,
+            "link_losses": str(self._link_losses),
+            "sample_rate_hz": f"{rate:.1f}",
+            "frames": str(st.frames),
+            "samples": str(st.samples),
+            "blocks": str(st.blocks),
+            "gaps": str(cs.gaps),
+            "missing_samples": str(cs.missing_samples),
+            "stale_frames": str(cs.stale_frames),
+            "counter_resyncs": str(cs.resyncs),
+            "malformed_frames": str(rejected),
+            "malformed_by_reason": ", ".join(f"{k}={v}" for k, v in sorted(st.rejected.items())),
+            "foreign_frames": str(st.foreign_frames),
+            "saturated_samples": str(st.saturated_samples),
+            "daq_status_flags": ", ".join(f"{k}={v}" for k, v in sorted(st.status_flags.items())),
+            "tared": str(self.pipeline.tare.tared).lower(),
+            "tare_offsets_n": ", ".join(f"{v:+.4f}" for v in self.pipeline.tare.offsets),
+            "tare_last": self._last_tare_message,
+            "clock_drift_ppm": f"{self.pipeline.clock.drift_ppm():.2f}",
+            "clock_steps": str(self.pipeline.clock.steps),
+        }
+        overflow = getattr(self.daq, "overflowed_frames", 0)
+        values["rx_queue_overflows"] = str(overflow)
+        status = DiagnosticStatus(level=level, name="loadcell_node: daq", message=summary,
+                                  hardware_id=self.daq.description,
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+
+def make_executor(**kwargs: Any) -> Any:
+    """EventsExecutor (rclpy's default executor cannot keep up with high-rate topics)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(**kwargs)
+
+
+def spin(executor: Any) -> None:
+    """spin_once in a loop: EventsExecutor.spin() busy-waits and starves timers on this build."""
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="loadcell_node",
+        description="Load-cell DAQ driver: CAN FD frames -> superb_msgs/LoadCellBlock "
+                    "(loadcell/blocks), loadcell/wrench, diagnostics, loadcell/tare. Settings are "
+                    "ROS parameters: --ros-args -p interface:=socketcan -p channel:=can0 ...",
+    )
+    return parser.parse_args(argv)
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    argv = list(sys.argv if args is None else args)
+    parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)  # (rclpy.init is not a context manager in Jazzy)
+    node = None
+    try:
+        node = LoadCellNode()
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

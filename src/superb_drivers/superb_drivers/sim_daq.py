@@ -1,0 +1,159 @@
+"""sim_daq: the simulated load-cell DAQ and loadcell_node in one process (no drives, no plant).
+
+The DAQ is fed by a synthetic motion (at rest, or a sine on one actuator, switchable at run time)
+and sends its CAN FD frames on a python-can virtual bus, which the production LoadCellNode reads.
+For tests and the throughput benchmark when the full simulated rig is not needed.
+
+Test hooks (services of the `sim_daq` node):
+  sim_daq/inject_gap (std_srvs/Trigger)        the DAQ loses --gap-samples samples
+  sim_daq/inject_malformed (std_srvs/Trigger)  one malformed frame of each kind
+  sim_daq/set_connected (std_srvs/SetBool)     false = the DAQ stops answering
+  sim_daq/set_moving (std_srvs/SetBool)        switch the sine motion on/off
+Standing in for the drive node, it also publishes the synthetic motion on `joint_states` (50 Hz;
+--no-joint-states to disable), which loadcell_node's tare uses to refuse while the rig moves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from superb_drivers.loadcell_node import LoadCellNode, make_executor, spin
+from superb_drivers.sim.daq import MALFORMED_KINDS, SimDaqConfig, SimulatedDaq, sine_motion
+
+
+class SwitchableSine:
+    """Sine on one actuator that can be switched on/off (vectorised motion_source)."""
+
+    def __init__(self, q0: np.ndarray, axis: int, amplitude: float, frequency: float,
+                 moving: bool) -> None:
+        self._moving_fn = sine_motion(q0, axis, amplitude, frequency)
+        self._rest_fn = sine_motion(q0)
+        self.moving = moving
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._moving_fn(t) if self.moving else self._rest_fn(t)
+
+
+class SimDaqHooks(Node):
+    """Services that drive the simulated DAQ's test hooks."""
+
+    def __init__(self, daq: SimulatedDaq, motion: SwitchableSine, gap_samples: int,
+                 joint_states: bool = True, **kwargs: Any) -> None:
+        super().__init__("sim_daq", **kwargs)
+        self.daq, self.motion, self.gap_samples = daq, motion, gap_samples
+        if joint_states:
+            self._js_pub = self.create_publisher(JointState, "joint_states", 10)
+            self.create_timer(0.02, self._publish_joint_states)
+        self.create_service(Trigger, "sim_daq/inject_gap", self._gap)
+        self.create_service(Trigger, "sim_daq/inject_malformed", self._malformed)
+        self.create_service(SetBool, "sim_daq/set_connected", self._connected)
+        self.create_service(SetBool, "sim_daq/set_moving", self._moving)
+
+    def _publish_joint_states(self) -> None:
+        q, qd, _ = self.motion(np.array([self.daq.motion.now()]))
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = ["actuator_1", "actuator_2"]
+        msg.position = [float(v) for v in q[0]]
+        msg.velocity = [float(v) for v in qd[0]]
+        self._js_pub.publish(msg)
+
+    def _gap(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        self.daq.inject_gap(self.gap_samples)
+        res.success, res.message = True, f"the DAQ will lose {self.gap_samples} samples"
+        return res
+
+    def _malformed(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        for kind in MALFORMED_KINDS:
+            self.daq.inject_malformed(kind)
+        res.success, res.message = True, f"{len(MALFORMED_KINDS)} malformed frames queued"
+        return res
+
+    def _connected(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+        (self.daq.reconnect if req.data else self.daq.disconnect)()
+        res.success, res.message = True, "connected" if req.data else "disconnected"
+        return res
+
+    def _moving(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+        self.motion.moving = bool(req.data)
+        res.success, res.message = True, "moving" if req.data else "at rest"
+        return res
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog="sim_daq",
+        description="Simulated 10 kHz load-cell DAQ (CAN FD on a python-can virtual bus) plus "
+                    "loadcell_node in one process. loadcell_node parameters go after --ros-args "
+                    "(e.g. -p block_size:=100).")
+    ap.add_argument("--channel", default="loadcell", help="virtual CAN channel name")
+    ap.add_argument("--params", default="superb", help="superb_kinematics parameter set")
+    ap.add_argument("--build", default="balanced", choices=("balanced", "unbalanced"))
+    ap.add_argument("--theta", type=float, nargs=2, default=(45.0, 135.0), metavar=("T1", "T2"),
+                    help="rest pose, parallelogram angles theta1 theta2 in degrees")
+    ap.add_argument("--moving", action="store_true", help="start with the sine motion on")
+    ap.add_argument("--axis", type=int, default=2, choices=(1, 2), help="actuator of the sine")
+    ap.add_argument("--amplitude", type=float, default=0.2, help="sine amplitude, rad")
+    ap.add_argument("--frequency", type=float, default=2.0, help="sine frequency, Hz")
+    ap.add_argument("--clock-ppm", type=float, default=30.0, help="DAQ clock error, ppm")
+    ap.add_argument("--vibration", type=float, default=0.4, help="vibration, N (about peak)")
+    ap.add_argument("--no-modes", action="store_true", help="no structural modes")
+    ap.add_argument("--counter-start", type=int, default=0,
+                    help="first DAQ counter value (e.g. 4294960000 to test the wrap)")
+    ap.add_argument("--gap-samples", type=int, default=37, help="samples lost per injected gap")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-joint-states", action="store_true",
+                    help="do not publish the synthetic motion on joint_states")
+    return ap.parse_args(argv)
+
+
+def build_daq(ns: argparse.Namespace) -> tuple[SimulatedDaq, SwitchableSine]:
+    from superb_kinematics.kinematics import q_from_theta
+    from superb_kinematics.params import load_params
+
+    p = load_params(ns.params)
+    q0 = np.asarray(q_from_theta(p, np.radians(ns.theta)), dtype=float)
+    motion = SwitchableSine(q0, ns.axis - 1, ns.amplitude, ns.frequency, ns.moving)
+    cfg = SimDaqConfig(clock_ppm=ns.clock_ppm, vibration_n=ns.vibration,
+                       counter_start=ns.counter_start, seed=ns.seed, build=ns.build,
+                       params=ns.params)
+    if ns.no_modes:
+        cfg.modes = []
+    return SimulatedDaq(motion, cfg, channel=ns.channel), motion
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    argv = list(sys.argv if args is None else args)
+    ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    daq, motion = build_daq(ns)
+    rclpy.init(args=argv)  # (rclpy.init is not a context manager in Jazzy)
+    nodes: list[Node] = []
+    try:
+        nodes.append(LoadCellNode(daq))
+        nodes.append(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_joint_states))
+        executor = make_executor()
+        for n in nodes:
+            executor.add_node(n)
+        daq.start()
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        daq.stop()
+        for n in reversed(nodes):
+            n.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
