@@ -133,7 +133,12 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
     daq = SimulatedDaq.for_plant(rig.plant, channel=f"{rig.channel}_loadcell")
     daq.start()
     rig.components.append(daq)
-    rig.nodes.append(LoadCellNode(daq=daq))
+    overrides = []
+    if control.value("relaxed_timeouts"):
+        # the simulator thread shares the CPU with the plant: allow it a longer stall before
+        # the link is declared down (hardware default 0.25 s stays in loadcell_node)
+        overrides.append(Parameter("link_timeout", value=1.0))
+    rig.nodes.append(LoadCellNode(daq=daq, parameter_overrides=overrides))
 
 
 def build_sim_rig(control: SimRigNode) -> SimRig:

@@ -63,7 +63,10 @@ def test_blocks_are_gap_free_through_the_counter_wrap_with_monotonic_stamps(ros_
     ros_graph.wait_until(lambda: len(probe.diags) >= 2, 10.0, "load-cell diagnostics")
     vals = probe.diag_values()
     assert vals["link"] == "up" and vals["gaps"] == "0" and vals["missing_samples"] == "0"
-    assert float(vals["clock_drift_ppm"]) == pytest.approx(30.0, abs=20.0)
+    # the drift is estimated from >= 2 s of frames: wait for the estimate to settle
+    ros_graph.wait_until(
+        lambda: abs(float(probe.diag_values()["clock_drift_ppm"]) - 30.0) <= 20.0, 15.0,
+        "a clock drift estimate near the simulated +30 ppm")
     assert probe.diags[-1].level == DiagnosticStatus.OK
     ros_graph.wait_until(lambda: len(probe.wrenches) >= 50, 10.0, "decimated wrench")
     ws = np.array([_stamp(w) for w in probe.wrenches])
