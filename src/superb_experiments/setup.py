@@ -23,7 +23,14 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "analyze = superb_experiments.analyze:main",
             "interface_probe = superb_experiments.interface_probe:main",
+            "recorder = superb_experiments.recorder:main",
+            "replay = superb_experiments.replay:main",
+            "recover_bag = superb_experiments.recover_bag:main",
+            "sequencer = superb_experiments.sequencer:main",
+            "run_experiment = superb_experiments.run_experiment:main",
+            "campaign = superb_experiments.campaign:main",
         ],
     },
 )

@@ -1,0 +1,314 @@
+"""``run_experiment``: run one experiment on the sequencer (action ``experiment/run``).
+
+Shows the progress, forwards Ctrl-C as a cancel (the sequencer quick-stops and closes the bag
+with "aborted: cancelled"), and exits non-zero with the reason on failure:
+0 done, 1 aborted during the run, 2 refused before any motion or bad arguments, 3 no sequencer.
+:class:`ExperimentClient` and :func:`spec_msg` are shared with the ``campaign`` script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from datetime import datetime
+from typing import Any, TextIO
+
+import rclpy
+import yaml
+from rclpy.action import ActionClient
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+from superb_experiments.sequencing.spec import (
+    BUILDS,
+    CENTRE_DEG,
+    THESIS_GOAL_DEG,
+    THESIS_START_DEG,
+    Experiment,
+    SpecError,
+    validate,
+)
+from superb_msgs.action import RunExperiment
+from superb_msgs.msg import ExperimentSpec, ProfileSpec
+from superb_msgs.srv import SetAxisLock
+
+EXIT_OK, EXIT_ABORTED, EXIT_REFUSED, EXIT_NO_SEQUENCER = 0, 1, 2, 3
+#: The sequencer's feedback while it waits for an operator (sequencing/core.py, _set_lock).
+OPERATOR_RE = re.compile(r"waiting for the operator to confirm the mechanical lock on "
+                         r"(?P<joint>actuator_[12]) (?P<what>fitted|removed)")
+
+
+def spec_msg(exp: Experiment) -> ExperimentSpec:
+    """core Experiment -> superb_msgs/ExperimentSpec (the plan entry travels in ``notes``)."""
+    p = ProfileSpec()
+    p.mode = ProfileSpec.MODE_CHIRP if exp.kind == "sweep" else ProfileSpec.MODE_SINGLE_ACTUATOR
+    p.dof = exp.dof
+    p.start_theta = [float(x) for x in exp.start_theta]
+    p.goal_theta = [float(x) for x in (exp.goal_theta or exp.start_theta)]
+    p.peak_tip_accel_g = float(exp.peak_tip_accel_g or 0.0)
+    p.max_velocity = float(exp.max_velocity or 0.0)
+    p.max_acceleration = float(exp.max_acceleration or 0.0)
+    p.max_jerk = float(exp.max_jerk or 0.0)
+    p.sample_rate = float(exp.sample_rate)
+    p.chirp_f0, p.chirp_f1 = float(exp.chirp_f0), float(exp.chirp_f1)
+    p.chirp_duration, p.chirp_amplitude = float(exp.chirp_duration), float(exp.chirp_amplitude)
+    p.build = exp.build
+    notes = exp.notes
+    if exp.plan_entry:
+        notes = yaml.safe_dump({"plan_entry": exp.plan_entry, "notes": exp.notes},
+                               sort_keys=False)
+    return ExperimentSpec(campaign=exp.campaign, run_id=exp.run_id, profile=p, build=exp.build,
+                          repetitions=exp.repetitions, settle_time=float(exp.settle_time),
+                          tare_duration=float(exp.tare_duration), notes=notes)
+
+
+class ProgressLine:
+    """One status line per run: rewritten in place on a terminal, a line per change otherwise."""
+
+    def __init__(self, stream: TextIO = sys.stdout, prefix: str = "") -> None:
+        self.stream = stream
+        self.prefix = prefix
+        self.tty = stream.isatty()
+        self._last = ""
+
+    def show(self, state: str, progress: float, repetition: int, message: str) -> None:
+        bar_n = 20
+        filled = round(progress * bar_n)
+        text = (f"{self.prefix}[{'#' * filled}{'.' * (bar_n - filled)}] {100 * progress:5.1f}% "
+                f"{state:<15} rep {repetition} {message}")
+        key = f"{state}|{message}"
+        if self.tty:
+            self.stream.write("\r" + text[:150].ljust(150))
+            self.stream.flush()
+        elif key != self._last:
+            self.stream.write(text + "\n")
+            self.stream.flush()
+        self._last = key
+
+    def end(self, text: str) -> None:
+        if self.tty:
+            self.stream.write("\r" + " " * 150 + "\r")
+        self.stream.write(f"{self.prefix}{text}\n")
+        self.stream.flush()
+
+
+class ExperimentClient:
+    """Sends experiments to ``experiment/run`` and waits for them, spinning its own node."""
+
+    def __init__(self, node: Node, executor: SingleThreadedExecutor) -> None:
+        self.node = node
+        self.executor = executor
+        self.client = ActionClient(node, RunExperiment, "experiment/run")
+        self.lock_client = node.create_client(SetAxisLock, "drive/set_lock")
+        self.interrupted = False
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def wait_for_sequencer(self, timeout: float) -> bool:
+        return self.spin_until(self.client.server_is_ready, timeout)
+
+    def confirm_lock(self, joint: str, lock: bool) -> tuple[bool, str]:
+        """The operator's confirmation: drive/set_lock with confirmed=true."""
+        if not self.spin_until(self.lock_client.service_is_ready, 10.0):
+            return False, "drive/set_lock not available"
+        fut = self.lock_client.call_async(SetAxisLock.Request(joint_name=joint, lock=lock,
+                                                              confirmed=True))
+        if not self.spin_until(fut.done, 10.0):
+            return False, "no answer from drive/set_lock"
+        res = fut.result()
+        return bool(res.success), res.message
+
+    def run(self, spec: ExperimentSpec, on_feedback: Callable[[Any], None],
+            timeout: float) -> tuple[int, RunExperiment.Result]:
+        """Run one experiment; returns (exit code, result). Ctrl-C cancels it cleanly."""
+        result = RunExperiment.Result()
+        goal_future = self.client.send_goal_async(
+            RunExperiment.Goal(spec=spec), feedback_callback=lambda fb: on_feedback(fb.feedback))
+        if not self.spin_until(goal_future.done, 10.0):
+            result.message = "no answer from the sequencer to the goal"
+            return EXIT_NO_SEQUENCER, result
+        handle = goal_future.result()
+        if not handle.accepted:
+            result.message = "goal rejected by the sequencer (busy?)"
+            return EXIT_REFUSED, result
+        res_future = handle.get_result_async()
+        deadline = time.monotonic() + timeout
+        cancel_sent = False
+        while not res_future.done():
+            self.executor.spin_once(timeout_sec=0.05)
+            if (self.interrupted or time.monotonic() > deadline) and not cancel_sent:
+                handle.cancel_goal_async()
+                cancel_sent = True
+                deadline = time.monotonic() + 30.0  # let it stop safely and close the bag
+            elif cancel_sent and time.monotonic() > deadline:
+                result.message = "the sequencer did not confirm the cancel within 30 s"
+                return EXIT_ABORTED, result
+        result = res_future.result().result
+        if result.success:
+            return EXIT_OK, result
+        refused = result.message.startswith("refused")
+        return (EXIT_REFUSED if refused else EXIT_ABORTED), result
+
+
+def _theta(deg: Sequence[float]) -> tuple[float, float]:
+    return math.radians(deg[0]), math.radians(deg[1])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="run_experiment",
+        description="Run one experiment on the sequencer (experiment/run): lock the idle "
+        "actuator, move to the start pose, tare, record, run the profile, settle, unlock. "
+        "Exit codes: 0 done, 1 aborted, 2 refused, 3 no sequencer.")
+    ap.add_argument("--dof", type=int, choices=(1, 2), required=True, help="moving actuator")
+    ap.add_argument("--build", choices=BUILDS, default="balanced",
+                    help="counter-masses fitted (balanced) or removed (unbalanced)")
+    ap.add_argument("--accel-g", type=float, help="target peak tip acceleration, G")
+    ap.add_argument("--max-velocity", type=float, help="rad/s limit of the moving actuator")
+    ap.add_argument("--max-acceleration", type=float, help="rad/s^2 limit")
+    ap.add_argument("--max-jerk", type=float, help="rad/s^3 limit")
+    ap.add_argument("--start-theta", type=float, nargs=2, metavar=("T1", "T2"),
+                    help="start pose, deg (default: the thesis start pose of the DoF; a sweep's "
+                    "centre (45, 135))")
+    ap.add_argument("--goal-theta", type=float, nargs=2, metavar=("T1", "T2"),
+                    help="goal pose, deg (default: the thesis goal pose of the DoF)")
+    ap.add_argument("--sweep", action="store_true", help="a chirp about the start pose")
+    ap.add_argument("--f0", type=float, default=10.0, help="sweep start frequency, Hz")
+    ap.add_argument("--f1", type=float, default=200.0, help="sweep end frequency, Hz")
+    ap.add_argument("--sweep-duration", type=float, default=4.0, help="sweep duration, s")
+    ap.add_argument("--amplitude", type=float, default=1e-4, help="sweep amplitude, rad")
+    ap.add_argument("--repetitions", type=int, default=1, help="repetitions (one bag each)")
+    ap.add_argument("--settle", type=float, default=0.5, help="s recorded after the motion")
+    ap.add_argument("--tare-duration", type=float, default=0.0, help="s; 0 = node default")
+    ap.add_argument("--sample-rate", type=float, default=1000.0, help="trajectory rate, Hz")
+    ap.add_argument("--campaign", default="manual", help="bags/<campaign>/ (default: manual)")
+    ap.add_argument("--run-id", help="run name (default: from the profile and the time)")
+    ap.add_argument("--notes", default="", help="free text stored in the metadata")
+    ap.add_argument("--timeout", type=float, default=600.0,
+                    help="s before the run is cancelled (default 600)")
+    ap.add_argument("--wait-sequencer", type=float, default=20.0,
+                    help="s to wait for the sequencer to appear")
+    ap.add_argument("--confirm-locks", action="store_true",
+                    help="when the sequencer waits for the operator's lock confirmation, "
+                    "confirm without asking (simulation / scripts)")
+    return ap
+
+
+def experiment_from_args(args: argparse.Namespace) -> Experiment:
+    kind = "sweep" if args.sweep else "profile"
+    if kind == "sweep":
+        start = _theta(args.start_theta or CENTRE_DEG)
+        goal = None
+    else:
+        start = _theta(args.start_theta or THESIS_START_DEG[args.dof])
+        goal = _theta(args.goal_theta or THESIS_GOAL_DEG[args.dof])
+    run_id = args.run_id or (
+        f"dof{args.dof}-" + ("sweep" if args.sweep else f"{args.accel_g:g}g"
+                             if args.accel_g else "limits")
+        + f"-{args.build}-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    exp = Experiment(
+        campaign=args.campaign, run_id=run_id, dof=args.dof, build=args.build, kind=kind,
+        start_theta=start, goal_theta=goal, peak_tip_accel_g=args.accel_g,
+        max_velocity=args.max_velocity, max_acceleration=args.max_acceleration,
+        max_jerk=args.max_jerk, sample_rate=args.sample_rate, chirp_f0=args.f0,
+        chirp_f1=args.f1, chirp_duration=args.sweep_duration, chirp_amplitude=args.amplitude,
+        repetitions=args.repetitions, settle_time=args.settle,
+        tare_duration=args.tare_duration, notes=args.notes)
+    return validate(exp)
+
+
+def operator_hook(client: ExperimentClient, auto: bool, stream: TextIO = sys.stdout
+                  ) -> Callable[[Any], None]:
+    """Feedback hook: when the sequencer waits for a lock, ask the operator (or confirm)."""
+    asked: set[str] = set()
+
+    def hook(fb: Any) -> None:
+        m = OPERATOR_RE.search(fb.message)
+        if m is None:
+            return
+        key = f"{m['joint']}-{m['what']}"
+        if key in asked:
+            return
+        asked.add(key)
+        lock = m["what"] == "fitted"
+        if not auto:
+            stream.write(f"\n>>> {'Fit' if lock else 'Remove'} the mechanical lock on "
+                         f"{m['joint']}, then press Enter ")
+            stream.flush()
+            if not sys.stdin.readline():
+                stream.write("stdin closed: not confirming\n")
+                return
+        ok, msg = client.confirm_lock(m["joint"], lock)
+        if not ok:
+            stream.write(f"\nlock confirmation refused: {msg}\n")
+
+    return hook
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        exp = experiment_from_args(args)
+    except SpecError as exc:
+        print(f"run_experiment: refused: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+    context = Context()
+    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node("run_experiment", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    client = ExperimentClient(node, executor)
+
+    def on_sigint(_s: int, _f: Any) -> None:
+        if client.interrupted:
+            raise KeyboardInterrupt
+        client.interrupted = True
+        print("\ncancelling (Ctrl-C again to leave at once) ...", file=sys.stderr)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    signal.signal(signal.SIGTERM, on_sigint)
+    try:
+        if not client.wait_for_sequencer(args.wait_sequencer):
+            print("run_experiment: no sequencer (experiment/run) on this ROS domain",
+                  file=sys.stderr)
+            return EXIT_NO_SEQUENCER
+        line = ProgressLine(prefix=f"{exp.run_id} ")
+        hook = operator_hook(client, args.confirm_locks)
+
+        def on_fb(fb: Any) -> None:
+            line.show(fb.state, fb.progress, fb.repetition, fb.message)
+            hook(fb)
+
+        code, result = client.run(spec_msg(exp), on_fb, args.timeout)
+        line.end(("done: " if code == EXIT_OK else "FAILED: ") + result.message)
+        for path in result.bag_paths:
+            print(f"  bag: {path}")
+        if code != EXIT_OK:
+            print(f"run_experiment: {result.message}", file=sys.stderr)
+        return code
+    except KeyboardInterrupt:
+        return EXIT_ABORTED
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,557 @@
+"""The experiment state machine: preflight, move to start, lock, tare, record, run, settle, unlock.
+
+ROS-free: every effect on the rig goes through a :class:`Rig` (the node implements it with
+services, actions and topics; tests with a fake). The core polls: between steps and while a
+motion or the settle time runs it checks for cancel and for faults (drive fault or silent
+drive_node, load-cell gap or silent DAQ, recorder stopped by itself) and aborts safely on the
+first one: cancel the motion, quick stop, close the bag with the reason ("aborted: ...").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Any, Protocol
+
+import yaml
+
+from superb_experiments.sequencing.planner import Motion, PlanError, Planner
+from superb_experiments.sequencing.spec import JOINTS, Experiment, SpecError, validate
+
+
+class State(StrEnum):
+    """superb_msgs/ExperimentStatus.state values."""
+
+    IDLE = "IDLE"
+    PREFLIGHT = "PREFLIGHT"
+    MOVING_TO_START = "MOVING_TO_START"
+    LOCKING = "LOCKING"
+    TARING = "TARING"
+    RECORDING = "RECORDING"
+    RUNNING = "RUNNING"
+    SETTLING = "SETTLING"
+    STOPPING = "STOPPING"
+    UNLOCKING = "UNLOCKING"
+    DONE = "DONE"
+    ABORTED = "ABORTED"
+
+
+# --------------------------------------------------------------------------- rig snapshots
+@dataclass(frozen=True)
+class AxisSnapshot:
+    """One axis of superb_msgs/DriveState."""
+
+    name: str
+    state: str = "OPERATION_ENABLED"
+    enabled: bool = True
+    locked: bool = False
+    fault: bool = False
+    last_emcy_code: int = 0
+    position: float = 0.0
+    heartbeat_ok: bool = True
+    velocity: float = 0.0
+
+
+@dataclass(frozen=True)
+class DriveSnapshot:
+    """The newest drive/state and the rig time it arrived."""
+
+    received: float
+    armed: bool
+    running_profile: bool
+    axes: dict[str, AxisSnapshot]
+    malformed_frames: int = 0
+
+
+@dataclass(frozen=True)
+class LoadCellSnapshot:
+    """Running counters of loadcell/blocks as seen by the sequencer."""
+
+    last_block: float | None   # rig time of the newest block (None: none yet)
+    blocks: int = 0
+    samples: int = 0
+    gap_samples: int = 0       # sum of gap_before over all blocks
+
+
+@dataclass(frozen=True)
+class Reply:
+    """Outcome of one service call on the rig."""
+
+    ok: bool
+    message: str = ""
+    bag_path: str = ""
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+class ProfileHandle(Protocol):
+    """A drive/run_profile goal in flight."""
+
+    def done(self) -> bool: ...
+    def result(self) -> tuple[bool, str]: ...
+    def progress(self) -> float: ...
+    def cancel(self) -> None: ...
+
+
+class Rig(Protocol):
+    """What the sequencer needs from the rig (implemented by the node over ROS)."""
+
+    def now(self) -> float: ...
+    def wait(self, seconds: float) -> None: ...
+    def drive_state(self) -> DriveSnapshot | None: ...
+    def loadcells(self) -> LoadCellSnapshot: ...
+    def recorder_ready(self) -> bool: ...
+    def recorder_stop_reason(self, bag_path: str) -> str | None: ...
+    def free_disk_mb(self) -> float: ...
+    def drive_command(self, command: str, joints: Sequence[str]) -> Reply: ...
+    def set_lock(self, joint: str, lock: bool, confirmed: bool) -> Reply: ...
+    def tare(self, duration: float) -> Reply: ...
+    def start_recording(self, campaign: str, run_id: str, metadata_yaml: str) -> Reply: ...
+    def stop_recording(self, reason: str) -> Reply: ...
+    def start_profile(self, motion: Motion) -> ProfileHandle: ...
+
+
+# --------------------------------------------------------------------------- config / results
+@dataclass
+class SequencerConfig:
+    """Tunables of a run (the node exposes each one as a parameter)."""
+
+    auto_confirm_locks: bool = True   # simulation: locks are confirmed without an operator
+    lock_timeout: float = 5.0         # s for a lock/unlock to show in drive/state (auto)
+    operator_timeout: float = 600.0   # s to wait for the operator to confirm a lock
+    enable_timeout: float = 5.0       # s for ENABLE to show in drive/state
+    enable_attempts: int = 3          # ENABLE tries before the run is aborted
+    drive_timeout: float = 0.5        # s without drive/state = drive_node lost
+    loadcell_timeout: float = 0.5     # s without a load-cell block = DAQ disconnected
+    preflight_window: float = 0.5     # s of gap-free load-cell blocks required before a run
+    min_free_mb: float = 500.0        # MB free on the bag disk required before a run
+    pre_roll: float = 0.3             # s recorded at rest before the motion
+    flush_time: float = 0.2           # s recorded beyond settle_time: messages still in flight
+    position_tolerance: float = 0.01  # rad between the rig and the planned start
+    settle_timeout: float = 2.0       # s for the rig to reach the start pose after the move
+    rest_velocity: float = 0.005      # rad/s below which the rig counts as at rest (tare)
+    tare_attempts: int = 3            # a tare refused (motion noise) is retried
+    motion_margin: float = 5.0        # s allowed beyond a motion's duration
+    poll_period: float = 0.02         # s between checks while waiting
+    startup_wait: float = 15.0        # s to wait for the first drive/state and load-cell block
+
+
+@dataclass
+class Progress:
+    state: State
+    repetition: int
+    repetitions: int
+    progress: float
+    message: str
+
+
+@dataclass
+class Outcome:
+    """Result of one experiment (superb_msgs/action/RunExperiment result)."""
+
+    success: bool
+    message: str
+    bag_paths: list[str]
+    repetitions_done: int
+    state: State
+    refused: bool = False  # failed before any motion
+
+
+class Aborted(Exception):
+    """Stop the run; ``reason`` goes into the bag's stop reason as "aborted: <reason>"."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+#: Feedback while the sequencer waits for the operator (the scripts parse it to prompt).
+OPERATOR_WAIT = ("waiting for the operator to confirm the mechanical lock on {joint} {what} "
+                 "(drive/set_lock confirmed=true)")
+
+# fractions of the overall progress reached at the end of each phase
+_P_PREFLIGHT, _P_MOVE, _P_LOCK, _P_TARE, _P_REPS = 0.03, 0.15, 0.2, 0.25, 0.95
+
+
+class ExperimentRunner:
+    """Runs one :class:`Experiment` on a :class:`Rig`; one instance per run."""
+
+    def __init__(self, rig: Rig, planner: Planner, config: SequencerConfig | None = None,
+                 feedback: Callable[[Progress], None] | None = None,
+                 cancelled: Callable[[], bool] | None = None) -> None:
+        self.rig = rig
+        self.planner = planner
+        self.cfg = config or SequencerConfig()
+        self._feedback = feedback or (lambda _p: None)
+        self._cancelled = cancelled or (lambda: False)
+        self.state = State.IDLE
+        self.repetition = 0
+        self.repetitions = 1
+        self.progress = 0.0
+        self.bag_paths: list[str] = []
+        self._recording: str | None = None   # bag being recorded
+        self._profile: ProfileHandle | None = None
+        self._moved = False                  # a motion was commanded (quick stop on abort)
+        self._gap_mark = 0
+        self._watch_loadcells = False
+
+    # --- feedback ------------------------------------------------------------------------------
+    def _emit(self, state: State | None = None, message: str = "",
+              progress: float | None = None) -> None:
+        if state is not None:
+            self.state = state
+        if progress is not None:
+            self.progress = max(self.progress, min(1.0, progress))
+        self._feedback(Progress(self.state, self.repetition, self.repetitions, self.progress,
+                                message))
+
+    # --- checks ----------------------------------------------------------------------------
+    def _drive(self) -> DriveSnapshot:
+        snap = self.rig.drive_state()
+        now = self.rig.now()
+        if snap is None:
+            raise Aborted("drive_node lost: no drive/state received")
+        age = now - snap.received
+        if age > self.cfg.drive_timeout:
+            raise Aborted(f"drive_node lost: no drive/state for {age:.2f} s")
+        for name in JOINTS:
+            ax = snap.axes.get(name)
+            if ax is None:
+                raise Aborted(f"drive/state has no axis {name}")
+            if ax.fault:
+                raise Aborted(f"drive fault on {name} ({ax.state}, EMCY 0x{ax.last_emcy_code:04X})")
+            if not ax.heartbeat_ok:
+                raise Aborted(f"heartbeat of {name} lost")
+        return snap
+
+    def _loadcells(self) -> LoadCellSnapshot:
+        lc = self.rig.loadcells()
+        now = self.rig.now()
+        if lc.last_block is None:
+            raise Aborted("load cells silent: no loadcell/blocks received")
+        age = now - lc.last_block
+        if age > self.cfg.loadcell_timeout:
+            raise Aborted(f"load cells silent for {age:.2f} s (DAQ disconnected?)")
+        if lc.gap_samples > self._gap_mark:
+            raise Aborted(f"load-cell gap: {lc.gap_samples - self._gap_mark} samples lost")
+        return lc
+
+    def check(self) -> None:
+        """Raise :class:`Aborted` on cancel or on any fault of the rig."""
+        if self._cancelled():
+            raise Aborted("cancelled")
+        self._drive()
+        if self._watch_loadcells:
+            self._loadcells()
+        if self._recording is not None:
+            reason = self.rig.recorder_stop_reason(self._recording)
+            if reason is not None:
+                bag, self._recording = self._recording, None  # already closed by the recorder
+                self.bag_paths.append(bag)
+                raise Aborted(f"recorder stopped the run: {reason}")
+
+    def _wait(self, seconds: float, what: str, p0: float, p1: float) -> None:
+        """Wait ``seconds`` while checking; progress goes from p0 to p1."""
+        start = self.rig.now()
+        while True:
+            self.check()
+            elapsed = self.rig.now() - start
+            if elapsed >= seconds:
+                return
+            if seconds > 0:
+                self._emit(message=what, progress=p0 + (p1 - p0) * elapsed / seconds)
+            self.rig.wait(min(self.cfg.poll_period, seconds - elapsed))
+
+    def _wait_for(self, cond: Callable[[DriveSnapshot], bool], timeout: float, what: str) -> None:
+        start = self.rig.now()
+        while True:
+            self.check()
+            if cond(self._drive()):
+                return
+            if self.rig.now() - start > timeout:
+                raise Aborted(f"timed out after {timeout:g} s waiting for {what}")
+            self.rig.wait(self.cfg.poll_period)
+
+    def _call(self, reply: Reply, what: str) -> Reply:
+        if not reply.ok:
+            raise Aborted(f"{what} failed: {reply.message}")
+        return reply
+
+    # --- steps -------------------------------------------------------------------------------
+    def _preflight(self, exp: Experiment) -> Motion:
+        self._emit(State.PREFLIGHT, "planning the profile", 0.0)
+        try:
+            validate(exp)
+            motion = self.planner.plan(exp)
+        except (SpecError, PlanError) as exc:
+            raise Aborted(f"refused: {exc}") from exc
+        self._emit(message="checking the drives, load cells, recorder and disk")
+        deadline = self.rig.now() + self.cfg.startup_wait
+        while (self.rig.drive_state() is None or self.rig.loadcells().last_block is None) \
+                and self.rig.now() < deadline:  # a rig just started: wait for its first data
+            if self._cancelled():
+                raise Aborted("cancelled")
+            self.rig.wait(self.cfg.poll_period)
+        snap = self._drive()
+        deadline = self.rig.now() + self.cfg.settle_timeout
+        while snap.running_profile and self.rig.now() < deadline:  # e.g. ending a stopped run
+            self.rig.wait(self.cfg.poll_period)
+            snap = self._drive()
+        if snap.running_profile:
+            raise Aborted("refused: drive_node is already running a profile")
+        if not self.rig.recorder_ready():
+            raise Aborted("refused: recorder not available (recorder/start)")
+        free = self.rig.free_disk_mb()
+        if free < self.cfg.min_free_mb:
+            raise Aborted(f"refused: only {free:.0f} MB free for bags, below "
+                          f"{self.cfg.min_free_mb:.0f} MB")
+        lc0 = self.rig.loadcells()
+        self._gap_mark = lc0.gap_samples
+        self._watch_loadcells = True
+        self._wait(self.cfg.preflight_window, "checking the load-cell stream", 0.0, _P_PREFLIGHT)
+        deadline = self.rig.now() + self.cfg.loadcell_timeout
+        while self._loadcells().blocks <= lc0.blocks:  # blocks may come in bursts under load
+            if self.rig.now() > deadline:
+                raise Aborted("refused: load cells not streaming")
+            self.rig.wait(self.cfg.poll_period)
+        return motion
+
+    def _run_motion(self, motion: Motion, what: str, p0: float, p1: float) -> None:
+        self._moved = True
+        handle = self.rig.start_profile(motion)
+        self._profile = handle
+        start = self.rig.now()
+        deadline = motion.duration + self.cfg.motion_margin
+        while not handle.done():
+            self.check()
+            if self.rig.now() - start > deadline:
+                raise Aborted(f"{what} did not finish within {deadline:.1f} s")
+            self._emit(message=what, progress=p0 + (p1 - p0) * handle.progress())
+            self.rig.wait(self.cfg.poll_period)
+        self._profile = None
+        ok, message = handle.result()
+        if not ok:
+            raise Aborted(f"{what} failed: {message}")
+        self.check()
+
+    def _positions(self) -> list[float]:
+        snap = self._drive()
+        return [snap.axes[j].position for j in JOINTS]
+
+    def _set_lock(self, joint: str, lock: bool) -> None:
+        auto = self.cfg.auto_confirm_locks
+        verb = "lock" if lock else "unlock"
+        self._call(self.rig.set_lock(joint, lock, auto), f"{verb} {joint}")
+        if auto:
+            timeout = self.cfg.lock_timeout
+            what = f"{joint} to show {'locked' if lock else 'unlocked'}"
+        else:
+            timeout = self.cfg.operator_timeout
+            wait = OPERATOR_WAIT.format(joint=joint, what="fitted" if lock else "removed")
+            what = wait.removeprefix("waiting for ")
+            self._emit(message=wait)
+        self._wait_for(lambda s: s.axes[joint].locked == lock, timeout, what)
+
+    def _move_to_start(self, exp: Experiment, motion: Motion) -> None:
+        self._emit(State.MOVING_TO_START, "releasing locks and enabling the drives", _P_PREFLIGHT)
+        snap = self._drive()
+        for joint in JOINTS:
+            if snap.axes[joint].locked:
+                self._set_lock(joint, False)
+        for attempt in range(1, self.cfg.enable_attempts + 1):
+            # retried: a transient bus error (an SDO timeout on a loaded machine) leaves the
+            # axis part-way along the CiA 402 state machine; ENABLE again continues from there
+            snap = self._drive()
+            need = [j for j in JOINTS if not snap.axes[j].enabled]
+            if not need:
+                break
+            reply = self.rig.drive_command("enable", need)
+            if reply.ok:
+                break
+            if attempt == self.cfg.enable_attempts:
+                raise Aborted(f"enable drives failed: {reply.message}")
+            self._emit(message=f"enable failed ({reply.message}); retrying")
+            self._wait(0.5, "waiting before retrying ENABLE", _P_PREFLIGHT, _P_PREFLIGHT)
+        self._wait_for(lambda s: all(s.axes[j].enabled for j in JOINTS),
+                       self.cfg.enable_timeout, "both drives enabled")
+        try:
+            move = self.planner.move_to(self._positions(), exp.start_theta, exp.build,
+                                        exp.sample_rate)
+        except PlanError as exc:
+            raise Aborted(str(exc)) from exc
+        if move is not None:
+            self._run_motion(move, "moving to the start pose", _P_PREFLIGHT, _P_MOVE)
+        start_q = self.planner.q_of(exp.start_theta)
+        moved_at = self.rig.now()
+
+        def error(s: DriveSnapshot) -> float:
+            return max(abs(s.axes[j].position - float(q)) for j, q in zip(JOINTS, start_q,
+                                                                          strict=True))
+
+        # drive/state is 20 Hz and may lag under load: wait for a fresh one within tolerance
+        try:
+            self._wait_for(lambda s: s.received > moved_at
+                           and error(s) <= self.cfg.position_tolerance,
+                           self.cfg.settle_timeout, "the start pose")
+        except Aborted as exc:
+            if not exc.reason.startswith("timed out"):
+                raise
+            raise Aborted(f"start pose not reached: {error(self._drive()):.4f} rad off "
+                          f"(tolerance {self.cfg.position_tolerance:g} rad)") from exc
+        k = exp.dof - 1
+        if abs(float(motion.q[0, 0]) - float(start_q[k])) > 1e-6:
+            raise Aborted("internal: the planned profile does not start at the start pose")
+
+    def _tare(self, exp: Experiment) -> dict[str, Any]:
+        self._emit(State.TARING, "waiting for the rig to be at rest", _P_LOCK)
+        # the load-cell node refuses to tare while joint_states show motion
+        self._wait_for(lambda s: all(abs(s.axes[j].velocity) < self.cfg.rest_velocity
+                                     for j in JOINTS), self.cfg.settle_timeout,
+                       f"the rig at rest (|velocity| < {self.cfg.rest_velocity:g} rad/s)")
+        for attempt in range(1, self.cfg.tare_attempts + 1):
+            self._emit(message="taring the load cells")
+            reply = self.rig.tare(exp.tare_duration)
+            if reply.ok:
+                break
+            if attempt == self.cfg.tare_attempts:  # e.g. "refused: the rig is moving"
+                raise Aborted(f"tare failed: {reply.message}")
+            self._wait(0.3, f"tare refused ({reply.message}); retrying", _P_LOCK, _P_LOCK)
+        self.check()
+        return {"message": reply.message, **reply.data}
+
+    def metadata(self, exp: Experiment, motion: Motion, run_id: str, rep: int,
+                 tare: dict[str, Any]) -> dict[str, Any]:
+        """What the recorder stores with the bag (the analysis reads dof, build, kind, profile)."""
+        profile: dict[str, Any] = {
+            "mode": "chirp" if exp.kind == "sweep" else "single_actuator",
+            "dof": exp.dof,
+            "build": exp.build,
+            "start_theta": [float(x) for x in exp.start_theta],
+            "start_theta_deg": [round(math.degrees(x), 6) for x in exp.start_theta],
+            "sample_rate": exp.sample_rate,
+            "start_time_s": self.cfg.pre_roll,
+        }
+        if exp.kind == "sweep":
+            profile.update(chirp_f0=exp.chirp_f0, chirp_f1=exp.chirp_f1,
+                           chirp_duration=exp.chirp_duration,
+                           chirp_amplitude=exp.chirp_amplitude)
+            target = None
+        else:
+            assert exp.goal_theta is not None
+            profile.update(goal_theta=[float(x) for x in exp.goal_theta],
+                           goal_theta_deg=[round(math.degrees(x), 6) for x in exp.goal_theta],
+                           max_velocity=exp.max_velocity, max_acceleration=exp.max_acceleration,
+                           max_jerk=exp.max_jerk)
+            target = exp.peak_tip_accel_g
+        profile["peak_tip_accel_g"] = (float(target) if target is not None
+                                       else round(motion.peak_tip_accel_g, 4))
+        return {
+            "campaign": exp.campaign,
+            "run_id": run_id,
+            "experiment": exp.run_id,
+            "dof": exp.dof,
+            "build": exp.build,
+            "kind": exp.kind,
+            "peak_tip_accel_g": profile["peak_tip_accel_g"],
+            "repetition": rep,
+            "repetitions": exp.repetitions,
+            "moving_joint": exp.moving_joint,
+            "locked_joint": exp.idle_joint,
+            "settle_time": exp.settle_time,
+            "profile": profile,
+            "planned": motion.summary(),
+            "tare": tare,
+            "plan_entry": exp.plan_entry,
+            "notes": exp.notes,
+            "sequencer": asdict(self.cfg),
+        }
+
+    def _repetition(self, exp: Experiment, motion: Motion, rep: int, run_id: str,
+                    tare: dict[str, Any]) -> None:
+        span = (_P_REPS - _P_TARE) / exp.repetitions
+        p0 = _P_TARE + span * (rep - 1)
+        total = self.cfg.pre_roll + motion.duration + exp.settle_time + self.cfg.flush_time
+        f_pre = self.cfg.pre_roll / total
+        f_run = (self.cfg.pre_roll + motion.duration) / total
+        self.repetition = rep
+        self._emit(State.RECORDING, f"starting the recording {run_id}", p0)
+        meta = yaml.safe_dump(self.metadata(exp, motion, run_id, rep, tare), sort_keys=False)
+        reply = self._call(self.rig.start_recording(exp.campaign, run_id, meta),
+                           "recorder/start")
+        self._recording = reply.bag_path or run_id
+        self._wait(self.cfg.pre_roll, "recording at rest before the motion", p0,
+                   p0 + span * f_pre)
+        self._emit(State.RUNNING, f"running the {exp.kind} on {exp.moving_joint}")
+        self._run_motion(motion, f"the {exp.kind} on {exp.moving_joint}", p0 + span * f_pre,
+                         p0 + span * f_run)
+        self._emit(State.SETTLING, f"settling {exp.settle_time:g} s")
+        self._wait(exp.settle_time + self.cfg.flush_time, "settling", p0 + span * f_run,
+                   p0 + span)
+        self._emit(State.STOPPING, "closing the bag")
+        bag = self._recording
+        self.check()
+        self._recording = None
+        self._call(self.rig.stop_recording("completed"), "recorder/stop")
+        self.bag_paths.append(bag)
+        if rep < exp.repetitions:
+            try:
+                back = self.planner.return_move(exp, self._positions(), exp.sample_rate)
+            except PlanError as exc:
+                raise Aborted(str(exc)) from exc
+            if back is not None:
+                self._run_motion(back, "returning to the start pose", p0 + span, p0 + span)
+
+    # --- the run -----------------------------------------------------------------------------
+    def run(self, exp: Experiment) -> Outcome:
+        """Execute ``exp``; never raises for rig faults (they give an aborted :class:`Outcome`)."""
+        self.repetitions = max(1, int(exp.repetitions or 1))
+        done = 0
+        try:
+            motion = self._preflight(exp)
+            self._move_to_start(exp, motion)
+            self._emit(State.LOCKING, f"locking {exp.idle_joint}", _P_MOVE)
+            self._set_lock(exp.idle_joint, True)
+            tare = self._tare(exp)
+            self._emit(progress=_P_TARE)
+            for rep, run_id in enumerate(exp.run_ids(), start=1):
+                self._repetition(exp, motion, rep, run_id, tare)
+                done = rep
+            self._emit(State.UNLOCKING, f"unlocking {exp.idle_joint}", _P_REPS)
+            self._set_lock(exp.idle_joint, False)
+        except Aborted as exc:
+            return self._abort(exc.reason, done)
+        self._emit(State.DONE, f"done: {done} repetition(s)", 1.0)
+        return Outcome(True, f"completed {done} repetition(s) of {exp.run_id}",
+                       list(self.bag_paths), done, State.DONE)
+
+    def _abort(self, reason: str, done: int) -> Outcome:
+        """Safe stop: cancel the motion, quick stop, close the bag with the reason."""
+        notes = []
+        if self._profile is not None:
+            try:
+                self._profile.cancel()
+            except Exception as exc:
+                notes.append(f"profile cancel failed: {exc}")
+            self._profile = None
+        if self._moved:
+            try:
+                reply = self.rig.drive_command("quick_stop", list(JOINTS))
+                if not reply.ok:
+                    notes.append(f"quick stop failed: {reply.message}")
+            except Exception as exc:
+                notes.append(f"quick stop failed: {exc}")
+        if self._recording is not None:
+            bag, self._recording = self._recording, None
+            try:
+                reply = self.rig.stop_recording(f"aborted: {reason}")
+                if not reply.ok:
+                    notes.append(f"recorder/stop failed: {reply.message}")
+            except Exception as exc:
+                notes.append(f"recorder/stop failed: {exc}")
+            self.bag_paths.append(bag)
+        refused = not self._moved
+        message = reason if reason.startswith("refused") else f"aborted: {reason}"
+        message += f" ({'; '.join(notes)})" if notes else ""
+        self._emit(State.ABORTED, message)
+        return Outcome(False, message, list(self.bag_paths), done, State.ABORTED, refused)

@@ -1,0 +1,25 @@
+"""The sequencer's raw LoadCellBlock counter reader agrees with rclpy's serialization."""
+
+from __future__ import annotations
+
+import pytest
+from rclpy.serialization import serialize_message
+from superb_experiments.sequencing.blockhdr import block_counters
+
+from superb_msgs.msg import LoadCellBlock
+
+
+@pytest.mark.parametrize("frame_id", ["", "l", "loadcell_link", "x" * 13])
+@pytest.mark.parametrize("count,gap", [(100, 0), (7, 123456789012), (0, 1)])
+def test_counters_match_the_message(frame_id: str, count: int, gap: int) -> None:
+    msg = LoadCellBlock(first_sample_index=2**40 + 5, sample_rate=10000.0, sample_count=count,
+                        gap_before=gap, tared=True)
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 34
+    msg.fx = [1.0] * count
+    assert block_counters(serialize_message(msg)) == (2**40 + 5, count, gap)
+
+
+def test_not_cdr_le() -> None:
+    assert block_counters(b"\x01\x00\x00\x00" + bytes(64)) is None
+    assert block_counters(b"\x00\x01\x00\x00\x05") is None
