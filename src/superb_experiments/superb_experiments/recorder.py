@@ -444,8 +444,11 @@ class Recorder(Node):
         self.last_stop = {"stop_reason": reason, "bag_path": str(rec.run_dir), "messages": count}
         message += (f"stopped ({reason}): {count} messages, {rec.writer.byte_count / 1e6:.1f} MB "
                     f"in {len(rec.writer.segments)} segments at {rec.run_dir}")
-        log = self.get_logger().info if ok else self.get_logger().error
-        log(message)
+        # rclpy fixes a call site's severity on first use: one call site per severity
+        if ok:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().error(message)
         return ok, message, str(rec.run_dir), count
 
     def _fail(self, exc: BaseException) -> None:
