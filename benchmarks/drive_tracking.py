@@ -22,11 +22,11 @@ import json
 import sys
 import time
 
-import can
 import numpy as np
 
 
 def run(peak_g: float, repeats: int) -> dict:
+    from superb_drivers.drive.bus import make_bus
     from superb_drivers.drive.limits import model_axis_limits, resample
     from superb_drivers.drive.master import DriveMaster, MasterConfig
     from superb_drivers.sim.drive import SimulatedDriveSet
@@ -42,11 +42,11 @@ def run(peak_g: float, repeats: int) -> dict:
     back_traj = plan_single_actuator(params, 2, goal, start, peak_tip_accel_g=peak_g)
     channel = f"bench_{time.monotonic_ns()}"
     plant = make_plant(params, "balanced", tuple(out_traj.q[0]))
-    sim = SimulatedDriveSet(plant, can.Bus(interface="virtual", channel=channel), (1, 2)).start()
+    sim = SimulatedDriveSet(plant, make_bus("virtual", channel), (1, 2)).start()
     l1, l2 = model_axis_limits(params)
     cfg = MasterConfig(limits={"actuator_1": l1, "actuator_2": l2}, following_error_limit=0.2,
                        drive_following_error_window=0.5)
-    master = DriveMaster(cfg, can.Bus(interface="virtual", channel=channel),
+    master = DriveMaster(cfg, make_bus("virtual", channel),
                          lock_actuator=plant.set_locked).start()
     results: dict[str, list[float]] = {"without_feedforward": [], "with_feedforward": []}
     try:

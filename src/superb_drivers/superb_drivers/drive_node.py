@@ -5,6 +5,12 @@ cycle while an axis is enabled, published in batches) and ``diagnostics`` (1 Hz)
 ``drive/command``, ``drive/set_lock`` and the ``drive/run_profile`` action. All safety logic
 lives in the master; this node converts messages and parameters.
 
+The periodic topics are published by one thread of the node (not executor timers): a timer
+callback costs the Python executor ~0.5 ms of wait-set bookkeeping, which at 290 callbacks/s was
+the largest CPU cost of the simulated rig, and the publishing does not depend on the executor the
+node is composed into. :meth:`DriveNode.stop` ends the thread and the master (SYNC) before the
+node is destroyed.
+
 Runs against real hardware (``interface:=socketcan channel:=can0``), against ``sim_drives`` in
 another process (``interface:=unix channel:=/tmp/superb_can.sock``), or composed in ``sim_rig``.
 """
@@ -12,7 +18,10 @@ another process (``interface:=unix channel:=/tmp/superb_can.sock``), or composed
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import threading
+import time
 from collections import deque
 from collections.abc import Callable
 
@@ -30,6 +39,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from superb_drivers.drive.bus import make_bus
@@ -40,6 +50,7 @@ from superb_drivers.drive.limits import (
     resample,
 )
 from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
+from superb_drivers.drive.stop_signal import StopSignal
 from superb_msgs.action import RunProfile
 from superb_msgs.msg import DriveAxisState, DriveState
 from superb_msgs.srv import DriveCommand, SetAxisLock
@@ -178,11 +189,16 @@ class DriveNode(Node):
             self, RunProfile, "drive/run_profile", execute_callback=self._execute,
             goal_callback=lambda _g: GoalResponse.ACCEPT,
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
-        self.create_timer(1.0 / float(g("joint_state_rate").value), self._publish_joint_states)
-        self.create_timer(1.0 / float(g("state_rate").value), self._publish_state)
-        self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(int(g("setpoint_batch").value) * self.period, self._publish_setpoints)
         self._last_lost = 0
+        self._schedule: list[tuple[float, Callable[[], None]]] = [
+            (1.0 / float(g("joint_state_rate").value), self._publish_joint_states),
+            (1.0 / float(g("state_rate").value), self._publish_state),
+            (1.0, self._publish_diagnostics),
+            (int(g("setpoint_batch").value) * self.period, self._publish_setpoints)]
+        self._pub_stop = threading.Event()
+        self._pub_thread = threading.Thread(target=self._publish_loop, name="drive-node-publish",
+                                            daemon=True)
+        self._pub_thread.start()
 
     def _limits(self, joint_names: tuple[str, ...]) -> dict[str, AxisLimits]:
         from superb_kinematics.params import load_params
@@ -198,6 +214,26 @@ class DriveNode(Node):
         return dict(zip(joint_names, lims, strict=False))
 
     # --- publishing ------------------------------------------------------------------------------
+    def _publish_loop(self) -> None:
+        """Every publisher at its own period, on a fixed phase like a ROS timer (a late tick is
+        not repeated: the next one is the next multiple of the period)."""
+        start = time.monotonic()
+        due = [start + period for period, _fn in self._schedule]
+        while True:
+            if self._pub_stop.wait(max(0.0, min(due) - time.monotonic())):
+                return
+            now = time.monotonic()
+            for k, (period, fn) in enumerate(self._schedule):
+                if now < due[k]:
+                    continue
+                due[k] += period * max(1, math.ceil((now - due[k]) / period))
+                try:
+                    fn()
+                except Exception as exc:  # never die silently: log and go on
+                    if self._pub_stop.is_set() or not self.context.ok():
+                        return
+                    self.get_logger().error(f"publishing failed: {exc!r}")
+
     def _on_setpoints(self, stamp: float, positions: list[float], torques: list[float]) -> None:
         if len(self._setpoints) == self._setpoints.maxlen:
             self._setpoints_dropped += 1  # reported in diagnostics, never silent
@@ -363,8 +399,16 @@ class DriveNode(Node):
                                f"{run.max_tracking_error:.2e} rad)")
         return result
 
-    def destroy_node(self) -> None:
+    def stop(self) -> None:
+        """Stop publishing and the master (SYNC, heartbeat; enabled drives quick-stopped); a
+        running profile ends as aborted. Idempotent; the node stays valid until destroyed."""
+        self._pub_stop.set()
+        if self._pub_thread.is_alive() and self._pub_thread is not threading.current_thread():
+            self._pub_thread.join(timeout=2.0)
         self.master.close()
+
+    def destroy_node(self) -> None:
+        self.stop()
         super().destroy_node()
 
 
@@ -378,19 +422,27 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)  # (rclpy.init is not a context manager in this Jazzy)
+    # our own SIGINT/SIGTERM handling: stop in order, then shut the context down (StopSignal)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    try:
-        node = DriveNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    executor = None
+    with StopSignal() as stop:  # also covers the shutdown sequence below
+        try:
+            node = DriveNode()
+            executor = MultiThreadedExecutor(num_threads=4)
+            executor.add_node(node)
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.25)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if node is not None:
+                node.stop()
+            if executor is not None:
+                executor.shutdown(timeout_sec=2.0)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 if __name__ == "__main__":

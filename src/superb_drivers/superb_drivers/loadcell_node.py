@@ -28,8 +28,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
@@ -186,11 +188,16 @@ class LoadCellNode(Node):
                         fd=bool(p["fd"]), arbitration_id=int(p["arbitration_id"]),
                         bus_kwargs=kwargs)
 
-    def destroy_node(self) -> None:
+    def stop(self) -> None:
+        """Stop the worker thread (no more publishing) and the backend reader. Idempotent; the
+        node stays valid until destroyed."""
         self._stop.set()
-        if self._worker.is_alive():
+        if self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(timeout=2.0)
         self.daq.stop()
+
+    def destroy_node(self) -> None:
+        self.stop()
         super().destroy_node()
 
     # --- data path -------------------------------------------------------------------------------
@@ -210,7 +217,7 @@ class LoadCellNode(Node):
                         next_diag += self._diag_period
                         self._publish_diagnostics()
             except Exception as exc:  # never die silently: log and go on
-                if not self.context.ok():
+                if self._stop.is_set() or not self.context.ok():
                     return  # shutting down
                 self.get_logger().error(f"load-cell worker: {exc!r}")
 
@@ -391,9 +398,10 @@ def make_executor(**kwargs: Any) -> Any:
     return EventsExecutor(**kwargs)
 
 
-def spin(executor: Any) -> None:
-    """spin_once in a loop: EventsExecutor.spin() busy-waits and starves timers on this build."""
-    while rclpy.ok():
+def spin(executor: Any, stop: StopSignal | threading.Event | None = None) -> None:
+    """spin_once in a loop: EventsExecutor.spin() busy-waits and starves timers on this build.
+    Returns when the context is shut down or ``stop`` is set."""
+    while rclpy.ok() and not (stop is not None and stop.is_set()):
         executor.spin_once(timeout_sec=0.1)
 
 
@@ -410,19 +418,22 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 def main(args: Sequence[str] | None = None) -> None:
     argv = list(sys.argv if args is None else args)
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)  # (rclpy.init is not a context manager in Jazzy)
+    # our own SIGINT/SIGTERM handling: stop the worker, destroy the node, then shut down
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    try:
-        node = LoadCellNode()
-        executor = make_executor()
-        executor.add_node(node)
-        spin(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignal() as stop:  # also covers the shutdown sequence below
+        try:
+            node = LoadCellNode()
+            executor = make_executor()
+            executor.add_node(node)
+            spin(executor, stop)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if node is not None:
+                node.stop()
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

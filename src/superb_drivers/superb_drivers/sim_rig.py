@@ -12,6 +12,11 @@ Other simulated devices plug in at :func:`add_loadcells` (the documented hook): 
 ``superb_drivers.sim.daq.SimulatedDaq.for_plant(plant)`` and
 ``superb_drivers.loadcell_node.LoadCellNode(daq=...)``; anything else fed by the plant uses
 ``plant.add_step_listener`` or ``plant.state()`` (see ``superb_drivers.sim.plant``).
+
+Shutdown (SIGINT/SIGTERM, exit code 0): :meth:`SimRig.stop` first ends the nodes' threads and the
+SYNC producer (drive master), then the simulated devices; the executor is shut down; then the
+nodes are destroyed and only then the ROS context (rclpy's own signal handler is not installed:
+it would invalidate the context under the still running threads).
 """
 
 from __future__ import annotations
@@ -29,9 +34,11 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from superb_drivers.drive.bus import make_bus
+from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
 
@@ -97,13 +104,28 @@ class SimRig:
     channel: str
     nodes: list[Node] = field(default_factory=list)
     components: list[Any] = field(default_factory=list)
+    _stopped: bool = field(default=False, repr=False)
 
-    def close(self) -> None:
+    def stop(self) -> None:
+        """Stop the activity, nodes still valid: node threads and the SYNC producer (nodes with
+        a ``stop()``), then the simulated devices and drives. Idempotent."""
+        if self._stopped:
+            return
+        self._stopped = True
         for n in reversed(self.nodes):
-            n.destroy_node()
+            stop = getattr(n, "stop", None)
+            if callable(stop):
+                stop()
         for comp in reversed(self.components):
             comp.stop()
         self.drives.stop()
+
+    def close(self) -> None:
+        """:meth:`stop`, then destroy the nodes (the executor must not spin them any more)."""
+        self.stop()
+        for n in reversed(self.nodes):
+            n.destroy_node()
+        self.nodes.clear()
 
 
 def start_q0(params: Any, pose: str) -> tuple[float, float]:
@@ -189,22 +211,30 @@ def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     sys.setswitchinterval(5e-4)  # many threads share one GIL: keep the SYNC thread on time
-    rclpy.init(args=argv)  # (rclpy.init is not a context manager in this Jazzy)
+    # (rclpy.init is not a context manager in this Jazzy); signals: see the module docstring
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     rig = None
-    try:
-        control = SimRigNode()
-        rig = build_sim_rig(control)
-        # 2 threads: the profile action blocks one; more threads cost CPU for nothing
-        executor = MultiThreadedExecutor(num_threads=2)
-        for n in rig.nodes:
-            executor.add_node(n)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if rig is not None:
-            rig.close()
-        rclpy.try_shutdown()
+    executor = None
+    with StopSignal() as stop:  # also covers the shutdown sequence below
+        try:
+            control = SimRigNode()
+            rig = build_sim_rig(control)
+            # 2 threads: the profile action blocks one; more threads cost CPU for nothing
+            executor = MultiThreadedExecutor(num_threads=2)
+            for n in rig.nodes:
+                executor.add_node(n)
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.25)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if rig is not None:
+                rig.stop()
+            if executor is not None:
+                executor.shutdown(timeout_sec=2.0)
+            if rig is not None:
+                rig.close()
+            rclpy.try_shutdown()
     return 0
 
 

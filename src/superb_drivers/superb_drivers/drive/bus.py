@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import queue
 import select
 import socket
 import struct
@@ -24,6 +25,7 @@ import threading
 import time
 
 import can
+from can.interfaces.virtual import VirtualBus
 
 LOG = logging.getLogger(__name__)
 
@@ -202,10 +204,61 @@ class BusBridge:
             os.unlink(self.path)
 
 
+def clone_message(msg: can.Message) -> can.Message:
+    """A copy of ``msg`` (own data buffer) without ``copy.deepcopy``'s generic machinery."""
+    m = can.Message.__new__(can.Message)
+    m.timestamp = msg.timestamp
+    m.arbitration_id = msg.arbitration_id
+    m.is_extended_id = msg.is_extended_id
+    m.is_remote_frame = msg.is_remote_frame
+    m.is_error_frame = msg.is_error_frame
+    m.channel = msg.channel
+    m.dlc = msg.dlc
+    m.data = bytearray(msg.data)
+    m.is_fd = msg.is_fd
+    m.is_rx = msg.is_rx
+    m.bitrate_switch = msg.bitrate_switch
+    m.error_state_indicator = msg.error_state_indicator
+    return m
+
+
+class CheapCopyVirtualBus(VirtualBus):
+    """python-can's virtual bus, sending with :func:`clone_message` instead of ``deepcopy``.
+
+    Same channel registry, same queues, same delivery semantics: it talks to plain virtual buses
+    on the same channel. The stock ``send`` deep-copies every frame for every receiver, which at
+    ~12 us a frame was a third of the master's SYNC-cycle cost (7 frames per ms on the rig).
+    """
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        all_sent = True
+        for bus_queue in self.channel:
+            if bus_queue is self.queue and not self.receive_own_messages:
+                continue
+            msg_copy = clone_message(msg)
+            msg_copy.timestamp = timestamp
+            msg_copy.channel = self.channel_id
+            msg_copy.is_rx = bus_queue is not self.queue
+            try:
+                bus_queue.put(msg_copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+
 def make_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusABC:
     """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``."""
     if interface == "unix":
         return UnixSocketBus(channel)
     if interface == "virtual":
-        return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False)
+        missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",
+                               "receive_own_messages") if not hasattr(bus, a)]
+        if missing:  # another python-can release: keep its own send
+            bus.shutdown()
+            return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        return bus
     return can.Bus(interface=interface, channel=channel, bitrate=bitrate)

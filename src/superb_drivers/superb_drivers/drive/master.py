@@ -25,6 +25,7 @@ import contextlib
 import logging
 import math
 import queue
+import struct
 import threading
 import time
 from collections import deque
@@ -55,6 +56,11 @@ from superb_drivers.drive.units import (
 LOG = logging.getLogger(__name__)
 
 HIST = 512  # cycles of setpoint history (feedback later than this is not checked)
+# the PDO layouts mapped by _map_pdos, packed/unpacked directly in the 1 kHz paths (the generic
+# canopen variable access per object costs more than the rest of the cycle)
+RPDO1 = struct.Struct("<ih")  # target position 0x607A (i32), torque offset 0x60B2 (i16)
+TPDO1 = struct.Struct("<Hih")  # statusword 0x6041 (u16), position 0x6064 (i32), torque 0x6077
+TPDO2 = struct.Struct("<ii")  # velocity 0x606C (i32), following error 0x60F4 (i32)
 COMMANDS = {1: "ENABLE", 2: "DISABLE", 3: "QUICK_STOP", 4: "FAULT_RESET"}
 
 
@@ -228,6 +234,7 @@ class DriveMaster:
         self._hb_late_since: list[tuple[float, int] | None] = [None] * len(self.axes)
         self._last_sync_time = 0.0
         self._started = False
+        self._closed = False
         self.record: list[tuple[float, ...]] | None = None  # optional per-cycle log (benchmarks)
         #: called every cycle while an axis is enabled: (unix time, setpoints rad, torques Nm)
         self.on_setpoints: Callable[[float, list[float], list[float]], None] | None = None
@@ -397,9 +404,7 @@ class DriveMaster:
         def cb(m: canopen.pdo.PdoMap) -> None:
             if len(m.data) != 8:
                 return  # counted as malformed by the frame monitor
-            sw = m[0].raw
-            pos = m[1].raw
-            tq = m[2].raw
+            sw, pos, tq = TPDO1.unpack(m.data)
             with self._state_lock:
                 axis.statusword = sw
                 axis.state = c.decode_statusword(sw)
@@ -416,9 +421,10 @@ class DriveMaster:
         def cb(m: canopen.pdo.PdoMap) -> None:
             if len(m.data) != 8:
                 return
+            vel, fe = TPDO2.unpack(m.data)
             with self._state_lock:
-                axis.velocity = m[0].raw / axis.counts_per_rad
-                axis.drive_following_error = m[1].raw / axis.counts_per_rad
+                axis.velocity = vel / axis.counts_per_rad
+                axis.drive_following_error = fe / axis.counts_per_rad
         return cb
 
     def _make_heartbeat_cb(self, k: int) -> Callable[[int, bytearray, float], None]:
@@ -519,11 +525,10 @@ class DriveMaster:
                     # track the actual position so that ENABLE is bumpless
                     axis.position_setpoint = axis.position
                     axis.torque_setpoint = 0.0
-                r1 = node.rpdo[1]
-                r1[0].raw = max(INT32_MIN, min(INT32_MAX, round(
-                    axis.position_setpoint * axis.counts_per_rad)))
-                r1[1].raw = nm_to_permille(axis.torque_setpoint, axis.rated_torque)
-                r1.transmit()
+                self.network.send_message(node.rpdo[1].cob_id, RPDO1.pack(
+                    max(INT32_MIN, min(INT32_MAX, round(
+                        axis.position_setpoint * axis.counts_per_rad))),
+                    nm_to_permille(axis.torque_setpoint, axis.rated_torque)))
             m = self._cycles + 1  # the SYNC about to be sent
             self._hist[m % HIST] = [a.position_setpoint for a in self.axes]
             self._hist_tag[m % HIST] = m
@@ -818,10 +823,18 @@ class DriveMaster:
         return True
 
     def close(self) -> None:
-        """Stop the loop and the heartbeat, leave the drives disabled (best effort)."""
+        """Stop the loop and the heartbeat, leave the drives quick-stopped (best effort); a
+        running profile ends as aborted. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        with self._state_lock:
+            run = self._run
+            if run is not None and not run.done.is_set():
+                self._finish_run(run, False, "aborted: drive master closed")
         if self._started:
             for k, axis in enumerate(self.axes):
                 if axis.enabled:

@@ -115,7 +115,9 @@ def sine_motion(q0: Sequence[float], axis: int | None = None, amplitude: float =
 
 
 class PlantMotion:
-    """Motion of the simulated plant, recorded through its step listener.
+    """Motion of the simulated plant, recorded through its chunk listener (one call per plant
+    step, i.e. per SYNC, with the states of all its sub-steps; the per-sub-step listener for a
+    plant without chunks).
 
     The DAQ runs free on host time, like a real one. Plant time is mapped to host time by the
     smallest (host - plant) offset seen over the last second (the plant's least delayed steps);
@@ -126,16 +128,36 @@ class PlantMotion:
     def __init__(self, plant: Any, delay_s: float = 0.01, max_history_s: float = 1.0) -> None:
         self._lock = threading.Lock()
         self._rows: list[tuple[float, ...]] = []
+        self._chunks: list[np.ndarray] = []  # (n, 7) blocks [t, q, qd, qdd], oldest first
+        self._chunk_rows = 0
         self._max_rows = int(max_history_s / float(getattr(plant, "substep", 1e-4)))
         self._plant = plant
         self.delay_s = delay_s
         st = plant.state()
         self._offsets: list[tuple[float, float]] = [(time.monotonic(), time.monotonic() - st.t)]
         self._tail = np.array([[st.t, *st.q, *st.qd, *st.qdd]], dtype=float)
-        plant.add_step_listener(self._on_step)
+        self._chunked = hasattr(plant, "add_chunk_listener")
+        if self._chunked:
+            plant.add_chunk_listener(self._on_chunk)
+        else:
+            plant.add_step_listener(self._on_step)
 
     def close(self) -> None:
-        self._plant.remove_step_listener(self._on_step)
+        if self._chunked:
+            self._plant.remove_chunk_listener(self._on_chunk)
+        else:
+            self._plant.remove_step_listener(self._on_step)
+
+    def _on_chunk(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+        block = np.column_stack((t, q, qd, qdd))
+        mono = time.monotonic()
+        t_last = float(t[-1])
+        with self._lock:
+            self._chunks.append(block)
+            self._chunk_rows += block.shape[0]
+            while self._chunk_rows - self._chunks[0].shape[0] >= self._max_rows:
+                self._chunk_rows -= self._chunks.pop(0).shape[0]
+            self._note_offset(mono, t_last)
 
     def _on_step(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         row = (t, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]), float(qdd[0]),
@@ -145,12 +167,16 @@ class PlantMotion:
             self._rows.append(row)
             if len(self._rows) > self._max_rows:
                 del self._rows[: len(self._rows) - self._max_rows]
-            if mono - self._offsets[-1][0] > 0.05:
-                self._offsets.append((mono, mono - t))
-                while len(self._offsets) > 20:
-                    self._offsets.pop(0)
-            elif mono - t < self._offsets[-1][1]:
-                self._offsets[-1] = (self._offsets[-1][0], mono - t)
+            self._note_offset(mono, t)
+
+    def _note_offset(self, mono: float, t: float) -> None:
+        """Keep the smallest host - plant offset per 50 ms of host time, for the last 20."""
+        if mono - self._offsets[-1][0] > 0.05:
+            self._offsets.append((mono, mono - t))
+            while len(self._offsets) > 20:
+                self._offsets.pop(0)
+        elif mono - t < self._offsets[-1][1]:
+            self._offsets[-1] = (self._offsets[-1][0], mono - t)
 
     def offset(self) -> float:
         """Host monotonic time minus plant time."""
@@ -163,7 +189,11 @@ class PlantMotion:
     def sample(self, t: np.ndarray) -> MotionArrays:
         with self._lock:
             rows, self._rows = self._rows, []
-        hist = self._tail if not rows else np.vstack([self._tail, np.asarray(rows)])
+            chunks, self._chunks, self._chunk_rows = self._chunks, [], 0
+        parts = [self._tail, *chunks]
+        if rows:
+            parts.append(np.asarray(rows))
+        hist = self._tail if len(parts) == 1 else np.vstack(parts)
         self._tail = hist[-2:]
         tp = np.asarray(t) - self.offset()
         ts = hist[:, 0]

@@ -141,6 +141,7 @@ class SimulatedDrive:
         self._suspect_rpdo = False
         self._error_code = 0
         self._cfg: dict[str, float] = {}
+        self._cfg_gen = 0  # bumped by every invalidation (a build racing with one is dropped)
         if rated_torque_nm is not None:
             self.node.data_store.setdefault(c.RATED_TORQUE, {})[0] = struct.pack(
                 "<I", int(rated_torque_nm * 1000))
@@ -197,7 +198,13 @@ class SimulatedDrive:
             self._hb_last = None
             self._hb_lost = False
         if index not in (c.TARGET_POSITION, c.TORQUE_OFFSET, c.CONTROLWORD):
-            self._cfg.clear()  # configuration may have changed: re-read at the next cycle
+            # configuration may have changed: re-read at the next cycle (a new dict, never
+            # cleared in place: the servo loop of another thread may hold the old one)
+            self._invalidate_config()
+
+    def _invalidate_config(self) -> None:
+        self._cfg_gen += 1
+        self._cfg = {}
 
     def _validate_pdo_write(self, index: int, subindex: int, data: bytes) -> None:
         is_map = index in (0x1600, 0x1601, 0x1A00, 0x1A01)
@@ -315,9 +322,12 @@ class SimulatedDrive:
 
     # --- configuration cache ---------------------------------------------------------------------
     def _config(self) -> dict[str, float]:
-        if not self._cfg:
+        cfg = self._cfg
+        if not cfg:
+            gen = self._cfg_gen
             rated = float(self.get(c.RATED_TORQUE)) / 1000.0
-            self._cfg.update(
+            hb = int(self.get(c.CONSUMER_HEARTBEAT, 1))
+            cfg = dict(
                 rated=rated,
                 kp=float(self.get(c.SERVO_KP)), kd=float(self.get(c.SERVO_KD)),
                 ki=float(self.get(c.SERVO_KI)),
@@ -328,8 +338,11 @@ class SimulatedDrive:
                 pmax=float(self.get(c.SOFTWARE_POSITION_LIMIT, 2)) / COUNTS_PER_RAD,
                 mode=float(self.get(c.MODES_OF_OPERATION)),
                 cycle=float(self.get(c.COMM_CYCLE_PERIOD)) * 1e-6,
+                hb_consumer=float(hb),  # 0x1016 sub 1: producer id << 16 | time ms
             )
-        return self._cfg
+            if gen == self._cfg_gen:
+                self._cfg = cfg
+        return cfg
 
     # --- PDO -------------------------------------------------------------------------------------
     def _parse_pdos(self) -> None:
@@ -421,40 +434,47 @@ class SimulatedDrive:
 
     def torque(self, t: float, dt: float) -> float:
         """Servo loop, one plant sub-step: returns the motor torque (Nm)."""
-        cfg = self._config()
+        cfg = self._cfg or self._config()
         pos = self.plant.encoder_counts(self.axis) / COUNTS_PER_RAD
-        if self._pos_prev is None:
-            self._pos_prev = pos
-        raw_vel = (pos - self._pos_prev) / dt
+        pos_prev = self._pos_prev
+        if pos_prev is None:
+            pos_prev = pos
+        raw_vel = (pos - pos_prev) / dt
         self._pos_prev = pos
         alpha = min(1.0, dt * 2 * math.pi * 1000.0)  # 1 kHz velocity filter
-        self._vel_est += alpha * (raw_vel - self._vel_est)
+        vel = self._vel_est = self._vel_est + alpha * (raw_vel - self._vel_est)
         state = self.state
         tau = 0.0
         if state == State.OPERATION_ENABLED:
-            s = min(max((t - self._cycle_t0) / self._cycle_T, 0.0), 1.0)
-            ref = self._target_prev + (self._target - self._target_prev) * s
-            err = ref - pos
-            self._integral += err * dt
-            if cfg["ki"] > 0:
-                lim = cfg["tau_max"] / cfg["ki"]
-                self._integral = min(max(self._integral, -lim), lim)
-            tau = (cfg["kp"] * err + cfg["kd"] * (self._target_vel - self._vel_est)
-                   + cfg["ki"] * self._integral + self._tau_offset)
-            self._check_following_error(abs(err), t, cfg)
-        elif state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE) and self._ramp:
+            s = (t - self._cycle_t0) / self._cycle_T
+            s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+            tp = self._target_prev
+            err = tp + (self._target - tp) * s - pos
+            integral = self._integral + err * dt
+            ki = cfg["ki"]
+            if ki > 0:
+                lim = cfg["tau_max"] / ki
+                integral = min(max(integral, -lim), lim)
+            self._integral = integral
+            tau = (cfg["kp"] * err + cfg["kd"] * (self._target_vel - vel)
+                   + ki * integral + self._tau_offset)
+            aerr = abs(err)
+            if aerr <= cfg["fe_window"] and self._fe_since is None and not self._fe_flag:
+                pass  # within the window, nothing to reset (the common case)
+            else:
+                self._check_following_error(aerr, t, cfg)
+        elif state in _RAMPING and self._ramp:
             r = self._ramp
             v_ref = math.copysign(max(abs(r.v0) - r.decel * (t - r.t0), 0.0), r.v0)
             r.p_ref += v_ref * dt
-            tau = cfg["kp"] * (r.p_ref - pos) + cfg["kd"] * (v_ref - self._vel_est)
-            if (v_ref == 0.0 and abs(self._vel_est) < 0.02) or t - r.t0 > 2.0 + abs(r.v0) / r.decel:
+            tau = cfg["kp"] * (r.p_ref - pos) + cfg["kd"] * (v_ref - vel)
+            if (v_ref == 0.0 and abs(vel) < 0.02) or t - r.t0 > 2.0 + abs(r.v0) / r.decel:
                 self._ramp_done(r)
         lim = cfg["tau_max"]
         if tau > lim or tau < -lim:
             tau = math.copysign(lim, tau)
             self._limit_active = True
-        self._tau_cmd = tau if state in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE,
-                                         State.FAULT_REACTION_ACTIVE) else 0.0
+        self._tau_cmd = tau if state in _POWERED else 0.0
         return self._tau_cmd
 
     def _ramp_done(self, ramp: _Ramp) -> None:
@@ -484,7 +504,7 @@ class SimulatedDrive:
         An expiry must be seen on two consecutive watchdog ticks: frames that are queued but not
         yet processed (this process was descheduled) get one tick to arrive.
         """
-        hb = int(self.get(c.CONSUMER_HEARTBEAT, 1))
+        hb = int(self._config()["hb_consumer"])
         hb_time = (hb & 0xFFFF) / 1000.0
         hb_late = (hb_time > 0 and self._hb_last is not None and not self._hb_lost
                    and now - self._hb_last > hb_time)
@@ -504,7 +524,7 @@ class SimulatedDrive:
         self._suspect_rpdo = rpdo_late
 
     def heartbeat_producer_id(self) -> int | None:
-        hb = int(self.get(c.CONSUMER_HEARTBEAT, 1))
+        hb = int(self._config()["hb_consumer"])
         return (hb >> 16) & 0x7F if hb & 0xFFFF else None
 
     def on_heartbeat(self, now: float) -> None:
@@ -519,6 +539,8 @@ class SimulatedDrive:
 
 
 RPDO_COMM = c.RPDO_COMM
+_RAMPING = (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
+_POWERED = (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
 
 
 class SimulatedDriveSet:
@@ -587,7 +609,7 @@ class SimulatedDriveSet:
                     d.node.nmt.stop_heartbeat()
                     if cmd == 129:
                         d.node.data_store.clear()
-                        d._cfg.clear()
+                        d._invalidate_config()
                         d._ramp = None
                         d._error_code = 0
                     d._pdo_dirty = True

@@ -17,9 +17,17 @@ implicit. :meth:`force_motion` is a test hook that moves a locked axis anyway (a
 a smooth (cosine) displacement of ``delta`` rad over ``duration`` s.
 
 Listeners for other simulated devices (the simulated DAQ computes base reactions from the true
-state): ``plant.add_step_listener(fn)`` calls ``fn(t, q, qd, qdd)`` after every sub-step (10 kHz of
-simulated time; q, qd, qdd are fresh numpy arrays of shape (2,)); ``plant.state()`` returns a
-:class:`PlantState` snapshot. Both are thread-safe with respect to :meth:`step`.
+state): ``plant.add_chunk_listener(fn)`` calls ``fn(t, q, qd, qdd)`` once per :meth:`step` with
+the states after each of its sub-steps (t (n,), q, qd, qdd (n, 2) fresh numpy arrays; the cheap
+way, 1 kHz of calls in lock-step with SYNC); ``plant.add_step_listener(fn)`` calls
+``fn(t, q, qd, qdd)`` after every sub-step (10 kHz of simulated time; q, qd, qdd of shape (2,));
+``plant.state()`` returns a :class:`PlantState` snapshot. All are thread-safe with respect to
+:meth:`step`.
+
+Cost: the sub-steps are a feedback recursion (the drives' servo loops read the encoder at every
+sub-step), so they run one by one in a tight loop; listener states are recorded as plain floats
+and turned into arrays once per step; M(q) and G(q) are not re-evaluated while q has not changed
+(a plant at rest costs no model calls).
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import numpy as np
 from superb_drivers.drive.units import COUNTS_PER_RAD
 
 StepListener = Callable[[float, np.ndarray, np.ndarray, np.ndarray], None]
+ChunkListener = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
 BUILDS = ("balanced", "unbalanced")
 
@@ -97,6 +106,7 @@ class Plant:
             raise ValueError("substep must be > 0 and model_period >= 0")
         self.model_period = model_period
         self._model_t = -math.inf
+        self._model_q: tuple[float, float] | None = None  # q at which _M, _G were evaluated
         self._M = np.eye(2)
         self._G = np.zeros((3, 2))
         self.dynamics = dynamics
@@ -111,6 +121,7 @@ class Plant:
         self._locked = [False, False]
         self._forced: list[tuple[float, float, float, float] | None] = [None, None]
         self._listeners: list[StepListener] = []
+        self._chunk_listeners: list[ChunkListener] = []
 
     # --- listeners / inspection ------------------------------------------------------------------
     def add_step_listener(self, fn: StepListener) -> None:
@@ -121,6 +132,16 @@ class Plant:
     def remove_step_listener(self, fn: StepListener) -> None:
         with self._lock:
             self._listeners.remove(fn)
+
+    def add_chunk_listener(self, fn: ChunkListener) -> None:
+        """Call ``fn(t, q, qd, qdd)`` once per :meth:`step` with the states after each of its
+        sub-steps: t (n,), q, qd, qdd (n, 2) (from the stepping thread)."""
+        with self._lock:
+            self._chunk_listeners.append(fn)
+
+    def remove_chunk_listener(self, fn: ChunkListener) -> None:
+        with self._lock:
+            self._chunk_listeners.remove(fn)
 
     def state(self) -> PlantState:
         with self._lock:
@@ -173,54 +194,89 @@ class Plant:
         n = max(1, round(duration / self.substep))
         dt = duration / n
         with self._lock:
+            q = self._q
+            qd = self._qd
+            qdd = self._qdd
             if self._t - self._model_t >= self.model_period - 1e-12:
-                self._M, self._G = self.dynamics.model_terms(np.array(self._q))
+                # M and G depend on q only: at rest (q bit-identical) the last ones still hold
+                qkey = (q[0], q[1])
+                if qkey != self._model_q:
+                    self._M, self._G = self.dynamics.model_terms(np.array(q))
+                    self._model_q = qkey
                 self._model_t = self._t
             M, G = self._M, self._G
             m00, m01, m10, m11 = float(M[0, 0]), float(M[0, 1]), float(M[1, 0]), float(M[1, 1])
             g00, g01, g10, g11, g20, g21 = (float(x) for x in G.ravel())
+            det = m00 * m11 - m01 * m10
             fr = self.dynamics.friction
+            locked = self._locked
+            listeners = self._listeners
+            record = bool(self._chunk_listeners)
+            rows: list[tuple[float, float, float, float, float, float, float]] = []
+            t = self._t
             for _ in range(n):
-                t0, t1 = torque_fn(self._t)
+                t0, t1 = torque_fn(t)
                 self._tau = [t0, t1]
-                v0, v1 = self._qd
+                v0, v1 = qd
                 h0 = g00 * v0 * v0 + g10 * v1 * v1 + g20 * v0 * v1
                 h1 = g01 * v0 * v0 + g11 * v1 * v1 + g21 * v0 * v1
                 r0 = t0 - h0 - fr(v0)
                 r1 = t1 - h1 - fr(v1)
-                held = [self._locked[0], self._locked[1]]
-                acc = [0.0, 0.0]
-                forced_state = [self._forced_motion(k, self._t + dt) for k in (0, 1)]
-                if held[0] and held[1]:
-                    pass
-                elif held[0]:
-                    a0 = forced_state[0][2] if forced_state[0] else 0.0
-                    acc = [a0, (r1 - m10 * a0) / m11]
-                elif held[1]:
-                    a1 = forced_state[1][2] if forced_state[1] else 0.0
-                    acc = [(r0 - m01 * a1) / m00, a1]
+                held0, held1 = locked[0], locked[1]
+                if not (held0 or held1):
+                    a0 = (m11 * r0 - m01 * r1) / det
+                    a1 = (-m10 * r0 + m00 * r1) / det
+                    qdd[0] = a0
+                    qdd[1] = a1
+                    v0 += a0 * dt
+                    v1 += a1 * dt
+                    qd[0] = v0
+                    qd[1] = v1
+                    q[0] += v0 * dt
+                    q[1] += v1 * dt
                 else:
-                    det = m00 * m11 - m01 * m10
-                    acc = [(m11 * r0 - m01 * r1) / det, (-m10 * r0 + m00 * r1) / det]
-                for k in (0, 1):
-                    if held[k]:
-                        fs = forced_state[k]
-                        if fs is not None:
-                            self._q[k], self._qd[k], self._qdd[k] = fs
-                        else:
-                            self._qd[k] = 0.0
-                            self._qdd[k] = 0.0
-                    else:
-                        self._qdd[k] = acc[k]
-                        self._qd[k] += acc[k] * dt
-                        self._q[k] += self._qd[k] * dt
-                self._t += dt
-                if self._listeners:
-                    q = np.array(self._q)
-                    qd = np.array(self._qd)
-                    qdd = np.array(self._qdd)
-                    for fn in self._listeners:
-                        fn(self._t, q, qd, qdd)
+                    self._step_held(t + dt, dt, r0, r1, m00, m01, m10, m11)
+                t += dt
+                self._t = t
+                if listeners:
+                    aq, aqd, aqdd = np.array(q), np.array(qd), np.array(qdd)
+                    for fn in listeners:
+                        fn(t, aq, aqd, aqdd)
+                if record:
+                    rows.append((t, q[0], q[1], qd[0], qd[1], qdd[0], qdd[1]))
+            if record:
+                arr = np.array(rows)
+                ts, aq = arr[:, 0], arr[:, 1:3]
+                aqd, aqdd = arr[:, 3:5], arr[:, 5:7]
+                for cfn in self._chunk_listeners:
+                    cfn(ts, aq, aqd, aqdd)
+
+    def _step_held(self, t_next: float, dt: float, r0: float, r1: float, m00: float,
+                   m01: float, m10: float, m11: float) -> None:
+        """One sub-step with at least one axis held by its lock (forced motion possible)."""
+        held = [self._locked[0], self._locked[1]]
+        acc = [0.0, 0.0]
+        forced_state = [self._forced_motion(k, t_next) for k in (0, 1)]
+        if held[0] and held[1]:
+            pass
+        elif held[0]:
+            a0 = forced_state[0][2] if forced_state[0] else 0.0
+            acc = [a0, (r1 - m10 * a0) / m11]
+        else:
+            a1 = forced_state[1][2] if forced_state[1] else 0.0
+            acc = [(r0 - m01 * a1) / m00, a1]
+        for k in (0, 1):
+            if held[k]:
+                fs = forced_state[k]
+                if fs is not None:
+                    self._q[k], self._qd[k], self._qdd[k] = fs
+                else:
+                    self._qd[k] = 0.0
+                    self._qdd[k] = 0.0
+            else:
+                self._qdd[k] = acc[k]
+                self._qd[k] += acc[k] * dt
+                self._q[k] += self._qd[k] * dt
 
     def _forced_motion(self, axis: int, t: float) -> tuple[float, float, float] | None:
         """(q, qd, qdd) of a forced locked-axis motion at time t, or None."""
