@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,6 +42,7 @@ from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
 
+BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
                     Parameter("drive_consumer_timeout", value=1.0),
@@ -74,10 +75,33 @@ class SimRigNode(Node):
         self.declare_parameter("drive_node_ids", [1, 2], _desc(
             "node ids of the simulated drives", ParameterType.PARAMETER_INTEGER_ARRAY))
         self.plant: Plant | None = None
+        self.build_followers: list[Any] = []  # other simulated devices with set_build(build)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_subscription(JointState, "sim/force_lock_slip", self._on_slip, 10)
 
     def value(self, name: str) -> Any:
         return self.get_parameter(name).value
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """``build`` may change at run time (the counter-masses are swapped between runs): the
+        plant and the simulated DAQ follow, but only while the mechanism is at rest."""
+        for param in params:
+            if param.name != "build" or self.plant is None:
+                continue
+            build = param.value
+            if build not in ("balanced", "unbalanced"):
+                return SetParametersResult(
+                    successful=False, reason=f"build must be balanced or unbalanced, not {build!r}")
+            qd = self.plant.state().qd
+            if float(np.max(np.abs(qd))) > BUILD_SWAP_MAX_SPEED:
+                return SetParametersResult(
+                    successful=False, reason="the counter-masses can only be swapped at rest "
+                    f"(actuator speed {float(np.max(np.abs(qd))):.3f} rad/s)")
+            self.plant.set_build(build)
+            for follower in self.build_followers:
+                follower.set_build(build)
+            self.get_logger().info(f"simulated rig rebuilt: {build}")
+        return SetParametersResult(successful=True)
 
     def _on_slip(self, msg: JointState) -> None:
         if self.plant is None or len(msg.name) != len(msg.position):
@@ -155,6 +179,7 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
     daq = SimulatedDaq.for_plant(rig.plant, channel=f"{rig.channel}_loadcell")
     daq.start()
     rig.components.append(daq)
+    control.build_followers.append(daq)
     overrides = []
     if control.value("relaxed_timeouts"):
         # the simulator thread shares the CPU with the plant: allow it a longer stall before

@@ -198,3 +198,26 @@ def test_killing_drive_node_stops_the_drives(ros_graph, tmp_path):
         assert time.monotonic() - t_kill < 8.0
     finally:
         net.disconnect()
+
+
+def test_build_parameter_swaps_the_simulated_build_at_rest(ros_graph):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    start_rig(ros_graph)
+    node = ros_graph.node
+    set_client = node.create_client(SetParameters, "sim_rig/set_parameters")
+    get_client = node.create_client(GetParameters, "sim_rig/get_parameters")
+
+    def set_build(value: str):
+        param = Parameter(name="build", value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value=value))
+        return ros_graph.call(set_client, SetParameters.Request(parameters=[param])).results[0]
+
+    assert set_build("unbalanced").successful
+    got = ros_graph.call(get_client, GetParameters.Request(names=["build"]))
+    assert got.values[0].string_value == "unbalanced"
+    refused = set_build("half-balanced")
+    assert not refused.successful and "balanced or unbalanced" in refused.reason
+    got = ros_graph.call(get_client, GetParameters.Request(names=["build"]))
+    assert got.values[0].string_value == "unbalanced"

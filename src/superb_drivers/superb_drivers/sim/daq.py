@@ -328,6 +328,10 @@ class SimulatedDaq:
         self.on_error: Callable[[BaseException], None] | None = None
         self._owns_motion = False
 
+    def set_build(self, build: str) -> None:
+        """Compute the reactions of another build from now on (the plant was rebuilt)."""
+        self._reactions = ModelReactions(self._reactions.params, build)
+
     @classmethod
     def for_plant(cls, plant: Any, channel: str = "loadcell", config: SimDaqConfig | None = None,
                   **kwargs: Any) -> SimulatedDaq:

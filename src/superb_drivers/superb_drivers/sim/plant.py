@@ -123,6 +123,14 @@ class Plant:
         self._listeners: list[StepListener] = []
         self._chunk_listeners: list[ChunkListener] = []
 
+    def set_build(self, build: str) -> None:
+        """Swap the mechanism's build (counter-masses fitted or removed) between runs."""
+        dynamics = ModelDynamics(self.dynamics.params, build, self.dynamics.friction_on)
+        with self._lock:
+            self.dynamics = dynamics
+            self._model_q = None  # M(q), G(q) of the new build at the next step
+            self._model_t = -math.inf
+
     # --- listeners / inspection ------------------------------------------------------------------
     def add_step_listener(self, fn: StepListener) -> None:
         """Call ``fn(t, q, qd, qdd)`` after every sub-step (from the stepping thread)."""

@@ -59,3 +59,14 @@ def test_encoder_is_quantised():
     p = make_plant(q0=(0.1, -3.0))
     assert p.encoder_counts(0) == round(0.1 * COUNTS_PER_RAD)
     assert abs(p.encoder_counts(0) / COUNTS_PER_RAD - 0.1) <= 0.5 / COUNTS_PER_RAD
+
+
+def test_set_build_swaps_the_dynamics_like_a_fresh_plant_of_that_build():
+    swapped, fresh = make_plant(build="balanced"), make_plant(build="unbalanced")
+    swapped.set_build("unbalanced")
+    for plant in (swapped, fresh):
+        plant.step(lambda t: (3.0, -2.0), 0.01)
+    assert swapped.dynamics.build == "unbalanced"
+    assert np.array_equal(swapped.state().q, fresh.state().q)
+    with pytest.raises(ValueError):
+        swapped.set_build("half")
