@@ -2,8 +2,10 @@
 
     ros2 run superb_experiments analyze PATH [--baseline PATH] [--json] [--plots DIR]
 
-PATH is a run folder (a bag plus run.yaml) or a campaign folder of runs. Exit code 0 when every
-run was analysed, 2 when a run could not be (the message names the bag and the problem).
+PATH is a run folder (a bag plus run.yaml) or a campaign folder of runs. Runs that were not
+completed (stop reason aborted, crashed, interrupted, or none) are listed with their status but
+left out of the reductions (--include-aborted keeps them). Exit code 0 when every run was
+analysed, 2 when a run could not be (the message names the bag and the problem).
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "Markdown tables")
     ap.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
     ap.add_argument("--csv", metavar="DIR", help="write runs.csv, reductions.csv, sweeps.csv")
+    ap.add_argument("--include-aborted", action="store_true",
+                    help="use aborted, crashed, interrupted and incomplete runs in the "
+                    "reductions too (they stay flagged)")
     ap.add_argument("--lowpass-hz", type=float, default=d.lowpass_hz,
                     help="zero-phase Butterworth low-pass for the reported maxima, Hz "
                     "(0 = raw; default %(default)s)")
@@ -68,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     from superb_experiments.analysis.report import markdown, to_json, write_csv
 
     try:
-        res = analyze_campaign(args.path, args.baseline, opts)
+        res = analyze_campaign(args.path, args.baseline, opts,
+                               include_excluded=args.include_aborted)
     except BagError as err:
         print(f"analyze: {err}", file=sys.stderr)
         return 2
@@ -83,6 +89,14 @@ def main(argv: list[str] | None = None) -> int:
 
         for p in plot_campaign(res, args.plots, opts.lowpass_hz):
             print(f"analyze: wrote {p}", file=sys.stderr)
+    use = "used anyway (--include-aborted)" if args.include_aborted else \
+        "left out of the reductions"
+    for r in res.excluded:
+        print(f"analyze: {r.id}: run {r.status} (stop reason: {r.stop_reason or 'none'}): "
+              f"{use}", file=sys.stderr)
+    for k in res.skipped:
+        print(f"analyze: {k.id}: run {k.status} (stop reason: {k.stop_reason or 'none'}), bag "
+              f"not analysable: {k.error}", file=sys.stderr)
     for e in res.errors:
         print(f"analyze: {e}", file=sys.stderr)
     return 2 if res.errors else 0

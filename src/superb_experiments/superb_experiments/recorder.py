@@ -7,11 +7,20 @@ elapses or SIGINT/SIGTERM. Messages are received serialized (``raw=True``) on an
 and written as bytes by ``recorder_core.SegmentedBagWriter`` (see docs/recording.md). The run
 metadata (superb_msgs/RunMetadata) is published latched on ``experiment/metadata``, written into
 the bag at start and stop, and kept beside the bag as ``run.yaml``.
+
+A stop (service, ``--duration``, signal) first *drains*: recording goes on until every live topic
+has delivered a message dated at or after the stop time, or ``stop_drain_timeout`` expires
+(``recorder_core.StopDrain``), so messages still in flight are not lost. The services run on a
+second node (``recorder_services``) in its own thread, because the stop answer has to wait for
+the drain while the EventsExecutor (no asynchronous service callbacks) keeps receiving; the
+requests themselves execute on the executor's thread (``create_task``), so the bag writer is
+only ever touched by that one thread.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
 import os
@@ -20,8 +29,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import metadata as importlib_metadata
@@ -35,7 +45,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -61,10 +71,14 @@ from ruamel.yaml import YAML, YAMLError
 
 from superb_experiments.bagio import custom_types
 from superb_experiments.recorder_core import (
+    STAMP_CLOCK_TOLERANCE_NS,
     RecordingError,
     RunExistsError,
     SegmentedBagWriter,
+    StopDrain,
     dump_yaml,
+    header_stamp_ns,
+    message_has_header,
     write_text_atomic,
 )
 from superb_msgs.msg import RunMetadata
@@ -84,6 +98,10 @@ KNOWN_TYPES = {
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 DEFAULT_TOPICS = list(KNOWN_TYPES)
+#: Published on events, not streamed: a stop cannot wait for their next message
+#: (the sequencer, which calls recorder/stop, publishes experiment/status itself).
+DEFAULT_DRAIN_EXCLUDE = ["experiment/status", "diagnostics"]
+SIGNAL_DRAIN_MAX_S = 1.0  # SIGINT/SIGTERM: drain at most this long (a second signal: at once)
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.\-]*")
 METADATA_QOS = QoSProfile(
     depth=1,
@@ -189,6 +207,12 @@ class Recording:
     rename_note: str = ""
     user_meta: Any = None
     last_progress: dict[str, int] = field(default_factory=dict)
+    last_rx: dict[str, tuple[int, Any]] = field(default_factory=dict)  # topic -> (ns, data)
+    drain: StopDrain | None = None
+    drain_reason: str = ""
+    drain_timer: Any = None
+    drain_report: dict[str, Any] | None = None
+    waiters: list[Callable[[tuple[bool, str, str, int]], None]] = field(default_factory=list)
 
 
 class Recorder(Node):
@@ -213,6 +237,12 @@ class Recorder(Node):
         self._declare("fsync", True, "fsync each segment when it is closed (power-loss safety)")
         self._declare("on_exists", "refuse",
                       "when the run folder exists: refuse, or rename (append _2, _3, ...)")
+        self._declare("stop_drain_timeout", 2.0,
+                      "s; at a stop, keep recording until every live topic delivered a message "
+                      "stamped at or after the stop time, at most this long (0 = close at once)",
+                      FloatingPointRange(from_value=0.0, to_value=60.0))
+        self._declare("stop_drain_exclude", DEFAULT_DRAIN_EXCLUDE,
+                      "topics a stop does not wait for (published on events or rarely)")
         self.add_on_set_parameters_callback(self._check_params)
 
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -225,6 +255,7 @@ class Recorder(Node):
         self.subs: dict[str, Any] = {}
         self.sub_types: dict[str, str] = {}
         self.sub_reliability: dict[str, ReliabilityPolicy] = {}
+        self.has_header: dict[str, bool] = {}  # by fully qualified topic
         for entry in self.get_parameter("topics").value:
             name, msgtype = parse_topic_entry(entry)
             if name != METADATA_TOPIC:  # our own output, written directly
@@ -235,8 +266,6 @@ class Recorder(Node):
         self._now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
         self._discover_ticks = 0
         self.meta_pub = self.create_publisher(RunMetadata, METADATA_TOPIC, METADATA_QOS)
-        self.create_service(StartRecording, "recorder/start", self._on_start)
-        self.create_service(StopRecording, "recorder/stop", self._on_stop)
         self._discover()
         self.create_timer(1.0, self._discover)
         seg = float(self.get_parameter("segment_duration").value)
@@ -330,6 +359,7 @@ class Recorder(Node):
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
         topic = self._fq(name)
+        self.has_header[topic] = message_has_header(self.typestore, msgtype)
         self.subs[name] = self.create_subscription(
             msg_class, name, lambda data, t=topic, m=msgtype: self._on_message(t, m, data), qos,
             raw=True,
@@ -341,12 +371,19 @@ class Recorder(Node):
         rec = self.recording
         if rec is None:
             return
+        now = self._now_ns()
         try:
             if topic not in rec.writer.topics:
                 rec.writer.add_topic(topic, msgtype, self._offered(topic))
-            rec.writer.write(topic, self._now_ns(), data)
+            rec.writer.write(topic, now, data)
         except (OSError, RecordingError) as exc:
             self._fail(exc)
+            return
+        rec.last_rx[topic] = (now, data)  # a reference: the writer has copied the bytes
+        if rec.drain is not None:
+            rec.drain.observe(topic, data, now)
+            if rec.drain.complete:
+                self._finish_drain()
 
     def _offered(self, topic: str) -> list[Qos]:
         return [to_bag_qos(q) for q in self._publisher_qos(topic)]
@@ -422,6 +459,12 @@ class Recorder(Node):
                         last["bag_path"], last["messages"])
             return False, "not recording", "", 0
         self.recording = None
+        if rec.drain is not None:  # stopped while draining (e.g. disk full): report so far
+            rec.drain_report = rec.drain.finish()
+            rec.drain = None
+        if rec.drain_timer is not None:
+            self.destroy_timer(rec.drain_timer)
+            rec.drain_timer = None
         reason = reason or "stopped"
         rec.metadata.stop_reason = reason
         rec.metadata.header.stamp = self.get_clock().now().to_msg()
@@ -444,12 +487,95 @@ class Recorder(Node):
         self.last_stop = {"stop_reason": reason, "bag_path": str(rec.run_dir), "messages": count}
         message += (f"stopped ({reason}): {count} messages, {rec.writer.byte_count / 1e6:.1f} MB "
                     f"in {len(rec.writer.segments)} segments at {rec.run_dir}")
+        if rec.drain_report is not None:
+            d = rec.drain_report
+            message += f"; drained {d['duration_s']:.3f} s"
+            if d["timed_out"]:
+                message += f" (timed out waiting for {', '.join(d['timed_out'])})"
         # rclpy fixes a call site's severity on first use: one call site per severity
         if ok:
             self.get_logger().info(message)
         else:
             self.get_logger().error(message)
-        return ok, message, str(rec.run_dir), count
+        result = (ok, message, str(rec.run_dir), count)
+        for waiter in rec.waiters:
+            waiter(result)
+        rec.waiters.clear()
+        return result
+
+    @property
+    def draining(self) -> bool:
+        return self.recording is not None and self.recording.drain is not None
+
+    def request_stop(self, reason: str,
+                     on_done: Callable[[tuple[bool, str, str, int]], None] | None = None,
+                     max_drain_s: float | None = None) -> None:
+        """Stop after draining in-flight messages; ``on_done`` gets :meth:`stop`'s result.
+
+        Asynchronous: returns at once; the bag closes when the last live topic delivered a
+        message from after now, or when the drain timeout expires (checked every 20 ms).
+        """
+        rec = self.recording
+        if rec is None:
+            result = self.stop(reason)
+            if on_done is not None:
+                on_done(result)
+            return
+        if on_done is not None:
+            rec.waiters.append(on_done)
+        if rec.drain is not None:  # already draining: the first reason stands
+            return
+        timeout = float(self.get_parameter("stop_drain_timeout").value)
+        if max_drain_s is not None:
+            timeout = min(timeout, max_drain_s)
+        if timeout <= 0:
+            self.stop(reason)
+            return
+        stop_ns = self._now_ns()
+        drain = StopDrain(stop_ns, timeout)
+        exclude = {self._fq(t) for t in self.get_parameter("stop_drain_exclude").value}
+        for topic in rec.writer.topics:
+            if topic == self._fq(METADATA_TOPIC):
+                continue
+            last = rec.last_rx.get(topic)
+            if topic in exclude:
+                drain.skip(topic, "excluded (stop_drain_exclude)")
+            elif self.count_publishers(topic) == 0:
+                drain.skip(topic, "no publisher")
+            elif last is None:
+                drain.skip(topic, "no message during the run")
+            elif stop_ns - last[0] > timeout * 1e9:
+                drain.skip(topic, f"silent for {(stop_ns - last[0]) * 1e-9:.1f} s")
+            else:
+                stamp = header_stamp_ns(last[1]) if self.has_header.get(topic) else None
+                on_our_clock = stamp is not None and \
+                    abs(last[0] - stamp) <= STAMP_CLOCK_TOLERANCE_NS
+                drain.wait_for(topic, by_stamp=on_our_clock)
+        rec.drain, rec.drain_reason = drain, reason
+        if drain.complete:
+            self._finish_drain()
+            return
+        self.get_logger().info(f"stopping {rec.campaign}/{rec.run_id} ({reason}): waiting up to "
+                               f"{timeout:g} s for {', '.join(sorted(drain.waiting))}")
+        rec.drain_timer = self.create_timer(0.02, self._drain_tick)
+
+    def _drain_tick(self) -> None:
+        rec = self.recording
+        if rec is not None and rec.drain is not None and rec.drain.expired():
+            self._finish_drain()
+
+    def _finish_drain(self) -> None:
+        rec = self.recording
+        if rec is None or rec.drain is None:
+            return
+        rec.drain_report = rec.drain.finish()
+        rec.drain = None
+        late = rec.drain_report["timed_out"]
+        if late:
+            self.get_logger().warn(
+                f"{rec.campaign}/{rec.run_id}: no message from after the stop within "
+                f"{rec.drain_report['timeout_s']:g} s on {', '.join(late)}")
+        self.stop(rec.drain_reason)
 
     def _fail(self, exc: BaseException) -> None:
         """A write failed (e.g. disk full): stop, keeping all complete segments."""
@@ -468,9 +594,11 @@ class Recorder(Node):
         params = {
             name: self.get_parameter(name).value
             for name in ("topics", "bags_root", "storage", "segment_duration", "min_free_mb",
-                         "queue_depth", "fsync", "on_exists")
+                         "queue_depth", "fsync", "on_exists", "stop_drain_timeout",
+                         "stop_drain_exclude")
         }
         params["topics"] = list(params["topics"])
+        params["stop_drain_exclude"] = list(params["stop_drain_exclude"])
         doc: dict[str, Any] = {
             "campaign": rec.campaign,
             "run_id": rec.run_id,
@@ -489,6 +617,7 @@ class Recorder(Node):
             doc["duration_s"] = round(time.monotonic() - rec.started_mono, 3)
             doc["message_counts"] = {t: s.count for t, s in rec.writer.topics.items()}
             doc["bytes"] = rec.writer.byte_count
+            doc["stop_drain"] = rec.drain_report
         return doc
 
     def _emit_metadata(self, rec: Recording) -> None:
@@ -502,20 +631,6 @@ class Recorder(Node):
         doc["segments"] = [s.name for s in rec.writer.segments]
         doc["storage"] = rec.writer.storage
         write_text_atomic(rec.run_dir / "run.yaml", dump_yaml(doc))
-
-    def _on_start(self, req: StartRecording.Request, res: StartRecording.Response
-                  ) -> StartRecording.Response:
-        res.success, res.message, res.bag_path = self.start(
-            req.campaign, req.run_id, req.metadata_yaml, "service recorder/start"
-        )
-        if not res.success:
-            self.get_logger().warn(f"start refused: {res.message}")
-        return res
-
-    def _on_stop(self, req: StopRecording.Request, res: StopRecording.Response
-                 ) -> StopRecording.Response:
-        res.success, res.message, res.bag_path, res.messages_written = self.stop(req.reason)
-        return res
 
     # --- timers ------------------------------------------------------------------------------
     def _rotate(self) -> None:
@@ -550,6 +665,83 @@ class Recorder(Node):
             f"{rec.campaign}/{rec.run_id} {time.monotonic() - rec.started_mono:.0f} s, "
             f"{len(rec.writer.segments)} segments: " + "; ".join(parts)
         )
+
+
+class RecorderServices:
+    """``recorder/start`` and ``recorder/stop`` on their own node, spun in their own thread.
+
+    Each request is handed to the recorder's executor thread with ``post`` (the EventsExecutor's
+    ``create_task``, which wakes its ``spin_once``) and the answer awaited here, so a stop can
+    answer after the drain without blocking the subscriptions.
+    """
+
+    def __init__(self, recorder: Recorder, post: Callable[[Callable[[], None]], Any]) -> None:
+        self.recorder = recorder
+        self.post = post
+        self.node = Node("recorder_services", namespace=recorder.get_namespace(),
+                         context=recorder.context)
+        self.node.create_service(StartRecording, "recorder/start", self._on_start)
+        self.node.create_service(StopRecording, "recorder/stop", self._on_stop)
+        self.executor = SingleThreadedExecutor(context=recorder.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, name="recorder_services", daemon=True)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def _spin(self) -> None:
+        with contextlib.suppress(ExternalShutdownException):
+            self.executor.spin()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=2.0)
+        self.node.destroy_node()
+
+    def _on_main_thread(self, job: Callable[[Callable[[Any], None]], None],
+                        timeout: float) -> Any:
+        """Run ``job(done)`` on the recorder's thread; the value passed to ``done``, or None."""
+        ready = threading.Event()
+        box: list[Any] = []
+
+        def done(value: Any) -> None:
+            box.append(value)
+            ready.set()
+
+        def run() -> None:
+            try:
+                job(done)
+            except Exception as exc:  # never leave the caller hanging
+                done(exc)
+
+        self.post(run)
+        if not ready.wait(timeout):
+            return None
+        return box[0]
+
+    def _on_start(self, req: StartRecording.Request, res: StartRecording.Response
+                  ) -> StartRecording.Response:
+        rec = self.recorder
+        out = self._on_main_thread(lambda done: done(rec.start(
+            req.campaign, req.run_id, req.metadata_yaml, "service recorder/start")), 30.0)
+        if out is None or isinstance(out, Exception):
+            res.success, res.message = False, f"recorder did not start: {out or 'no answer'}"
+        else:
+            res.success, res.message, res.bag_path = out
+        if not res.success:
+            rec.get_logger().warn(f"start refused: {res.message}")
+        return res
+
+    def _on_stop(self, req: StopRecording.Request, res: StopRecording.Response
+                 ) -> StopRecording.Response:
+        rec = self.recorder
+        timeout = float(rec.get_parameter("stop_drain_timeout").value) + 30.0
+        out = self._on_main_thread(lambda done: rec.request_stop(req.reason, done), timeout)
+        if out is None or isinstance(out, Exception):
+            res.success, res.message = False, f"recorder did not stop: {out or 'no answer'}"
+        else:
+            res.success, res.message, res.bag_path, res.messages_written = out
+        return res
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -594,11 +786,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = None
+    services = None
     code = 0
     try:
         node = Recorder()
         executor = EventsExecutor()
         executor.add_node(node)
+        services = RecorderServices(node, executor.create_task)
+        services.start()
         deadline = None
         if args.campaign:
             ok, message, _ = node.start(args.campaign, args.run, args.metadata_yaml,
@@ -608,19 +803,32 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 2
             if args.duration > 0:
                 deadline = time.monotonic() + args.duration
-        while rclpy.ok() and not stop_signal:
+        handled = 0
+        while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-            if deadline is not None and time.monotonic() >= deadline:
-                node.stop("completed: duration elapsed")
-                break
-            if args.campaign and node.recording is None:
-                break  # stopped by itself (disk full, write error) or by service
-        if stop_signal and node.recording is not None:
-            node.stop(f"interrupted: {stop_signal[0]}")
+            if len(stop_signal) > handled:
+                handled = len(stop_signal)
+                if node.recording is None:
+                    break
+                if handled > 1 or node.draining:  # a second signal: close at once
+                    node.stop(f"interrupted: {stop_signal[0]}")
+                    break
+                node.request_stop(f"interrupted: {stop_signal[0]}",
+                                  max_drain_s=SIGNAL_DRAIN_MAX_S)
+            if deadline is not None and time.monotonic() >= deadline and node.recording \
+                    is not None and not node.draining:
+                node.request_stop("completed: duration elapsed")
+                deadline = None
+            if (args.campaign or stop_signal) and node.recording is None:
+                break  # stopped (drained), by itself (disk full, write error) or by service
+        if node.recording is not None:
+            node.stop(f"interrupted: {stop_signal[0]}" if stop_signal else "interrupted")
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None and node.recording is not None:
             node.stop("interrupted")
     finally:
+        if services is not None:
+            services.close()
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

@@ -96,6 +96,10 @@ class SyntheticRunSpec:
     drop_blocks: tuple[int, ...] = ()    # blocks lost between DAQ and bag (gap_before stays 0)
     daq_gaps: dict[int, int] = field(default_factory=dict)  # block -> samples lost at the DAQ
     truncate_bytes: int = 0              # cut this many bytes off the end of the bag file
+    stop_reason: str | None = "completed"  # run.yaml and the final metadata (None: never closed)
+    rate_jitter_ppm: float = 0.0         # published sample_rate per block: fs (1 + u ppm), |u|<=1
+    rate_changes: dict[int, float] = field(default_factory=dict)  # block -> published rate
+    #                                      factor from that block on (an inconsistent bag)
     topics: tuple[str, ...] = (TOPIC_BLOCKS, TOPIC_JOINTS, TOPIC_SETPOINTS, TOPIC_METADATA)
     seed: int = 1
 
@@ -249,6 +253,7 @@ def write_run(root: str | Path, spec: SyntheticRunSpec) -> SyntheticTruth:
     store = typestore()
     T = store.types
     rng = np.random.default_rng(spec.seed)
+    rng_rate = np.random.default_rng(spec.seed + 7919)  # own stream: noise stays as without
     traj = _Trajectory(spec, p)
     fs = spec.sample_rate
     plant_build = spec.plant_build or spec.build
@@ -300,6 +305,7 @@ def write_run(root: str | Path, spec: SyntheticRunSpec) -> SyntheticTruth:
             bag_path=str(run_dir), software_version="synthetic", git_commit="", start_reason="test",
             stop_reason="", metadata_yaml=meta_yaml), METADATA_TYPE)
 
+        rate_factor = 1.0                # published sample_rate / fs (the timing stays fs)
         sample_index = 1000  # DAQ counter does not start at 0
         next_joint = 0
         next_sp = 0
@@ -338,9 +344,13 @@ def write_run(root: str | Path, spec: SyntheticRunSpec) -> SyntheticTruth:
                     continue
                 saturated |= bool(satmask[sl].any())
                 stamp = T0_NS + round((first - 1000) / fs * 1e9)
+                rate_factor = spec.rate_changes.get(b, rate_factor)
+                rate = fs * rate_factor
+                if spec.rate_jitter_ppm:
+                    rate *= 1.0 + spec.rate_jitter_ppm * 1e-6 * rng_rate.uniform(-1.0, 1.0)
                 msg = T[BLOCK_TYPE](
                     header=_header(stamp, "loadcell_link"), first_sample_index=first,
-                    sample_rate=fs, sample_count=spec.block_size, gap_before=gap, tared=False,
+                    sample_rate=rate, sample_count=spec.block_size, gap_before=gap, tared=False,
                     raw_counts=counts[sl].ravel(), cell_forces=cells[sl].ravel(),
                     fx=bfx[sl], fy=bfy[sl], mz=bmz[sl], saturation=satmask[sl])
                 out.append((stamp + 1_000_000 + int(spec.block_size / fs * 1e9), TOPIC_BLOCKS,
@@ -381,7 +391,17 @@ def write_run(root: str | Path, spec: SyntheticRunSpec) -> SyntheticTruth:
                 put(topic, ns, msg, msgtype)
                 if topic == TOPIC_BLOCKS:
                     written += spec.block_size
-    (run_dir / "run.yaml").write_text(meta_yaml)
+        if spec.stop_reason is not None:  # the recorder's stop message
+            end_ns = T0_NS + round(traj.duration * 1e9) + 2_000_000
+            put(TOPIC_METADATA, end_ns, T[METADATA_TYPE](
+                header=_header(end_ns, ""), campaign=spec.campaign, run_id=spec.run_id,
+                bag_path=str(run_dir), software_version="synthetic", git_commit="",
+                start_reason="test", stop_reason=spec.stop_reason, metadata_yaml=meta_yaml),
+                METADATA_TYPE)
+    run_doc = dict(meta)
+    if spec.stop_reason is not None:
+        run_doc["stop_reason"] = spec.stop_reason
+    (run_dir / "run.yaml").write_text(yaml.safe_dump(run_doc, sort_keys=False))
     if spec.truncate_bytes:
         bag = next(run_dir.glob("*.mcap"))
         size = bag.stat().st_size

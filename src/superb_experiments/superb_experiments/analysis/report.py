@@ -10,15 +10,17 @@ from typing import Any
 import numpy as np
 
 from superb_experiments.analysis.campaign import CampaignResult
+from superb_experiments.analysis.run import STATUS_OK
 
 RUN_COLUMNS = ("id", "dof", "build", "kind", "peak_tip_accel_g", "planned_peak_tip_accel_g",
                "max_force_n", "max_moment_nm", "max_force_raw_n", "max_moment_raw_nm",
                "max_force_filtered_n", "max_moment_filtered_nm", "rms_force_n", "rms_moment_nm",
                "model_max_force_n", "model_max_moment_nm", "residual_rms_force_n",
                "residual_rms_moment_nm", "saturated", "saturated_samples", "lost_samples",
-               "gaps", "samples")
+               "gaps", "samples", "status", "aborted", "stop_reason")
 RED_COLUMNS = ("dof", "peak_tip_accel_g", "force_reduction", "moment_reduction",
-               "model_force_reduction", "model_moment_reduction", "saturated")
+               "model_force_reduction", "model_moment_reduction", "saturated", "balanced",
+               "unbalanced", "force_reduction_range", "moment_reduction_range", "excluded")
 
 
 def _clean(v: Any) -> Any:
@@ -43,7 +45,9 @@ def to_json(res: CampaignResult) -> dict[str, Any]:
         if s.get("sweep"):
             s["sweep"] = {k: v for k, v in s["sweep"].items() if k != "channels"} | {
                 "peaks_hz": {c: v["peaks_hz"] for c, v in r.sweep["channels"].items()}}
+        s["aborted"] = r.status != STATUS_OK
         runs.append(s)
+    runs += [k.summary() for k in res.skipped]  # unusable runs whose bag does not analyse
     return _clean({"runs": runs, "reductions": [x.summary() for x in res.reductions],
                    "sweeps": res.sweeps, "errors": res.errors,
                    "baseline_runs": [r.id for r in res.baseline_runs]})
@@ -69,18 +73,34 @@ def markdown(res: CampaignResult) -> str:
            "model F [N] | model Mz [N m] | RMS residual F [N] | saturated | lost samples |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res.runs:
+        rid = r.id if r.status == STATUS_OK else f"{r.id} ({r.status.upper()})"
         out.append("| " + " | ".join(_fmt(x) for x in (
-            r.id, r.dof, r.build, r.peak_tip_accel_g, r.max_force_n, r.max_moment_nm,
+            rid, r.dof, r.build, r.peak_tip_accel_g, r.max_force_n, r.max_moment_nm,
             r.model_max_force_n, r.model_max_moment_nm, r.residual_rms_force_n, r.saturated,
             r.lost_samples)) + " |")
+    for k in res.skipped:
+        out.append(f"| {k.id} ({k.status.upper()}) | " + " | ".join(["-"] * 10) + " |")
     out += ["", "## Reductions (1 - balanced / unbalanced)", "",
-            "| DoF | peak tip acc. [g] | force | moment | model force | model moment | note |",
-            "|---|---|---|---|---|---|---|"]
+            "Means of the maxima of every completed run of a build (repetitions and retries "
+            "alike); the range is over every balanced/unbalanced pair.", "",
+            "| DoF | peak tip acc. [g] | force | moment | model force | model moment | runs "
+            "(bal/unbal) | force range | note |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for x in res.reductions:
-        note = "unbalanced saturated: lower bound" if x.saturated else ""
+        notes = ["unbalanced saturated: lower bound"] if x.saturated else []
+        if x.excluded:
+            notes.append("excluded (not completed): " + ", ".join(x.excluded))
+        rng = ("-" if x.force_reduction_range is None else
+               f"{_pct(x.force_reduction_range[0])} .. {_pct(x.force_reduction_range[1])}")
         out.append(f"| {x.dof} | {_fmt(x.peak_tip_accel_g)} | {_pct(x.force_reduction)} | "
                    f"{_pct(x.moment_reduction)} | {_pct(x.model_force_reduction)} | "
-                   f"{_pct(x.model_moment_reduction)} | {note} |")
+                   f"{_pct(x.model_moment_reduction)} | {len(x.balanced)}/{len(x.unbalanced)} | "
+                   f"{rng} | {'; '.join(notes)} |")
+    excluded = [(r.id, r.status, r.stop_reason) for r in res.excluded] + [
+        (k.id, k.status, k.stop_reason) for k in res.skipped]
+    if excluded:
+        out += ["", "## Runs left out of the reductions", ""] + [
+            f"- {i}: {st} (stop reason: {why or 'none'})" for i, st, why in excluded]
     if res.sweeps:
         out += ["", "## Frequency sweeps", "", "| run | DoF | eigenfrequencies [Hz] | input |",
                 "|---|---|---|---|"]
@@ -103,13 +123,18 @@ def write_csv(res: CampaignResult, folder: str | Path) -> list[Path]:
         w = csv.writer(fh)
         w.writerow(RUN_COLUMNS)
         for r in res.runs:
-            w.writerow([getattr(r, c) for c in RUN_COLUMNS])
+            w.writerow([r.status != STATUS_OK if c == "aborted" else getattr(r, c)
+                        for c in RUN_COLUMNS])
+        for k in res.skipped:
+            row = k.summary()
+            w.writerow([row.get(c) for c in RUN_COLUMNS])
     written.append(folder / "runs.csv")
     with (folder / "reductions.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(RED_COLUMNS)
         for x in res.reductions:
-            w.writerow([getattr(x, c) for c in RED_COLUMNS])
+            w.writerow([" ".join(v) if isinstance(v := getattr(x, c), list) else v
+                        for c in RED_COLUMNS])
     written.append(folder / "reductions.csv")
     if res.sweeps:
         with (folder / "sweeps.csv").open("w", newline="") as fh:

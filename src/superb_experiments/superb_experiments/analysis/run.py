@@ -32,6 +32,31 @@ from superb_experiments.analysis.bagsource import (
 from superb_experiments.analysis.streams import BinnedSeries, SegmentedFiltFilt
 
 JOINT_NAMES = ("actuator_1", "actuator_2")
+#: Relative variation of ``LoadCellBlock.sample_rate`` accepted within one run: the load-cell node
+#: publishes its drift-corrected estimate of the DAQ rate (tens of ppm); more is an inconsistency.
+RATE_TOLERANCE = 1e-3
+#: Run status from the recorder's stop reason (docs/analysis.md, "Run status").
+STATUS_OK = "ok"
+EXCLUDED_STATUSES = ("aborted", "crashed", "interrupted", "incomplete")
+
+
+def run_status(stop_reason: str | None) -> str:
+    """``ok`` for a run that ended as planned, else why it is not used for the reductions.
+
+    ``aborted`` (``aborted: ...``, ``disk full: ...``), ``crashed`` (recovered by recover_bag),
+    ``interrupted`` (recording cut by SIGINT/SIGTERM), ``incomplete`` (no stop reason: the
+    recorder never closed the run). Anything else (``completed``, ``stopped``, ...) is ``ok``.
+    """
+    reason = (stop_reason or "").strip().lower()
+    if not reason:
+        return "incomplete"
+    if reason.startswith("crashed"):
+        return "crashed"
+    if reason.startswith(("aborted", "disk full")):
+        return "aborted"
+    if reason.startswith("interrupted"):
+        return "interrupted"
+    return STATUS_OK
 
 
 @dataclass
@@ -95,13 +120,16 @@ class RunResult:
     residual_rms_force_n: float | None
     residual_rms_moment_nm: float | None
     notes: list[str] = field(default_factory=list)
+    stop_reason: str | None = None   # the recorder's (run.yaml, else the bag's last metadata)
+    status: str = STATUS_OK          # run_status(stop_reason); not "ok": left out of reductions
+    sample_rate_range: tuple[float, float] | None = None  # min, max of the blocks' rates
     sweep: dict[str, Any] | None = None
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready dict (no time series)."""
         out = {k: v for k, v in self.__dict__.items() if k != "series"}
-        for k in ("motion_window_s", "window_s", "tare_n"):
+        for k in ("motion_window_s", "window_s", "tare_n", "sample_rate_range"):
             if out[k] is not None:
                 out[k] = list(out[k])
         return out
@@ -122,7 +150,9 @@ class _LoadCellStream:
         self.block_counts: list[int] = []
         self.block_stamps: list[int] = []  # ns since t0
         self.t0_ns: int | None = None
-        self.fs: float | None = None
+        self.fs: float | None = None    # the first block's rate: reference for the checks
+        self.rates: list[float] = []     # per block (median = the reported rate)
+        self._block_rates: list[float] = []  # of the blocks pending in the segment
         self.next_index: int | None = None
         self.samples = 0
         self.blocks = 0
@@ -152,13 +182,16 @@ class _LoadCellStream:
                            f"{msg.first_sample_index}) has sample_count {n} but fx/fy/mz/"
                            f"saturation hold {len(fx)}/{len(fy)}/{len(mz)}/{len(sat)} entries")
         fs = float(msg.sample_rate)
+        if not (fs > 0 and math.isfinite(fs)):
+            raise BagError(f"{self.bag}: LoadCellBlock #{self.blocks} sample_rate {fs} is not "
+                           "a positive number")
         if self.fs is None:
-            if not fs > 0:
-                raise BagError(f"{self.bag}: LoadCellBlock sample_rate {fs} is not positive")
             self.fs = fs
-        elif abs(fs - self.fs) > 1e-6 * self.fs:
-            raise BagError(f"{self.bag}: sample_rate changes from {self.fs} to {fs} Hz within "
-                           "one run")
+        elif abs(fs - self.fs) > RATE_TOLERANCE * self.fs:
+            raise BagError(f"{self.bag}: LoadCellBlock #{self.blocks} sample_rate {fs} Hz differs "
+                           f"from the run's {self.fs} Hz by more than {RATE_TOLERANCE:.1%}: "
+                           "inconsistent blocks within one run")
+        self.rates.append(fs)
         first = int(msg.first_sample_index)
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.t0_ns is None:
@@ -185,6 +218,7 @@ class _LoadCellStream:
         self._fy.append(fy)
         self._mz.append(mz)
         self._sat.append(sat if len(sat) else np.zeros(n, np.uint8))
+        self._block_rates.append(fs)
         self.block_counts.append(n)
         self.block_stamps.append(stamp_ns - self.t0_ns)
         self.pos += n
@@ -198,15 +232,17 @@ class _LoadCellStream:
             return
         counts = np.asarray(self.block_counts)
         starts = np.cumsum(counts) - counts
+        # sample i of a block at stamp + i / (that block's rate)
         t = np.repeat(np.asarray(self.block_stamps, dtype=np.float64) * 1e-9, counts) \
-            + (np.arange(n) - np.repeat(starts, counts)) / self.fs
+            + (np.arange(n) - np.repeat(starts, counts)) \
+            / np.repeat(np.asarray(self._block_rates), counts)
         x = np.empty((n, 3))
         x[:, 0] = np.concatenate(self._fx)
         x[:, 1] = np.concatenate(self._fy)
         x[:, 2] = np.concatenate(self._mz)
         sat = np.concatenate(self._sat)
         for lst in (self._fx, self._fy, self._mz, self._sat, self.block_counts,
-                    self.block_stamps):
+                    self.block_stamps, self._block_rates):
             lst.clear()
         self.pos = 0
         nz = np.count_nonzero(sat)
@@ -481,6 +517,7 @@ def _analyze(src: RunSource, opts: AnalysisOptions) -> RunResult:
     sp = _JointStream(bag, TOPIC_SETPOINTS, rate=opts.setpoint_rate)
     meta = flatten_metadata(src.metadata)
     pending: list[tuple[str, Any]] = []  # joint messages seen before the first block
+    bag_stop: str | None = None
     topics = [TOPIC_BLOCKS, TOPIC_JOINTS, TOPIC_METADATA]
     if str(meta.get("kind") or "sweep") == "sweep":  # setpoints are only needed for sweeps
         topics.append(TOPIC_SETPOINTS)
@@ -501,6 +538,8 @@ def _analyze(src: RunSource, opts: AnalysisOptions) -> RunResult:
                     meta.setdefault(k, v)
             meta.setdefault("campaign", msg.campaign)
             meta.setdefault("run_id", msg.run_id)
+            if msg.stop_reason:  # the stop message (the start one has none)
+                bag_stop = str(msg.stop_reason)
         elif lc.t0_ns is None:
             pending.append((topic, msg))
         else:
@@ -508,6 +547,9 @@ def _analyze(src: RunSource, opts: AnalysisOptions) -> RunResult:
     if lc.samples == 0:
         raise BagError(f"{bag}: loadcell/blocks holds no samples")
     lc.finish()
+    # run.yaml's stop reason wins (recover_bag updates it); else the bag's stop message
+    stop = src.metadata.get("stop_reason") or bag_stop or None
+    meta["stop_reason"] = str(stop) if stop is not None else None
     return _figures(src, meta, lc, js, sp, opts)
 
 
@@ -604,6 +646,14 @@ def _figures(src: RunSource, meta: dict[str, Any], lc: _LoadCellStream, js: _Joi
     except model.ModelUnavailable as err:
         notes.append(f"model unavailable: {err}")
 
+    stop_reason = meta.get("stop_reason")
+    status = run_status(stop_reason)
+    if status != STATUS_OK:
+        notes.append(f"run {status} (stop reason: {stop_reason or 'none'}): not used for the "
+                     "reductions")
+    rates = np.asarray(lc.rates)
+    fs_nominal = float(np.median(rates))
+    rate_range = (float(rates.min()), float(rates.max()))
     if lc.unflagged:
         notes.append(f"{lc.unflagged} gap(s) not flagged by the DAQ (blocks lost on the way "
                      "to the bag)")
@@ -614,7 +664,7 @@ def _figures(src: RunSource, meta: dict[str, Any], lc: _LoadCellStream, js: _Joi
         campaign=str(meta.get("campaign") or src.path.parent.name),
         dof=dof, build=build, kind=kind, profile=dict(prof or {}),
         planned_peak_tip_accel_g=planned_g, peak_tip_accel_g=peak_g,
-        samples=lc.samples, sample_rate=float(lc.fs), duration_s=t_last - t_first,
+        samples=lc.samples, sample_rate=fs_nominal, duration_s=t_last - t_first,
         motion_window_s=mw, window_s=win, tare_n=tuple(float(x) for x in lc.tare),
         max_force_n=float(ffmax if use_f else fmax),
         max_moment_nm=float(fmmax if use_f else mmax),
@@ -625,7 +675,8 @@ def _figures(src: RunSource, meta: dict[str, Any], lc: _LoadCellStream, js: _Joi
         saturated_cells=[c for c in range(3) if lc.sat_bits & (1 << c)],
         lost_samples=lc.lost, gaps=lc.gaps, unflagged_gaps=lc.unflagged,
         model_max_force_n=model_f, model_max_moment_nm=model_m,
-        residual_rms_force_n=res_f, residual_rms_moment_nm=res_m, notes=notes, series=series)
+        residual_rms_force_n=res_f, residual_rms_moment_nm=res_m, notes=notes,
+        stop_reason=stop_reason, status=status, sample_rate_range=rate_range, series=series)
     if kind == "sweep":
         from superb_experiments.analysis.sweep import analyze_sweep
 
