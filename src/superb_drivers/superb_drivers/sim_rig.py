@@ -46,7 +46,12 @@ BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
                     Parameter("drive_consumer_timeout", value=1.0),
-                    Parameter("rpdo_deadline", value=0.5)]
+                    Parameter("rpdo_deadline", value=0.5),
+                    # the simulated drives answer from a thread that shares the GIL with the
+                    # whole rig: on a loaded machine an SDO answer or a state change can take
+                    # over a second (measured 0.9-3 s with recorder and sequencer running)
+                    Parameter("sdo_timeout", value=2.0),
+                    Parameter("state_timeout", value=5.0)]
 
 
 def _desc(text: str, ptype: int) -> ParameterDescriptor:
@@ -70,8 +75,9 @@ class SimRigNode(Node):
         self.declare_parameter("with_loadcells", True,
                                _desc("add the simulated DAQ and loadcell_node if available", B))
         self.declare_parameter("relaxed_timeouts", True, _desc(
-            "simulation on a shared machine: drive_node heartbeat timeouts 1 s and RPDO "
-            "deadline 0.5 s instead of the hardware defaults (0.2 s, 0.05 s)", B))
+            "simulation on a shared machine: drive_node heartbeat timeouts 1 s, RPDO deadline "
+            "0.5 s, SDO timeout 2 s, state timeout 5 s instead of the hardware defaults "
+            "(0.2 s, 0.05 s, 0.5 s, 1 s)", B))
         self.declare_parameter("drive_node_ids", [1, 2], _desc(
             "node ids of the simulated drives", ParameterType.PARAMETER_INTEGER_ARRAY))
         self.plant: Plant | None = None
