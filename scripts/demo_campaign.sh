@@ -23,9 +23,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_LOG_DIR="$LOGDIR/ros"
 export PYTHONUNBUFFERED=1
 
-# Timing slack for a loaded 2-core machine (defaults: 20 ms RPDO deadline, 100 ms heartbeats;
-# sequencer watchdogs 0.5 s): the simulation shares one GIL between plant, drives and nodes.
-SIM_SLACK="-p rpdo_deadline:=0.2 -p drive_heartbeat_timeout:=0.5 -p drive_consumer_timeout:=0.5"
+# sim_rig relaxes drive_node's timeouts itself (relaxed_timeouts, docs/drives.md): the
+# simulation shares one GIL between plant, drives and nodes on a 2-core machine.
 declare -A PIDS=()
 ORDER=()
 start() {  # start NAME PKG EXE [ARGS...]: a background node, output in $LOGDIR/NAME.log
@@ -69,7 +68,7 @@ echo "== simulated rig graph on ROS_DOMAIN_ID=$ROS_DOMAIN_ID (logs in $LOGDIR) =
 start kinematics superb_kinematics kinematics_node
 start recorder superb_experiments recorder --ros-args -p bags_root:="$BAGS"
 start sequencer superb_experiments sequencer --ros-args -p auto_confirm_locks:=true \
-  -p drive_timeout:=1.5 -p loadcell_timeout:=1.5 -p flush_time:=1.0 -p motion_margin:=20.0
+  -p drive_timeout:=1.5 -p loadcell_timeout:=1.5 -p motion_margin:=20.0
 
 # The runs are grouped by build. sim_rig builds its plant at start-up, so each build gets a
 # fresh sim_rig started with that build; the campaign (--sim) also sets and reads back the
@@ -82,8 +81,7 @@ for build in balanced unbalanced; do
     continue  # no run of this build in the plan
   fi
   echo "== sim_rig (build $build) =="
-  # shellcheck disable=SC2086
-  start "sim_rig_$build" superb_drivers sim_rig --ros-args -p build:="$build" $SIM_SLACK
+  start "sim_rig_$build" superb_drivers sim_rig --ros-args -p build:="$build"
   alive kinematics recorder sequencer "sim_rig_$build"
   if ! ros2 run superb_experiments campaign "$PLAN" --campaign "$CAMPAIGN" --builds "$build" \
       --sim --yes --keep-going --retries 2; then
