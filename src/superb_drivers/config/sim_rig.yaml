@@ -8,8 +8,8 @@ sim_rig:
     with_loadcells: true
     relaxed_timeouts: true        # drive_node timeouts 1 s / RPDO deadline 0.5 s (shared CPU)
     drive_node_ids: [1, 2]
+    sync_rate: 500.0              # Hz, the simulated bus (hardware drive_node default 1000)
 drive_node:
   ros__parameters:
-    sync_rate: 1000.0
     following_error_limit: 0.05
     lock_tolerance: 0.002

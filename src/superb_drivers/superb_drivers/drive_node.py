@@ -317,6 +317,7 @@ class DriveNode(Node):
         bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("malformed_frames", snap.malformed_frames),
             ("unexpected_frames", snap.unexpected_frames),
+            ("rx_fifo_overruns", snap.rx_overruns),
             ("lost_sync_cycles", snap.lost_sync_cycles),
             ("sync_period_nominal_s", snap.sync_period),
             ("sync_period_p50_s", f"{p50:.6f}"), ("sync_period_p99_s", f"{p99:.6f}"),

@@ -30,7 +30,12 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,6 +47,7 @@ from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
 
+SIM_SYNC_RATE = 500.0  # Hz, see the sync_rate parameter
 BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
@@ -78,6 +84,14 @@ class SimRigNode(Node):
             "simulation on a shared machine: drive_node heartbeat timeouts 1 s, RPDO deadline "
             "0.5 s, SDO timeout 2 s, state timeout 5 s instead of the hardware defaults "
             "(0.2 s, 0.05 s, 0.5 s, 1 s)", B))
+        self.declare_parameter("sync_rate", SIM_SYNC_RATE, ParameterDescriptor(
+            description="SYNC / setpoint rate of the simulated rig, Hz. The hardware default is "
+            "1000 Hz (drive_node sync_rate); plant, simulated drives and master in one Python "
+            "process lose most 1 kHz cycles on a 2-core machine next to the recorder and "
+            "sequencer, so the simulation runs its bus at 500 Hz by default (the servo loops "
+            "still run at 10 kHz inside the simulated drives)",
+            type=ParameterType.PARAMETER_DOUBLE,
+            floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
         self.declare_parameter("drive_node_ids", [1, 2], _desc(
             "node ids of the simulated drives", ParameterType.PARAMETER_INTEGER_ARRAY))
         self.plant: Plant | None = None
@@ -217,6 +231,7 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
             Parameter("node_ids", value=list(ids)),
             Parameter("params_set", value=control.value("params_set")),
             Parameter("auto_confirm_lock", value=bool(control.value("auto_confirm_lock"))),
+            Parameter("sync_rate", value=float(control.value("sync_rate"))),
             *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
         ])
     rig.nodes.append(drive)

@@ -90,12 +90,16 @@ def test_enable_run_profile_joint_states_follow(ros_graph):
     c.setpoints.clear()
     _goal, result = c.run(trajectory("actuator_2", q0, 0.3, 0.6))
     assert result.success, result.message
-    assert result.samples_sent == 601
+    from superb_drivers.sim_rig import SIM_SYNC_RATE
+
+    samples = round(0.6 * SIM_SYNC_RATE) + 1  # resampled onto the simulated rig's SYNC grid
+    assert result.samples_sent == samples
     assert 0 < result.max_tracking_error < 5e-3
     ros_graph.wait_until(lambda: abs(c.position("actuator_2") - (q0 + 0.3)) < 1e-3, 5.0,
                          "joint_states at the goal")
     # joint_states follow the per-cycle setpoints (compared at equal stamps)
-    ros_graph.wait_until(lambda: len(c.setpoints) > 601, 10.0, "the setpoints of every cycle")
+    ros_graph.wait_until(lambda: len(c.setpoints) > samples, 10.0,
+                         "the setpoints of every cycle")
     sp = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.position[1])
           for m in c.setpoints]
     compared = 0

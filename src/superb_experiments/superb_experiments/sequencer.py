@@ -162,6 +162,10 @@ class RosProfile:
             self._finish(False, "goal rejected by drive_node")
             return
         self._goal_handle = handle
+        if self._done.is_set():
+            # cancelled (or aborted) while the goal was on its way: the motion must not go on
+            handle.cancel_goal_async()
+            return
         handle.get_result_async().add_done_callback(self._on_result)
 
     def _on_result(self, future: Any) -> None:

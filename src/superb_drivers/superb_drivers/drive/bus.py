@@ -222,13 +222,30 @@ def clone_message(msg: can.Message) -> can.Message:
     return m
 
 
+_RX_OVERRUNS: dict[int, int] = {}  # id(receive queue) -> frames dropped by a full RX FIFO
+
+
 class CheapCopyVirtualBus(VirtualBus):
-    """python-can's virtual bus, sending with :func:`clone_message` instead of ``deepcopy``.
+    """python-can's virtual bus, sending with :func:`clone_message` instead of ``deepcopy``, and
+    with a bounded receive FIFO per receiver like a real CAN controller.
 
     Same channel registry, same queues, same delivery semantics: it talks to plain virtual buses
     on the same channel. The stock ``send`` deep-copies every frame for every receiver, which at
     ~12 us a frame was a third of the master's SYNC-cycle cost (7 frames per ms on the rig).
+
+    The stock receive queue is unbounded: a receiver that falls behind (a starved thread on a
+    loaded machine) then reads frames seconds old, and the drive master published seconds-old
+    positions as current. Here a receiver holds at most ``RX_DEPTH`` frames; when it is full the
+    oldest frame is dropped and counted (:attr:`rx_overruns`), as a CAN controller's RX FIFO
+    overrun is, so feedback is never older than the FIFO.
     """
+
+    RX_DEPTH = 256  # frames (~35 SYNC cycles of the rig's traffic at 1 kHz)
+
+    @property
+    def rx_overruns(self) -> int:
+        """Frames this bus lost because its receive FIFO was full (since it was opened)."""
+        return _RX_OVERRUNS.get(id(self.queue), 0)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()
@@ -237,6 +254,10 @@ class CheapCopyVirtualBus(VirtualBus):
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:
                 continue
+            if bus_queue.qsize() >= self.RX_DEPTH:
+                with contextlib.suppress(queue.Empty):
+                    bus_queue.get_nowait()
+                    _RX_OVERRUNS[id(bus_queue)] = _RX_OVERRUNS.get(id(bus_queue), 0) + 1
             msg_copy = clone_message(msg)
             msg_copy.timestamp = timestamp
             msg_copy.channel = self.channel_id

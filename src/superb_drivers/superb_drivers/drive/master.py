@@ -170,6 +170,7 @@ class Snapshot:
     sync_period: float
     cycles: int
     safety_message: str
+    rx_overruns: int = 0  # frames lost by a full receive FIFO (simulated bus), since start
 
 
 @dataclass
@@ -543,6 +544,10 @@ class DriveMaster:
     def _advance_run(self, run: ProfileRun) -> None:
         traj = run.trajectory
         T = traj.period
+        if not self._armed:  # a quick stop or safety stop disarmed the drives: no more setpoints
+            self._finish_run(run, False, "aborted: drives disarmed"
+                             + (f" ({self._safety_message})" if self._safety_message else ""))
+            return
         # tracking error of the samples already reached
         errs = [abs(self.axes[k].following_error) for k in run.axis_indices]
         run.tracking_error = max(errs) if errs else 0.0
@@ -802,7 +807,8 @@ class DriveMaster:
             return Snapshot(time.time(), self._armed,
                             self._run is not None and not self._run.done.is_set(),
                             [replace(a) for a in self.axes], mal, unexp, self._lost_sync,
-                            self.config.sync_period, self._cycles, self._safety_message)
+                            self.config.sync_period, self._cycles, self._safety_message,
+                            int(getattr(self.bus, "rx_overruns", 0)))
 
     def sync_periods(self) -> np.ndarray:
         """Measured intervals between consecutive SYNC frames sent (s)."""

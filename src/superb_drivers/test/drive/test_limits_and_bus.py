@@ -72,3 +72,28 @@ def test_bridge_relays_frames_between_processes_clients(tmp_path):
         b.shutdown()
         bridge.close()
         local.shutdown()
+
+
+def test_virtual_bus_receive_fifo_is_bounded_and_counts_overruns():
+    from superb_drivers.drive.bus import CheapCopyVirtualBus, make_bus
+
+    channel = f"fifo_test_{time.monotonic_ns()}"
+    sender, slow = make_bus("virtual", channel), make_bus("virtual", channel)
+    try:
+        assert isinstance(slow, CheapCopyVirtualBus)
+        depth = CheapCopyVirtualBus.RX_DEPTH
+        for k in range(depth + 40):
+            sender.send(can.Message(arbitration_id=0x181, data=k.to_bytes(4, "little"),
+                                    is_extended_id=False))
+        assert slow.rx_overruns == 40
+        first = slow.recv(timeout=1.0)
+        # the oldest frames were dropped: the receiver reads the newest `depth` frames
+        assert int.from_bytes(first.data, "little") == 40
+        received = 1
+        while slow.recv(timeout=0.0) is not None:
+            received += 1
+        assert received == depth
+        assert sender.rx_overruns == 0
+    finally:
+        sender.shutdown()
+        slow.shutdown()
