@@ -449,7 +449,13 @@ def _meta_value(meta: dict[str, Any], key: str) -> Any:
 
 def _uniform(t: np.ndarray, *cols: np.ndarray) -> tuple[float, np.ndarray, list[np.ndarray]]:
     """Resample columns onto a uniform grid at the median sample spacing (linear)."""
-    dt = float(np.median(np.diff(t)))
+    steps = np.diff(t)
+    steps = steps[steps > 0]  # repeated stamps (a re-sent state) carry no time
+    if steps.size == 0:
+        raise ValueError("joint samples have no increasing time stamps")
+    dt = float(np.median(steps))
+    t, keep = np.unique(t, return_index=True)
+    cols = tuple(c[keep] for c in cols)
     grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
     out = [np.stack([np.interp(grid, t, c[:, j]) for j in range(c.shape[1])], axis=1)
            for c in cols]
