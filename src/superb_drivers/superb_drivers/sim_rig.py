@@ -42,7 +42,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
-from superb_drivers.drive.bus import make_bus
+from superb_drivers.drive.bus import MASTER_RX_DEPTH, make_bus
 from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
@@ -224,7 +224,7 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     rig = SimRig(plant, drives, channel)
     rig.nodes.append(control)
     drive = DriveNode(
-        bus_factory=lambda _i, _c, _b: make_bus("virtual", channel),
+        bus_factory=lambda _i, _c, _b: make_bus("virtual", channel, rx_depth=MASTER_RX_DEPTH),
         lock_actuator=plant.set_locked,
         parameter_overrides=[
             Parameter("interface", value="virtual"), Parameter("channel", value=channel),

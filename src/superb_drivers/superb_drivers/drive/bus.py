@@ -23,6 +23,7 @@ import socket
 import struct
 import threading
 import time
+from typing import Any
 
 import can
 from can.interfaces.virtual import VirtualBus
@@ -223,6 +224,8 @@ def clone_message(msg: can.Message) -> can.Message:
 
 
 _RX_OVERRUNS: dict[int, int] = {}  # id(receive queue) -> frames dropped by a full RX FIFO
+_RX_DEPTH: dict[int, int] = {}  # id(receive queue) -> its bound (absent: unbounded)
+MASTER_RX_DEPTH = 256  # frames: ~0.1 s of the master's receive traffic at 500-1000 Hz SYNC
 
 
 class CheapCopyVirtualBus(VirtualBus):
@@ -235,12 +238,17 @@ class CheapCopyVirtualBus(VirtualBus):
 
     The stock receive queue is unbounded: a receiver that falls behind (a starved thread on a
     loaded machine) then reads frames seconds old, and the drive master published seconds-old
-    positions as current. Here a receiver holds at most ``RX_DEPTH`` frames; when it is full the
-    oldest frame is dropped and counted (:attr:`rx_overruns`), as a CAN controller's RX FIFO
-    overrun is, so feedback is never older than the FIFO.
+    positions as current. With ``rx_depth`` a receiver holds at most that many frames; when it
+    is full the oldest frame is dropped and counted (:attr:`rx_overruns`), as a CAN controller's
+    RX FIFO overrun is, so its feedback is never older than the FIFO. The master's bus gets a
+    bound; the simulated drives' bus stays unbounded (a real drive never misses a SYNC because
+    our host is busy: dropping SYNCs would stall the lock-stepped plant).
     """
 
-    RX_DEPTH = 256  # frames (~35 SYNC cycles of the rig's traffic at 1 kHz)
+    def __init__(self, *args: Any, rx_depth: int | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if rx_depth is not None:
+            _RX_DEPTH[id(self.queue)] = int(rx_depth)
 
     @property
     def rx_overruns(self) -> int:
@@ -254,7 +262,8 @@ class CheapCopyVirtualBus(VirtualBus):
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:
                 continue
-            if bus_queue.qsize() >= self.RX_DEPTH:
+            depth = _RX_DEPTH.get(id(bus_queue))
+            if depth is not None and bus_queue.qsize() >= depth:
                 with contextlib.suppress(queue.Empty):
                     bus_queue.get_nowait()
                     _RX_OVERRUNS[id(bus_queue)] = _RX_OVERRUNS.get(id(bus_queue), 0) + 1
@@ -270,12 +279,14 @@ class CheapCopyVirtualBus(VirtualBus):
             raise can.CanOperationError("Could not send message to one or more recipients")
 
 
-def make_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusABC:
-    """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``."""
+def make_bus(interface: str, channel: str, bitrate: int = 1_000_000,
+             rx_depth: int | None = None) -> can.BusABC:
+    """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``;
+    ``rx_depth`` bounds the receive FIFO of a virtual bus (see :class:`CheapCopyVirtualBus`)."""
     if interface == "unix":
         return UnixSocketBus(channel)
     if interface == "virtual":
-        bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False)
+        bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth)
         missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",
                                "receive_own_messages") if not hasattr(bus, a)]
         if missing:  # another python-can release: keep its own send

@@ -78,10 +78,11 @@ def test_virtual_bus_receive_fifo_is_bounded_and_counts_overruns():
     from superb_drivers.drive.bus import CheapCopyVirtualBus, make_bus
 
     channel = f"fifo_test_{time.monotonic_ns()}"
-    sender, slow = make_bus("virtual", channel), make_bus("virtual", channel)
+    depth = 64
+    sender, slow = make_bus("virtual", channel), make_bus("virtual", channel, rx_depth=depth)
+    unbounded = make_bus("virtual", channel)
     try:
         assert isinstance(slow, CheapCopyVirtualBus)
-        depth = CheapCopyVirtualBus.RX_DEPTH
         for k in range(depth + 40):
             sender.send(can.Message(arbitration_id=0x181, data=k.to_bytes(4, "little"),
                                     is_extended_id=False))
@@ -93,7 +94,11 @@ def test_virtual_bus_receive_fifo_is_bounded_and_counts_overruns():
         while slow.recv(timeout=0.0) is not None:
             received += 1
         assert received == depth
-        assert sender.rx_overruns == 0
+        assert sender.rx_overruns == 0 and unbounded.rx_overruns == 0
+        n = 0  # the bus without a bound kept every frame
+        while unbounded.recv(timeout=0.0) is not None:
+            n += 1
+        assert n == depth + 40
     finally:
-        sender.shutdown()
-        slow.shutdown()
+        for bus in (sender, slow, unbounded):
+            bus.shutdown()
