@@ -145,7 +145,6 @@ class AxisStatus:
     feedback_count: int = 0
     feedback_time: float = 0.0  # monotonic time of the last TPDO1
     feedback_stamp: float = 0.0  # the same, unix time (stamp of joint_states)
-    feedback_frame_time: float = 0.0  # CAN frame timestamp (unix time) of the last TPDO1
     heartbeat_time: float = 0.0
 
     @property
@@ -232,10 +231,6 @@ class DriveMaster:
         # and reports the position reached at that SYNC, i.e. the setpoint of SYNC n - 1
         self._hist = np.zeros((HIST, len(self.axes)))
         self._hist_tag = np.full(HIST, -1, dtype=np.int64)
-        # wall time at which SYNC m was sent: a TPDO answers the last SYNC sent before its frame
-        # timestamp, so feedback is paired with the right target even when frames were lost or
-        # processed late (counting TPDOs drifts off for good after one lost frame)
-        self._sync_wall = np.full(HIST, np.inf)
         self._checked = [0] * len(self.axes)
         self._hb_late_since: list[tuple[float, int] | None] = [None] * len(self.axes)
         self._last_sync_time = 0.0
@@ -419,7 +414,6 @@ class DriveMaster:
                 axis.feedback_count += 1
                 axis.feedback_time = time.monotonic()
                 axis.feedback_stamp = time.time()
-                axis.feedback_frame_time = m.timestamp or axis.feedback_stamp
         return cb
 
     def _make_tpdo2_cb(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
@@ -470,7 +464,6 @@ class DriveMaster:
             next_t += T
             try:
                 self._cycle(now)
-                self._sync_wall[(self._cycles + 1) % HIST] = time.time()
                 self.network.sync.transmit()
             except can.CanError as exc:
                 LOG.error("CAN send failed: %s", exc)
@@ -483,14 +476,6 @@ class DriveMaster:
             prev_sync = sent
             self._last_sync_time = sent
             self._cycles += 1
-
-    def _answered_sync(self, frame_time: float) -> int:
-        """Index of the last SYNC sent before ``frame_time`` (-1: none in the recent history)."""
-        last = self._cycles
-        for s in range(last, max(last - 64, 0), -1):
-            if self._sync_wall[s % HIST] <= frame_time:
-                return s
-        return -1
 
     def _cycle(self, now: float) -> None:
         """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC)."""
@@ -522,11 +507,9 @@ class DriveMaster:
                         f"{axis.position - axis.lock_reference:+.4f} rad (tolerance "
                         f"{cfg.lock_tolerance} rad)", quick_stop=True)
                     axis.lock_reference = axis.position  # report once
-                answered = self._answered_sync(axis.feedback_frame_time) if fresh else -1
-                if axis.enabled and answered > 0 and \
-                        self._hist_tag[(answered - 1) % HIST] == answered - 1:
-                    # the position at SYNC s is the target sent with SYNC s-1 (CSP interpolation)
-                    axis.following_error = self._hist[(answered - 1) % HIST, k] - axis.position
+                if axis.enabled and fresh and self._hist_tag[(n - 1) % HIST] == n - 1:
+                    # the position at SYNC n is the target sent with SYNC n-1 (CSP interpolation)
+                    axis.following_error = self._hist[(n - 1) % HIST, k] - axis.position
                     if abs(axis.following_error) > cfg.following_error_limit and self._armed:
                         self._safety_stop(
                             f"following error {axis.following_error:+.4f} rad on "
