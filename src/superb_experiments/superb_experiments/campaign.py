@@ -12,7 +12,6 @@ succeeded, 1 otherwise, 2 on a bad plan, 3 without a sequencer.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -25,10 +24,6 @@ import rclpy
 import yaml
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from superb_experiments.plans import Plan, PlanError, load_plan
@@ -39,6 +34,7 @@ from superb_experiments.run_experiment import (
     EXIT_REFUSED,
     ExperimentClient,
     ProgressLine,
+    open_client,
     operator_hook,
     spec_msg,
 )
@@ -201,21 +197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.check:
         return EXIT_REFUSED if check_plan(plan) else EXIT_OK
 
-    context = Context()
-    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node("campaign", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    client = ExperimentClient(node, executor)
-
-    def on_sigint(_s: int, _f: Any) -> None:
-        if client.interrupted:
-            raise KeyboardInterrupt
-        client.interrupted = True
-        print("\ncampaign: cancelling the current run and stopping ...", file=sys.stderr)
-
-    signal.signal(signal.SIGINT, on_sigint)
-    signal.signal(signal.SIGTERM, on_sigint)
+    context, node, executor, client = open_client(
+        "campaign", argv, "campaign: cancelling the current run and stopping ...")
     rows: list[dict[str, Any]] = []
     started = datetime.now(UTC).isoformat()
     t_start = time.monotonic()

@@ -163,6 +163,31 @@ class ExperimentClient:
         refused = result.message.startswith("refused")
         return (EXIT_REFUSED if refused else EXIT_ABORTED), result
 
+def open_client(node_name: str, argv: Sequence[str] | None, interrupt_message: str
+                ) -> tuple[Context, Node, SingleThreadedExecutor, ExperimentClient]:
+    """A private ROS context, node, executor and ExperimentClient for a command-line script.
+
+    The first Ctrl-C (or SIGTERM) only flags ``client.interrupted`` so that the current run is
+    cancelled cleanly; a second one leaves at once (KeyboardInterrupt).
+    """
+    context = Context()
+    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node(node_name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    client = ExperimentClient(node, executor)
+
+    def on_sigint(_s: int, _f: Any) -> None:
+        if client.interrupted:
+            raise KeyboardInterrupt
+        client.interrupted = True
+        print(f"\n{interrupt_message}", file=sys.stderr)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    signal.signal(signal.SIGTERM, on_sigint)
+    return context, node, executor, client
+
+
 
 def _theta(deg: Sequence[float]) -> tuple[float, float]:
     return math.radians(deg[0]), math.radians(deg[1])
@@ -268,21 +293,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SpecError as exc:
         print(f"run_experiment: refused: {exc}", file=sys.stderr)
         return EXIT_REFUSED
-    context = Context()
-    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node("run_experiment", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    client = ExperimentClient(node, executor)
-
-    def on_sigint(_s: int, _f: Any) -> None:
-        if client.interrupted:
-            raise KeyboardInterrupt
-        client.interrupted = True
-        print("\ncancelling (Ctrl-C again to leave at once) ...", file=sys.stderr)
-
-    signal.signal(signal.SIGINT, on_sigint)
-    signal.signal(signal.SIGTERM, on_sigint)
+    context, node, executor, client = open_client(
+        "run_experiment", argv, "cancelling (Ctrl-C again to leave at once) ...")
     try:
         if not client.wait_for_sequencer(args.wait_sequencer):
             print("run_experiment: no sequencer (experiment/run) on this ROS domain",
