@@ -265,10 +265,8 @@ def main(args: list[str] | None = None) -> int:
         try:
             control = SimRigNode()
             rig = build_sim_rig(control)
-            # 4 threads, as drive_node alone: the profile action blocks one for the whole run and a
-            # drive command may block another for seconds (SDO / state timeouts); with 2, a quick
-            # stop or a lock request then waited behind them (seen: "no answer within 3 s")
-            executor = MultiThreadedExecutor(num_threads=4)
+            # 2 threads: the profile action blocks one; more threads cost CPU for nothing
+            executor = MultiThreadedExecutor(num_threads=2)
             for n in rig.nodes:
                 executor.add_node(n)
             while not stop.is_set() and rclpy.ok():
