@@ -46,9 +46,11 @@ class WaitTimeout(AssertionError):
 
 
 def wait_until(
-    condition: Callable[[], Any], timeout: float, what: str, spin: Callable[[float], None] | None
+    condition: Callable[[], Any], timeout: float, what: str,
+    spin: Callable[[float], None] | None, poll: float = 0.02,
 ) -> Any:
-    """Poll ``condition`` (spinning the test node between polls) until truthy or timeout."""
+    """Poll ``condition`` (spinning the test node between polls, or sleeping ``poll`` s when
+    there is no node to spin) until truthy or timeout."""
     deadline = time.monotonic() + timeout
     while True:
         value = condition()
@@ -60,7 +62,7 @@ def wait_until(
         if spin is not None:
             spin(min(0.05, remaining))
         else:
-            time.sleep(min(0.02, remaining))
+            time.sleep(min(poll, remaining))
 
 
 @dataclass

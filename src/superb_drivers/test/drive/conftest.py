@@ -14,19 +14,15 @@ from superb_drivers.drive.master import DriveMaster, MasterConfig
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
 
+from tests.harness.ros_graph import wait_until
+
 _CHANNELS = itertools.count()
 JOINTS = ("actuator_1", "actuator_2")
 
 
 def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout
-    while True:
-        value = cond()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.005)
+    """Poll ``cond`` until truthy; fail with ``what`` after ``timeout`` s (no ROS node here)."""
+    return wait_until(cond, timeout, what, spin=None, poll=0.005)
 
 
 class Rig:

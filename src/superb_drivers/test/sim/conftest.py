@@ -13,19 +13,14 @@ import pytest
 from superb_drivers.sim.drive import SimulatedDriveSet, default_eds_path
 from superb_drivers.sim.plant import make_plant
 
+from tests.harness.ros_graph import wait_until
+
 _CHANNELS = itertools.count()
 
 
 def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    """Poll ``cond`` until truthy; fail with ``what`` after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = cond()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.002)
+    """Poll ``cond`` until truthy; fail with ``what`` after ``timeout`` s (no ROS node here)."""
+    return wait_until(cond, timeout, what, spin=None, poll=0.002)
 
 
 class FrameLog(can.Listener):
