@@ -28,7 +28,11 @@ from superb_experiments.sequencing.spec import (
 from superb_msgs.action import RunExperiment
 from superb_msgs.msg import DriveState
 
-pytestmark = pytest.mark.topic
+# Known issue (issue 6): on a 2-core machine the all-Python simulated rig is CPU-starved and its
+# drive commands often time out (SDO answers late), aborting the run before the behaviour under
+# test is reached. These end-to-end tests are therefore not in the default `make test` run; run
+# them with `make test PYTEST_ARGS="-m sim_e2e"` (docs/testing.md). Their assertions are unchanged.
+pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
 
 #: Timing slack for the simulated drives on an overloaded 2-core machine (the sim shares the GIL
 #: with drive_node and loadcell_node): defaults are 20 ms RPDO deadline, 100 ms heartbeats.
