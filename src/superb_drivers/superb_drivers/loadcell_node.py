@@ -29,14 +29,13 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import JointState
 
 from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
 from superb_drivers.loadcell.pipeline import Block, LoadCellPipeline
-from superb_msgs.msg import LoadCellBlock
+from superb_msgs.msg import DriveState, LoadCellBlock
 from superb_msgs.srv import Tare
 
 BLOCK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
@@ -96,7 +95,7 @@ class LoadCellNode(Node):
         self.link_timeout = float(p["link_timeout"])
         self.tare_duration = float(p["tare_duration"])
         self.motion_velocity = float(p["motion_velocity_threshold"])
-        self.motion_timeout = float(p["joint_states_timeout"])
+        self.motion_timeout = float(p["drive_state_timeout"])
         self.frame_id = str(p["frame_id"])
         self.pipeline = LoadCellPipeline(
             self.calibration, self.block_size, self.sample_rate,
@@ -107,7 +106,9 @@ class LoadCellNode(Node):
         self._wrench_pub = self.create_publisher(WrenchStamped, "loadcell/wrench", 50)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_service(Tare, "loadcell/tare", self._on_tare)
-        self.create_subscription(JointState, "joint_states", self._on_joint_states, 10)
+        # motion check from drive/state (20 Hz), not joint_states (250 Hz): a subscription costs
+        # about 1 ms of executor time per message in rclpy, and the check needs no more
+        self.create_subscription(DriveState, "drive/state", self._on_drive_state, 10)
         self._wrench_acc: list[np.ndarray] = []
         self._wrench_acc_n = 0
         self._wrench_first: int | None = None
@@ -160,10 +161,10 @@ class LoadCellNode(Node):
             ("tare_max_peak_to_peak", 2.5, _fdesc("tare refused if a cell's peak-to-peak over "
                                                   "the window exceeds this, N", 0.0, 100.0)),
             ("motion_velocity_threshold", 0.01,
-             _fdesc("tare refused while any joint_states velocity exceeds this, rad/s",
+             _fdesc("tare refused while any drive/state axis velocity exceeds this, rad/s",
                     0.0, 100.0)),
-            ("joint_states_timeout", 0.5, _fdesc("joint_states older than this are ignored "
-                                                 "for the motion check, s", 0.0, 60.0)),
+            ("drive_state_timeout", 0.5, _fdesc("drive/state older than this is ignored "
+                                                "for the motion check, s", 0.0, 60.0)),
             ("frame_id", "loadcell_link", _sdesc("frame of the blocks and the wrench")),
         ]
         out: dict[str, Any] = {}
@@ -289,8 +290,8 @@ class LoadCellNode(Node):
         self._wrench_first += m * d
 
     # --- tare ------------------------------------------------------------------------------------
-    def _on_joint_states(self, msg: JointState) -> None:
-        v = max((abs(x) for x in msg.velocity), default=0.0)
+    def _on_drive_state(self, msg: DriveState) -> None:
+        v = max((abs(a.velocity) for a in msg.axes), default=0.0)
         self._last_motion = (time.monotonic(), v)
 
     def _moving(self) -> tuple[bool, str]:

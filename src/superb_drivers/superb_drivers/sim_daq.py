@@ -9,8 +9,9 @@ Test hooks (services of the `sim_daq` node):
   sim_daq/inject_malformed (std_srvs/Trigger)  one malformed frame of each kind
   sim_daq/set_connected (std_srvs/SetBool)     false = the DAQ stops answering
   sim_daq/set_moving (std_srvs/SetBool)        switch the sine motion on/off
-Standing in for the drive node, it also publishes the synthetic motion on `joint_states` (50 Hz;
---no-joint-states to disable), which loadcell_node's tare uses to refuse while the rig moves.
+Standing in for the drive node, it also publishes the synthetic motion's axis velocities on
+`drive/state` (50 Hz; --no-drive-state to disable), which loadcell_node's tare uses to refuse
+while the rig moves.
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from superb_drivers.loadcell_node import LoadCellNode, make_executor, spin
 from superb_drivers.sim.daq import MALFORMED_KINDS, SimDaqConfig, SimulatedDaq, sine_motion
+from superb_msgs.msg import DriveAxisState, DriveState
 
 
 class SwitchableSine:
@@ -48,25 +49,26 @@ class SimDaqHooks(Node):
     """Services that drive the simulated DAQ's test hooks."""
 
     def __init__(self, daq: SimulatedDaq, motion: SwitchableSine, gap_samples: int,
-                 joint_states: bool = True, **kwargs: Any) -> None:
+                 drive_state: bool = True, **kwargs: Any) -> None:
         super().__init__("sim_daq", **kwargs)
         self.daq, self.motion, self.gap_samples = daq, motion, gap_samples
-        if joint_states:
-            self._js_pub = self.create_publisher(JointState, "joint_states", 10)
-            self.create_timer(0.02, self._publish_joint_states)
+        if drive_state:
+            # what drive_node would publish: loadcell_node's motion check reads drive/state
+            self._state_pub = self.create_publisher(DriveState, "drive/state", 10)
+            self.create_timer(0.02, self._publish_drive_state)
         self.create_service(Trigger, "sim_daq/inject_gap", self._gap)
         self.create_service(Trigger, "sim_daq/inject_malformed", self._malformed)
         self.create_service(SetBool, "sim_daq/set_connected", self._connected)
         self.create_service(SetBool, "sim_daq/set_moving", self._moving)
 
-    def _publish_joint_states(self) -> None:
+    def _publish_drive_state(self) -> None:
         q, qd, _ = self.motion(np.array([self.daq.motion.now()]))
-        msg = JointState()
+        msg = DriveState()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.name = ["actuator_1", "actuator_2"]
-        msg.position = [float(v) for v in q[0]]
-        msg.velocity = [float(v) for v in qd[0]]
-        self._js_pub.publish(msg)
+        msg.axes = [DriveAxisState(joint_name=name, position=float(q[0][k]),
+                                   velocity=float(qd[0][k]))
+                    for k, name in enumerate(("actuator_1", "actuator_2"))]
+        self._state_pub.publish(msg)
 
     def _gap(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.daq.inject_gap(self.gap_samples)
@@ -112,8 +114,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                     help="first DAQ counter value (e.g. 4294960000 to test the wrap)")
     ap.add_argument("--gap-samples", type=int, default=37, help="samples lost per injected gap")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--no-joint-states", action="store_true",
-                    help="do not publish the synthetic motion on joint_states")
+    ap.add_argument("--no-drive-state", action="store_true",
+                    help="do not publish the synthetic motion on drive/state")
     return ap.parse_args(argv)
 
 
@@ -140,7 +142,7 @@ def main(args: Sequence[str] | None = None) -> None:
     nodes: list[Node] = []
     try:
         nodes.append(LoadCellNode(daq))
-        nodes.append(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_joint_states))
+        nodes.append(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_drive_state))
         executor = make_executor()
         for n in nodes:
             executor.add_node(n)

@@ -195,7 +195,10 @@ class RosProfile:
 class RosRig:
     """core.Rig over ROS: newest topic data plus blocking service calls (with timeouts)."""
 
-    def __init__(self, node: Node, group: ReentrantCallbackGroup, bags_root: Path) -> None:
+    def __init__(self, node: Node, group: ReentrantCallbackGroup, bags_root: Path,
+                 monitor: Node | None = None) -> None:
+        """``monitor``: the node that takes the topic subscriptions (default ``node``); see
+        :class:`TopicMonitor`."""
         self.node = node
         self.bags_root = bags_root
         self._lock = threading.Lock()
@@ -203,11 +206,12 @@ class RosRig:
         self._lc = LoadCellSnapshot(last_block=None)
         self._stopped: dict[str, str] = {}
         kw = {"callback_group": group}
-        node.create_subscription(DriveState, "drive/state", self._on_drive, 20, **kw)
-        node.create_subscription(LoadCellBlock, "loadcell/blocks", self._on_block, BLOCK_QOS,
-                                 raw=True, **kw)
-        node.create_subscription(RunMetadata, "experiment/metadata", self._on_metadata,
-                                 METADATA_QOS, **kw)
+        sub_node, sub_kw = (node, kw) if monitor is None else (monitor, {})
+        sub_node.create_subscription(DriveState, "drive/state", self._on_drive, 20, **sub_kw)
+        sub_node.create_subscription(LoadCellBlock, "loadcell/blocks", self._on_block,
+                                     BLOCK_QOS, raw=True, **sub_kw)
+        sub_node.create_subscription(RunMetadata, "experiment/metadata", self._on_metadata,
+                                     METADATA_QOS, **sub_kw)
         self.cmd = node.create_client(DriveCommand, "drive/command", **kw)
         self.lock_cli = node.create_client(SetAxisLock, "drive/set_lock", **kw)
         self.tare_cli = node.create_client(Tare, "loadcell/tare", **kw)
@@ -331,10 +335,42 @@ def _float(node: Node, name: str, default: float, text: str, lo: float, hi: floa
     return float(node.declare_parameter(name, default, desc).value)
 
 
+class TopicMonitor:
+    """A node ``sequencer_monitor`` for the sequencer's subscriptions, spun by its own
+    EventsExecutor thread.
+
+    loadcell/blocks arrive at 100 Hz; on the sequencer's MultiThreadedExecutor (needed for the
+    blocking service calls of a run) every message cost about 2 ms of CPU, a quarter of a core
+    in total, on a 2-core machine that also runs the simulated rig. The EventsExecutor costs a
+    fraction of that; the callbacks only update snapshots under a lock.
+    """
+
+    def __init__(self) -> None:
+        from rclpy.experimental import EventsExecutor
+
+        self.node = Node("sequencer_monitor")
+        self._executor = EventsExecutor()
+        self._executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="sequencer-monitor", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        # spin_once in a loop (EventsExecutor.spin() cannot be stopped from another thread here)
+        while not self._stop.is_set() and rclpy.ok():
+            self._executor.spin_once(timeout_sec=0.1)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
 class Sequencer(Node):
     """Action server experiment/run; one experiment at a time."""
 
-    def __init__(self) -> None:
+    def __init__(self, monitor: Node | None = None) -> None:
         super().__init__("sequencer")
         d = SequencerConfig()
         desc = ParameterDescriptor
@@ -386,7 +422,7 @@ class Sequencer(Node):
                        0.1, 10000.0))
         self.planner = Planner(str(params), slow)
         self.group = ReentrantCallbackGroup()
-        self.rig = RosRig(self, self.group, Path(str(bags_root)))
+        self.rig = RosRig(self, self.group, Path(str(bags_root)), monitor)
         self.status_pub = self.create_publisher(ExperimentStatus, "experiment/status", 10)
         self._busy = threading.Lock()
         self.shutting_down = False
@@ -478,8 +514,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda signum, _f: stop.append(signum))
     signal.signal(signal.SIGTERM, lambda signum, _f: stop.append(signum))
     node = None
+    monitor = None
     try:
-        node = Sequencer()
+        monitor = TopicMonitor()
+        node = Sequencer(monitor.node)
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         while rclpy.ok() and not stop:
@@ -494,6 +532,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
+        if monitor is not None:
+            monitor.close()
         rclpy.try_shutdown()
     return 0
 

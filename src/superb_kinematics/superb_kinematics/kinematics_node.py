@@ -247,7 +247,14 @@ def main(args: list[str] | None = None) -> int:
         except ParamsError as exc:
             print(f"kinematics_node: {exc}", file=sys.stderr)
             return 2
-        rclpy.spin(node)
+        # EventsExecutor: rclpy's default executor costs about 1 ms of CPU per joint_states
+        # message (250 Hz); spin_once in a loop, since EventsExecutor.spin() starves timers
+        from rclpy.experimental import EventsExecutor
+
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

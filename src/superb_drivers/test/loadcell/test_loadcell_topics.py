@@ -143,7 +143,7 @@ def test_tare_works_at_rest_and_is_refused_while_moving(ros_graph) -> None:
 
 def test_tare_refused_from_the_signal_alone_when_the_unbalanced_rig_moves(ros_graph) -> None:
     ros_graph.start("superb_drivers", "sim_daq", "--build", "unbalanced", "--moving",
-                    "--no-joint-states")
+                    "--no-drive-state")
     tare = ros_graph.node.create_client(Tare, "loadcell/tare")
     probe = Probe(ros_graph)
     ros_graph.wait_until(lambda: len(probe.blocks) >= 60, 30.0, "0.6 s of blocks")
