@@ -476,7 +476,8 @@ def sc_drive_node_sigkill(b: Bench) -> tuple[bool, str]:
     b.graph.wait_until(lambda: Path(sock).exists(), 30, "the sim_drives socket")
     drive_args = ["-p", "interface:=unix", "-p", f"channel:={sock}", *SIM_SLACK]
     b.start("drive_node", "superb_drivers", "drive_node", ros_args=drive_args)
-    b.start("sim_daq", "superb_drivers", "sim_daq")
+    # the real drive_node publishes drive/state here: sim_daq must not stand in for it
+    b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
     b.start_recorder()
     b.start("sequencer", "superb_experiments", "sequencer",
             ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={b.bags}",
