@@ -45,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--setpoint-rate", type=float, default=d.setpoint_rate,
                     help="Hz between the cycles batched in one drive/setpoints message "
                     "(default %(default)s)")
+    ap.add_argument("--joint-time", choices=("auto", "stamps", "motion"), default=d.joint_time,
+                    help="time axis for differentiating joint_states: their stamps, the "
+                    "motion's own spacing dq / mean(qd), or auto (the motion's where the stamps "
+                    "disagree with it; default %(default)s; docs/analysis.md)")
     ap.add_argument("--model", default=d.model_params,
                     help="superb_kinematics parameter set or YAML path (default %(default)s)")
     ap.add_argument("--min-coherence", type=float, default=d.sweep_min_coherence,
@@ -64,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(args_in)
     opts = AnalysisOptions(lowpass_hz=args.lowpass_hz, tare_s=args.tare_s, post_s=args.post_s,
                            pre_s=args.pre_s, setpoint_rate=args.setpoint_rate,
-                           model_params=args.model, sweep_min_coherence=args.min_coherence,
+                           model_params=args.model, joint_time=args.joint_time,
+                           sweep_min_coherence=args.min_coherence,
                            sweep_prominence_db=args.peak_prominence_db)
     if opts.lowpass_hz < 0 or opts.tare_s < 0:
         print("analyze: --lowpass-hz and --tare-s must be >= 0", file=sys.stderr)
