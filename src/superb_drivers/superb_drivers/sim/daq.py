@@ -4,11 +4,13 @@ For the motion of a source (the plant of the simulated rig, or a synthetic motio
 the base reactions with `superb_kinematics.dynamics.base_reactions` at the DAQ's sample rate,
 passes each DoF's share through its lightly damped structural modes (second-order low-pass with
 unit DC gain: the rigid reaction plus ringing after a move; thesis table III: 108 Hz for DoF 1,
-91 Hz for DoF 2), maps the wrench onto the three cells, and adds what the thesis reports of the
-real rig: environmental vibration (~0.4 N peak), cell gain error (+-0.1 %), pre-tension of the
-rods, saturation of the cells at their range, 24-bit quantisation and a DAQ clock a few tens of
-ppm off. Samples leave as CAN FD frames in the layout of `superb_drivers.loadcell.frames`, so the
-production load-cell node reads them through its CAN FD path.
+91 Hz for DoF 2), adds the modes' direct response to each actuator's acceleration (what a sweep
+of the balanced build sees, see `StructuralMode`), maps the wrench onto the three cells, and
+adds what the thesis reports of the real rig: environmental vibration (~0.4 N peak), cell gain
+error (+-0.1 %), pre-tension of the rods, saturation of the cells at their range, 24-bit
+quantisation and a DAQ clock a few tens of ppm off. Samples leave as CAN FD frames in the
+layout of `superb_drivers.loadcell.frames`, so the production load-cell node reads them through
+its CAN FD path.
 
 Time: the DAQ runs free on host monotonic time (the time axis of its motion source, `now()`);
 sample k is taken at t_start + k / f_true, f_true = sample_rate * (1 + clock_ppm * 1e-6). Frames
@@ -119,13 +121,21 @@ class PlantMotion:
     step, i.e. per SYNC, with the states of all its sub-steps; the per-sub-step listener for a
     plant without chunks).
 
-    The DAQ runs free on host time, like a real one. Plant time is mapped to host time by the
-    smallest (host - plant) offset seen over the last second (the plant's least delayed steps);
-    the source lags host time by `delay_s` so that the plant has stepped past what is sampled.
-    When the plant is not stepped, its last state is held (np.interp clamps).
+    The DAQ runs free on host time, like a real one. The simulated drives step the plant in
+    lock-step with SYNC, so plant time only advances when a SYNC is processed: a late SYNC
+    stretches the motion in host time, and that is also how the master's setpoint and feedback
+    stamps see it. Host time is therefore mapped to plant time piecewise linearly through knots
+    (host time of a plant step, plant time at its start), one per step: the DAQ sees the motion
+    on the same time axis as the recorded setpoints and joint states, and the DAQ's structural
+    modes ring at their true frequencies in host time. (A single offset, as before, made the
+    sampled motion hold and jump whenever the plant fell behind, which rang the modes.) The
+    source lags host time by `delay_s` so that the plant has stepped past what is sampled; past
+    the newest knot the map runs on at rate 1 up to the newest plant state, which is then held.
     """
 
-    def __init__(self, plant: Any, delay_s: float = 0.01, max_history_s: float = 1.0) -> None:
+    MAX_KNOTS = 4000
+
+    def __init__(self, plant: Any, delay_s: float = 0.05, max_history_s: float = 1.0) -> None:
         self._lock = threading.Lock()
         self._rows: list[tuple[float, ...]] = []
         self._chunks: list[np.ndarray] = []  # (n, 7) blocks [t, q, qd, qdd], oldest first
@@ -134,7 +144,8 @@ class PlantMotion:
         self._plant = plant
         self.delay_s = delay_s
         st = plant.state()
-        self._offsets: list[tuple[float, float]] = [(time.monotonic(), time.monotonic() - st.t)]
+        self._knots_host: list[float] = [time.monotonic()]
+        self._knots_plant: list[float] = [float(st.t)]
         self._tail = np.array([[st.t, *st.q, *st.qd, *st.qdd]], dtype=float)
         self._chunked = hasattr(plant, "add_chunk_listener")
         if self._chunked:
@@ -151,13 +162,13 @@ class PlantMotion:
     def _on_chunk(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         block = np.column_stack((t, q, qd, qdd))
         mono = time.monotonic()
-        t_last = float(t[-1])
+        t_start = float(t[0]) - (float(t[1] - t[0]) if t.size > 1 else 0.0)
         with self._lock:
             self._chunks.append(block)
             self._chunk_rows += block.shape[0]
             while self._chunk_rows - self._chunks[0].shape[0] >= self._max_rows:
                 self._chunk_rows -= self._chunks.pop(0).shape[0]
-            self._note_offset(mono, t_last)
+            self._note_knot(mono, t_start)
 
     def _on_step(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         row = (t, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]), float(qdd[0]),
@@ -167,21 +178,30 @@ class PlantMotion:
             self._rows.append(row)
             if len(self._rows) > self._max_rows:
                 del self._rows[: len(self._rows) - self._max_rows]
-            self._note_offset(mono, t)
+            self._note_knot(mono, t)
 
-    def _note_offset(self, mono: float, t: float) -> None:
-        """Keep the smallest host - plant offset per 50 ms of host time, for the last 20."""
-        if mono - self._offsets[-1][0] > 0.05:
-            self._offsets.append((mono, mono - t))
-            while len(self._offsets) > 20:
-                self._offsets.pop(0)
-        elif mono - t < self._offsets[-1][1]:
-            self._offsets[-1] = (self._offsets[-1][0], mono - t)
+    def _note_knot(self, host: float, plant_t: float) -> None:
+        """Add a (host, plant) knot; both must increase (a knot that would not is dropped)."""
+        if host > self._knots_host[-1] and plant_t > self._knots_plant[-1]:
+            self._knots_host.append(host)
+            self._knots_plant.append(plant_t)
+            if len(self._knots_host) > 2 * self.MAX_KNOTS:
+                del self._knots_host[: self.MAX_KNOTS]
+                del self._knots_plant[: self.MAX_KNOTS]
 
-    def offset(self) -> float:
-        """Host monotonic time minus plant time."""
+    def plant_time(self, t: np.ndarray, newest: float | None = None) -> np.ndarray:
+        """Plant time for host times ``t`` (see the class docstring); ``newest`` caps it."""
         with self._lock:
-            return min(o for _, o in self._offsets)
+            hk = np.array(self._knots_host)
+            pk = np.array(self._knots_plant)
+        t = np.asarray(t, dtype=float)
+        tp = np.interp(t, hk, pk)
+        beyond = t > hk[-1]
+        if np.any(beyond):
+            tp[beyond] = pk[-1] + (t[beyond] - hk[-1])
+        if newest is not None:
+            tp = np.minimum(tp, newest)
+        return tp
 
     def now(self) -> float:
         return time.monotonic() - self.delay_s
@@ -194,10 +214,14 @@ class PlantMotion:
         if rows:
             parts.append(np.asarray(rows))
         hist = self._tail if len(parts) == 1 else np.vstack(parts)
-        self._tail = hist[-2:]
-        tp = np.asarray(t) - self.offset()
         ts = hist[:, 0]
+        tp = self.plant_time(t, float(ts[-1]))
         cols = [np.interp(tp, ts, hist[:, j]) for j in range(1, 7)]
+        # keep what the next call may still need: the plant runs ahead of the sampled time (by
+        # the source delay), so the rows after the last sampled plant time must not be dropped
+        first = max(0, int(np.searchsorted(ts, float(tp[-1]) if tp.size else ts[-1])) - 2)
+        first = max(first, hist.shape[0] - self._max_rows)
+        self._tail = hist[first:]
         return (np.stack(cols[0:2], axis=1), np.stack(cols[2:4], axis=1),
                 np.stack(cols[4:6], axis=1))
 
@@ -205,9 +229,23 @@ class PlantMotion:
 # --- configuration ------------------------------------------------------------------------------
 @dataclass
 class StructuralMode:
+    """A lightly damped in-plane mode of one DoF's structure, seen by the load cells two ways:
+
+    - the DoF's rigid base reaction passes through it (2nd-order low-pass, unit DC gain): the
+      ringing after a move of the unbalanced build;
+    - the DoF's actuator acceleration excites it directly through the flexibility of the links
+      (a resonator of unit peak gain at ``frequency_hz``, zero at DC): ``coupling`` N of base force
+      per rad/s^2 at resonance, along ``direction`` (fx, fy in N, mz in N m, per N). A rigid
+      balanced mechanism has no base reaction at all; this term is what lets a frequency sweep
+      find the modes of the balanced build, as on the real rig (thesis table III). The coupling
+      and direction are illustrative assumptions, not measured values.
+    """
+
     frequency_hz: float
     damping_ratio: float
     dof: int  # 1 or 2: the DoF whose base reaction drives this mode
+    coupling: float = 0.03  # N per rad/s^2 of actuator acceleration, at resonance
+    direction: tuple[float, float, float] = (0.8, 0.6, 0.05)
 
 
 @dataclass
@@ -219,7 +257,8 @@ class SimDaqConfig:
     gain_error: float = 1e-3  # cell precision: gains drawn uniformly in +-gain_error
     preload_n: tuple[float, float, float] = (1.2, -0.8, 0.6)  # rod pre-tension per cell, N
     modes: list[StructuralMode] = field(default_factory=lambda: [
-        StructuralMode(108.0, 0.02, 1), StructuralMode(91.0, 0.02, 2)])
+        StructuralMode(108.0, 0.02, 1, direction=(0.8, 0.6, 0.05)),
+        StructuralMode(91.0, 0.02, 2, direction=(-0.6, 0.8, 0.05))])
     arbitration_id: int = DEFAULT_ARBITRATION_ID
     counter_start: int = 0
     chunk_s: float = 0.05  # how often the simulator computes and sends (s of DAQ time)
@@ -259,6 +298,23 @@ class _ModeFilter:
             self.zi = signal.lfilter_zi(self.b, self.a)[:, None] * x[0][None, :]
         y, self.zi = signal.lfilter(self.b, self.a, x, axis=0, zi=self.zi)
         return y
+
+
+class _FlexFilter:
+    """Resonator 2 zeta w s / (s^2 + 2 zeta w s + w^2) (unit peak gain, zero DC gain) from the
+    DoF's actuator acceleration to its modal base wrench; state kept across chunks."""
+
+    def __init__(self, mode: StructuralMode, fs: float) -> None:
+        w = 2.0 * math.pi * mode.frequency_hz
+        zw2 = 2.0 * mode.damping_ratio * w
+        self.b, self.a = signal.bilinear([zw2, 0.0], [1.0, zw2, w * w], fs)
+        self.k = mode.dof - 1
+        self.wrench = mode.coupling * np.asarray(mode.direction, dtype=float)
+        self.zi = np.zeros(max(len(self.a), len(self.b)) - 1)
+
+    def __call__(self, qdd: np.ndarray) -> np.ndarray:
+        y, self.zi = signal.lfilter(self.b, self.a, qdd[:, self.k], zi=self.zi)
+        return y[:, None] * self.wrench[None, :]
 
 
 class _Vibration:
@@ -305,6 +361,7 @@ class SimulatedDaq:
         self.gains = 1.0 + rng.uniform(-cfg.gain_error, cfg.gain_error, 3)
         self._vibration = _Vibration(cfg.sample_rate, cfg.vibration_n, cfg.noise_n, rng)
         self._modes = [_ModeFilter(m, cfg.sample_rate) for m in cfg.modes]
+        self._flex = [_FlexFilter(m, cfg.sample_rate) for m in cfg.modes if m.coupling]
         self._lock = threading.Lock()
         self._bus: can.BusABC | None = None
         self._thread: threading.Thread | None = None
@@ -451,6 +508,14 @@ class SimulatedDaq:
         total = self._reactions(q, qd, qdd)
         if not self._modes:
             return total
+        flex = np.zeros_like(total)
+        for fm in self._flex:
+            flex += fm(qdd)
+        return self._through_modes(total, q, qd, qdd) + flex
+
+    def _through_modes(self, total: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                       qdd: np.ndarray) -> np.ndarray:
+        """The rigid reaction, each DoF's share through its modes' low-pass."""
         moving = [bool(np.any(qd[:, j]) or np.any(qdd[:, j])) for j in (0, 1)]
         if not moving[1]:
             parts = {1: total, 2: np.zeros_like(total)}
