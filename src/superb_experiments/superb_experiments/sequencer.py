@@ -36,7 +36,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from superb_experiments.sequencing.blockhdr import block_counters
+from superb_experiments.sequencing.blockhdr import block_counters, block_end_stamp
 from superb_experiments.sequencing.core import (
     AxisSnapshot,
     DriveSnapshot,
@@ -238,11 +238,17 @@ class RosRig:
             msg = deserialize_message(data, LoadCellBlock)
             counters = (msg.first_sample_index, msg.sample_count, msg.gap_before)
         _first, count, gap = counters
+        end = block_end_stamp(data)
+        mono = time.monotonic()
+        # the samples' stamps are ROS (wall) time; the core runs on monotonic time
+        until = None if end is None else end - (time.time() - mono)
         with self._lock:
             lc = self._lc
-            self._lc = LoadCellSnapshot(last_block=time.monotonic(), blocks=lc.blocks + 1,
+            self._lc = LoadCellSnapshot(last_block=mono, blocks=lc.blocks + 1,
                                         samples=lc.samples + count,
-                                        gap_samples=lc.gap_samples + gap)
+                                        gap_samples=lc.gap_samples + gap,
+                                        data_until=until if until is not None
+                                        else lc.data_until)
 
     def _on_metadata(self, msg: RunMetadata) -> None:
         if msg.stop_reason:

@@ -65,6 +65,8 @@ class FakeRig:
         self.drive_alive = True
         self.daq_alive = True
         self.gaps = 0
+        self.data_lag = 0.0  # s the load-cell data lag the clock
+        self.stop_times: list[float] = []
         self.blocks_t0 = 0.0
         self.recorder_up = True
         self.recording: str | None = None
@@ -109,7 +111,8 @@ class FakeRig:
     def loadcells(self) -> LoadCellSnapshot:
         n = int((self.t - self.blocks_t0) * 100)
         return LoadCellSnapshot(last_block=self.t if self.daq_alive else self.t - 10.0,
-                                blocks=n, samples=100 * n, gap_samples=self.gaps)
+                                blocks=n, samples=100 * n, gap_samples=self.gaps,
+                                data_until=self.t - self.data_lag)
 
     def recorder_ready(self) -> bool:
         return self.recorder_up
@@ -157,6 +160,7 @@ class FakeRig:
 
     def stop_recording(self, reason: str) -> Reply:
         self.log.append(f"stop_recording {reason}")
+        self.stop_times.append(self.t)
         if self.recording is None:
             return Reply(False, "not recording")
         path, self.recording = self.recording, None
@@ -454,3 +458,37 @@ def test_tare_refusal_retried_then_aborts(planner: Planner) -> None:
     out, _ = run(rig, planner, profile_exp())
     assert not out.success and out.message == "aborted: tare failed: refused: the rig is moving"
     assert rig.log.count("tare-refused") == 3 and "start_recording" not in " ".join(rig.log)
+
+
+@pytest.mark.parametrize("lag", [0.0, 0.4])
+def test_bag_closed_only_when_the_load_cell_data_caught_up(planner: Planner, lag: float) -> None:
+    """The DAQ stream lags its stamps: the settle period is in the bag before it is closed."""
+    rig = FakeRig(planner)
+    rig.data_lag = lag
+    ends: list[float] = []
+    orig = rig.start_profile
+
+    def start_profile(motion: Motion) -> FakeProfile:
+        p = orig(motion)
+        ends.append(rig.t + motion.duration)
+        return p
+
+    rig.start_profile = start_profile  # type: ignore[method-assign]
+    cfg = SequencerConfig()
+    result, _fb = run(rig, planner, profile_exp(), cfg)
+    assert result.success, result.message
+    settle_end = ends[-1] + 0.5 + cfg.flush_time  # the last profile is the experiment's
+    # the data up to the end of the settle period had arrived when the bag was closed
+    assert rig.stop_times[0] - lag >= settle_end - cfg.flush_time - 0.01
+    assert rig.stop_times[0] < settle_end + lag + 0.1  # ... and not much later
+
+
+def test_lagging_load_cell_data_waited_for_boundedly(planner: Planner) -> None:
+    rig = FakeRig(planner)
+    rig.data_lag = 100.0  # never catches up
+    cfg = SequencerConfig(data_catchup_timeout=0.7)
+    t0 = rig.t
+    result, fb = run(rig, planner, profile_exp(), cfg)
+    assert result.success, result.message
+    assert any("still" in p.message and "behind" in p.message for p in fb)
+    assert rig.stop_times[0] - t0 < 60.0

@@ -32,3 +32,21 @@ def block_counters(data: bytes) -> tuple[int, int, int] | None:
     except struct.error:
         return None
     return int(first), int(count), int(gap)
+
+
+def block_end_stamp(data: bytes) -> float | None:
+    """Stamp (s, ROS time) just after the block's last sample: header.stamp + count / rate;
+    None if the bytes are not LE CDR or the rate is not positive."""
+    if len(data) < 4 or bytes(data[:2]) not in CDR_LE:
+        return None
+    body = memoryview(data)[4:]
+    try:
+        sec, nsec, n = struct.unpack_from("<iII", body, 0)
+        off = _align(12 + n, 8)
+        _first, rate = struct.unpack_from("<Qd", body, off)
+        (count,) = struct.unpack_from("<I", body, off + 16)
+    except struct.error:
+        return None
+    if not rate > 0:
+        return None
+    return sec + 1e-9 * nsec + count / rate

@@ -70,6 +70,7 @@ class LoadCellSnapshot:
     """Running counters of loadcell/blocks as seen by the sequencer."""
 
     last_block: float | None   # rig time of the newest block (None: none yet)
+    data_until: float | None = None  # rig time up to which samples have arrived (their stamps)
     blocks: int = 0
     samples: int = 0
     gap_samples: int = 0       # sum of gap_before over all blocks
@@ -124,6 +125,7 @@ class SequencerConfig:
     enable_attempts: int = 3          # ENABLE tries before the run is aborted
     drive_timeout: float = 0.5        # s without drive/state = drive_node lost
     loadcell_timeout: float = 0.5     # s without a load-cell block = DAQ disconnected
+    data_catchup_timeout: float = 2.0  # s to wait for lagging load-cell data before closing
     preflight_window: float = 0.5     # s of gap-free load-cell blocks required before a run
     min_free_mb: float = 500.0        # MB free on the bag disk required before a run
     pre_roll: float = 0.3             # s recorded at rest before the motion
@@ -132,6 +134,7 @@ class SequencerConfig:
     settle_timeout: float = 2.0       # s for the rig to reach the start pose after the move
     rest_velocity: float = 0.005      # rad/s below which the rig counts as at rest (tare)
     tare_attempts: int = 3            # a tare refused (motion noise) is retried
+    default_tare_window: float = 0.5  # s, loadcell_node's tare_duration default (tare_duration 0)
     motion_margin: float = 5.0        # s allowed beyond a motion's duration
     poll_period: float = 0.02         # s between checks while waiting
     startup_wait: float = 15.0        # s to wait for the first drive/state and load-cell block
@@ -262,6 +265,24 @@ class ExperimentRunner:
             if seconds > 0:
                 self._emit(message=what, progress=p0 + (p1 - p0) * elapsed / seconds)
             self.rig.wait(min(self.cfg.poll_period, seconds - elapsed))
+
+    def _await_loadcell_data(self, until: float) -> None:
+        """Before the bag is closed: wait (data_catchup_timeout at most) until load-cell samples
+        up to ``until`` (rig time) have arrived. The DAQ stream lags its stamps (frames, blocks,
+        a busy host: 0.2-0.5 s measured on the simulated rig), and stopping on the clock alone
+        cut that much off the end of the settle period."""
+        deadline = self.rig.now() + self.cfg.data_catchup_timeout
+        while True:
+            self.check()
+            have = self.rig.loadcells().data_until
+            if have is None or have >= until:
+                return
+            if self.rig.now() >= deadline:
+                self._emit(message=f"load-cell data still {until - have:.2f} s behind; "
+                           "closing the bag")
+                return
+            self._emit(message=f"waiting for the load-cell data ({until - have:.2f} s behind)")
+            self.rig.wait(self.cfg.poll_period)
 
     def _wait_for(self, cond: Callable[[DriveSnapshot], bool], timeout: float, what: str) -> None:
         start = self.rig.now()
@@ -409,6 +430,11 @@ class ExperimentRunner:
         self._wait_for(lambda s: all(abs(s.axes[j].velocity) < self.cfg.rest_velocity
                                      for j in JOINTS), self.cfg.settle_timeout,
                        f"the rig at rest (|velocity| < {self.cfg.rest_velocity:g} rad/s)")
+        # the tare averages the newest window of samples, which lies in the past: let it fill
+        # at rest first (else it holds the end of the move and its ringing), and give every
+        # retry a fresh window
+        window = exp.tare_duration or self.cfg.default_tare_window
+        self._wait(window, "letting the tare window fill at rest", _P_LOCK, _P_LOCK)
         for attempt in range(1, self.cfg.tare_attempts + 1):
             self._emit(message="taring the load cells")
             reply = self.rig.tare(exp.tare_duration)
@@ -416,7 +442,7 @@ class ExperimentRunner:
                 break
             if attempt == self.cfg.tare_attempts:  # e.g. "refused: the rig is moving"
                 raise Aborted(f"tare failed: {reply.message}")
-            self._wait(0.3, f"tare refused ({reply.message}); retrying", _P_LOCK, _P_LOCK)
+            self._wait(window, f"tare refused ({reply.message}); retrying", _P_LOCK, _P_LOCK)
         self.check()
         return {"message": reply.message, **reply.data}
 
@@ -488,6 +514,7 @@ class ExperimentRunner:
         self._emit(State.SETTLING, f"settling {exp.settle_time:g} s")
         self._wait(exp.settle_time + self.cfg.flush_time, "settling", p0 + span * f_run,
                    p0 + span)
+        self._await_loadcell_data(self.rig.now() - self.cfg.flush_time)
         self._emit(State.STOPPING, "closing the bag")
         bag = self._recording
         self.check()
