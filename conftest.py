@@ -75,5 +75,5 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     config.addinivalue_line("markers", "topic: topic-level test (real nodes over real DDS)")
     config.addinivalue_line(
-        "markers", "sim_e2e: full simulated-rig experiment (sim_rig + recorder + sequencer); "
-        "not in the default run while the simulated rig is CPU-starved on 2 cores (issue 6)")
+        "markers", "sim_e2e: whole experiments on the simulated rig (sim_rig + recorder + "
+        "sequencer + kinematics_node); select or deselect with -m")

@@ -27,43 +27,17 @@ from superb_experiments.sequencing.spec import (
 
 from superb_msgs.action import RunExperiment
 from superb_msgs.msg import DriveState
+from tests.harness.sim_graph import start_sim_graph
 
-# Known issue (issue 6): on a 2-core machine the all-Python simulated rig is CPU-starved and its
-# drive commands often time out (SDO answers late), aborting the run before the behaviour under
-# test is reached. These end-to-end tests are therefore not in the default `make test` run; run
-# them with `make test PYTEST_ARGS="-m sim_e2e"` (docs/testing.md). Their assertions are unchanged.
+# Whole experiments on the simulated rig (docs/testing.md, marker sim_e2e): in the default run.
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
 
-#: Timing slack for the simulated drives on an overloaded 2-core machine (the sim shares the GIL
-#: with drive_node and loadcell_node): defaults are 20 ms RPDO deadline, 100 ms heartbeats.
-SIM_SLACK = ["-p", "rpdo_deadline:=0.2", "-p", "drive_heartbeat_timeout:=0.5",
-             "-p", "drive_consumer_timeout:=0.5"]
-#: Watchdogs of the sequencer: message gaps of ~0.7 s occur on this machine under load.
-SEQ_SLACK = ["-p", "drive_timeout:=1.5", "-p", "loadcell_timeout:=1.5", "-p",
-             "flush_time:=1.0", "-p", "motion_margin:=20.0"]
 REQUIRED = ("/loadcell/blocks", "/joint_states", "/drive/state", "/end_effector_state",
             "/experiment/metadata")
 
 
-def _need(ros_graph: Any, package: str, exe: str) -> None:
-    from tests.harness.ros_graph import resolve_executable
-
-    try:
-        resolve_executable(package, exe)
-    except FileNotFoundError:
-        pytest.skip(f"executable {package}/{exe} not built yet")
-
-
 def start_graph(ros_graph: Any, bags: Path) -> None:
-    for pkg, exe in (("superb_drivers", "sim_rig"), ("superb_kinematics", "kinematics_node"),
-                     ("superb_experiments", "recorder"), ("superb_experiments", "sequencer")):
-        _need(ros_graph, pkg, exe)
-    ros_graph.start("superb_drivers", "sim_rig", ros_args=SIM_SLACK)
-    ros_graph.start("superb_kinematics", "kinematics_node")
-    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"])
-    ros_graph.start("superb_experiments", "sequencer",
-                    ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={bags}",
-                              *SEQ_SLACK])
+    start_sim_graph(ros_graph, bags)
 
 
 def profile(run_id: str, dof: int = 2, g: float = 1.6, **kw: Any) -> Experiment:

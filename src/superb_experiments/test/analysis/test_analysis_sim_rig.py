@@ -1,0 +1,57 @@
+"""The analysis on bags made by the simulated rig (issue 7): a balanced and an unbalanced run of
+DoF 1 at 1.6 G through the campaign script, then ``analyze_campaign`` on the bags.
+
+Checks what the plant was given: the planned peak tip acceleration, the model's balancing (the
+measured force and moment reductions, and the measured unbalanced reactions against the model's
+for the recorded trajectory), and a complete, gap-free recording.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+from superb_experiments.analysis.campaign import analyze_campaign
+from superb_experiments.analysis.run import AnalysisOptions
+
+from tests.harness.sim_graph import start_sim_graph
+
+pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
+
+PLAN = """\
+campaign: simcheck
+description: DoF 1 at 1.6 G, balanced and unbalanced
+defaults: {repetitions: 1, settle_time: 0.4, sample_rate: 1000.0}
+runs:
+  - id: "dof1-1.6g-{build}"
+    matrix: {build: [balanced, unbalanced]}
+    dof: 1
+    peak_tip_accel_g: 1.6
+"""
+
+
+def test_reductions_and_peaks_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
+                                                      tmp_path: Path) -> None:
+    start_sim_graph(ros_graph, tmp_bags)
+    plan = tmp_path / "simcheck.yaml"
+    plan.write_text(PLAN)
+    out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
+                        "--retries", "1", "--wait-sequencer", "60", timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+
+    res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(lowpass_hz=60.0))
+    ok = [r for r in res.runs if r.status == "ok"]
+    assert {r.build for r in ok} == {"balanced", "unbalanced"}, [r.id for r in res.runs]
+    for r in ok:
+        assert r.lost_samples == 0 and r.gaps == 0 and not r.saturated, r.id
+        assert r.peak_tip_accel_g == pytest.approx(1.6, rel=0.15), r.id
+    unbal = next(r for r in ok if r.build == "unbalanced")
+    # the unbalanced reactions are what the model predicts for the recorded trajectory (the
+    # 60 Hz low-pass keeps the rigid-body band, not the simulated structural modes)
+    assert unbal.max_force_filtered_n == pytest.approx(unbal.model_max_force_n, rel=0.3)
+    assert unbal.model_max_force_n > 3.0
+    [red] = [x for x in res.reductions if x.dof == 1]
+    assert red.model_force_reduction > 0.99 and red.model_moment_reduction > 0.95
+    # measured: what is left of the balanced build is vibration and the cells' precision
+    assert red.force_reduction > 0.85 and red.moment_reduction > 0.85

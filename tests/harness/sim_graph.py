@@ -1,0 +1,45 @@
+"""The simulated rig graph of the end-to-end tests: sim_rig, kinematics_node, recorder, sequencer.
+
+Shared by the sequencer and the analysis tests that run whole experiments on the simulated rig
+(marker ``sim_e2e``). The slack below is for the all-Python simulated rig on a loaded 2-core
+machine (docs/testing.md).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+#: drive_node timing slack for the simulated drives (hardware defaults: 20 ms RPDO deadline,
+#: 100 ms heartbeats).
+SIM_SLACK = ["-p", "rpdo_deadline:=0.2", "-p", "drive_heartbeat_timeout:=0.5",
+             "-p", "drive_consumer_timeout:=0.5"]
+#: Watchdogs of the sequencer: message gaps of ~0.7 s occur on this machine under load.
+SEQ_SLACK = ["-p", "drive_timeout:=1.5", "-p", "loadcell_timeout:=1.5", "-p",
+             "flush_time:=1.0", "-p", "motion_margin:=20.0"]
+EXECUTABLES = (("superb_drivers", "sim_rig"), ("superb_kinematics", "kinematics_node"),
+               ("superb_experiments", "recorder"), ("superb_experiments", "sequencer"))
+
+
+def require_executables() -> None:
+    """Skip the test when a node of the graph is not built."""
+    from tests.harness.ros_graph import resolve_executable
+
+    for package, exe in EXECUTABLES:
+        try:
+            resolve_executable(package, exe)
+        except FileNotFoundError:
+            pytest.skip(f"executable {package}/{exe} not built yet")
+
+
+def start_sim_graph(ros_graph: Any, bags: Path) -> None:
+    """Start the four processes of the simulated rig graph on the test's domain."""
+    require_executables()
+    ros_graph.start("superb_drivers", "sim_rig", ros_args=SIM_SLACK)
+    ros_graph.start("superb_kinematics", "kinematics_node")
+    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"])
+    ros_graph.start("superb_experiments", "sequencer",
+                    ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={bags}",
+                              *SEQ_SLACK])
