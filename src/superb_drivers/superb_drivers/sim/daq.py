@@ -125,7 +125,8 @@ class PlantMotion:
     lock-step with SYNC, so plant time only advances when a SYNC is processed: a late SYNC
     stretches the motion in host time, and that is also how the master's setpoint and feedback
     stamps see it. Host time is therefore mapped to plant time piecewise linearly through knots
-    (host time of a plant step, plant time at its start), one per step: the DAQ sees the motion
+    (host time a plant step began, i.e. when its SYNC was sent, and plant time at its start),
+    one per step: the DAQ sees the motion
     on the same time axis as the recorded setpoints and joint states, and the DAQ's structural
     modes ring at their true frequencies in host time. (A single offset, as before, made the
     sampled motion hold and jump whenever the plant fell behind, which rang the modes.) The
@@ -161,7 +162,8 @@ class PlantMotion:
 
     def _on_chunk(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         block = np.column_stack((t, q, qd, qdd))
-        mono = time.monotonic()
+        # the step began (plant time t_start) when its SYNC was sent (Plant.step_host_time)
+        mono = float(getattr(self._plant, "step_host_time", time.monotonic()))
         t_start = float(t[0]) - (float(t[1] - t[0]) if t.size > 1 else 0.0)
         with self._lock:
             self._chunks.append(block)
@@ -244,7 +246,7 @@ class StructuralMode:
     frequency_hz: float
     damping_ratio: float
     dof: int  # 1 or 2: the DoF whose base reaction drives this mode
-    coupling: float = 0.03  # N per rad/s^2 of actuator acceleration, at resonance
+    coupling: float = 0.06  # N per rad/s^2 of actuator acceleration, at resonance
     direction: tuple[float, float, float] = (0.8, 0.6, 0.05)
 
 

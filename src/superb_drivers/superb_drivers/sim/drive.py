@@ -551,6 +551,10 @@ class SimulatedDriveSet:
     """
 
     WATCHDOG_PERIOD = 0.002
+    # no SYNC for this long = the master is gone: the plant runs on in wall-clock time. Not
+    # shorter: the Python SYNC producer stalls for up to 26 ms on a loaded machine, and
+    # free-running through a stall held the targets mid-motion (a velocity dip, a jerk of 3 G)
+    FREE_RUN_AFTER = 0.2
 
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),
                  eds: str | Path | None = None, free_run: bool = True) -> None:
@@ -634,12 +638,18 @@ class SimulatedDriveSet:
         if not active:
             return
         period = next((d._config()["cycle"] for d in active if d._config()["cycle"] > 0), 1e-3)
+        # the SYNC's send time (the frame's wall-clock stamp, as monotonic time): the cycle
+        # physically starts then, even when this thread handles the frame late
+        sent = now
+        if timestamp > 0:
+            sent = min(now, timestamp - (time.time() - now))
         with self._lock:
             self._last_sync_wall = now
-            self._run_cycle(period, new_setpoint=True, send_tpdos=True)
+            self._run_cycle(period, new_setpoint=True, send_tpdos=True, host_time=sent)
             self._last_step_wall = now
 
-    def _run_cycle(self, period: float, new_setpoint: bool, send_tpdos: bool) -> None:
+    def _run_cycle(self, period: float, new_setpoint: bool, send_tpdos: bool,
+                   host_time: float | None = None) -> None:
         drives = self.drives
         frames: list[tuple[int, bytes]] = []
         for d in drives:
@@ -665,7 +675,7 @@ class SimulatedDriveSet:
         def torques(t: float) -> tuple[float, float]:
             return (d0.torque(t, dt) if d0 else 0.0, d1.torque(t, dt) if d1 else 0.0)
 
-        self.plant.step(torques, period)
+        self.plant.step(torques, period, host_time)
         for fn in self._hooks:
             fn()
 
@@ -681,12 +691,13 @@ class SimulatedDriveSet:
                 continue
             with self._lock:
                 last_sync = self._last_sync_wall
-                if last_sync is not None and now - last_sync < 0.02:
+                if last_sync is not None and now - last_sync < self.FREE_RUN_AFTER:
                     continue
                 behind = min(now - self._last_step_wall, 0.05)
                 steps = int(behind / 1e-3)
-                for _ in range(steps):
-                    self._run_cycle(1e-3, new_setpoint=False, send_tpdos=False)
+                for k in range(steps):
+                    self._run_cycle(1e-3, new_setpoint=False, send_tpdos=False,
+                                    host_time=self._last_step_wall + k * 1e-3)
                 self._last_step_wall += steps * 1e-3
                 if now - self._last_step_wall > 0.05:
                     self._last_step_wall = now

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -121,6 +122,7 @@ class Plant:
         self._locked = [False, False]
         self._forced: list[tuple[float, float, float, float] | None] = [None, None]
         self._listeners: list[StepListener] = []
+        self.step_host_time = time.monotonic()  # see step()
         self._chunk_listeners: list[ChunkListener] = []
 
     def set_build(self, build: str) -> None:
@@ -193,12 +195,17 @@ class Plant:
             self._forced[axis] = (self._t, duration, self._q[axis], float(delta))
 
     # --- integration -----------------------------------------------------------------------------
-    def step(self, torque_fn: Callable[[float], tuple[float, float]], duration: float) -> None:
+    def step(self, torque_fn: Callable[[float], tuple[float, float]], duration: float,
+             host_time: float | None = None) -> None:
         """Advance by ``duration`` s in sub-steps; ``torque_fn(t)`` gives the actuator torques.
 
         ``torque_fn`` is called once per sub-step (the drives' servo loops read the encoders
-        through :meth:`encoder_counts` inside it).
+        through :meth:`encoder_counts` inside it). ``host_time``: the host monotonic time at
+        which the step begins physically (e.g. when the SYNC that triggers it was sent; default
+        now), kept in :attr:`step_host_time` for the chunk listeners (the simulated DAQ maps
+        host to plant time with it).
         """
+        self.step_host_time = time.monotonic() if host_time is None else host_time
         n = max(1, round(duration / self.substep))
         dt = duration / n
         with self._lock:
