@@ -30,10 +30,18 @@ def frequency_response(x: np.ndarray, y: np.ndarray, fs: float,
     return f, h, coh
 
 
+COHERENCE_NEIGHBOURS = 2  # bins either side of a peak that may carry its coherence
+
+
 def find_resonances(f: np.ndarray, h: np.ndarray, coh: np.ndarray, band: tuple[float, float],
                     min_coherence: float = 0.8, prominence_db: float = 6.0) -> list[float]:
     """Peaks of |H| in ``band`` whose coherence is at least ``min_coherence`` (Hz, refined by a
-    parabola through the log magnitude)."""
+    parabola through the log magnitude).
+
+    The gate takes the best coherence within COHERENCE_NEIGHBOURS bins of the peak: a chirp
+    passes a sharp resonance within a few Welch segments, so the coherence estimate of the peak
+    bin itself is noisy (measured on the simulated rig: 0.75 at a 91 Hz peak whose neighbours
+    had 0.85), while a spurious peak has no coherent bin near it at all."""
     sel = (f >= band[0]) & (f <= band[1]) & np.isfinite(h)
     if sel.sum() < 5:
         return []
@@ -43,7 +51,8 @@ def find_resonances(f: np.ndarray, h: np.ndarray, coh: np.ndarray, band: tuple[f
     out = []
     for pk in peaks:
         i = idx[pk]
-        if coh[i] < min_coherence:
+        lo, hi = max(0, i - COHERENCE_NEIGHBOURS), i + COHERENCE_NEIGHBOURS + 1
+        if not np.nanmax(coh[lo:hi]) >= min_coherence:
             continue
         fi = f[i]
         if 0 < pk < mag_db.size - 1:

@@ -1,9 +1,11 @@
 """The analysis on bags made by the simulated rig (issue 7): a balanced and an unbalanced run of
-DoF 1 at 1.6 G through the campaign script, then ``analyze_campaign`` on the bags.
+DoF 1 at 1.6 G and a frequency sweep of each DoF through the campaign script, then
+``analyze_campaign`` on the bags.
 
 Checks what the plant was given: the planned peak tip acceleration, the model's balancing (the
 measured force and moment reductions, and the measured unbalanced reactions against the model's
-for the recorded trajectory), and a complete, gap-free recording.
+for the recorded trajectory), the simulated DAQ's structural modes (108 Hz DoF 1, 91 Hz DoF 2,
+`superb_drivers.sim.daq.SimDaqConfig`), and a complete, gap-free recording.
 """
 
 from __future__ import annotations
@@ -28,10 +30,19 @@ runs:
     matrix: {build: [balanced, unbalanced]}
     dof: 1
     peak_tip_accel_g: 1.6
+  - id: "sweep-dof{dof}"
+    matrix: {dof: [1, 2]}
+    kind: sweep
+    build: balanced
+    settle_time: 0.3
+    chirp: {f0_hz: 10.0, f1_hz: 150.0, duration_s: 4.0, amplitude_rad: 2.0e-4}
 """
+# (twice the thesis plan's amplitude, up to 150 Hz: 6 dB more signal over the simulated
+# vibration, so the coherence gate holds despite the simulated rig's SYNC jitter)
+MODES_HZ = {1: 108.0, 2: 91.0}  # the simulated DAQ's defaults
 
 
-def test_reductions_and_peaks_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
+def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
                                                       tmp_path: Path) -> None:
     start_sim_graph(ros_graph, tmp_bags)
     plan = tmp_path / "simcheck.yaml"
@@ -41,7 +52,13 @@ def test_reductions_and_peaks_from_simulated_rig_bags(ros_graph: Any, tmp_bags: 
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
     res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(lowpass_hz=60.0))
-    ok = [r for r in res.runs if r.status == "ok"]
+    for sweep in res.sweeps:
+        # the configured mode of the swept DoF is found (within the 1 Hz bins and the warp of
+        # the simulated rig's SYNC jitter, docs/drives.md)
+        found = sweep["eigenfrequencies_hz"]
+        assert any(abs(f - MODES_HZ[sweep["dof"]]) < 4.0 for f in found), sweep
+    assert sorted(s["dof"] for s in res.sweeps) == [1, 2]
+    ok = [r for r in res.runs if r.status == "ok" and r.kind != "sweep"]
     assert {r.build for r in ok} == {"balanced", "unbalanced"}, [r.id for r in res.runs]
     for r in ok:
         assert r.lost_samples == 0 and r.gaps == 0 and not r.saturated, r.id

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from superb_experiments.analysis.campaign import analyze_campaign
 from superb_experiments.analysis.plots import plot_campaign
@@ -52,3 +53,17 @@ def test_sweep_campaign_and_bode_plot(tmp_path: Path) -> None:
     assert sw["dof"] == 1 and sw["eigenfrequencies_hz"][0] == pytest.approx(108.0, abs=2.0)
     [png] = plot_campaign(res, tmp_path / "fig")
     assert png.name == "bode_sweep_dof1_balanced.png" and png.stat().st_size > 20_000
+
+
+def test_resonance_gate_uses_the_coherence_next_to_the_peak() -> None:
+    from superb_experiments.analysis.sweep import find_resonances
+
+    f = np.arange(0.0, 200.0, 1.0)
+    w0, zeta = 2 * np.pi * 91.0, 0.02
+    s = 2j * np.pi * f
+    h = 1.0 / (s * s + 2 * zeta * w0 * s + w0 * w0)
+    coh = np.full(f.size, 0.3)
+    coh[89:94] = [0.82, 0.86, 0.75, 0.84, 0.81]  # the peak bin itself (91 Hz) is below the gate
+    assert find_resonances(f, h, coh, (10.0, 190.0)) == pytest.approx([91.0], abs=0.5)
+    coh[86:97] = 0.5  # no coherent bin near the peak: not a resonance
+    assert find_resonances(f, h, coh, (10.0, 190.0)) == []
