@@ -476,7 +476,7 @@ class JointTime:
 
 
 def motion_time(t: np.ndarray, q: np.ndarray, qd: np.ndarray, k: int,
-                mode: str = "auto", moving_fraction: float = 0.1,
+                mode: str = "auto", moving_fraction: float = 0.05,
                 tolerance: float = 0.1) -> JointTime:
     """Time axis for differentiating joint states whose stamps may not be their sample times.
 

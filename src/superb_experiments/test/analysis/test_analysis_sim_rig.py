@@ -5,19 +5,32 @@ DoF 1 at 1.6 G and a frequency sweep of each DoF through the campaign script, th
 Checks what the plant was given: the planned peak tip acceleration, the model's balancing (the
 measured force and moment reductions, and the measured unbalanced reactions against the model's
 for the recorded trajectory), the simulated DAQ's structural modes (108 Hz DoF 1, 91 Hz DoF 2,
-`superb_drivers.sim.daq.SimDaqConfig`), and a complete, gap-free recording.
+`superb_drivers.sim.daq.SimDaqConfig`), and a complete, gap-free recording. Then the rig is
+stopped and one of its bags is replayed while the recorder records it again: the same messages,
+by value.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from superb_experiments.analysis.campaign import analyze_campaign
 from superb_experiments.analysis.run import AnalysisOptions
+from superb_experiments.bagio import open_run
 
 from tests.harness.sim_graph import start_sim_graph
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # --import-mode=importlib
+from test_recorder_helpers import (
+    committed,
+    recorder_clients,
+    start_req,
+    stop_req,
+    values_equal,
+)
 
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
 
@@ -40,6 +53,8 @@ runs:
 # (twice the thesis plan's amplitude, up to 150 Hz: 6 dB more signal over the simulated
 # vibration, so the coherence gate holds despite the simulated rig's SYNC jitter)
 MODES_HZ = {1: 108.0, 2: 91.0}  # the simulated DAQ's defaults
+REPLAYED = ["/loadcell/blocks", "/joint_states", "/drive/state", "/drive/setpoints",
+            "/end_effector_state"]
 
 
 def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
@@ -51,7 +66,10 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
                         "--retries", "1", "--wait-sequencer", "60", timeout=300)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
-    res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(lowpass_hz=60.0))
+    # coherence gate 0.7 (default 0.8): the simulated rig's SYNC jitter costs coherence, down
+    # to 0.78 at the peak in a run with 38 % of the cycles late (docs/drives.md)
+    res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(
+        lowpass_hz=60.0, sweep_min_coherence=0.7))
     for sweep in res.sweeps:
         # the configured mode of the swept DoF is found (within the 1 Hz bins and the warp of
         # the simulated rig's SYNC jitter, docs/drives.md)
@@ -72,3 +90,29 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
     assert red.model_force_reduction > 0.99 and red.model_moment_reduction > 0.95
     # measured: what is left of the balanced build is vibration and the cells' precision
     assert red.force_reduction > 0.85 and red.moment_reduction > 0.85
+
+    # replay round trip: only the recorder stays; the unbalanced run is replayed and recorded
+    for proc in ros_graph.processes:
+        if proc.name in ("sim_rig", "kinematics_node", "sequencer"):
+            proc.stop()
+    original = Path(unbal.path)
+    start, stop = recorder_clients(ros_graph.node)
+    reply = ros_graph.call(start, start_req("replayed", "unbalanced"))
+    assert reply.success, reply.message
+    replayed = Path(reply.bag_path)
+    player = ros_graph.start("superb_experiments", "replay", str(original), "--quiet",
+                             "--wait-subscribers", "20")
+    ros_graph.wait_until(lambda: not player.alive(), 90, "the replay to finish")
+    assert player.popen.returncode == 0, player.log_text()
+    with open_run(original, required_topics=REPLAYED) as run:
+        before = {t: [m for _ts, m in run.read(t)] for t in REPLAYED}
+    ros_graph.wait_until(lambda: all(committed(replayed, t) >= len(before[t]) for t in REPLAYED),
+                         20, "the replayed messages committed")
+    assert ros_graph.call(stop, stop_req("completed")).success
+    with open_run(replayed, required_topics=REPLAYED) as run:
+        after = {t: [m for _ts, m in run.read(t)] for t in REPLAYED}
+    for topic in REPLAYED:
+        assert len(after[topic]) == len(before[topic]) > 0, topic
+        for k, (a, b) in enumerate(zip(before[topic], after[topic], strict=True)):
+            diff = values_equal(a, b, f"{topic}[{k}]")
+            assert diff is None, diff

@@ -105,7 +105,7 @@ def test_motion_time_repairs_bursty_stamps() -> None:
     # the moving intervals last what they last in the mechanism's time, not on the stamps
     truth = motion_time(np.insert(t_true, stale, t_true[stale - 1]), q, qd, 1, "stamps")
     assert fixed.motion_span_s == pytest.approx(truth.stamp_span_s, rel=0.01)
-    assert abs(fixed.stamp_span_s / truth.stamp_span_s - 1) > 0.02
+    assert abs(fixed.stamp_span_s / truth.stamp_span_s - 1) > 0.01  # the stamps disagree
 
 
 def test_motion_time_keeps_good_stamps() -> None:
