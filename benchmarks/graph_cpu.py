@@ -1,0 +1,128 @@
+"""CPU of the simulated rig graph: per process, at rest and while an experiment runs.
+
+Starts the graph of `make demo` (sim_rig, kinematics_node, recorder, sequencer; tests/harness
+/sim_graph.py) on a private ROS domain, lets it settle, measures each process's CPU time over
+`--idle` seconds at rest, then runs one experiment (`run_experiment`, a 4 s chirp of DoF 1 by
+default) and measures again over the run. It also reads the run's bag and reports how punctual
+the SYNC producer was: the intervals between consecutive `drive/setpoints` stamps (one per SYNC
+cycle), against the nominal period of the simulated rig (500 Hz).
+
+Figures (printed, or one JSON object with --json):
+  idle_cpu / run_cpu        {process: CPU time / wall time} (1.0 = one core; psutil), and total
+  sync_interval_p50_s, sync_interval_p99_s, sync_interval_max_s
+  sync_late_fraction        intervals longer than 1.5 periods
+  sync_stretch              setpoint span / (cycles x period) - 1 (how far the lock-step plant
+                            falls behind host time over the run)
+Run: source scripts/env.sh && python benchmarks/graph_cpu.py --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import psutil
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SIM_PERIOD = 1.0 / 500.0  # superb_drivers.sim_rig.SIM_SYNC_RATE
+
+
+def cpu_times(procs: dict[str, psutil.Process]) -> dict[str, float]:
+    out = {}
+    for name, p in procs.items():
+        try:
+            t = p.cpu_times()
+            out[name] = t.user + t.system
+        except psutil.Error:
+            out[name] = float("nan")
+    return out
+
+
+def measure(procs: dict[str, psutil.Process], seconds: float) -> dict[str, float]:
+    a, t0 = cpu_times(procs), time.monotonic()
+    time.sleep(seconds)  # a measurement window, not a synchronisation
+    b, dt = cpu_times(procs), time.monotonic() - t0
+    out = {n: round((b[n] - a[n]) / dt, 3) for n in procs}
+    out["total"] = round(sum(v for v in out.values() if v == v), 3)
+    return out
+
+
+def sync_figures(bag: Path) -> dict[str, float]:
+    from superb_experiments.analysis import bagsource
+
+    src = bagsource.open_run(bag)
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+              for _t, _ns, m in src.messages(["drive/setpoints"])]
+    src.close()
+    d = np.diff(np.asarray(stamps))
+    return {"sync_intervals": int(d.size),
+            "sync_interval_p50_s": round(float(np.median(d)), 5),
+            "sync_interval_p99_s": round(float(np.percentile(d, 99)), 5),
+            "sync_interval_max_s": round(float(d.max()), 5),
+            "sync_late_fraction": round(float(np.mean(d > 1.5 * SIM_PERIOD)), 3),
+            "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * SIM_PERIOD) - 1), 3)}
+
+
+def run(idle_s: float, settle_s: float, experiment: list[str]) -> dict[str, Any]:
+    from tests.harness.ros_graph import RosGraph, allocate_domain_id, graph_environment
+    from tests.harness.sim_graph import start_sim_graph
+
+    log_dir = ROOT / "log" / "graph_cpu"
+    (log_dir / "ros").mkdir(parents=True, exist_ok=True)
+    domain = allocate_domain_id()
+    graph = RosGraph(domain_id=domain, log_dir=log_dir, env=graph_environment(domain, log_dir))
+    with tempfile.TemporaryDirectory(prefix="superb_graph_cpu_") as tmp:
+        bags = Path(tmp) / "bags"
+        bags.mkdir()
+        try:
+            start_sim_graph(graph, bags)
+            procs = {p.name: psutil.Process(p.popen.pid) for p in graph.processes}
+            print(f"[graph_cpu] graph up; settling {settle_s:.0f} s", file=sys.stderr)
+            time.sleep(settle_s)  # discovery and start-up are not what is measured
+            print(f"[graph_cpu] idle for {idle_s:.0f} s", file=sys.stderr)
+            idle = measure(procs, idle_s)
+            print("[graph_cpu] running the experiment", file=sys.stderr)
+            a, t0 = cpu_times(procs), time.monotonic()
+            out = graph.run("superb_experiments", "run_experiment", *experiment, "--campaign",
+                            "graph_cpu", "--run-id", "run", "--wait-sequencer", "60",
+                            timeout=300)
+            b, dt = cpu_times(procs), time.monotonic() - t0
+            if out.returncode != 0:
+                raise RuntimeError(f"run_experiment failed: {out.stdout[-1500:]}")
+            busy = {n: round((b[n] - a[n]) / dt, 3) for n in procs}
+            busy["total"] = round(sum(busy.values()), 3)
+            sync = sync_figures(bags / "graph_cpu" / "run")
+        finally:
+            graph.close()
+    return {"idle_s": idle_s, "idle_cpu": idle, "run_s": round(dt, 2), "run_cpu": busy,
+            "experiment": experiment, **sync}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--idle", type=float, default=10.0, help="s measured at rest")
+    ap.add_argument("--settle", type=float, default=8.0, help="s after start-up before measuring")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--experiment", default="--dof 1 --sweep --f0 10 --f1 200 "
+                    "--sweep-duration 4 --amplitude 1e-4",
+                    help="run_experiment arguments, one string (default: %(default)s)")
+    ns = ap.parse_args(argv)
+    res = run(ns.idle, ns.settle, shlex.split(ns.experiment))
+    if ns.json:
+        print(json.dumps(res, indent=2))
+    else:
+        for k, v in res.items():
+            print(f"{k:24} {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
