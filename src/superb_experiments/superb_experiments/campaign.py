@@ -20,7 +20,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import rclpy
 import yaml
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -197,7 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.check:
         return EXIT_REFUSED if check_plan(plan) else EXIT_OK
 
-    context, node, executor, client = open_client(
+    client = open_client(
         "campaign", argv, "campaign: cancelling the current run and stopping ...")
     rows: list[dict[str, Any]] = []
     started = datetime.now(UTC).isoformat()
@@ -275,9 +274,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return EXIT_ABORTED
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        client.close()
 
 
 if __name__ == "__main__":

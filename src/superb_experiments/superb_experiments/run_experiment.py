@@ -110,6 +110,13 @@ class ExperimentClient:
         self.lock_client = node.create_client(SetAxisLock, "drive/set_lock")
         self.interrupted = False
 
+    def close(self) -> None:
+        """Shut down the executor, the node and the node's (private) ROS context."""
+        context = self.node.context
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
         deadline = time.monotonic() + timeout
         while not cond():
@@ -164,8 +171,9 @@ class ExperimentClient:
         return (EXIT_REFUSED if refused else EXIT_ABORTED), result
 
 def open_client(node_name: str, argv: Sequence[str] | None, interrupt_message: str
-                ) -> tuple[Context, Node, SingleThreadedExecutor, ExperimentClient]:
-    """A private ROS context, node, executor and ExperimentClient for a command-line script.
+                ) -> ExperimentClient:
+    """An ExperimentClient on a private ROS context, node and executor for a command-line
+    script (:meth:`ExperimentClient.close` ends all three).
 
     The first Ctrl-C (or SIGTERM) only flags ``client.interrupted`` so that the current run is
     cancelled cleanly; a second one leaves at once (KeyboardInterrupt).
@@ -185,7 +193,7 @@ def open_client(node_name: str, argv: Sequence[str] | None, interrupt_message: s
 
     signal.signal(signal.SIGINT, on_sigint)
     signal.signal(signal.SIGTERM, on_sigint)
-    return context, node, executor, client
+    return client
 
 
 
@@ -293,7 +301,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SpecError as exc:
         print(f"run_experiment: refused: {exc}", file=sys.stderr)
         return EXIT_REFUSED
-    context, node, executor, client = open_client(
+    client = open_client(
         "run_experiment", argv, "cancelling (Ctrl-C again to leave at once) ...")
     try:
         if not client.wait_for_sequencer(args.wait_sequencer):
@@ -317,9 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return EXIT_ABORTED
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        client.close()
 
 
 if __name__ == "__main__":
