@@ -36,10 +36,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-SIM_SLACK = ["-p", "rpdo_deadline:=0.2", "-p", "drive_heartbeat_timeout:=0.5",
-             "-p", "drive_consumer_timeout:=0.5"]
-SEQ_SLACK = ["-p", "drive_timeout:=1.5", "-p", "loadcell_timeout:=1.5", "-p",
-             "flush_time:=1.0", "-p", "motion_margin:=20.0"]
+from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402  (after sys.path)
+
 SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect",
              "malformed_can_frames", "disk_full", "recorder_sigkill", "truncated_bag",
              "drive_node_sigkill")

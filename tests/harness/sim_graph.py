@@ -1,16 +1,14 @@
 """The simulated rig graph of the end-to-end tests: sim_rig, kinematics_node, recorder, sequencer.
 
 Shared by the sequencer and the analysis tests that run whole experiments on the simulated rig
-(marker ``sim_e2e``). The slack below is for the all-Python simulated rig on a loaded 2-core
-machine (docs/testing.md).
+(marker ``sim_e2e``), and by the benchmarks that run it. The slack below is for the all-Python
+simulated rig on a loaded 2-core machine (docs/testing.md).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
-
-import pytest
 
 #: drive_node timing slack for the simulated drives (hardware defaults: 20 ms RPDO deadline,
 #: 100 ms heartbeats).
@@ -25,6 +23,8 @@ EXECUTABLES = (("superb_drivers", "sim_rig"), ("superb_kinematics", "kinematics_
 
 def require_executables() -> None:
     """Skip the test when a node of the graph is not built."""
+    import pytest
+
     from tests.harness.ros_graph import resolve_executable
 
     for package, exe in EXECUTABLES:
