@@ -311,15 +311,18 @@ def test_preflight_refusals(planner: Planner) -> None:
     assert not any(e.startswith("start_profile") for e in rig.log)
 
 
-def fault_during_run(planner: Planner, inject: Callable[[FakeRig], None]):
-    """Run once to learn when the profile runs, then again injecting the fault mid-profile."""
+def state_times(planner: Planner) -> dict[str, float]:
+    """Rig time at which each state is first entered, from an undisturbed run."""
     probe = FakeRig(planner)
     times: dict[str, float] = {}
+    ExperimentRunner(probe, planner, SequencerConfig(),
+                     lambda p: times.setdefault(p.state.value, probe.t)).run(profile_exp())
+    return times
 
-    def note(p: Progress) -> None:
-        times.setdefault(p.state.value, probe.t)
 
-    ExperimentRunner(probe, planner, SequencerConfig(), note).run(profile_exp())
+def fault_during_run(planner: Planner, inject: Callable[[FakeRig], None]):
+    """Run once to learn when the profile runs, then again injecting the fault mid-profile."""
+    times = state_times(planner)
     rig = FakeRig(planner)
     rig.at(times["RUNNING"] + 0.05, inject)
     out, fb = run(rig, planner, profile_exp())
@@ -358,10 +361,7 @@ def test_recorder_self_stop_aborts_without_second_stop(planner: Planner) -> None
 
 
 def test_cancel_mid_profile(planner: Planner) -> None:
-    probe = FakeRig(planner)
-    times: dict[str, float] = {}
-    ExperimentRunner(probe, planner, SequencerConfig(),
-                     lambda p: times.setdefault(p.state.value, probe.t)).run(profile_exp())
+    times = state_times(planner)
     rig = FakeRig(planner)
     out, fb = run(rig, planner, profile_exp(), cancel_at=times["RUNNING"] + 0.05)
     assert not out.success and out.message == "aborted: cancelled"
@@ -371,10 +371,7 @@ def test_cancel_mid_profile(planner: Planner) -> None:
 
 
 def test_drive_refuses_profile(planner: Planner) -> None:
-    probe = FakeRig(planner)
-    times: dict[str, float] = {}
-    ExperimentRunner(probe, planner, SequencerConfig(),
-                     lambda p: times.setdefault(p.state.value, probe.t)).run(profile_exp())
+    times = state_times(planner)
     rig = FakeRig(planner)
     rig.at(times["RECORDING"] + 0.01, lambda r: setattr(r, "profile_refusal",
                                                          "limit: velocity"))
