@@ -552,7 +552,7 @@ class SimulatedDriveSet:
 
     WATCHDOG_PERIOD = 0.002
     # no SYNC for this long = the master is gone: the plant runs on in wall-clock time. Not
-    # shorter: the Python SYNC producer stalls for up to 26 ms on a loaded machine, and
+    # shorter: the Python SYNC producer stalls for 20-100 ms on a loaded machine, and
     # free-running through a stall held the targets mid-motion (a velocity dip, a jerk of 3 G)
     FREE_RUN_AFTER = 0.2
 
