@@ -67,6 +67,8 @@ class RunSource:
             reader = bagio.open_run(self.path)
         with reader:
             conns = [c for c in reader.connections if c.topic in wanted]
+            if not conns:  # rosbags reads every connection when given none
+                return
             deser = reader.typestore.deserialize_cdr
             for conn, stamp, raw in reader.messages(conns):
                 try:
