@@ -7,8 +7,9 @@ one SYNC period at every SYNC) or faster than real time (tests, benchmarks).
 Model (``superb_kinematics``): state-dependent mass matrix M(q) (rotor inertia included) and bias
 h(q, qd) for the balanced or unbalanced build, joint friction, applied actuator torques ``tau``:
 ``M qdd = tau - h - f(qd)``. The bias is quadratic in qd; M(q) and the coefficients of that
-quadratic form are re-evaluated every ``model_period`` of simulated time (4 ms by default: the
-library call costs ~0.1 ms, and M changes by well under 1 % in 4 ms at the rig's speeds), h and
+quadratic form are re-evaluated every ``model_period`` of simulated time (4 ms by default: M
+changes by well under 1 % in 4 ms at the rig's speeds), interpolated on a grid of model calls
+filled as the mechanism visits it (:class:`ModelTermsGrid`; a library call costs ~1 ms), h and
 friction are evaluated from them at every sub-step (0.1 ms, the drive servo rate). Integration
 is semi-implicit Euler.
 
@@ -84,12 +85,18 @@ class ModelDynamics:
     def model_terms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M (2,2), G (3,2)) at q: the bias is quadratic in qd,
         h = G[0] qd0^2 + G[1] qd1^2 + G[2] qd0 qd1 (two library calls, batched)."""
-        M = np.asarray(self._dyn.mass_matrix(self.params, q, self.build), dtype=float)
-        qs = np.broadcast_to(q, (3, 2))
-        unit = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
-        h = np.asarray(self._dyn.bias_torque(self.params, qs, unit, self.build, friction=False))
-        G = np.stack((h[0], h[1], h[2] - h[0] - h[1]))
-        return M, G
+        terms = self.model_terms_at(np.asarray(q, dtype=float).reshape(1, 2))[0]
+        return terms[:4].reshape(2, 2), terms[4:].reshape(3, 2)
+
+    def model_terms_at(self, qs: np.ndarray) -> np.ndarray:
+        """M and G of :meth:`model_terms` at each row of ``qs`` (n, 2), flattened: (n, 10)."""
+        n = qs.shape[0]
+        M = np.asarray(self._dyn.mass_matrix(self.params, qs, self.build), dtype=float)
+        unit = np.tile(np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]), (n, 1))
+        h = np.asarray(self._dyn.bias_torque(self.params, np.repeat(qs, 3, axis=0), unit,
+                                             self.build, friction=False)).reshape(n, 3, 2)
+        G = np.stack((h[:, 0], h[:, 1], h[:, 2] - h[:, 0] - h[:, 1]), axis=1)
+        return np.concatenate((M.reshape(n, 4), G.reshape(n, 6)), axis=1)
 
     def friction(self, qd: float) -> float:
         if not self.friction_on:
@@ -97,20 +104,67 @@ class ModelDynamics:
         return self._viscous * qd + self._coulomb * math.tanh(qd / self._smooth)
 
 
+class ModelTermsGrid:
+    """M(q) and G(q) of a :class:`ModelDynamics`, bilinearly interpolated between the nodes of a
+    grid of ``spacing`` rad that is filled as the mechanism visits it.
+
+    The library call costs ~1 ms (numpy on tiny arrays) and was a third of the simulated drives'
+    time per SYNC in a moving plant; a visited cell costs four multiply-adds per term. Both terms
+    are smooth in q (they vary on the scale of the link angles, ~1 rad): at 5 mrad spacing the
+    interpolation error is ~1e-5 of the largest term (test/sim/test_plant.py measures it).
+    """
+
+    MAX_NODES = 250_000  # ~20 MB; the reachable workspace at 5 mrad is ~1e5 nodes
+
+    def __init__(self, dynamics: ModelDynamics, spacing: float = 5e-3) -> None:
+        if spacing <= 0:
+            raise ValueError("spacing must be > 0")
+        self.dynamics = dynamics
+        self.spacing = spacing
+        self._nodes: dict[tuple[int, int], tuple[float, ...]] = {}
+
+    def __call__(self, q0: float, q1: float) -> tuple[float, ...]:
+        """(m00, m01, m10, m11, g00, g01, g10, g11, g20, g21) at q = (q0, q1)."""
+        h = self.spacing
+        x, y = q0 / h, q1 / h
+        i, j = math.floor(x), math.floor(y)
+        fx, fy = x - i, y - j
+        keys = ((i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1))
+        nodes = self._nodes
+        missing = [k for k in keys if k not in nodes]
+        if missing:
+            if len(nodes) + len(missing) > self.MAX_NODES:
+                nodes.clear()
+                missing = list(keys)
+            self._fill(missing)
+        a, b, c, d = (nodes[k] for k in keys)
+        w00, w10, w01, w11 = (1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy
+        return tuple(w00 * p + w10 * r + w01 * s + w11 * t for p, r, s, t in zip(a, b, c, d,
+                                                                                strict=True))
+
+    def _fill(self, keys: list[tuple[int, int]]) -> None:
+        qs = np.array(keys, dtype=float) * self.spacing
+        for k, row in zip(keys, self.dynamics.model_terms_at(qs), strict=True):
+            self._nodes[k] = tuple(float(v) for v in row)
+
+
 class Plant:
     """Deterministically steppable 2-DoF Super-B (see module docstring)."""
 
     def __init__(self, dynamics: ModelDynamics, q0: tuple[float, float],
                  substep: float = 1e-4, counts_per_rad: float = COUNTS_PER_RAD,
-                 model_period: float = 4e-3) -> None:
+                 model_period: float = 4e-3, model_grid: float | None = 5e-3) -> None:
+        """``model_grid``: spacing (rad) of the :class:`ModelTermsGrid`; None = a library call
+        at every re-evaluation (exact, ~25x slower)."""
         if substep <= 0 or model_period < 0:
             raise ValueError("substep must be > 0 and model_period >= 0")
         self.model_period = model_period
         self._model_t = -math.inf
         self._model_q: tuple[float, float] | None = None  # q at which _M, _G were evaluated
-        self._M = np.eye(2)
-        self._G = np.zeros((3, 2))
+        self._terms: tuple[float, ...] = (1.0, 0.0, 0.0, 1.0, *(0.0,) * 6)  # M, G flattened
         self.dynamics = dynamics
+        self.model_grid = model_grid
+        self._grid = self._model_terms_fn(dynamics)
         self.substep = substep
         self.counts_per_rad = counts_per_rad
         self._lock = threading.RLock()
@@ -125,11 +179,19 @@ class Plant:
         self.step_host_time = time.monotonic()  # see step()
         self._chunk_listeners: list[ChunkListener] = []
 
+    def _model_terms_fn(self, dynamics: ModelDynamics) -> Callable[[float, float],
+                                                                    tuple[float, ...]]:
+        if self.model_grid is not None:
+            return ModelTermsGrid(dynamics, self.model_grid)
+        return lambda q0, q1: tuple(float(v) for v in dynamics.model_terms_at(
+            np.array([[q0, q1]]))[0])
+
     def set_build(self, build: str) -> None:
         """Swap the mechanism's build (counter-masses fitted or removed) between runs."""
         dynamics = ModelDynamics(self.dynamics.params, build, self.dynamics.friction_on)
         with self._lock:
             self.dynamics = dynamics
+            self._grid = self._model_terms_fn(dynamics)
             self._model_q = None  # M(q), G(q) of the new build at the next step
             self._model_t = -math.inf
 
@@ -216,12 +278,10 @@ class Plant:
                 # M and G depend on q only: at rest (q bit-identical) the last ones still hold
                 qkey = (q[0], q[1])
                 if qkey != self._model_q:
-                    self._M, self._G = self.dynamics.model_terms(np.array(q))
+                    self._terms = self._grid(q[0], q[1])
                     self._model_q = qkey
                 self._model_t = self._t
-            M, G = self._M, self._G
-            m00, m01, m10, m11 = float(M[0, 0]), float(M[0, 1]), float(M[1, 0]), float(M[1, 1])
-            g00, g01, g10, g11, g20, g21 = (float(x) for x in G.ravel())
+            m00, m01, m10, m11, g00, g01, g10, g11, g20, g21 = self._terms
             det = m00 * m11 - m01 * m10
             fr = self.dynamics.friction
             locked = self._locked
@@ -311,9 +371,9 @@ class Plant:
 
 def make_plant(params: str | object = "superb", build: str = "balanced",
                q0: tuple[float, float] | None = None, friction: bool = True,
-               substep: float = 1e-4) -> Plant:
+               substep: float = 1e-4, model_grid: float | None = 5e-3) -> Plant:
     """A plant for a parameter set name/path (or a ModelParams), at ``q0`` (default: the thesis
-    start pose for psi_2 moves, theta = (45, 150) deg)."""
+    start pose for psi_2 moves, theta = (45, 150) deg); ``model_grid``: see :class:`Plant`."""
     from superb_kinematics.kinematics import q_from_theta
     from superb_kinematics.params import load_params
 
@@ -321,4 +381,4 @@ def make_plant(params: str | object = "superb", build: str = "balanced",
     if q0 is None:
         q = q_from_theta(p, np.radians([45.0, 150.0]))
         q0 = (float(q[0]), float(q[1]))
-    return Plant(ModelDynamics(p, build, friction), q0, substep=substep)
+    return Plant(ModelDynamics(p, build, friction), q0, substep=substep, model_grid=model_grid)

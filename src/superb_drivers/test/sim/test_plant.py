@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from superb_drivers.drive.units import COUNTS_PER_RAD
-from superb_drivers.sim.plant import make_plant
+from superb_drivers.sim.plant import ModelDynamics, ModelTermsGrid, make_plant
 from superb_kinematics.dynamics import forward_dynamics
 
 
@@ -12,8 +12,8 @@ def test_deterministic_and_matches_forward_dynamics():
     for plant in (a, b):
         plant.step(lambda t: (2.0, -1.0), 0.001)
     assert np.array_equal(a.state().q, b.state().q)
-    # from rest, one 0.1 ms sub-step: qdd = M^-1 (tau - friction(0))
-    p = make_plant()
+    # from rest, one 0.1 ms sub-step: qdd = M^-1 (tau - friction(0)); exact model terms
+    p = make_plant(model_grid=None)
     s0 = p.state()
     p.step(lambda t: (2.0, -1.0), 1e-4)
     expected = forward_dynamics(p.dynamics.params, s0.q, s0.qd, np.array([2.0, -1.0]))
@@ -70,3 +70,30 @@ def test_set_build_swaps_the_dynamics_like_a_fresh_plant_of_that_build():
     assert np.array_equal(swapped.state().q, fresh.state().q)
     with pytest.raises(ValueError):
         swapped.set_build("half")
+
+
+@pytest.mark.parametrize("build", ["balanced", "unbalanced"])
+def test_model_terms_grid_interpolates_the_model(build):
+    p = make_plant(build=build)
+    dyn = ModelDynamics(p.dynamics.params, build)
+    grid = ModelTermsGrid(dyn)
+    rng = np.random.default_rng(7)
+    q0 = p.state().q
+    qs = q0 + rng.uniform(-0.4, 0.4, (100, 2))
+    exact = dyn.model_terms_at(qs)
+    approx = np.array([grid(*q) for q in qs])
+    assert np.abs(approx[:, :4] - exact[:, :4]).max() < 1e-4 * np.abs(exact[:, :4]).max()
+    assert np.abs(approx[:, 4:] - exact[:, 4:]).max() < 1e-3 * np.abs(exact[:, 4:]).max()
+    # on a grid node it is the model itself
+    node = np.array([[40 * grid.spacing, 500 * grid.spacing]])
+    assert np.allclose(grid(*node[0]), dyn.model_terms_at(node)[0], rtol=1e-12, atol=1e-15)
+
+
+def test_grid_plant_moves_like_the_exact_plant():
+    exact, fast = make_plant(model_grid=None), make_plant()
+    for plant in (exact, fast):
+        for _ in range(100):  # 0.2 s of a stiff push on both actuators
+            plant.step(lambda t: (30.0, -20.0), 0.002)
+    travel = np.abs(exact.state().q - make_plant().state().q)
+    assert travel.min() > 0.05  # it did move across many grid cells
+    assert np.allclose(fast.state().q, exact.state().q, rtol=0, atol=1e-5 * travel.max())
