@@ -5,7 +5,10 @@ Starts the graph of `make demo` (sim_rig, kinematics_node, recorder, sequencer; 
 `--idle` seconds at rest, then runs one experiment (`run_experiment`, a 4 s chirp of DoF 1 by
 default) and measures again over the run. It also reads the run's bag and reports how punctual
 the SYNC producer was: the intervals between consecutive `drive/setpoints` stamps (one per SYNC
-cycle), against the nominal period of the simulated rig (500 Hz).
+cycle), against the nominal period of the simulated rig (500 Hz), and drive_node's own lateness
+figures from the recorded `diagnostics`. With the simulated rig's catch-up mode (sim_rig
+`sync_catch_up`, docs/drives.md) the stamps are the due times, so the intervals are the nominal
+period except where cycles were skipped; the lateness says how far behind the producer ran.
 
 Figures (printed, or one JSON object with --json):
   idle_cpu / run_cpu        {process: CPU time / wall time} (1.0 = one core; psutil), and total
@@ -13,6 +16,10 @@ Figures (printed, or one JSON object with --json):
   sync_late_fraction        intervals longer than 1.5 periods
   sync_stretch              setpoint span / (cycles x period) - 1 (how far the lock-step plant
                             falls behind host time over the run)
+  sync_lateness_p99_s, sync_lateness_max_s
+                            how late cycles ran past their due time (worst window of
+                            1000 cycles, from drive_node's diagnostics)
+  lost_sync_cycles          cycles skipped during the run (later than the catch-up bound)
 Run: source scripts/env.sh && python benchmarks/graph_cpu.py --json
 """
 
@@ -29,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import psutil
+from diagnostic_msgs.msg import DiagnosticArray
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -55,20 +63,35 @@ def measure(procs: dict[str, psutil.Process], seconds: float) -> dict[str, float
     return out
 
 
-def sync_figures(bag: Path) -> dict[str, float]:
+def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
+    """SYNC figures of a recorded run: the schedule from the setpoint stamps, the lateness from
+    drive_node's diagnostics received during the run (1 Hz, each over the last 1000 cycles)."""
     from superb_experiments.analysis import bagsource
 
     src = bagsource.open_run(bag)
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
               for _t, _ns, m in src.messages(["drive/setpoints"])]
     src.close()
+    diag: dict[str, list[float]] = {"sync_late_p99_s": [], "sync_late_max_s": [],
+                                    "lost_sync_cycles": []}
+    for m in diagnostics:
+        for st in m.status:
+            for kv in st.values:
+                if kv.key in diag:
+                    diag[kv.key].append(float(kv.value))
     d = np.diff(np.asarray(stamps))
-    return {"sync_intervals": int(d.size),
-            "sync_interval_p50_s": round(float(np.median(d)), 5),
-            "sync_interval_p99_s": round(float(np.percentile(d, 99)), 5),
-            "sync_interval_max_s": round(float(d.max()), 5),
-            "sync_late_fraction": round(float(np.mean(d > 1.5 * SIM_PERIOD)), 3),
-            "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * SIM_PERIOD) - 1), 3)}
+    out = {"sync_intervals": int(d.size),
+           "sync_interval_p50_s": round(float(np.median(d)), 5),
+           "sync_interval_p99_s": round(float(np.percentile(d, 99)), 5),
+           "sync_interval_max_s": round(float(d.max()), 5),
+           "sync_late_fraction": round(float(np.mean(d > 1.5 * SIM_PERIOD)), 3),
+           "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * SIM_PERIOD) - 1), 3)}
+    if diag["lost_sync_cycles"]:
+        lost = diag["lost_sync_cycles"]
+        out.update({"sync_lateness_p99_s": round(max(diag["sync_late_p99_s"]), 5),
+                    "sync_lateness_max_s": round(max(diag["sync_late_max_s"]), 5),
+                    "lost_sync_cycles": int(lost[-1] - lost[0])})
+    return out
 
 
 def run(idle_s: float, settle_s: float, experiment: list[str]) -> dict[str, Any]:
@@ -91,15 +114,21 @@ def run(idle_s: float, settle_s: float, experiment: list[str]) -> dict[str, Any]
             idle = measure(procs, idle_s)
             print("[graph_cpu] running the experiment", file=sys.stderr)
             a, t0 = cpu_times(procs), time.monotonic()
-            out = graph.run("superb_experiments", "run_experiment", *experiment, "--campaign",
-                            "graph_cpu", "--run-id", "run", "--wait-sequencer", "60",
-                            timeout=300)
+            diagnostics: list[Any] = []
+            graph.node.create_subscription(DiagnosticArray, "diagnostics", diagnostics.append,
+                                           100)
+            exp = graph.start("superb_experiments", "run_experiment", *experiment,
+                              "--campaign", "graph_cpu", "--run-id", "run",
+                              "--wait-sequencer", "60")
+            deadline = t0 + 300.0
+            while exp.popen.poll() is None and time.monotonic() < deadline:
+                graph.spin_for(0.2)
             b, dt = cpu_times(procs), time.monotonic() - t0
-            if out.returncode != 0:
-                raise RuntimeError(f"run_experiment failed: {out.stdout[-1500:]}")
+            if exp.popen.poll() != 0:
+                raise RuntimeError(f"run_experiment failed: {exp.log_text()[-1500:]}")
             busy = {n: round((b[n] - a[n]) / dt, 3) for n in procs}
             busy["total"] = round(sum(busy.values()), 3)
-            sync = sync_figures(bags / "graph_cpu" / "run")
+            sync = sync_figures(bags / "graph_cpu" / "run", diagnostics)
         finally:
             graph.close()
     return {"idle_s": idle_s, "idle_cpu": idle, "run_s": round(dt, 2), "run_cpu": busy,

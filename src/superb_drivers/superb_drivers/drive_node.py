@@ -18,6 +18,7 @@ another process (``interface:=unix channel:=/tmp/superb_can.sock``), or composed
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import sys
 import threading
@@ -87,6 +88,13 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     "eds_path": ("", _str("EDS file of the drives; empty = the one installed with the package")),
     "master_node_id": (127, _int("node id of this master's heartbeat", 1, 127)),
     "sync_rate": (1000.0, _float("SYNC / setpoint rate, Hz", 10.0, 5000.0)),
+    "sync_catch_up": (0.0, _float("simulation only, 0 = off (real bus): s a SYNC cycle may be "
+                                  "late and still be sent (back to back, stamped with the "
+                                  "time it was due) instead of skipped; docs/drives.md", 0.0,
+                                  1.0)),
+    "sync_catch_up_in_profile": (0.0, _float("simulation only: sync_catch_up while a profile "
+                                             "runs (a slip mid-motion jolts the lock-stepped "
+                                             "plant)", 0.0, 2.0)),
     "joint_state_rate": (250.0, _float("joint_states publish rate, Hz", 1.0, 1000.0)),
     "state_rate": (20.0, _float("drive/state publish rate, Hz", 0.5, 200.0)),
     "params_set": ("superb", _str("model parameter set (name or path) for the actuator ranges")),
@@ -135,6 +143,7 @@ class DriveNode(Node):
 
     def __init__(self, bus_factory: Callable[[str, str, int], object] | None = None,
                  lock_actuator: Callable[[int, bool], None] | None = None,
+                 pace: Callable[[], object] | None = None,
                  name: str = NODE_NAME, **kwargs: object) -> None:
         super().__init__(name, **kwargs)
         for pname, (default, desc) in PARAMETERS.items():
@@ -151,6 +160,8 @@ class DriveNode(Node):
         cfg = MasterConfig(
             joint_names=joint_names, node_ids=node_ids, limits=limits,
             eds=g("eds_path").value or None, sync_period=self.period,
+            sync_catch_up=float(g("sync_catch_up").value),
+            sync_catch_up_in_profile=float(g("sync_catch_up_in_profile").value),
             master_node_id=int(g("master_node_id").value),
             master_heartbeat_period=float(g("master_heartbeat_period").value),
             drive_heartbeat_period=float(g("drive_heartbeat_period").value),
@@ -174,7 +185,7 @@ class DriveNode(Node):
         self._setpoints: deque[tuple[float, list[float], list[float]]] = deque(maxlen=20_000)
         self._setpoints_dropped = 0
         self.master = DriveMaster(cfg, bus, lock_actuator=lock_actuator,  # type: ignore[arg-type]
-                                  on_event=lambda m: self.get_logger().warning(m))
+                                  on_event=lambda m: self.get_logger().warning(m), pace=pace)
         self.master.on_setpoints = self._on_setpoints
         self.master.start()
         self.get_logger().info(
@@ -314,6 +325,8 @@ class DriveNode(Node):
         bus.level = DiagnosticStatus.OK if lost_now == 0 else DiagnosticStatus.WARN
         bus.message = "ok" if lost_now == 0 else f"{lost_now} SYNC cycles lost in the last second"
         p50, p99 = (np.percentile(periods, [50, 99]) if periods.size else (0.0, 0.0))
+        late = self.master.sync_lateness()[-1000:]
+        late_p99, late_max = (np.percentile(late, 99), late.max()) if late.size else (0.0, 0.0)
         bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("malformed_frames", snap.malformed_frames),
             ("unexpected_frames", snap.unexpected_frames),
@@ -321,6 +334,7 @@ class DriveNode(Node):
             ("lost_sync_cycles", snap.lost_sync_cycles),
             ("sync_period_nominal_s", snap.sync_period),
             ("sync_period_p50_s", f"{p50:.6f}"), ("sync_period_p99_s", f"{p99:.6f}"),
+            ("sync_late_p99_s", f"{late_p99:.6f}"), ("sync_late_max_s", f"{late_max:.6f}"),
             ("cycles", snap.cycles), ("setpoint_messages_dropped", self._setpoints_dropped),
             ("last_safety_stop", snap.safety_message))]
         arr.status.append(bus)
@@ -435,6 +449,7 @@ def main(args: list[str] | None = None) -> int:
     with StopSignal() as stop:  # also covers the shutdown sequence below
         try:
             node = DriveNode()
+            gc.freeze()  # start-up objects live on: keep full GC passes short (the SYNC loop)
             executor = MultiThreadedExecutor(num_threads=4)
             executor.add_node(node)
             while not stop.is_set() and rclpy.ok():

@@ -22,6 +22,7 @@ it would invalidate the context under the still running threads).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from collections.abc import Sequence
@@ -48,6 +49,10 @@ from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
 
 SIM_SYNC_RATE = 500.0  # Hz, see the sync_rate parameter
+# s: SYNC cycles up to this late are run back to back on the nominal schedule (drive_node
+# sync_catch_up): below the simulated drives' free-run threshold (sim.drive FREE_RUN_AFTER)
+SIM_SYNC_CATCH_UP = 0.1
+SIM_SYNC_CATCH_UP_IN_PROFILE = 0.5  # s, the same while a profile runs (see drive_node)
 BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
@@ -92,6 +97,13 @@ class SimRigNode(Node):
             "still run at 10 kHz inside the simulated drives)",
             type=ParameterType.PARAMETER_DOUBLE,
             floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
+        self.declare_parameter("sync_catch_up", SIM_SYNC_CATCH_UP, ParameterDescriptor(
+            description="s a SYNC cycle may be late and still be run (back to back, stamped with "
+            "its due time) so that the lock-stepped plant, the setpoints, the joint states and "
+            "the load cells share the nominal schedule; 0 = skip late cycles as on a real bus "
+            "(docs/drives.md, Simulated time)",
+            type=ParameterType.PARAMETER_DOUBLE,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.19)]))
         self.declare_parameter("drive_node_ids", [1, 2], _desc(
             "node ids of the simulated drives", ParameterType.PARAMETER_INTEGER_ARRAY))
         self.plant: Plant | None = None
@@ -220,18 +232,23 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     control.plant = plant
     channel = f"superb_sim_{os.getpid()}"
     ids = tuple(int(v) for v in control.value("drive_node_ids"))
-    drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
+    drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids, pumped=True).start()
     rig = SimRig(plant, drives, channel)
     rig.nodes.append(control)
     drive = DriveNode(
         bus_factory=lambda _i, _c, _b: make_bus("virtual", channel, rx_depth=MASTER_RX_DEPTH),
-        lock_actuator=plant.set_locked,
+        lock_actuator=plant.set_locked, pace=drives.pump,
         parameter_overrides=[
             Parameter("interface", value="virtual"), Parameter("channel", value=channel),
             Parameter("node_ids", value=list(ids)),
             Parameter("params_set", value=control.value("params_set")),
             Parameter("auto_confirm_lock", value=bool(control.value("auto_confirm_lock"))),
             Parameter("sync_rate", value=float(control.value("sync_rate"))),
+            Parameter("sync_catch_up", value=float(control.value("sync_catch_up"))),
+            Parameter("sync_catch_up_in_profile",
+                      value=max(float(control.value("sync_catch_up")),
+                                SIM_SYNC_CATCH_UP_IN_PROFILE)
+                      if control.value("sync_catch_up") > 0 else 0.0),
             *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
         ])
     rig.nodes.append(drive)
@@ -265,6 +282,9 @@ def main(args: list[str] | None = None) -> int:
         try:
             control = SimRigNode()
             rig = build_sim_rig(control)
+            # everything built so far lives as long as the process: exempt it from garbage
+            # collection, whose full passes over it stalled the SYNC loop by 90-110 ms
+            gc.freeze()
             # 2 threads: the profile action blocks one; more threads cost CPU for nothing
             executor = MultiThreadedExecutor(num_threads=2)
             for n in rig.nodes:

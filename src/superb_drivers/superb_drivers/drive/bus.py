@@ -243,6 +243,10 @@ class CheapCopyVirtualBus(VirtualBus):
     RX FIFO overrun is, so its feedback is never older than the FIFO. The master's bus gets a
     bound; the simulated drives' bus stays unbounded (a real drive never misses a SYNC because
     our host is busy: dropping SYNCs would stall the lock-stepped plant).
+
+    A frame sent with a timestamp (> 0) keeps it as its simulated transmit time: the drive
+    master's catch-up mode (``MasterConfig.sync_catch_up``) stamps each SYNC with the time it was
+    due. Every other frame (timestamp 0) is stamped with the time it is sent.
     """
 
     def __init__(self, *args: Any, rx_depth: int | None = None, **kwargs: Any) -> None:
@@ -257,7 +261,8 @@ class CheapCopyVirtualBus(VirtualBus):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()
-        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        timestamp = msg.timestamp if self.preserve_timestamps or msg.timestamp > 0 \
+            else time.time()
         all_sent = True
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:

@@ -85,6 +85,15 @@ class MasterConfig:
     limits: dict[str, AxisLimits] = field(default_factory=dict)
     eds: str | None = None
     sync_period: float = 1e-3
+    # simulation only (0 = off, the real-bus behaviour): a cycle up to this late (s) is not
+    # skipped; the loop runs the missed cycles back to back and stamps every cycle (setpoints,
+    # SYNC frame, feedback) with the time it was due, so a lock-stepped simulated plant stays on
+    # the nominal schedule. See docs/drives.md, "Simulated time".
+    sync_catch_up: float = 0.0
+    # the same while a profile runs (simulation): a slip of the schedule mid-motion freezes the
+    # lock-stepped plant while host time goes on, which the load cells see as a jolt; at rest a
+    # slip is harmless, so the schedule may lag further only while moving
+    sync_catch_up_in_profile: float = 0.0
     master_node_id: int = 127
     master_heartbeat_period: float = 0.02
     drive_heartbeat_period: float = 0.02
@@ -117,6 +126,9 @@ class MasterConfig:
             raise ValueError("master_node_id must differ from the drive node ids")
         if not 1e-4 <= self.sync_period <= 0.1:
             raise ValueError("sync_period must be in [0.1 ms, 100 ms]")
+        if not (0.0 <= self.sync_catch_up <= 1.0 and 0.0 <= self.sync_catch_up_in_profile <= 2.0):
+            raise ValueError("sync_catch_up must be in [0, 1] s, sync_catch_up_in_profile in "
+                             "[0, 2] s")
 
 
 @dataclass
@@ -201,8 +213,13 @@ class DriveMaster:
 
     def __init__(self, config: MasterConfig, bus: can.BusABC,
                  lock_actuator: Callable[[int, bool], None] | None = None,
-                 on_event: Callable[[str], None] | None = None) -> None:
+                 on_event: Callable[[str], None] | None = None,
+                 pace: Callable[[], object] | None = None) -> None:
+        """``pace()`` (simulation): called right after every SYNC, it lets simulated devices
+        handle the cycle's frames in this thread (``sim.drive.SimulatedDriveSet.pump``), so that
+        they keep step with the master whatever the scheduling of other threads."""
         self.config = config
+        self._pace = pace
         self.bus = bus
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.1  # quick shutdown
@@ -227,6 +244,10 @@ class DriveMaster:
         self._lost_sync = 0
         self._cycles = 0
         self._periods: deque[float] = deque(maxlen=200_000)
+        self._lateness: deque[float] = deque(maxlen=200_000)  # s past due, per cycle sent
+        # unix time stamp of SYNC number m (1-based) at [m % HIST]: when it was sent, or (catch-up
+        # mode) when it was due; the feedback of SYNC m is stamped with it
+        self._sync_stamp = np.zeros(HIST)
         # setpoint sent with SYNC number m (1-based) at [m % HIST]; TPDO number n answers SYNC n
         # and reports the position reached at that SYNC, i.e. the setpoint of SYNC n - 1
         self._hist = np.zeros((HIST, len(self.axes)))
@@ -413,7 +434,7 @@ class DriveMaster:
                 axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.feedback_count += 1
                 axis.feedback_time = time.monotonic()
-                axis.feedback_stamp = time.time()
+                axis.feedback_stamp = self._feedback_stamp(axis.feedback_count)
         return cb
 
     def _make_tpdo2_cb(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
@@ -449,6 +470,8 @@ class DriveMaster:
     # --- setpoint loop ---------------------------------------------------------------------------
     def _loop(self) -> None:
         T = self.config.sync_period
+        catch_up = self.config.sync_catch_up
+        wall_offset = time.time() - time.monotonic()  # due times (monotonic) -> unix stamps
         next_t = time.monotonic() + T
         prev_sync = None
         while not self._stop.is_set():
@@ -457,14 +480,22 @@ class DriveMaster:
                 time.sleep(delay)
             now = time.monotonic()
             late = now - next_t
-            if late > T:
+            run = self._run
+            moving = run is not None and not run.done.is_set()
+            bound = max(catch_up, self.config.sync_catch_up_in_profile) if moving else catch_up
+            if late > max(T, bound):
                 missed = int(late / T)
                 self._lost_sync += missed
                 next_t += missed * T
+            due = next_t
             next_t += T
+            self._lateness.append(max(0.0, now - due))
+            stamp = due + wall_offset if catch_up > 0 else time.time()
             try:
-                self._cycle(now)
-                self.network.sync.transmit()
+                self._cycle(now, stamp)
+                self._send_sync(stamp if catch_up > 0 else None)
+                if self._pace is not None:
+                    self._pace()
             except can.CanError as exc:
                 LOG.error("CAN send failed: %s", exc)
                 self._safety_stop(f"CAN send failed: {exc}", quick_stop=False)
@@ -477,8 +508,28 @@ class DriveMaster:
             self._last_sync_time = sent
             self._cycles += 1
 
-    def _cycle(self, now: float) -> None:
-        """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC)."""
+    def _send_sync(self, stamp: float | None) -> None:
+        """Send the SYNC frame. With ``stamp`` (catch-up mode) the frame carries the time it was
+        due as its timestamp: a simulated bus (``drive.bus.CheapCopyVirtualBus``) delivers it
+        with that time, a real bus ignores it."""
+        if stamp is None:
+            self.network.sync.transmit()
+            return
+        msg = can.Message(arbitration_id=self.network.sync.cob_id, is_extended_id=False,
+                          data=b"", timestamp=stamp)
+        with self.network.send_lock:
+            self.network.bus.send(msg)
+
+    def _feedback_stamp(self, n: int) -> float:
+        """Unix time of TPDO number ``n``: the stamp of SYNC ``n``, at which the drive sampled it
+        (the reception time if that SYNC is not known, e.g. after lost frames)."""
+        if 0 < n <= self._cycles + 1 and self._hist_tag[n % HIST] == n:
+            return float(self._sync_stamp[n % HIST])
+        return time.time()
+
+    def _cycle(self, now: float, stamp: float) -> None:
+        """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC).
+        ``now``: monotonic time (timeouts); ``stamp``: unix time stamp of this cycle."""
         cfg = self.config
         run = self._run
         with self._state_lock:
@@ -532,9 +583,10 @@ class DriveMaster:
                     nm_to_permille(axis.torque_setpoint, axis.rated_torque)))
             m = self._cycles + 1  # the SYNC about to be sent
             self._hist[m % HIST] = [a.position_setpoint for a in self.axes]
+            self._sync_stamp[m % HIST] = stamp
             self._hist_tag[m % HIST] = m
             if self.on_setpoints is not None and any(a.enabled for a in self.axes):
-                self.on_setpoints(time.time(), [a.position_setpoint for a in self.axes],
+                self.on_setpoints(stamp, [a.position_setpoint for a in self.axes],
                                   [a.torque_setpoint for a in self.axes])
             if self.record is not None:
                 self.record.append((now, *(a.position_setpoint for a in self.axes),
@@ -813,6 +865,11 @@ class DriveMaster:
     def sync_periods(self) -> np.ndarray:
         """Measured intervals between consecutive SYNC frames sent (s)."""
         return np.array(self._periods)
+
+    def sync_lateness(self) -> np.ndarray:
+        """How late each SYNC cycle ran (s past its due time; in catch-up mode a cycle run back
+        to back after a stall is as late as the stall)."""
+        return np.array(self._lateness)
 
     @property
     def lost_sync_cycles(self) -> int:

@@ -130,13 +130,17 @@ class PlantMotion:
     on the same time axis as the recorded setpoints and joint states, and the DAQ's structural
     modes ring at their true frequencies in host time. (A single offset, as before, made the
     sampled motion hold and jump whenever the plant fell behind, which rang the modes.) The
-    source lags host time by `delay_s` so that the plant has stepped past what is sampled; past
-    the newest knot the map runs on at rate 1 up to the newest plant state, which is then held.
+    source lags host time by `delay_s`, and never runs past the host time up to which the plant
+    has stepped (`now()`): when the SYNC producer runs late and catches up
+    (`MasterConfig.sync_catch_up`), the DAQ waits for the plant instead of sampling a state that
+    does not exist yet. Only when the plant has not stepped for `max_wait_s` (no SYNC, no free
+    run) does the DAQ run on, past the newest knot at rate 1 and then holding the newest state.
     """
 
     MAX_KNOTS = 4000
 
-    def __init__(self, plant: Any, delay_s: float = 0.05, max_history_s: float = 1.0) -> None:
+    def __init__(self, plant: Any, delay_s: float = 0.05, max_history_s: float = 1.0,
+                 max_wait_s: float = 1.0) -> None:
         self._lock = threading.Lock()
         self._rows: list[tuple[float, ...]] = []
         self._chunks: list[np.ndarray] = []  # (n, 7) blocks [t, q, qd, qdd], oldest first
@@ -144,10 +148,12 @@ class PlantMotion:
         self._max_rows = int(max_history_s / float(getattr(plant, "substep", 1e-4)))
         self._plant = plant
         self.delay_s = delay_s
+        self.max_wait_s = max_wait_s
         st = plant.state()
         self._knots_host: list[float] = [time.monotonic()]
         self._knots_plant: list[float] = [float(st.t)]
         self._tail = np.array([[st.t, *st.q, *st.qd, *st.qdd]], dtype=float)
+        self._known_host = self._knots_host[0]  # host time up to which the plant has stepped
         self._chunked = hasattr(plant, "add_chunk_listener")
         if self._chunked:
             plant.add_chunk_listener(self._on_chunk)
@@ -171,6 +177,7 @@ class PlantMotion:
             while self._chunk_rows - self._chunks[0].shape[0] >= self._max_rows:
                 self._chunk_rows -= self._chunks.pop(0).shape[0]
             self._note_knot(mono, t_start)
+            self._known_host = max(self._known_host, mono + float(t[-1]) - t_start)
 
     def _on_step(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         row = (t, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]), float(qdd[0]),
@@ -181,6 +188,7 @@ class PlantMotion:
             if len(self._rows) > self._max_rows:
                 del self._rows[: len(self._rows) - self._max_rows]
             self._note_knot(mono, t)
+            self._known_host = max(self._known_host, mono)
 
     def _note_knot(self, host: float, plant_t: float) -> None:
         """Add a (host, plant) knot; both must increase (a knot that would not is dropped)."""
@@ -206,7 +214,10 @@ class PlantMotion:
         return tp
 
     def now(self) -> float:
-        return time.monotonic() - self.delay_s
+        host = time.monotonic() - self.delay_s
+        with self._lock:
+            known = self._known_host
+        return host if host - known > self.max_wait_s else min(host, known)
 
     def sample(self, t: np.ndarray) -> MotionArrays:
         with self._lock:

@@ -548,6 +548,14 @@ class SimulatedDriveSet:
 
     ``bus`` is any python-can bus (normally ``can.Bus(interface="virtual", channel=...)``).
     ``free_run``: keep the plant running in wall-clock time while no SYNC arrives.
+
+    Frames are handled by a python-can notifier thread, or with ``pumped=True`` by
+    :meth:`pump`, which the drive master calls right after each SYNC (``DriveMaster(pace=)``,
+    as sim_rig does) and the watchdog every ``WATCHDOG_PERIOD``. Pumped, the drives handle a
+    cycle's RPDOs and SYNC in the master's thread in one go, in bus order, instead of a thread of
+    their own waking for every frame: in one Python process every wake-up waits for the GIL, and
+    those waits (p99 4-8 ms per SYNC on the loaded 2-core machine) made the simulated drives fall
+    behind the master.
     """
 
     WATCHDOG_PERIOD = 0.002
@@ -557,8 +565,12 @@ class SimulatedDriveSet:
     FREE_RUN_AFTER = 0.2
 
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),
-                 eds: str | Path | None = None, free_run: bool = True) -> None:
+                 eds: str | Path | None = None, free_run: bool = True,
+                 pumped: bool = False) -> None:
         self.plant = plant
+        self.pumped = pumped
+        self._pump_lock = threading.Lock()
+        self.frame_errors = 0  # frames whose handling raised (pumped mode; logged)
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.1  # quick shutdown
         self.drives: list[SimulatedDrive] = []
@@ -568,6 +580,7 @@ class SimulatedDriveSet:
         self._last_step_wall = time.monotonic()
         self._stop = threading.Event()
         self._hooks: list[Callable[[], None]] = []
+        self._syncs_done = 0  # SYNC frames handled
         for axis, nid in enumerate(node_ids):
             drive = SimulatedDrive(nid, axis, plant, eds)
             self.network.add_node(drive.node)
@@ -581,7 +594,8 @@ class SimulatedDriveSet:
 
     def start(self) -> SimulatedDriveSet:
         """Connect to the bus, boot the drives, start the watchdog."""
-        self.network.connect()
+        if not self.pumped:
+            self.network.connect()  # a notifier thread feeds the network
         for d in self.drives:
             d.boot()
         self._last_step_wall = time.monotonic()
@@ -632,7 +646,43 @@ class SimulatedDriveSet:
             if d.heartbeat_producer_id() == producer and len(data) == 1:
                 d.on_heartbeat(now)
 
+    @property
+    def syncs_done(self) -> int:
+        """SYNC frames handled so far (the plant stepped, the TPDOs sent)."""
+        return self._syncs_done
+
+    MAX_PUMP_FRAMES = 4096  # per call: bounded work (a second of the bus at 1 kHz SYNC)
+
+    def pump(self) -> int:
+        """Pumped mode: handle every frame waiting on the bus, in order; the number handled.
+        Callable from any thread (one at a time); a frame whose handling raises is logged and
+        counted in :attr:`frame_errors`, like the notifier does, and does not stop the rest."""
+        if not self.pumped:
+            return 0
+        bus = self.network.bus
+        n = 0
+        with self._pump_lock:
+            while bus is not None and n < self.MAX_PUMP_FRAMES:
+                msg = bus.recv(0.0)
+                if msg is None:
+                    break
+                n += 1
+                if msg.is_error_frame or msg.is_remote_frame:
+                    continue
+                try:
+                    self.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+                except Exception as exc:
+                    self.frame_errors += 1
+                    LOG.error("frame 0x%X: %s", msg.arbitration_id, exc)
+        return n
+
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        try:
+            self._handle_sync(timestamp)
+        finally:
+            self._syncs_done += 1
+
+    def _handle_sync(self, timestamp: float) -> None:
         now = time.monotonic()
         active = [d for d in self.drives if d.node.nmt.state == "OPERATIONAL"]
         if not active:
@@ -681,6 +731,7 @@ class SimulatedDriveSet:
 
     def _watch(self) -> None:
         while not self._stop.wait(self.WATCHDOG_PERIOD):
+            self.pump()  # pumped mode: frames while the master is not cycling (SDO, NMT)
             now = time.monotonic()
             for d in self.drives:
                 try:

@@ -9,6 +9,7 @@ from typing import Any
 
 import can
 import pytest
+from superb_drivers.drive.bus import make_bus
 from superb_drivers.drive.limits import model_axis_limits
 from superb_drivers.drive.master import DriveMaster, MasterConfig
 from superb_drivers.sim.drive import SimulatedDriveSet
@@ -28,11 +29,14 @@ def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
 class Rig:
     """Plant + simulated drives + master on one virtual bus."""
 
-    def __init__(self, **config: Any) -> None:
+    def __init__(self, pumped: bool = False, **config: Any) -> None:
+        """``pumped``: the sim_rig set-up: the drives' frames handled in the master's SYNC thread
+        (``SimulatedDriveSet.pump``), both on :func:`make_bus` virtual buses."""
         self.channel = f"drivetest-{next(_CHANNELS)}-{time.monotonic_ns()}"
         self.plant: Plant = make_plant("superb", "balanced")
         self.sim = SimulatedDriveSet(
-            self.plant, can.Bus(interface="virtual", channel=self.channel), (1, 2)).start()
+            self.plant, make_bus("virtual", self.channel) if pumped else
+            can.Bus(interface="virtual", channel=self.channel), (1, 2), pumped=pumped).start()
         from superb_kinematics.params import load_params
 
         l1, l2 = model_axis_limits(load_params("superb"))
@@ -42,9 +46,14 @@ class Rig:
         config = {"drive_heartbeat_timeout": 0.5, "drive_consumer_timeout": 0.5,
                   "rpdo_deadline": 0.2, **config}
         cfg = MasterConfig(joint_names=JOINTS, node_ids=(1, 2), limits=self.limits, **config)
-        self.master = DriveMaster(cfg, can.Bus(interface="virtual", channel=self.channel),
-                                  lock_actuator=self.plant.set_locked,
-                                  on_event=self.events.append).start()
+        self.setpoints: list[tuple[float, list[float]]] = []  # (stamp, positions) per cycle
+        bus = make_bus("virtual", self.channel) if pumped else can.Bus(interface="virtual",
+                                                                      channel=self.channel)
+        self.master = DriveMaster(cfg, bus, lock_actuator=self.plant.set_locked,
+                                  on_event=self.events.append,
+                                  pace=self.sim.pump if pumped else None)
+        self.master.on_setpoints = lambda stamp, q, _tau: self.setpoints.append((stamp, q))
+        self.master.start()
 
     def close(self) -> None:
         self.master.close()

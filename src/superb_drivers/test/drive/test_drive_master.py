@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from superb_drivers.cia402 import State
@@ -188,3 +190,67 @@ def test_malformed_frames_are_counted_not_fatal(rig, wait):
     assert m.snapshot().unexpected_frames == 2
     assert "enabled" in m.command(1)  # still fully working
     assert m.wait_cycles(10)
+
+
+# --- SYNC schedule: late cycles, catch-up mode (simulation), pumped drives ------------------------
+def stall(rig, seconds):
+    """Block the master's SYNC loop for ``seconds`` (its next cycle waits for the state lock), as a
+    descheduled or GIL-starved host does. The sleep is the stall being simulated."""
+    with rig.master._state_lock:
+        time.sleep(seconds)
+
+
+def stamp_intervals(rig):
+    return np.diff(np.array([s for s, _q in rig.setpoints]))
+
+
+def test_catch_up_runs_late_cycles_on_the_nominal_schedule(rig_factory, wait):
+    rig = rig_factory(pumped=True, sync_catch_up=0.1)
+    m = rig.master
+    assert "enabled" in m.command(1)  # setpoints are reported while an axis is enabled
+    wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
+    for _ in range(3):
+        stall(rig, 0.04)
+        assert m.wait_cycles(20)
+    assert m.lost_sync_cycles == 0
+    assert m.sync_lateness().max() > 0.03  # the stalls did make cycles late
+    d = stamp_intervals(rig)
+    # stamped with their due times (a unix time in a double resolves ~0.2 us)
+    assert np.abs(d - m.config.sync_period).max() < 1e-6
+    # the pumped drives handled every SYNC in the master's thread, as it was sent
+    assert abs(rig.sim.syncs_done - m.snapshot().cycles) <= 1
+    # feedback carries the stamp of the SYNC it answers
+    stamps = np.array([s for s, _q in rig.setpoints])
+    assert np.abs(stamps - axis(rig, "actuator_1").feedback_stamp).min() < 1e-9
+
+
+def test_without_catch_up_late_cycles_are_skipped_and_counted(rig_factory, wait):
+    rig = rig_factory(pumped=True)
+    m = rig.master
+    assert "enabled" in m.command(1)
+    wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
+    stall(rig, 0.04)
+    assert m.wait_cycles(20)
+    assert m.lost_sync_cycles >= 30
+    assert stamp_intervals(rig).max() > 0.03  # the gap is in the stamps
+
+
+def test_catch_up_is_bounded_at_rest_and_longer_while_a_profile_runs(rig_factory, wait):
+    rig = rig_factory(pumped=True, sync_catch_up=0.02, sync_catch_up_in_profile=0.2)
+    m = rig.master
+    assert "enabled" in m.command(1)
+    wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
+    stall(rig, 0.06)  # at rest: beyond the bound, the schedule slips
+    assert m.wait_cycles(20)
+    lost_at_rest = m.lost_sync_cycles
+    assert lost_at_rest >= 30
+    q0 = axis(rig, "actuator_2").position_setpoint
+    rig.setpoints.clear()
+    run = m.start_profile(cosine_move("actuator_2", q0, 0.2, 0.4))
+    wait(lambda: run.index > 150, 3.0, "profile under way")
+    stall(rig, 0.06)  # mid-motion: within the profile's bound, every cycle is run
+    assert run.done.wait(5.0)
+    assert run.success, run.message
+    assert m.lost_sync_cycles == lost_at_rest
+    assert run.samples_sent == 401 and run.max_tracking_error < 5e-3
+    assert np.abs(stamp_intervals(rig) - m.config.sync_period).max() < 1e-6

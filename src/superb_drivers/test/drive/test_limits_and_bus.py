@@ -102,3 +102,24 @@ def test_virtual_bus_receive_fifo_is_bounded_and_counts_overruns():
     finally:
         for bus in (sender, slow, unbounded):
             bus.shutdown()
+
+
+def test_virtual_bus_keeps_a_senders_timestamp():
+    """A frame sent with a timestamp keeps it (the master's catch-up mode stamps each SYNC with
+    the time it was due); a frame without one gets the time it was sent."""
+    from superb_drivers.drive.bus import make_bus
+
+    channel = f"stamp_test_{time.monotonic_ns()}"
+    sender, receiver = make_bus("virtual", channel), make_bus("virtual", channel)
+    try:
+        due = time.time() - 0.05
+        sender.send(can.Message(arbitration_id=0x80, data=b"", is_extended_id=False,
+                                timestamp=due))
+        before = time.time()
+        sender.send(can.Message(arbitration_id=0x80, data=b"", is_extended_id=False))
+        first, second = receiver.recv(timeout=1.0), receiver.recv(timeout=1.0)
+        assert first.timestamp == due
+        assert before <= second.timestamp <= time.time()
+    finally:
+        sender.shutdown()
+        receiver.shutdown()

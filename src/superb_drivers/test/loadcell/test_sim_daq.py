@@ -170,3 +170,23 @@ def test_model_reactions_through_superb_kinematics() -> None:
     qdd[:, 1] = 50.0
     sim_u = SimulatedDaq(at_rest, SimDaqConfig(modes=[], build="unbalanced"))
     assert np.abs(sim_u._wrench(q, qd, qdd)).max() > np.abs(sim._wrench(q, qd, qdd)).max()
+
+
+def test_plant_motion_waits_for_the_plant_to_step() -> None:
+    """The DAQ never samples past what the plant has simulated (a late, catching-up SYNC
+    producer), unless the plant has stopped stepping for max_wait_s."""
+    from superb_drivers.sim.daq import PlantMotion
+    from superb_drivers.sim.plant import make_plant
+
+    plant = make_plant()
+    waiting = PlantMotion(plant, delay_s=0.0, max_wait_s=10.0)
+    running_on = PlantMotion(plant, delay_s=0.0, max_wait_s=0.01)
+    host = time.monotonic()
+    plant.step(lambda t: (0.0, 0.0), 0.002, host_time=host)
+    deadline = host + 0.05
+    while time.monotonic() < deadline:  # let host time run past the plant
+        time.sleep(0.005)
+    assert waiting.now() == pytest.approx(host + 0.002, abs=1e-9)
+    assert running_on.now() > host + 0.04
+    waiting.close()
+    running_on.close()

@@ -48,10 +48,10 @@ runs:
     kind: sweep
     build: balanced
     settle_time: 0.3
-    chirp: {f0_hz: 10.0, f1_hz: 150.0, duration_s: 4.0, amplitude_rad: 2.0e-4}
+    chirp: {f0_hz: 10.0, f1_hz: 150.0, duration_s: 4.0, amplitude_rad: 1.0e-4}
 """
-# (twice the thesis plan's amplitude, up to 150 Hz: 6 dB more signal over the simulated
-# vibration, so the coherence gate holds despite the simulated rig's SYNC jitter)
+# (the thesis plan's sweep amplitude, 4 s up to 150 Hz instead of 8 s up to 200 Hz: the modes
+# are below 110 Hz)
 MODES_HZ = {1: 108.0, 2: 91.0}  # the simulated DAQ's defaults
 REPLAYED = ["/loadcell/blocks", "/joint_states", "/drive/state", "/drive/setpoints",
             "/end_effector_state"]
@@ -66,15 +66,13 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
                         "--retries", "1", "--wait-sequencer", "60", timeout=300)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
-    # coherence gate 0.7 (default 0.8): the simulated rig's SYNC jitter costs coherence, down
-    # to 0.78 at the peak in a run with 38 % of the cycles late (docs/drives.md)
-    res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(
-        lowpass_hz=60.0, sweep_min_coherence=0.7))
+    # the default coherence gate (0.8): the simulated rig stamps everything on the nominal
+    # SYNC schedule, so the chirp and the load cells share one time axis (docs/drives.md)
+    res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(lowpass_hz=60.0))
     for sweep in res.sweeps:
-        # the configured mode of the swept DoF is found (within the 1 Hz bins and the warp of
-        # the simulated rig's SYNC jitter, docs/drives.md)
+        # the configured mode of the swept DoF is found, within two of the 1 Hz bins
         found = sweep["eigenfrequencies_hz"]
-        assert any(abs(f - MODES_HZ[sweep["dof"]]) < 4.0 for f in found), sweep
+        assert any(abs(f - MODES_HZ[sweep["dof"]]) < 2.0 for f in found), sweep
     assert sorted(s["dof"] for s in res.sweeps) == [1, 2]
     ok = [r for r in res.runs if r.status == "ok" and r.kind != "sweep"]
     assert {r.build for r in ok} == {"balanced", "unbalanced"}, [r.id for r in res.runs]
