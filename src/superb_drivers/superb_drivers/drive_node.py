@@ -206,6 +206,7 @@ class DriveNode(Node):
             goal_callback=lambda _g: GoalResponse.ACCEPT,
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
         self._last_lost = 0
+        self._last_joint_sync = -1  # SYNC of the last joint_states message
         self._schedule: list[tuple[float, Callable[[], None]]] = [
             (1.0 / float(g("joint_state_rate").value), self._publish_joint_states),
             (1.0 / float(g("state_rate").value), self._publish_state),
@@ -256,18 +257,20 @@ class DriveNode(Node):
         self._setpoints.append((stamp, positions, torques))
 
     def _publish_joint_states(self) -> None:
-        snap = self.master.snapshot()
+        """One message per new SYNC sample: positions, velocities and torques the drives sampled
+        at that SYNC, stamped with it (not with the time the host read them); nothing while no
+        new feedback has come (no repeated states)."""
+        sample = self.master.feedback_sample()
+        if sample is None or sample.sync == self._last_joint_sync:
+            return
+        self._last_joint_sync = sample.sync
         msg = JointState()
-        stamp = min((a.feedback_stamp for a in snap.axes), default=0.0)
-        if stamp > 0:  # the time the feedback was received, not the time of publishing
-            sec = int(stamp)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, int((stamp - sec) * 1e9)
-        else:
-            msg.header.stamp = self.get_clock().now().to_msg()
-        msg.name = [a.joint_name for a in snap.axes]
-        msg.position = [float(a.position) for a in snap.axes]
-        msg.velocity = [float(a.velocity) for a in snap.axes]
-        msg.effort = [float(a.effort) for a in snap.axes]
+        sec = int(sample.stamp)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, int((sample.stamp - sec) * 1e9)
+        msg.name = list(self.master.config.joint_names)
+        msg.position = sample.positions
+        msg.velocity = sample.velocities
+        msg.effort = sample.efforts
         self.pub_js.publish(msg)
 
     def _publish_setpoints(self) -> None:

@@ -56,6 +56,7 @@ from superb_drivers.drive.units import (
 LOG = logging.getLogger(__name__)
 
 HIST = 512  # cycles of setpoint history (feedback later than this is not checked)
+FEEDBACK_STALE = 0.5  # s without feedback from an axis: left out of the coherent sample
 # the PDO layouts mapped by _map_pdos, packed/unpacked directly in the 1 kHz paths (the generic
 # canopen variable access per object costs more than the rest of the cycle)
 RPDO1 = struct.Struct("<ih")  # target position 0x607A (i32), torque offset 0x60B2 (i16)
@@ -185,6 +186,17 @@ class Snapshot:
     rx_overruns: int = 0  # frames lost by a full receive FIFO (simulated bus), since start
 
 
+@dataclass(frozen=True)
+class FeedbackSample:
+    """What the drives reported at one SYNC (rad, rad/s, Nm per axis), stamped with it."""
+
+    sync: int
+    stamp: float  # unix time
+    positions: list[float]
+    velocities: list[float]
+    efforts: list[float]
+
+
 @dataclass
 class ProfileRun:
     """A profile being executed; the ROS action polls it."""
@@ -252,6 +264,9 @@ class DriveMaster:
         # and reports the position reached at that SYNC, i.e. the setpoint of SYNC n - 1
         self._hist = np.zeros((HIST, len(self.axes)))
         self._hist_tag = np.full(HIST, -1, dtype=np.int64)
+        # feedback of SYNC n (TPDO1 position/torque + TPDO2 velocity) per axis at [n % HIST]
+        self._fb = np.zeros((HIST, len(self.axes), 3))
+        self._fb_tag = np.full((HIST, len(self.axes)), -1, dtype=np.int64)
         self._checked = [0] * len(self.axes)
         self._hb_late_since: list[tuple[float, int] | None] = [None] * len(self.axes)
         self._last_sync_time = 0.0
@@ -447,6 +462,10 @@ class DriveMaster:
             with self._state_lock:
                 axis.velocity = vel / axis.counts_per_rad
                 axis.drive_following_error = fe / axis.counts_per_rad
+                # a drive sends TPDO2 right after TPDO1 of the same SYNC: the pair is complete
+                n = axis.feedback_count
+                self._fb[n % HIST, k] = (axis.position, axis.velocity, axis.effort)
+                self._fb_tag[n % HIST, k] = n
         return cb
 
     def _make_heartbeat_cb(self, k: int) -> Callable[[int, bytearray, float], None]:
@@ -861,6 +880,30 @@ class DriveMaster:
                             [replace(a) for a in self.axes], mal, unexp, self._lost_sync,
                             self.config.sync_period, self._cycles, self._safety_message,
                             int(getattr(self.bus, "rx_overruns", 0)))
+
+    def feedback_sample(self) -> FeedbackSample | None:
+        """The newest SYNC for which every answering axis's feedback is complete (position,
+        velocity, torque of that one SYNC), with that SYNC's stamp; None before any.
+
+        An axis that has not answered for ``FEEDBACK_STALE`` s (a dead drive) keeps its last
+        values; the others are one coherent sample."""
+        now = time.monotonic()
+        with self._state_lock:
+            live = [k for k, a in enumerate(self.axes)
+                    if a.feedback_count > 0 and now - a.feedback_time < FEEDBACK_STALE]
+            if not live:
+                return None
+            newest = min(self.axes[k].feedback_count for k in live)
+            for n in range(newest, max(0, newest - 8), -1):
+                tags = self._fb_tag[n % HIST]
+                if all(tags[k] == n for k in live):
+                    values = self._fb[n % HIST].copy()
+                    for k, a in enumerate(self.axes):
+                        if k not in live:
+                            values[k] = (a.position, a.velocity, a.effort)
+                    return FeedbackSample(n, self._feedback_stamp(n), values[:, 0].tolist(),
+                                          values[:, 1].tolist(), values[:, 2].tolist())
+        return None
 
     def sync_periods(self) -> np.ndarray:
         """Measured intervals between consecutive SYNC frames sent (s)."""

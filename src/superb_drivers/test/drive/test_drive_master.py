@@ -254,3 +254,34 @@ def test_catch_up_is_bounded_at_rest_and_longer_while_a_profile_runs(rig_factory
     assert m.lost_sync_cycles == lost_at_rest
     assert run.samples_sent == 401 and run.max_tracking_error < 5e-3
     assert np.abs(stamp_intervals(rig) - m.config.sync_period).max() < 1e-6
+
+
+def test_feedback_samples_are_one_sync_each(rig_factory, wait):
+    """Position and velocity of a feedback sample come from the same SYNC, whose stamp it
+    carries: the motion between two samples agrees with their stamps."""
+    rig = rig_factory(pumped=True, sync_catch_up=0.1)
+    m = rig.master
+    assert "enabled" in m.command(1)
+    q0 = axis(rig, "actuator_2").position_setpoint
+    run = m.start_profile(cosine_move("actuator_2", q0, 0.3, 0.4))
+    samples = []
+    deadline = time.monotonic() + 5.0
+    while not run.done.is_set() and time.monotonic() < deadline:
+        s = m.feedback_sample()
+        if s is not None and (not samples or s.sync != samples[-1].sync):
+            samples.append(s)
+        time.sleep(0.0015)  # a 670 Hz poll of a 1 kHz loop: samples 1-3 cycles apart
+    assert run.success, run.message
+    t = np.array([s.stamp for s in samples])
+    q = np.array([s.positions[1] for s in samples])
+    qd = np.array([s.velocities[1] for s in samples])
+    syncs = np.array([s.sync for s in samples])
+    assert np.all(np.diff(syncs) > 0)
+    T = m.config.sync_period
+    assert np.abs(np.diff(t) - np.diff(syncs) * T).max() < 1e-6
+    moving = (np.abs(qd[:-1]) > 0.2) & (np.abs(qd[1:]) > 0.2)
+    assert moving.sum() > 50
+    dt_motion = np.diff(q)[moving] / (0.5 * (qd[:-1] + qd[1:])[moving])
+    err = np.abs(dt_motion - np.diff(t)[moving])
+    # (a velocity one SYNC off its position would be a whole period off)
+    assert np.median(err) < 0.05 * T and err.max() < 0.6 * T, (np.median(err), err.max())
