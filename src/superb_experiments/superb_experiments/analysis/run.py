@@ -730,7 +730,10 @@ def _figures(src: RunSource, meta: dict[str, Any], lc: _LoadCellStream, js: _Joi
         jsel = (tj >= lo - 0.1) & (tj <= hi + 0.1)
         if jsel.sum() >= 8:
             tjs, qjs, qdjs = tj[jsel], qj[jsel], qdj[jsel]
-            jt = motion_time(tjs, qjs, qdjs, k, opts.joint_time)
+            # a sweep moves a few encoder counts per joint state, above their Nyquist rate at
+            # the end of the chirp: dq / qd says nothing about its timing, keep the stamps
+            mode = "stamps" if kind == "sweep" and opts.joint_time == "auto" else opts.joint_time
+            jt = motion_time(tjs, qjs, qdjs, k, mode)
             if jt.retimed:
                 notes.append(
                     f"joint_states stamps disagree with the motion ({jt.disagreement:.0%} RMS "

@@ -67,3 +67,12 @@ def test_resonance_gate_uses_the_coherence_next_to_the_peak() -> None:
     assert find_resonances(f, h, coh, (10.0, 190.0)) == pytest.approx([91.0], abs=0.5)
     coh[86:97] = 0.5  # no coherent bin near the peak: not a resonance
     assert find_resonances(f, h, coh, (10.0, 190.0)) == []
+
+
+def test_sweep_joint_states_keep_their_stamps(tmp_path: Path) -> None:
+    """dq / qd of a chirp's encoder-quantised joint states says nothing about their timing: the
+    `auto` joint time axis keeps a sweep's stamps (profiles may be re-timed)."""
+    tr = write_run(tmp_path, _spec(1, "balanced", joint_noise_rad=6e-6))
+    r = analyze_run(tr.path)
+    assert not any("stamps disagree" in n for n in r.notes), r.notes
+    assert any(abs(f - 108.0) < 2.0 for f in r.sweep["eigenfrequencies_hz"])
