@@ -118,6 +118,9 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     "master_heartbeat_period": (0.02, _float("s, this master's heartbeat period", 0.001, 1.0)),
     "drive_consumer_timeout": (0.2, _float("s, the drives stop when our heartbeat is missing "
                                            "this long (0x1016)", 0.005, 5.0)),
+    "feedback_timeout": (0.05, _float("s without a TPDO from an enabled axis before stopping "
+                                      "(its heartbeat alone does not show it follows)", 0.002,
+                                      5.0)),
     "rpdo_deadline": (0.05, _float("s, RPDO deadline monitored by the drives (0x1400 sub 5)",
                                    0.0, 1.0)),
     "sdo_timeout": (0.5, _float("s to wait for an SDO response", 0.01, 10.0)),
@@ -168,6 +171,7 @@ class DriveNode(Node):
             drive_heartbeat_timeout=float(g("drive_heartbeat_timeout").value),
             drive_consumer_timeout=float(g("drive_consumer_timeout").value),
             rpdo_deadline=float(g("rpdo_deadline").value),
+            feedback_timeout=float(g("feedback_timeout").value),
             sdo_timeout=float(g("sdo_timeout").value),
             state_timeout=float(g("state_timeout").value),
             following_error_limit=float(g("following_error_limit").value),

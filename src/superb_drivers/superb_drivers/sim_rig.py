@@ -58,6 +58,7 @@ START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
                     Parameter("drive_consumer_timeout", value=1.0),
                     Parameter("rpdo_deadline", value=0.5),
+                    Parameter("feedback_timeout", value=0.5),
                     # the simulated drives answer from a thread that shares the GIL with the
                     # whole rig: on a loaded machine an SDO answer or a state change can take
                     # over a second (measured 0.9-3 s with recorder and sequencer running)
@@ -87,8 +88,8 @@ class SimRigNode(Node):
                                _desc("add the simulated DAQ and loadcell_node if available", B))
         self.declare_parameter("relaxed_timeouts", True, _desc(
             "simulation on a shared machine: drive_node heartbeat timeouts 1 s, RPDO deadline "
-            "0.5 s, SDO timeout 2 s, state timeout 5 s instead of the hardware defaults "
-            "(0.2 s, 0.05 s, 0.5 s, 1 s)", B))
+            "and feedback timeout 0.5 s, SDO timeout 2 s, state timeout 5 s instead of the "
+            "hardware defaults (0.2 s, 0.05 s, 0.5 s, 1 s)", B))
         self.declare_parameter("sync_rate", SIM_SYNC_RATE, ParameterDescriptor(
             description="SYNC / setpoint rate of the simulated rig, Hz. The hardware default is "
             "1000 Hz (drive_node sync_rate); plant, simulated drives and master in one Python "

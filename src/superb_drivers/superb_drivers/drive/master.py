@@ -101,6 +101,9 @@ class MasterConfig:
     drive_heartbeat_timeout: float = 0.2  # the master's consumer time for the drives
     drive_consumer_timeout: float = 0.2  # 0x1016: the drives' consumer time for the master
     rpdo_deadline: float = 0.05  # 0x1400 sub 5
+    # s (and more than 3 SYNCs) without a TPDO from an enabled axis: stop; its heartbeat alone
+    # does not show that it follows (a drive's PDOs can stop while its heartbeat goes on)
+    feedback_timeout: float = 0.05
     following_error_limit: float = 0.05  # rad, master quick-stop threshold
     drive_following_error_window: float = 0.2  # rad, 0x6065 (drive faults beyond it)
     drive_following_error_timeout: float = 0.01  # s, 0x6066
@@ -157,6 +160,7 @@ class AxisStatus:
     lock_reference: float = 0.0
     feedback_count: int = 0
     feedback_time: float = 0.0  # monotonic time of the last TPDO1
+    feedback_cycle: int = 0  # SYNCs the master had sent when the last TPDO1 came
     feedback_stamp: float = 0.0  # the same, unix time (stamp of joint_states)
     heartbeat_time: float = 0.0
 
@@ -449,6 +453,7 @@ class DriveMaster:
                 axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.feedback_count += 1
                 axis.feedback_time = time.monotonic()
+                axis.feedback_cycle = self._cycles
                 axis.feedback_stamp = self._feedback_stamp(axis.feedback_count)
         return cb
 
@@ -571,6 +576,11 @@ class DriveMaster:
                                       "lost", quick_stop=True)
                 elif ok:
                     axis.heartbeat_ok = True
+                silent = now - axis.feedback_time
+                if axis.enabled and self._armed and axis.feedback_count > 0 and \
+                        silent > cfg.feedback_timeout and self._cycles - axis.feedback_cycle > 3:
+                    self._safety_stop(f"no feedback (TPDO) from {axis.joint_name} for "
+                                      f"{silent:.3f} s", quick_stop=True)
                 if axis.locked and abs(axis.position - axis.lock_reference) > cfg.lock_tolerance:
                     self._safety_stop(
                         f"locked axis {axis.joint_name} moved "

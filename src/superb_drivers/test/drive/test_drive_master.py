@@ -150,6 +150,22 @@ def test_drive_heartbeat_loss_aborts_the_run(rig, wait):
     assert not axis(rig, "actuator_1").heartbeat_ok
 
 
+def test_feedback_loss_with_heartbeat_aborts_the_run(rig, wait):
+    """A drive whose TPDOs stop while its heartbeat goes on: the master does not run blind."""
+    m = rig.master
+    m.command(1)
+    q1 = axis(rig, "actuator_2").position_setpoint
+    run = m.start_profile(cosine_move("actuator_2", q1, 0.3, 1.0))
+    wait(lambda: run.progress > 0.2 or run.done.is_set(), 3.0, "profile under way")
+    assert not run.done.is_set(), run.message
+    # CiA 301: bit 31 of a TPDO's COB-ID marks it not valid: drive 2 stops sending TPDO1
+    with m._sdo_lock:
+        m.nodes[1].sdo[0x1800][1].raw = 0x80000000 | (0x180 + 2)
+    assert run.done.wait(3.0)
+    assert not run.success and "no feedback (TPDO) from actuator_2" in run.message, run.message
+    assert axis(rig, "actuator_2").heartbeat_ok  # its heartbeat never stopped
+
+
 def test_master_loss_stops_the_drives(rig, wait):
     """The drive side stops on its own when the master dies (heartbeat consumer 0x1016).
 
