@@ -472,18 +472,18 @@ class Recorder(Node):
         rec.metadata.metadata_yaml = dump_yaml(self._metadata_doc(rec, stopped=True))
         if rec.writer.is_open:
             try:
-                self._emit_metadata(rec)
+                self._emit_metadata(rec, publish=False)
                 rec.writer.close()
             except (OSError, RecordingError) as exc:
                 ok, message = False, f"error closing the bag: {exc}; "
                 rec.writer.abort()
-        else:
-            self.meta_pub.publish(rec.metadata)
         count = rec.writer.committed_count
         try:
             self._write_run_yaml(rec, stopped=True)
         except OSError as exc:
             ok, message = False, message + f"cannot write run.yaml: {exc}; "
+        # last: whoever hears of the stop (the sequencer) finds bag and run.yaml final
+        self.meta_pub.publish(rec.metadata)
         self.last_stop = {"stop_reason": reason, "bag_path": str(rec.run_dir), "messages": count}
         message += (f"stopped ({reason}): {count} messages, {rec.writer.byte_count / 1e6:.1f} MB "
                     f"in {len(rec.writer.segments)} segments at {rec.run_dir}")
@@ -620,8 +620,10 @@ class Recorder(Node):
             doc["stop_drain"] = rec.drain_report
         return doc
 
-    def _emit_metadata(self, rec: Recording) -> None:
-        self.meta_pub.publish(rec.metadata)
+    def _emit_metadata(self, rec: Recording, publish: bool = True) -> None:
+        """Write the run's metadata message into the bag (and publish it)."""
+        if publish:
+            self.meta_pub.publish(rec.metadata)
         topic = self._fq(METADATA_TOPIC)
         rec.writer.add_topic(topic, "superb_msgs/msg/RunMetadata", [to_bag_qos(METADATA_QOS)])
         rec.writer.write(topic, self._now_ns(), serialize_message(rec.metadata))

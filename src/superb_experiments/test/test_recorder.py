@@ -110,9 +110,14 @@ def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path
 def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+    from superb_experiments.recorder import METADATA_QOS
+
+    from superb_msgs.msg import RunMetadata
 
     start_recorder(ros_graph, tmp_bags, "-p", "min_free_mb:=1.0")
     node = ros_graph.node
+    announced: list[RunMetadata] = []
+    node.create_subscription(RunMetadata, "experiment/metadata", announced.append, METADATA_QOS)
     rig = FakeRig(node)
     start, stop = recorder_clients(node)
     wait_recorder_subscribed(ros_graph, rig)
@@ -127,8 +132,10 @@ def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
     result = ros_graph.call(set_params, SetParameters.Request(
         parameters=[Parameter(name="min_free_mb", value=value)]))
     assert result.results[0].successful
-    ros_graph.wait_until(lambda: str(run_yaml(run_dir).get("stop_reason", "")).startswith(
-        "disk full"), 20, "the recorder stopping with 'disk full'")
+    # the stop is announced on experiment/metadata only once bag and run.yaml are final
+    ros_graph.wait_until(lambda: any(m.stop_reason.startswith("disk full") for m in announced),
+                         20, "the recorder announcing its 'disk full' stop")
+    assert str(run_yaml(run_dir).get("stop_reason", "")).startswith("disk full")
     rig.running = False
     res = ros_graph.call(stop, stop_req("late stop"))
     assert not res.success and "disk full" in res.message and res.bag_path == str(run_dir)
