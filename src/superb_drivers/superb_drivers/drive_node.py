@@ -265,8 +265,8 @@ class DriveNode(Node):
         at that SYNC, stamped with it (not with the time the host read them); nothing while no
         new feedback has come (no repeated states)."""
         sample = self.master.feedback_sample()
-        if sample is None or sample.sync == self._last_joint_sync:
-            return
+        if sample is None or sample.sync <= self._last_joint_sync:
+            return  # nothing new (or an axis that fell silent answers again from behind)
         self._last_joint_sync = sample.sync
         msg = JointState()
         sec = int(sample.stamp)
@@ -323,7 +323,7 @@ class DriveNode(Node):
 
     def _publish_diagnostics(self) -> None:
         snap = self.master.snapshot()
-        periods = self.master.sync_periods()[-1000:]
+        periods = self.master.sync_periods(last=1000)
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         bus = DiagnosticStatus(name=f"{self.get_name()}: CAN bus", hardware_id="drive_bus")
@@ -332,7 +332,7 @@ class DriveNode(Node):
         bus.level = DiagnosticStatus.OK if lost_now == 0 else DiagnosticStatus.WARN
         bus.message = "ok" if lost_now == 0 else f"{lost_now} SYNC cycles lost in the last second"
         p50, p99 = (np.percentile(periods, [50, 99]) if periods.size else (0.0, 0.0))
-        late = self.master.sync_lateness()[-1000:]
+        late = self.master.sync_lateness(last=1000)
         late_p99, late_max = (np.percentile(late, 99), late.max()) if late.size else (0.0, 0.0)
         bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("malformed_frames", snap.malformed_frames),

@@ -50,9 +50,10 @@ from superb_drivers.sim.plant import Plant, make_plant
 
 SIM_SYNC_RATE = 500.0  # Hz, see the sync_rate parameter
 # s: SYNC cycles up to this late are run back to back on the nominal schedule (drive_node
-# sync_catch_up): below the simulated drives' free-run threshold (sim.drive FREE_RUN_AFTER)
+# sync_catch_up); both bounds below the simulated drives' free-run threshold (FREE_RUN_AFTER)
 SIM_SYNC_CATCH_UP = 0.1
 SIM_SYNC_CATCH_UP_IN_PROFILE = 0.5  # s, the same while a profile runs (see drive_node)
+assert SIM_SYNC_CATCH_UP_IN_PROFILE < SimulatedDriveSet.FREE_RUN_AFTER  # no free run mid-catch-up
 BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),

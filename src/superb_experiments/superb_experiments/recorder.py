@@ -482,9 +482,9 @@ class Recorder(Node):
             self._write_run_yaml(rec, stopped=True)
         except OSError as exc:
             ok, message = False, message + f"cannot write run.yaml: {exc}; "
-        # last: whoever hears of the stop (the sequencer) finds bag and run.yaml final
-        self.meta_pub.publish(rec.metadata)
         self.last_stop = {"stop_reason": reason, "bag_path": str(rec.run_dir), "messages": count}
+        # last: whoever hears of the stop (the sequencer) finds bag, run.yaml and last_stop final
+        self.meta_pub.publish(rec.metadata)
         message += (f"stopped ({reason}): {count} messages, {rec.writer.byte_count / 1e6:.1f} MB "
                     f"in {len(rec.writer.segments)} segments at {rec.run_dir}")
         if rec.drain_report is not None:

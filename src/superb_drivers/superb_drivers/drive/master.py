@@ -22,6 +22,7 @@ Safety, enforced here whatever the client asks:
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
 import math
 import queue
@@ -71,6 +72,12 @@ def _drain_sdo(node: canopen.RemoteNode) -> None:
     with contextlib.suppress(queue.Empty):
         while True:
             node.sdo.responses.get_nowait()
+
+
+def _tail(values: deque[float], last: int | None) -> np.ndarray:
+    if last is None or last >= len(values):
+        return np.array(values)
+    return np.fromiter(itertools.islice(reversed(values), last), float, last)[::-1]
 
 
 class DriveError(RuntimeError):
@@ -158,10 +165,10 @@ class AxisStatus:
     locked: bool = False
     lock_pending: bool = False
     lock_reference: float = 0.0
-    feedback_count: int = 0
+    feedback_count: int = 0  # TPDO1 frames received
+    feedback_sync: int = 0  # number of the SYNC the last TPDO1 answers (0: none yet)
     feedback_time: float = 0.0  # monotonic time of the last TPDO1
-    feedback_cycle: int = 0  # SYNCs the master had sent when the last TPDO1 came
-    feedback_stamp: float = 0.0  # the same, unix time (stamp of joint_states)
+    feedback_stamp: float = 0.0  # stamp of that SYNC, unix time (stamp of joint_states)
     heartbeat_time: float = 0.0
 
     @property
@@ -273,6 +280,9 @@ class DriveMaster:
         self._fb_tag = np.full((HIST, len(self.axes)), -1, dtype=np.int64)
         self._checked = [0] * len(self.axes)
         self._hb_late_since: list[tuple[float, int] | None] = [None] * len(self.axes)
+        self._fb_late_since: list[tuple[float, int] | None] = [None] * len(self.axes)
+        # unix time SYNC m was actually sent (inf until then), to tell which SYNC a TPDO answers
+        self._sync_sent = np.full(HIST, np.inf)
         self._last_sync_time = 0.0
         self._started = False
         self._closed = False
@@ -452,9 +462,9 @@ class DriveMaster:
                 axis.position = pos / axis.counts_per_rad
                 axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.feedback_count += 1
+                axis.feedback_sync = self._sync_of(m.timestamp) or axis.feedback_sync + 1
                 axis.feedback_time = time.monotonic()
-                axis.feedback_cycle = self._cycles
-                axis.feedback_stamp = self._feedback_stamp(axis.feedback_count)
+                axis.feedback_stamp = self._feedback_stamp(axis.feedback_sync)
         return cb
 
     def _make_tpdo2_cb(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
@@ -468,7 +478,7 @@ class DriveMaster:
                 axis.velocity = vel / axis.counts_per_rad
                 axis.drive_following_error = fe / axis.counts_per_rad
                 # a drive sends TPDO2 right after TPDO1 of the same SYNC: the pair is complete
-                n = axis.feedback_count
+                n = axis.feedback_sync
                 self._fb[n % HIST, k] = (axis.position, axis.velocity, axis.effort)
                 self._fb_tag[n % HIST, k] = n
         return cb
@@ -506,7 +516,8 @@ class DriveMaster:
             late = now - next_t
             run = self._run
             moving = run is not None and not run.done.is_set()
-            bound = max(catch_up, self.config.sync_catch_up_in_profile) if moving else catch_up
+            bound = (max(catch_up, self.config.sync_catch_up_in_profile)
+                     if moving and catch_up > 0 else catch_up)
             if late > max(T, bound):
                 missed = int(late / T)
                 self._lost_sync += missed
@@ -517,6 +528,7 @@ class DriveMaster:
             stamp = due + wall_offset if catch_up > 0 else time.time()
             try:
                 self._cycle(now, stamp)
+                self._sync_sent[(self._cycles + 1) % HIST] = time.time()
                 self._send_sync(stamp if catch_up > 0 else None)
                 if self._pace is not None:
                     self._pace()
@@ -545,11 +557,27 @@ class DriveMaster:
             self.network.bus.send(msg)
 
     def _feedback_stamp(self, n: int) -> float:
-        """Unix time of TPDO number ``n``: the stamp of SYNC ``n``, at which the drive sampled it
-        (the reception time if that SYNC is not known, e.g. after lost frames)."""
-        if 0 < n <= self._cycles + 1 and self._hist_tag[n % HIST] == n:
+        """Unix time stamp of SYNC number ``n``, at which the drive sampled its TPDOs (the
+        reception time if that SYNC is not known)."""
+        if n > 0 and self._hist_tag[n % HIST] == n:
             return float(self._sync_stamp[n % HIST])
         return time.time()
+
+    def _sync_of(self, frame_time: float | None) -> int:
+        """Number of the newest SYNC sent before a frame with this (unix) timestamp: the SYNC
+        whose synchronous TPDOs it carries (a drive answers a SYNC within the cycle). 0 when the
+        frame has no timestamp or is older than the recent SYNCs. Unlike counting TPDOs, a lost
+        frame does not shift every later attribution."""
+        if not frame_time:
+            return 0
+        m = self._cycles + 1  # possibly being sent right now
+        for _ in range(64):
+            if m <= 0:
+                break
+            if self._hist_tag[m % HIST] == m and self._sync_sent[m % HIST] <= frame_time:
+                return m
+            m -= 1
+        return 0
 
     def _cycle(self, now: float, stamp: float) -> None:
         """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC).
@@ -558,9 +586,9 @@ class DriveMaster:
         run = self._run
         with self._state_lock:
             for k, axis in enumerate(self.axes):
-                n = axis.feedback_count
-                fresh = n > self._checked[k]
-                self._checked[k] = n
+                fresh = axis.feedback_count > self._checked[k]
+                self._checked[k] = axis.feedback_count
+                n = axis.feedback_sync
                 ok = now - axis.heartbeat_time <= cfg.drive_heartbeat_timeout
                 # lost only when still late 20 ms (and 3 cycles) after first seen late: a frame
                 # queued while this process was descheduled gets the chance to be processed
@@ -576,9 +604,19 @@ class DriveMaster:
                                       "lost", quick_stop=True)
                 elif ok:
                     axis.heartbeat_ok = True
+                # no TPDO for feedback_timeout, still none 20 ms and 3 cycles after first seen
+                # (as for the heartbeat: after a stall of this thread, late cycles run back to
+                # back before the frames they produced have been read)
                 silent = now - axis.feedback_time
-                if axis.enabled and self._armed and axis.feedback_count > 0 and \
-                        silent > cfg.feedback_timeout and self._cycles - axis.feedback_cycle > 3:
+                if not (axis.enabled and self._armed and axis.feedback_count > 0
+                        and silent > cfg.feedback_timeout):
+                    self._fb_late_since[k] = None
+                elif self._fb_late_since[k] is None:
+                    self._fb_late_since[k] = (now, self._cycles)
+                fb_late = self._fb_late_since[k]
+                if fb_late is not None and now - fb_late[0] >= 0.02 \
+                        and self._cycles - fb_late[1] >= 3:
+                    self._fb_late_since[k] = None
                     self._safety_stop(f"no feedback (TPDO) from {axis.joint_name} for "
                                       f"{silent:.3f} s", quick_stop=True)
                 if axis.locked and abs(axis.position - axis.lock_reference) > cfg.lock_tolerance:
@@ -613,6 +651,7 @@ class DriveMaster:
             m = self._cycles + 1  # the SYNC about to be sent
             self._hist[m % HIST] = [a.position_setpoint for a in self.axes]
             self._sync_stamp[m % HIST] = stamp
+            self._sync_sent[m % HIST] = np.inf  # not sent yet: no TPDO answers it
             self._hist_tag[m % HIST] = m
             if self.on_setpoints is not None and any(a.enabled for a in self.axes):
                 self.on_setpoints(stamp, [a.position_setpoint for a in self.axes],
@@ -903,7 +942,7 @@ class DriveMaster:
                     if a.feedback_count > 0 and now - a.feedback_time < FEEDBACK_STALE]
             if not live:
                 return None
-            newest = min(self.axes[k].feedback_count for k in live)
+            newest = min(self.axes[k].feedback_sync for k in live)
             for n in range(newest, max(0, newest - 8), -1):
                 tags = self._fb_tag[n % HIST]
                 if all(tags[k] == n for k in live):
@@ -915,14 +954,14 @@ class DriveMaster:
                                           values[:, 1].tolist(), values[:, 2].tolist())
         return None
 
-    def sync_periods(self) -> np.ndarray:
-        """Measured intervals between consecutive SYNC frames sent (s)."""
-        return np.array(self._periods)
+    def sync_periods(self, last: int | None = None) -> np.ndarray:
+        """Measured intervals between consecutive SYNC frames sent (s); the ``last`` ones."""
+        return _tail(self._periods, last)
 
-    def sync_lateness(self) -> np.ndarray:
+    def sync_lateness(self, last: int | None = None) -> np.ndarray:
         """How late each SYNC cycle ran (s past its due time; in catch-up mode a cycle run back
-        to back after a stall is as late as the stall)."""
-        return np.array(self._lateness)
+        to back after a stall is as late as the stall); the ``last`` ones."""
+        return _tail(self._lateness, last)
 
     @property
     def lost_sync_cycles(self) -> int:

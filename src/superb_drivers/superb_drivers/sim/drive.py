@@ -560,9 +560,11 @@ class SimulatedDriveSet:
 
     WATCHDOG_PERIOD = 0.002
     # no SYNC for this long = the master is gone: the plant runs on in wall-clock time. Not
-    # shorter: the Python SYNC producer stalls for 20-100 ms on a loaded machine, and
-    # free-running through a stall held the targets mid-motion (a velocity dip, a jerk of 3 G)
-    FREE_RUN_AFTER = 0.2
+    # shorter: the Python SYNC producer stalls for 20-220 ms on a loaded machine, and
+    # free-running through a stall held the targets mid-motion (a velocity dip, a jerk of 3 G);
+    # longer than the master's catch-up bound in a profile (sim_rig, 0.5 s), which then runs the
+    # stalled cycles itself
+    FREE_RUN_AFTER = 0.6
 
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),
                  eds: str | Path | None = None, free_run: bool = True,
@@ -657,12 +659,12 @@ class SimulatedDriveSet:
         """Pumped mode: handle every frame waiting on the bus, in order; the number handled.
         Callable from any thread (one at a time); a frame whose handling raises is logged and
         counted in :attr:`frame_errors`, like the notifier does, and does not stop the rest."""
-        if not self.pumped:
-            return 0
         bus = self.network.bus
+        if not self.pumped or bus is None:
+            return 0
         n = 0
         with self._pump_lock:
-            while bus is not None and n < self.MAX_PUMP_FRAMES:
+            while n < self.MAX_PUMP_FRAMES:
                 msg = bus.recv(0.0)
                 if msg is None:
                     break

@@ -111,10 +111,11 @@ class ModelTermsGrid:
     The library call costs ~1 ms (numpy on tiny arrays) and was a third of the simulated drives'
     time per SYNC in a moving plant; a visited cell costs four multiply-adds per term. Both terms
     are smooth in q (they vary on the scale of the link angles, ~1 rad): at 5 mrad spacing the
-    interpolation error is ~1e-5 of the largest term (test/sim/test_plant.py measures it).
+    interpolation error measured 5e-6 of the largest M term and 4e-5 of the largest G term
+    (test/sim/test_plant.py bounds them at 1e-4 and 1e-3).
     """
 
-    MAX_NODES = 250_000  # ~20 MB; the reachable workspace at 5 mrad is ~1e5 nodes
+    MAX_NODES = 60_000  # ~0.5 kB each as Python objects: ~30 MB; 1.2 x 1.2 rad at 5 mrad
 
     def __init__(self, dynamics: ModelDynamics, spacing: float = 5e-3) -> None:
         if spacing <= 0:
@@ -164,6 +165,7 @@ class Plant:
         self._terms: tuple[float, ...] = (1.0, 0.0, 0.0, 1.0, *(0.0,) * 6)  # M, G flattened
         self.dynamics = dynamics
         self.model_grid = model_grid
+        self._grids: dict[str, ModelTermsGrid] = {}
         self._grid = self._model_terms_fn(dynamics)
         self.substep = substep
         self.counts_per_rad = counts_per_rad
@@ -182,7 +184,11 @@ class Plant:
     def _model_terms_fn(self, dynamics: ModelDynamics) -> Callable[[float, float],
                                                                     tuple[float, ...]]:
         if self.model_grid is not None:
-            return ModelTermsGrid(dynamics, self.model_grid)
+            # one grid per build, kept across counter-mass swaps (the demo swaps every run)
+            grid = self._grids.get(dynamics.build)
+            if grid is None or grid.dynamics.params is not dynamics.params:
+                grid = self._grids[dynamics.build] = ModelTermsGrid(dynamics, self.model_grid)
+            return grid
         return lambda q0, q1: tuple(float(v) for v in dynamics.model_terms_at(
             np.array([[q0, q1]]))[0])
 

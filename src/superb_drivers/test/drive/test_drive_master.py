@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from superb_drivers.cia402 import State
 from superb_drivers.drive.limits import TrajectoryRejected, resample
-from superb_drivers.drive.master import DriveError
+from superb_drivers.drive.master import HIST, DriveError
 
 
 def cosine_move(joint: str, q0: float, delta: float, duration: float, period: float = 1e-3):
@@ -230,6 +230,9 @@ def test_catch_up_runs_late_cycles_on_the_nominal_schedule(rig_factory, wait):
         assert m.wait_cycles(20)
     assert m.lost_sync_cycles == 0
     assert m.sync_lateness().max() > 0.03  # the stalls did make cycles late
+    # the cycles run back to back after a stall, before their feedback is read, are no feedback
+    # loss (feedback_timeout 0.05 s is shorter than the stalls)
+    assert m.snapshot().safety_message == "", m.snapshot().safety_message
     d = stamp_intervals(rig)
     # stamped with their due times (a unix time in a double resolves ~0.2 us)
     assert np.abs(d - m.config.sync_period).max() < 1e-6
@@ -299,5 +302,26 @@ def test_feedback_samples_are_one_sync_each(rig_factory, wait):
     assert moving.sum() > 50
     dt_motion = np.diff(q)[moving] / (0.5 * (qd[:-1] + qd[1:])[moving])
     err = np.abs(dt_motion - np.diff(t)[moving])
-    # (a velocity one SYNC off its position would be a whole period off)
+    # (positions and velocities taken from different SYNCs where the two happen to differ would
+    # be whole periods off)
     assert np.median(err) < 0.05 * T and err.max() < 0.6 * T, (np.median(err), err.max())
+
+
+def test_feedback_samples_resume_after_an_axis_was_silent(rig_factory, wait):
+    """An axis that stops answering and comes back does not stop the samples (joint_states)."""
+    rig = rig_factory(pumped=True)
+    m = rig.master
+    wait(lambda: m.feedback_sample() is not None, 2.0, "a first feedback sample")
+    with m._sdo_lock:  # drive 2 stops sending TPDO1 (COB-ID bit 31: not valid)
+        m.nodes[1].sdo[0x1800][1].raw = 0x80000000 | (0x180 + 2)
+    time.sleep(0.8)  # the silence being simulated: longer than the 0.5 s after which it is stale
+    during = m.feedback_sample()
+    assert during is not None and during.sync >= m.snapshot().cycles - 10  # axis 1 goes on
+    with m._sdo_lock:
+        m.nodes[1].sdo[0x1800][1].raw = 0x180 + 2
+    wait(lambda: axis(rig, "actuator_2").feedback_sync > during.sync, 2.0, "drive 2 answering")
+    wait(lambda: m.feedback_sample().sync >= axis(rig, "actuator_2").feedback_sync - 2, 2.0,
+         "samples with both axes again")
+    # a TPDO is attributed to the newest SYNC sent before it, whatever came before
+    n = m.snapshot().cycles - 5
+    assert m._sync_of(float(m._sync_sent[n % HIST]) + 1e-7) == n
