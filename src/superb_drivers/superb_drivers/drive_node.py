@@ -50,7 +50,7 @@ from superb_drivers.drive.limits import (
     model_axis_limits,
     resample,
 )
-from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
+from superb_drivers.drive.master import HIST, DriveError, DriveMaster, MasterConfig
 from superb_drivers.drive.stop_signal import StopSignal
 from superb_msgs.action import RunProfile
 from superb_msgs.msg import DriveAxisState, DriveState
@@ -74,6 +74,7 @@ def _str(desc: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=desc, type=ParameterType.PARAMETER_STRING)
 
 
+MAX_JOINT_BURST = 64  # joint_states messages per publishing tick at most (after a stall)
 PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     "interface": ("virtual", _str("python-can interface (socketcan, pcan, ...), virtual (one "
                                   "process) or unix (bridge to sim_drives)")),
@@ -95,7 +96,8 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
     "sync_catch_up_in_profile": (0.0, _float("simulation only: sync_catch_up while a profile "
                                              "runs (a slip mid-motion jolts the lock-stepped "
                                              "plant)", 0.0, 2.0)),
-    "joint_state_rate": (250.0, _float("joint_states publish rate, Hz", 1.0, 1000.0)),
+    "joint_state_rate": (250.0, _float("joint_states rate, Hz: the feedback of every "
+                                      "(sync_rate / joint_state_rate)-th SYNC", 1.0, 1000.0)),
     "state_rate": (20.0, _float("drive/state publish rate, Hz", 0.5, 200.0)),
     "params_set": ("superb", _str("model parameter set (name or path) for the actuator ranges")),
     "range_margin": (0.0, _float("rad removed from both ends of each actuator range", 0.0, 0.5)),
@@ -211,6 +213,8 @@ class DriveNode(Node):
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
         self._last_lost = 0
         self._last_joint_sync = -1  # SYNC of the last joint_states message
+        self._joint_decimation = max(1, round(float(g("sync_rate").value)
+                                              / float(g("joint_state_rate").value)))
         self._schedule: list[tuple[float, Callable[[], None]]] = [
             (1.0 / float(g("joint_state_rate").value), self._publish_joint_states),
             (1.0 / float(g("state_rate").value), self._publish_state),
@@ -261,21 +265,31 @@ class DriveNode(Node):
         self._setpoints.append((stamp, positions, torques))
 
     def _publish_joint_states(self) -> None:
-        """One message per new SYNC sample: positions, velocities and torques the drives sampled
-        at that SYNC, stamped with it (not with the time the host read them); nothing while no
-        new feedback has come (no repeated states)."""
-        sample = self.master.feedback_sample()
-        if sample is None or sample.sync <= self._last_joint_sync:
-            return  # nothing new (or an axis that fell silent answers again from behind)
-        self._last_joint_sync = sample.sync
-        msg = JointState()
-        sec = int(sample.stamp)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, int((sample.stamp - sec) * 1e9)
-        msg.name = list(self.master.config.joint_names)
-        msg.position = sample.positions
-        msg.velocity = sample.velocities
-        msg.effort = sample.efforts
-        self.pub_js.publish(msg)
+        """The drives' feedback of every ``joint_decimation``-th SYNC (sync_rate /
+        joint_state_rate), each stamped with its SYNC: a regular series even when the SYNC loop
+        ran late cycles back to back, never a repeated or an older state. Samples no longer in
+        the master's history (a stall of this thread over ~HIST cycles) are skipped."""
+        newest = self.master.feedback_sample()
+        if newest is None or newest.sync <= self._last_joint_sync:
+            return
+        k = self._joint_decimation
+        start = self._last_joint_sync + k if self._last_joint_sync >= 0 else newest.sync
+        start = max(start, newest.sync - HIST // 2)
+        start = -(-start // k) * k  # on the grid of multiples of k
+        for n in range(start, newest.sync + 1, k)[:MAX_JOINT_BURST]:
+            sample = newest if n == newest.sync else self.master.feedback_sample(at=n)
+            if sample is None:
+                continue
+            self._last_joint_sync = n
+            msg = JointState()
+            sec = int(sample.stamp)
+            msg.header.stamp.sec = sec
+            msg.header.stamp.nanosec = int((sample.stamp - sec) * 1e9)
+            msg.name = list(self.master.config.joint_names)
+            msg.position = sample.positions
+            msg.velocity = sample.velocities
+            msg.effort = sample.efforts
+            self.pub_js.publish(msg)
 
     def _publish_setpoints(self) -> None:
         names = list(self.master.config.joint_names)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import signal
 import time
@@ -112,6 +113,13 @@ def test_enable_run_profile_joint_states_follow(ros_graph):
             assert min(abs(js.position[1] - v) for v in window) < 5e-3
             compared += 1
     assert compared > 50
+    # one joint state per 2nd SYNC (250 of 500 Hz), each stamped with its SYNC's due time: a
+    # regular series (a slip of the schedule, counted in lost_sync_cycles, would widen one gap)
+    stamps = [js.header.stamp.sec + js.header.stamp.nanosec * 1e-9 for js in c.joint_states]
+    gaps = [b - a for a, b in itertools.pairwise(stamps)]
+    assert min(gaps) > 0  # never a repeated or an older state
+    regular = sum(abs(g - 2.0 / SIM_SYNC_RATE) < 1e-5 for g in gaps)
+    assert regular >= 0.98 * len(gaps), sorted(gaps)[-5:]
 
 
 def test_profile_past_a_limit_is_refused_before_motion(ros_graph):

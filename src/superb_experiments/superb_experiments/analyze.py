@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="coherence gate of sweep resonance peaks (default %(default)s)")
     ap.add_argument("--peak-prominence-db", type=float, default=d.sweep_prominence_db,
                     help="prominence of a sweep resonance peak, dB (default %(default)s)")
+    ap.add_argument("--min-channels", type=int, choices=(1, 2, 3), default=d.sweep_min_channels,
+                    help="a sweep resonance counts when found in at least this many of Fx, Fy, "
+                    "Mz (default %(default)s)")
     return ap
 
 
@@ -70,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
                            pre_s=args.pre_s, setpoint_rate=args.setpoint_rate,
                            model_params=args.model, joint_time=args.joint_time,
                            sweep_min_coherence=args.min_coherence,
-                           sweep_prominence_db=args.peak_prominence_db)
+                           sweep_prominence_db=args.peak_prominence_db,
+                           sweep_min_channels=args.min_channels)
     if opts.lowpass_hz < 0 or opts.tare_s < 0:
         print("analyze: --lowpass-hz and --tare-s must be >= 0", file=sys.stderr)
         return 1

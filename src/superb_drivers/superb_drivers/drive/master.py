@@ -30,7 +30,7 @@ import struct
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -930,9 +930,10 @@ class DriveMaster:
                             self.config.sync_period, self._cycles, self._safety_message,
                             int(getattr(self.bus, "rx_overruns", 0)))
 
-    def feedback_sample(self) -> FeedbackSample | None:
-        """The newest SYNC for which every answering axis's feedback is complete (position,
-        velocity, torque of that one SYNC), with that SYNC's stamp; None before any.
+    def feedback_sample(self, at: int | None = None) -> FeedbackSample | None:
+        """Feedback of one SYNC: position, velocity and torque every answering axis reported at
+        that SYNC, with its stamp. ``at``: that SYNC's number, None for the newest complete one;
+        None if it is not (or no longer) complete in the history.
 
         An axis that has not answered for ``FEEDBACK_STALE`` s (a dead drive) keeps its last
         values; the others are one coherent sample."""
@@ -943,7 +944,11 @@ class DriveMaster:
             if not live:
                 return None
             newest = min(self.axes[k].feedback_sync for k in live)
-            for n in range(newest, max(0, newest - 8), -1):
+            if at is not None:
+                candidates: Iterable[int] = (at,) if newest - HIST < at <= newest else ()
+            else:
+                candidates = range(newest, max(0, newest - 8), -1)
+            for n in candidates:
                 tags = self._fb_tag[n % HIST]
                 if all(tags[k] == n for k in live):
                     values = self._fb[n % HIST].copy()

@@ -79,6 +79,7 @@ class AnalysisOptions:
     sweep_nperseg_s: float = 1.0     # Welch segment length for sweeps, s
     sweep_min_coherence: float = 0.8
     sweep_prominence_db: float = 6.0  # a resonance stands this far above its surroundings
+    sweep_min_channels: int = 2  # ... in at least this many of Fx, Fy, Mz
 
 
 @dataclass

@@ -64,15 +64,18 @@ def find_resonances(f: np.ndarray, h: np.ndarray, coh: np.ndarray, band: tuple[f
     return out
 
 
-def merge_frequencies(freqs: list[float], tol_hz: float = 3.0) -> list[float]:
-    """Cluster peak frequencies from several channels (within ``tol_hz``) into their means."""
-    out: list[list[float]] = []
-    for fr in sorted(freqs):
-        if out and fr - out[-1][-1] <= tol_hz:
-            out[-1].append(fr)
+def merge_frequencies(peaks: list[tuple[float, str]], tol_hz: float = 3.0,
+                      min_channels: int = 1) -> list[float]:
+    """Cluster (frequency, channel) peaks of several channels (within ``tol_hz``) into their
+    means; keep the clusters seen in at least ``min_channels`` distinct channels."""
+    out: list[list[tuple[float, str]]] = []
+    for fr, ch in sorted(peaks):
+        if out and fr - out[-1][-1][0] <= tol_hz:
+            out[-1].append((fr, ch))
         else:
-            out.append([fr])
-    return [round(float(np.mean(c)), 2) for c in out]
+            out.append([(fr, ch)])
+    return [round(float(np.mean([fr for fr, _ in c])), 2) for c in out
+            if len({ch for _, ch in c}) >= min_channels]
 
 
 def analyze_sweep(result: Any, k: int, joints: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -109,7 +112,7 @@ def analyze_sweep(result: Any, k: int, joints: tuple[np.ndarray, np.ndarray, np.
     nper = round(opts.sweep_nperseg_s * fs)
     nper = min(nper, grid.size // 4) if grid.size // 4 >= 64 else grid.size
     channels: dict[str, Any] = {}
-    peaks_all: list[float] = []
+    peaks_all: list[tuple[float, str]] = []
     for c in CHANNELS:
         y_full = ser[c]
         if fs < 0.5 * fs_out:  # anti-alias before interpolating onto a coarser grid
@@ -121,8 +124,10 @@ def analyze_sweep(result: Any, k: int, joints: tuple[np.ndarray, np.ndarray, np.
             h = h_pos / (-(2 * np.pi * f) ** 2)
         pk = find_resonances(f, h, coh, band, opts.sweep_min_coherence,
                              opts.sweep_prominence_db)
-        peaks_all.extend(pk)
+        peaks_all.extend((fr, c) for fr in pk)
         channels[c] = {"f": f, "h": h, "coherence": coh, "peaks_hz": pk}
     return {"source": source, "input_rate_hz": fs, "band_hz": list(band),
-            "eigenfrequencies_hz": merge_frequencies(peaks_all), "channels": channels,
+            "eigenfrequencies_hz": merge_frequencies(peaks_all,
+                                                     min_channels=opts.sweep_min_channels),
+            "channels": channels,
             "notes": notes}

@@ -76,3 +76,12 @@ def test_sweep_joint_states_keep_their_stamps(tmp_path: Path) -> None:
     r = analyze_run(tr.path)
     assert not any("stamps disagree" in n for n in r.notes), r.notes
     assert any(abs(f - 108.0) < 2.0 for f in r.sweep["eigenfrequencies_hz"])
+
+
+def test_a_resonance_needs_two_channels_by_default() -> None:
+    from superb_experiments.analysis.sweep import merge_frequencies
+
+    peaks = [(108.1, "fx"), (108.4, "fy"), (107.9, "mz"), (127.3, "fy"), (127.9, "fy")]
+    assert merge_frequencies(peaks, min_channels=2) == [108.13]
+    assert merge_frequencies(peaks, min_channels=1) == [108.13, 127.6]
+    assert merge_frequencies(peaks, min_channels=3) == [108.13]
