@@ -70,19 +70,22 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
     # SYNC schedule, so the chirp and the load cells share one time axis (docs/drives.md)
     res = analyze_campaign(tmp_bags / "simcheck", opts=AnalysisOptions(lowpass_hz=60.0))
     for sweep in res.sweeps:
-        # the configured mode of the swept DoF is found, within two of the 1 Hz bins
+        # the configured mode of the swept DoF is found, within two of the 1 Hz bins, and
+        # nothing else (a resonance must show in two of Fx, Fy, Mz)
         found = sweep["eigenfrequencies_hz"]
-        assert any(abs(f - MODES_HZ[sweep["dof"]]) < 2.0 for f in found), sweep
+        assert len(found) == 1 and abs(found[0] - MODES_HZ[sweep["dof"]]) < 2.0, sweep
     assert sorted(s["dof"] for s in res.sweeps) == [1, 2]
     ok = [r for r in res.runs if r.status == "ok" and r.kind != "sweep"]
     assert {r.build for r in ok} == {"balanced", "unbalanced"}, [r.id for r in res.runs]
     for r in ok:
         assert r.lost_samples == 0 and r.gaps == 0 and not r.saturated, r.id
-        assert r.peak_tip_accel_g == pytest.approx(1.6, rel=0.15), r.id
+        # measured from the recorded joint states (4 ms apart, stamped with their SYNCs): the
+        # analysis' smoothing takes ~1 % off a 1.6 g peak; 1.54-1.60 measured
+        assert r.peak_tip_accel_g == pytest.approx(1.6, rel=0.06), r.id
     unbal = next(r for r in ok if r.build == "unbalanced")
     # the unbalanced reactions are what the model predicts for the recorded trajectory (the
     # 60 Hz low-pass keeps the rigid-body band, not the simulated structural modes)
-    assert unbal.max_force_filtered_n == pytest.approx(unbal.model_max_force_n, rel=0.3)
+    assert unbal.max_force_filtered_n == pytest.approx(unbal.model_max_force_n, rel=0.15)
     assert unbal.model_max_force_n > 3.0
     [red] = [x for x in res.reductions if x.dof == 1]
     assert red.model_force_reduction > 0.99 and red.model_moment_reduction > 0.95
