@@ -21,6 +21,23 @@ def axis(rig, name):
     return next(a for a in rig.master.snapshot().axes if a.joint_name == name)
 
 
+def moving(rig, wait, delta, duration, progress):
+    """Enable, start a cosine move of actuator_2 and return its run once ``progress`` is done."""
+    m = rig.master
+    m.command(1)
+    q1 = axis(rig, "actuator_2").position_setpoint
+    run = m.start_profile(cosine_move("actuator_2", q1, delta, duration))
+    wait(lambda: run.progress > progress or run.done.is_set(), 3.0, "profile under way")
+    assert not run.done.is_set(), run.message
+    return run, q1
+
+
+def set_tpdo1_valid(master, k, valid):
+    """CiA 301: bit 31 of a TPDO's COB-ID marks it not valid; drive k + 1 stops or resumes."""
+    with master._sdo_lock:
+        master.nodes[k].sdo[0x1800][1].raw = (0 if valid else 0x80000000) | (0x180 + k + 1)
+
+
 def test_start_up_configures_the_drives(rig):
     snap = rig.master.snapshot()
     assert [a.state for a in snap.axes] == [State.SWITCH_ON_DISABLED] * 2
@@ -123,11 +140,7 @@ def test_following_error_limit_quick_stops(rig_factory, wait):
 
 def test_cancel_gives_a_controlled_stop(rig, wait):
     m = rig.master
-    m.command(1)
-    q1 = axis(rig, "actuator_2").position_setpoint
-    run = m.start_profile(cosine_move("actuator_2", q1, 0.5, 1.0))
-    wait(lambda: run.progress > 0.4 or run.done.is_set(), 3.0, "mid-profile")
-    assert not run.done.is_set(), run.message
+    run, q1 = moving(rig, wait, 0.5, 1.0, progress=0.4)
     m.cancel_profile(run)
     assert run.done.wait(3.0)
     assert not run.success and "cancelled" in run.message
@@ -138,12 +151,7 @@ def test_cancel_gives_a_controlled_stop(rig, wait):
 
 
 def test_drive_heartbeat_loss_aborts_the_run(rig, wait):
-    m = rig.master
-    m.command(1)
-    q1 = axis(rig, "actuator_2").position_setpoint
-    run = m.start_profile(cosine_move("actuator_2", q1, 0.3, 1.0))
-    wait(lambda: run.progress > 0.2 or run.done.is_set(), 3.0, "profile under way")
-    assert not run.done.is_set(), run.message
+    run, _q1 = moving(rig, wait, 0.3, 1.0, progress=0.2)
     rig.sim.drives[0].node.nmt.stop_heartbeat()  # drive 1 falls silent
     assert run.done.wait(3.0)
     assert not run.success and "heartbeat of actuator_1" in run.message
@@ -152,15 +160,8 @@ def test_drive_heartbeat_loss_aborts_the_run(rig, wait):
 
 def test_feedback_loss_with_heartbeat_aborts_the_run(rig, wait):
     """A drive whose TPDOs stop while its heartbeat goes on: the master does not run blind."""
-    m = rig.master
-    m.command(1)
-    q1 = axis(rig, "actuator_2").position_setpoint
-    run = m.start_profile(cosine_move("actuator_2", q1, 0.3, 1.0))
-    wait(lambda: run.progress > 0.2 or run.done.is_set(), 3.0, "profile under way")
-    assert not run.done.is_set(), run.message
-    # CiA 301: bit 31 of a TPDO's COB-ID marks it not valid: drive 2 stops sending TPDO1
-    with m._sdo_lock:
-        m.nodes[1].sdo[0x1800][1].raw = 0x80000000 | (0x180 + 2)
+    run, _q1 = moving(rig, wait, 0.3, 1.0, progress=0.2)
+    set_tpdo1_valid(rig.master, 1, False)  # drive 2 stops sending TPDO1
     assert run.done.wait(3.0)
     assert not run.success and "no feedback (TPDO) from actuator_2" in run.message, run.message
     assert axis(rig, "actuator_2").heartbeat_ok  # its heartbeat never stopped
@@ -312,13 +313,11 @@ def test_feedback_samples_resume_after_an_axis_was_silent(rig_factory, wait):
     rig = rig_factory(pumped=True)
     m = rig.master
     wait(lambda: m.feedback_sample() is not None, 2.0, "a first feedback sample")
-    with m._sdo_lock:  # drive 2 stops sending TPDO1 (COB-ID bit 31: not valid)
-        m.nodes[1].sdo[0x1800][1].raw = 0x80000000 | (0x180 + 2)
+    set_tpdo1_valid(m, 1, False)  # drive 2 stops sending TPDO1
     time.sleep(0.8)  # the silence being simulated: longer than the 0.5 s after which it is stale
     during = m.feedback_sample()
     assert during is not None and during.sync >= m.snapshot().cycles - 10  # axis 1 goes on
-    with m._sdo_lock:
-        m.nodes[1].sdo[0x1800][1].raw = 0x180 + 2
+    set_tpdo1_valid(m, 1, True)
     wait(lambda: axis(rig, "actuator_2").feedback_sync > during.sync, 2.0, "drive 2 answering")
     wait(lambda: m.feedback_sample().sync >= axis(rig, "actuator_2").feedback_sync - 2, 2.0,
          "samples with both axes again")
