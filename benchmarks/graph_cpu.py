@@ -20,6 +20,9 @@ Figures (printed, or one JSON object with --json):
                             how late cycles ran past their due time (worst window of
                             1000 cycles, from drive_node's diagnostics)
   lost_sync_cycles          cycles skipped during the run (later than the catch-up bound)
+  joint_states_regular_fraction
+                            recorded joint_states exactly one joint_state period apart by
+                            their stamps (one per 2nd SYNC, stamped with it)
 Run: source scripts/env.sh && python benchmarks/graph_cpu.py --json
 """
 
@@ -41,6 +44,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 SIM_PERIOD = 1.0 / 500.0  # superb_drivers.sim_rig.SIM_SYNC_RATE
+JOINT_PERIOD = 1.0 / 250.0  # drive_node joint_state_rate: every 2nd SYNC
 
 
 def cpu_times(procs: dict[str, psutil.Process]) -> dict[str, float]:
@@ -71,6 +75,8 @@ def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
     src = bagsource.open_run(bag)
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
               for _t, _ns, m in src.messages(["drive/setpoints"])]
+    joints = np.diff([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                      for _t, _ns, m in src.messages(["joint_states"])])
     src.close()
     diag: dict[str, list[float]] = {"sync_late_p99_s": [], "sync_late_max_s": [],
                                     "lost_sync_cycles": []}
@@ -85,7 +91,10 @@ def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
            "sync_interval_p99_s": round(float(np.percentile(d, 99)), 5),
            "sync_interval_max_s": round(float(d.max()), 5),
            "sync_late_fraction": round(float(np.mean(d > 1.5 * SIM_PERIOD)), 3),
-           "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * SIM_PERIOD) - 1), 3)}
+           "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * SIM_PERIOD) - 1), 3),
+           "joint_states_intervals": int(joints.size),
+           "joint_states_regular_fraction": round(float(np.mean(
+               np.abs(joints - JOINT_PERIOD) < 1e-5)), 4) if joints.size else 0.0}
     if diag["lost_sync_cycles"]:
         lost = diag["lost_sync_cycles"]
         out.update({"sync_lateness_p99_s": round(max(diag["sync_late_p99_s"]), 5),
