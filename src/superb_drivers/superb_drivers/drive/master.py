@@ -567,8 +567,10 @@ class DriveMaster:
         """Number of the newest SYNC sent before a frame with this (unix) timestamp: the SYNC
         whose synchronous TPDOs it carries (a drive answers a SYNC within the cycle). 0 when the
         frame has no timestamp or is older than the recent SYNCs. Unlike counting TPDOs, a lost
-        frame does not shift every later attribution."""
-        if not frame_time:
+        frame does not shift every later attribution. The timestamp must be on the host's
+        clock (socketcan, the virtual buses); an interface that stamps frames on a clock of its
+        own (more than 1 s off) gets 0, and the caller counts frames instead."""
+        if not frame_time or abs(frame_time - time.time()) > 1.0:
             return 0
         m = self._cycles + 1  # possibly being sent right now
         for _ in range(64):

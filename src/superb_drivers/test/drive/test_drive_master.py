@@ -324,3 +324,5 @@ def test_feedback_samples_resume_after_an_axis_was_silent(rig_factory, wait):
     # a TPDO is attributed to the newest SYNC sent before it, whatever came before
     n = m.snapshot().cycles - 5
     assert m._sync_of(float(m._sync_sent[n % HIST]) + 1e-7) == n
+    assert m._sync_of(123.4) == 0  # stamped on an interface's own clock: counted instead
+    assert m._sync_of(None) == 0
