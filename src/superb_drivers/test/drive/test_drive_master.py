@@ -237,11 +237,15 @@ def test_catch_up_runs_late_cycles_on_the_nominal_schedule(rig_factory, wait):
     d = stamp_intervals(rig)
     # stamped with their due times (a unix time in a double resolves ~0.2 us)
     assert np.abs(d - m.config.sync_period).max() < 1e-6
-    # the pumped drives handled every SYNC in the master's thread, as it was sent
-    assert abs(rig.sim.syncs_done - m.snapshot().cycles) <= 1
-    # feedback carries the stamp of the SYNC it answers
+    # the pumped drives handled every SYNC in the master's thread before its cycle ended (read
+    # in this order: the loop goes on between the two reads)
+    cycles = m.snapshot().cycles
+    assert rig.sim.syncs_done >= cycles
+    # feedback carries the stamp of the SYNC it answers (read first: a SYNC's setpoints are
+    # reported before it is sent)
+    fb_stamp = axis(rig, "actuator_1").feedback_stamp
     stamps = np.array([s for s, _q in rig.setpoints])
-    assert np.abs(stamps - axis(rig, "actuator_1").feedback_stamp).min() < 1e-9
+    assert np.abs(stamps - fb_stamp).min() < 1e-9
 
 
 def test_without_catch_up_late_cycles_are_skipped_and_counted(rig_factory, wait):
@@ -265,21 +269,24 @@ def test_catch_up_is_bounded_at_rest_and_longer_while_a_profile_runs(rig_factory
     lost_at_rest = m.lost_sync_cycles
     assert lost_at_rest >= 30
     q0 = axis(rig, "actuator_2").position_setpoint
-    rig.setpoints.clear()
     run = m.start_profile(cosine_move("actuator_2", q0, 0.2, 0.4))
+    first = len(rig.setpoints)
     wait(lambda: run.index > 150, 3.0, "profile under way")
     stall(rig, 0.06)  # mid-motion: within the profile's bound, every cycle is run
     assert run.done.wait(5.0)
+    last, lost_after = len(rig.setpoints), m.lost_sync_cycles  # at rest again from here on
     assert run.success, run.message
-    assert m.lost_sync_cycles == lost_at_rest
+    assert lost_after == lost_at_rest
     assert run.samples_sent == 401 and run.max_tracking_error < 5e-3
-    assert np.abs(stamp_intervals(rig) - m.config.sync_period).max() < 1e-6
+    during = np.diff(np.array([st for st, _q in rig.setpoints[first:last]]))
+    assert during.size > 390
+    assert np.abs(during - m.config.sync_period).max() < 1e-6
 
 
 def test_feedback_samples_are_one_sync_each(rig_factory, wait):
     """Position and velocity of a feedback sample come from the same SYNC, whose stamp it
     carries: the motion between two samples agrees with their stamps."""
-    rig = rig_factory(pumped=True, sync_catch_up=0.1)
+    rig = rig_factory(pumped=True, sync_catch_up=0.1, sync_catch_up_in_profile=0.5)
     m = rig.master
     assert "enabled" in m.command(1)
     q0 = axis(rig, "actuator_2").position_setpoint
