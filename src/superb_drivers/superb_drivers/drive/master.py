@@ -581,6 +581,19 @@ class DriveMaster:
             m -= 1
         return 0
 
+    def _still_late(self, since: list[tuple[float, int] | None], k: int, late: bool,
+                    now: float) -> bool:
+        """Whether axis ``k`` is late (``late``) and still was 20 ms and 3 cycles after it was
+        first seen late (``since[k]`` keeps when): a frame queued while this process was
+        descheduled gets the chance to be processed before anything is declared lost."""
+        if not late:
+            since[k] = None
+            return False
+        seen = since[k]
+        if seen is None:
+            seen = since[k] = (now, self._cycles)
+        return now - seen[0] >= 0.02 and self._cycles - seen[1] >= 3
+
     def _cycle(self, now: float, stamp: float) -> None:
         """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC).
         ``now``: monotonic time (timeouts); ``stamp``: unix time stamp of this cycle."""
@@ -592,32 +605,18 @@ class DriveMaster:
                 self._checked[k] = axis.feedback_count
                 n = axis.feedback_sync
                 ok = now - axis.heartbeat_time <= cfg.drive_heartbeat_timeout
-                # lost only when still late 20 ms (and 3 cycles) after first seen late: a frame
-                # queued while this process was descheduled gets the chance to be processed
-                if ok:
-                    self._hb_late_since[k] = None
-                elif self._hb_late_since[k] is None:
-                    self._hb_late_since[k] = (now, self._cycles)
-                late = self._hb_late_since[k]
-                if axis.heartbeat_ok and late is not None and now - late[0] >= 0.02 \
-                        and self._cycles - late[1] >= 3:
+                if self._still_late(self._hb_late_since, k, not ok, now) and axis.heartbeat_ok:
                     axis.heartbeat_ok = False
                     self._safety_stop(f"heartbeat of {axis.joint_name} (node {axis.node_id}) "
                                       "lost", quick_stop=True)
                 elif ok:
                     axis.heartbeat_ok = True
-                # no TPDO for feedback_timeout, still none 20 ms and 3 cycles after first seen
-                # (as for the heartbeat: after a stall of this thread, late cycles run back to
-                # back before the frames they produced have been read)
+                # no TPDO for feedback_timeout (after a stall of this thread, late cycles run
+                # back to back before the frames they produced have been read)
                 silent = now - axis.feedback_time
-                if not (axis.enabled and self._armed and axis.feedback_count > 0
-                        and silent > cfg.feedback_timeout):
-                    self._fb_late_since[k] = None
-                elif self._fb_late_since[k] is None:
-                    self._fb_late_since[k] = (now, self._cycles)
-                fb_late = self._fb_late_since[k]
-                if fb_late is not None and now - fb_late[0] >= 0.02 \
-                        and self._cycles - fb_late[1] >= 3:
+                if self._still_late(self._fb_late_since, k, axis.enabled and self._armed
+                                    and axis.feedback_count > 0
+                                    and silent > cfg.feedback_timeout, now):
                     self._fb_late_since[k] = None
                     self._safety_stop(f"no feedback (TPDO) from {axis.joint_name} for "
                                       f"{silent:.3f} s", quick_stop=True)
