@@ -572,9 +572,9 @@ class SimulatedDriveSet:
         self.plant = plant
         self.pumped = pumped
         self._pump_lock = threading.Lock()
-        self.frame_errors = 0  # frames whose handling raised (pumped mode; logged)
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.1  # quick shutdown
+        self._listener = canopen.network.MessageListener(self.network)  # pumped mode
         self.drives: list[SimulatedDrive] = []
         self.free_run = free_run
         self._lock = threading.RLock()
@@ -657,8 +657,9 @@ class SimulatedDriveSet:
 
     def pump(self) -> int:
         """Pumped mode: handle every frame waiting on the bus, in order; the number handled.
-        Callable from any thread (one at a time); a frame whose handling raises is logged and
-        counted in :attr:`frame_errors`, like the notifier does, and does not stop the rest."""
+        Callable from any thread (one at a time). Each frame goes through canopen's own
+        ``MessageListener``, as the notifier would pass it (error and remote frames skipped, a
+        callback that raises logged without stopping the rest)."""
         bus = self.network.bus
         if not self.pumped or bus is None:
             return 0
@@ -669,13 +670,7 @@ class SimulatedDriveSet:
                 if msg is None:
                     break
                 n += 1
-                if msg.is_error_frame or msg.is_remote_frame:
-                    continue
-                try:
-                    self.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
-                except Exception as exc:
-                    self.frame_errors += 1
-                    LOG.error("frame 0x%X: %s", msg.arbitration_id, exc)
+                self._listener.on_message_received(msg)
         return n
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
