@@ -247,10 +247,8 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
             Parameter("auto_confirm_lock", value=bool(control.value("auto_confirm_lock"))),
             Parameter("sync_rate", value=float(control.value("sync_rate"))),
             Parameter("sync_catch_up", value=float(control.value("sync_catch_up"))),
-            Parameter("sync_catch_up_in_profile",
-                      value=max(float(control.value("sync_catch_up")),
-                                SIM_SYNC_CATCH_UP_IN_PROFILE)
-                      if control.value("sync_catch_up") > 0 else 0.0),
+            # (the master takes the larger bound, and none while sync_catch_up is 0)
+            Parameter("sync_catch_up_in_profile", value=SIM_SYNC_CATCH_UP_IN_PROFILE),
             *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
         ])
     rig.nodes.append(drive)
