@@ -34,9 +34,13 @@ class Rig:
         (``SimulatedDriveSet.pump``), both on :func:`make_bus` virtual buses."""
         self.channel = f"drivetest-{next(_CHANNELS)}-{time.monotonic_ns()}"
         self.plant: Plant = make_plant("superb", "balanced")
-        self.sim = SimulatedDriveSet(
-            self.plant, make_bus("virtual", self.channel) if pumped else
-            can.Bus(interface="virtual", channel=self.channel), (1, 2), pumped=pumped).start()
+
+        def bus() -> can.BusABC:
+            if pumped:
+                return make_bus("virtual", self.channel)
+            return can.Bus(interface="virtual", channel=self.channel)
+
+        self.sim = SimulatedDriveSet(self.plant, bus(), (1, 2), pumped=pumped).start()
         from superb_kinematics.params import load_params
 
         l1, l2 = model_axis_limits(load_params("superb"))
@@ -47,9 +51,7 @@ class Rig:
                   "rpdo_deadline": 0.2, **config}
         cfg = MasterConfig(joint_names=JOINTS, node_ids=(1, 2), limits=self.limits, **config)
         self.setpoints: list[tuple[float, list[float]]] = []  # (stamp, positions) per cycle
-        bus = make_bus("virtual", self.channel) if pumped else can.Bus(interface="virtual",
-                                                                      channel=self.channel)
-        self.master = DriveMaster(cfg, bus, lock_actuator=self.plant.set_locked,
+        self.master = DriveMaster(cfg, bus(), lock_actuator=self.plant.set_locked,
                                   on_event=self.events.append,
                                   pace=self.sim.pump if pumped else None)
         self.master.on_setpoints = lambda stamp, q, _tau: self.setpoints.append((stamp, q))
