@@ -73,11 +73,12 @@ def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
     from superb_experiments.analysis import bagsource
 
     src = bagsource.open_run(bag)
-    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-              for _t, _ns, m in src.messages(["drive/setpoints"])]
-    joints = np.diff([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-                      for _t, _ns, m in src.messages(["joint_states"])])
+    by_topic: dict[str, list[float]] = {"drive/setpoints": [], "joint_states": []}
+    for topic, _ns, m in src.messages(list(by_topic)):  # one pass over the bag
+        by_topic[topic].append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
     src.close()
+    stamps = by_topic["drive/setpoints"]
+    joints = np.diff(by_topic["joint_states"])
     diag: dict[str, list[float]] = {"sync_late_p99_s": [], "sync_late_max_s": [],
                                     "lost_sync_cycles": []}
     for m in diagnostics:
