@@ -47,19 +47,12 @@ SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect"
 def host_rig(argv: list[str]) -> int:
     """sim_rig plus fault services, in this process (python-can's virtual bus is per process)."""
     import can
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
     from rclpy.node import Node
     from std_srvs.srv import SetBool, Trigger
     from superb_drivers.drive.bus import make_bus
-    from superb_drivers.sim_rig import SimRigNode, build_sim_rig
+    from superb_drivers.sim_rig import serve_rig
 
-    sys.setswitchinterval(5e-4)
-    rclpy.init(args=argv)
-    rig = None
-    try:
-        control = SimRigNode()
-        rig = build_sim_rig(control)
+    def fault_services(rig: Any) -> list[Node]:
         daq = rig.components[0] if rig.components else None
         bus = make_bus("virtual", rig.channel)
 
@@ -102,18 +95,9 @@ def host_rig(argv: list[str]) -> int:
                 res.success, res.message = True, "10 malformed + 5 unexpected frames sent"
                 return res
 
-        rig.nodes.append(Faults())
-        executor = MultiThreadedExecutor(num_threads=4)
-        for n in rig.nodes:
-            executor.add_node(n)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if rig is not None:
-            rig.close()
-        rclpy.try_shutdown()
-    return 0
+        return [Faults()]
+
+    return serve_rig(argv, num_threads=4, extend=fault_services)
 
 
 # =============================================================================== the scenarios

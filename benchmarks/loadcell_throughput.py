@@ -57,18 +57,18 @@ def _which_recorder() -> str:
 def _standin_recorder(bag: Path, duration: float) -> int:
     """STAND-IN recorder (only used when superb_experiments' recorder is not installed):
     raw subscription on loadcell/blocks + diagnostics, bytes written with rosbags."""
-    import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+    from superb_common import NodeRunner, spin_for
+
     store = get_typestore(Stores.ROS2_JAZZY)
     msg_file = ROOT / "src" / "superb_msgs" / "msg" / "LoadCellBlock.msg"
     store.register(get_types_from_msg(msg_file.read_text(), "superb_msgs/msg/LoadCellBlock"))
-    rclpy.init()
-    node = Node("loadcell_bench_standin_recorder")
+    runner = NodeRunner(handle_signals=False).open()
+    node = runner.add(Node("loadcell_bench_standin_recorder"))
     from diagnostic_msgs.msg import DiagnosticArray
 
     from superb_msgs.msg import LoadCellBlock
@@ -88,13 +88,8 @@ def _standin_recorder(bag: Path, duration: float) -> int:
         node.create_subscription(LoadCellBlock, BLOCK_TOPIC, writer_cb(BLOCK_TOPIC), qos,
                                  raw=True)
         node.create_subscription(DiagnosticArray, DIAG_TOPIC, writer_cb(DIAG_TOPIC), 10, raw=True)
-        ex = EventsExecutor()
-        ex.add_node(node)
-        deadline = time.monotonic() + duration
-        while time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.1)
-    node.destroy_node()
-    rclpy.shutdown()
+        spin_for(runner.executor, duration, period=0.1)
+    runner.close()
     return 0
 
 

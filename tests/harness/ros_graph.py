@@ -18,11 +18,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from ament_index_python.packages import get_package_prefix
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+
+from superb_common import NodeRunner, spin_for
 
 _DOMAIN_COUNTER = itertools.count()
 
@@ -113,9 +112,9 @@ class RosGraph:
     log_dir: Path
     env: dict[str, str]
     processes: list[ManagedProcess] = field(default_factory=list)
-    _context: Context | None = None
+    _runner: NodeRunner | None = None
     _node: Node | None = None
-    _executor: SingleThreadedExecutor | None = None
+    _executor: Any = None
 
     # --- processes -------------------------------------------------------------------------------
     def start(
@@ -158,23 +157,18 @@ class RosGraph:
     @property
     def node(self) -> Node:
         if self._node is None:
-            self._context = Context()
-            rclpy.init(context=self._context, domain_id=self.domain_id)
-            self._node = Node(f"test_probe_{os.getpid()}", context=self._context)
-            self._executor = SingleThreadedExecutor(context=self._context)
-            self._executor.add_node(self._node)
+            # a runner of its own: private context on this graph's domain, ordered shutdown
+            self._runner = NodeRunner(executor="single", private_context=True,
+                                      handle_signals=False, domain_id=self.domain_id).open()
+            self._node = self._runner.add(Node(f"test_probe_{os.getpid()}",
+                                               context=self._runner.context))
+            self._executor = self._runner.executor
         return self._node
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks of the test node for about ``seconds``."""
-        node = self.node
-        assert self._executor is not None and node is not None
-        deadline = time.monotonic() + seconds
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return
-            self._executor.spin_once(timeout_sec=min(remaining, 0.05))
+        self.node  # noqa: B018  (creates the node and its executor on first use)
+        spin_for(self._executor, seconds)
 
     def wait_until(self, condition: Callable[[], Any], timeout: float, what: str) -> Any:
         """Spin the test node until ``condition()`` is truthy; also fail early if a child died."""
@@ -225,12 +219,9 @@ class RosGraph:
     def close(self) -> None:
         for proc in reversed(self.processes):
             proc.stop()
-        if self._node is not None:
-            assert self._executor is not None and self._context is not None
-            self._executor.shutdown()
-            self._node.destroy_node()
-            rclpy.shutdown(context=self._context)
-            self._node = None
+        if self._runner is not None:
+            self._runner.close()
+            self._runner = self._node = self._executor = None
 
     def logs(self) -> str:
         return "\n".join(

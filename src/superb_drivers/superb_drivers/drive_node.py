@@ -37,12 +37,11 @@ from rcl_interfaces.msg import (
 )
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from superb_common import NodeRunner
 from superb_drivers.drive.bus import make_bus
 from superb_drivers.drive.limits import (
     AxisLimits,
@@ -51,7 +50,6 @@ from superb_drivers.drive.limits import (
     resample,
 )
 from superb_drivers.drive.master import HIST, DriveError, DriveMaster, MasterConfig
-from superb_drivers.drive.stop_signal import StopSignal
 from superb_msgs.action import RunProfile
 from superb_msgs.msg import DriveAxisState, DriveState
 from superb_msgs.srv import DriveCommand, SetAxisLock
@@ -463,29 +461,14 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # our own SIGINT/SIGTERM handling: stop in order, then shut the context down (StopSignal)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    executor = None
-    with StopSignal() as stop:  # also covers the shutdown sequence below
-        try:
-            node = DriveNode()
-            gc.freeze()  # start-up objects live on: keep full GC passes short (the SYNC loop)
-            executor = MultiThreadedExecutor(num_threads=4)
-            executor.add_node(node)
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.25)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            if node is not None:
-                node.stop()
-            if executor is not None:
-                executor.shutdown(timeout_sec=2.0)
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+    # 4 threads: a profile action blocks one while services and the timers go on
+    with NodeRunner(argv, executor="multi", num_threads=4) as runner:
+        node = runner.add(DriveNode())
+        runner.at_stop(node.stop)
+        gc.freeze()  # start-up objects live on: keep full GC passes short (the SYNC loop)
+        runner.spin()
     return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -25,12 +25,10 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from superb_drivers.drive.stop_signal import StopSignal
+from superb_common import NodeRunner
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
@@ -392,20 +390,6 @@ class LoadCellNode(Node):
         self._diag_pub.publish(arr)
 
 
-def make_executor(**kwargs: Any) -> Any:
-    """EventsExecutor (rclpy's default executor cannot keep up with high-rate topics)."""
-    from rclpy.experimental import EventsExecutor
-
-    return EventsExecutor(**kwargs)
-
-
-def spin(executor: Any, stop: StopSignal | threading.Event | None = None) -> None:
-    """spin_once in a loop: EventsExecutor.spin() busy-waits and starves timers on this build.
-    Returns when the context is shut down or ``stop`` is set."""
-    while rclpy.ok() and not (stop is not None and stop.is_set()):
-        executor.spin_once(timeout_sec=0.1)
-
-
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="loadcell_node",
@@ -419,22 +403,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 def main(args: Sequence[str] | None = None) -> None:
     argv = list(sys.argv if args is None else args)
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # our own SIGINT/SIGTERM handling: stop the worker, destroy the node, then shut down
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    with StopSignal() as stop:  # also covers the shutdown sequence below
-        try:
-            node = LoadCellNode()
-            executor = make_executor()
-            executor.add_node(node)
-            spin(executor, stop)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            if node is not None:
-                node.stop()
-                node.destroy_node()
-            rclpy.try_shutdown()
+    with NodeRunner(argv) as runner:
+        node = runner.add(LoadCellNode())
+        runner.at_stop(node.stop)
+        runner.spin()
 
 
 if __name__ == "__main__":

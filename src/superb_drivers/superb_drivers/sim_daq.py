@@ -23,11 +23,11 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
-from superb_drivers.loadcell_node import LoadCellNode, make_executor, spin
+from superb_common import NodeRunner
+from superb_drivers.loadcell_node import LoadCellNode
 from superb_drivers.sim.daq import MALFORMED_KINDS, SimDaqConfig, SimulatedDaq, sine_motion
 from superb_msgs.msg import DriveAxisState, DriveState
 
@@ -138,23 +138,12 @@ def main(args: Sequence[str] | None = None) -> None:
     argv = list(sys.argv if args is None else args)
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     daq, motion = build_daq(ns)
-    rclpy.init(args=argv)  # (rclpy.init is not a context manager in Jazzy)
-    nodes: list[Node] = []
-    try:
-        nodes.append(LoadCellNode(daq))
-        nodes.append(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_drive_state))
-        executor = make_executor()
-        for n in nodes:
-            executor.add_node(n)
+    with NodeRunner(argv) as runner:
+        runner.at_stop(daq.stop)
+        runner.add(LoadCellNode(daq))
+        runner.add(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_drive_state))
         daq.start()
-        spin(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        daq.stop()
-        for n in reversed(nodes):
-            n.destroy_node()
-        rclpy.try_shutdown()
+        runner.spin()
 
 
 if __name__ == "__main__":

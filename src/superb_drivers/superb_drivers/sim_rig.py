@@ -25,7 +25,7 @@ import argparse
 import gc
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,14 +37,12 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from superb_common import NodeRunner, StopSignal
 from superb_drivers.drive.bus import MASTER_RX_DEPTH, make_bus
-from superb_drivers.drive.stop_signal import StopSignal
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
 
@@ -270,38 +268,33 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(list(argv))
 
 
+def serve_rig(argv: list[str], *, num_threads: int = 2,
+              extend: Callable[[SimRig], list[Node]] | None = None) -> int:
+    """Build the simulated rig from its parameters and spin it until a stop signal.
+
+    ``extend(rig)`` may add nodes of its own (the fault-injection benchmark's fault services).
+    2 threads by default: the profile action blocks one; more threads cost CPU for nothing.
+    """
+    sys.setswitchinterval(5e-4)  # many threads share one GIL: keep the SYNC thread on time
+    with NodeRunner(argv, executor="multi", num_threads=num_threads) as runner:
+        rig = build_sim_rig(SimRigNode())
+        runner.at_stop(rig.stop)
+        runner.at_exit(rig.close)  # destroys the rig's nodes once the executor is down
+        if extend is not None:
+            rig.nodes.extend(extend(rig))
+        # everything built so far lives as long as the process: exempt it from garbage
+        # collection, whose full passes over it stalled the SYNC loop by 90-110 ms
+        gc.freeze()
+        for n in rig.nodes:
+            runner.add(n, owned=False)
+        runner.spin()
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    sys.setswitchinterval(5e-4)  # many threads share one GIL: keep the SYNC thread on time
-    # (rclpy.init is not a context manager in this Jazzy); signals: see the module docstring
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    rig = None
-    executor = None
-    with StopSignal() as stop:  # also covers the shutdown sequence below
-        try:
-            control = SimRigNode()
-            rig = build_sim_rig(control)
-            # everything built so far lives as long as the process: exempt it from garbage
-            # collection, whose full passes over it stalled the SYNC loop by 90-110 ms
-            gc.freeze()
-            # 2 threads: the profile action blocks one; more threads cost CPU for nothing
-            executor = MultiThreadedExecutor(num_threads=2)
-            for n in rig.nodes:
-                executor.add_node(n)
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.25)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            if rig is not None:
-                rig.stop()
-            if executor is not None:
-                executor.shutdown(timeout_sec=2.0)
-            if rig is not None:
-                rig.close()
-            rclpy.try_shutdown()
-    return 0
+    return serve_rig(argv)
 
 
 def sim_drives_main(args: list[str] | None = None) -> int:
@@ -310,9 +303,6 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     For running drive_node in another process (``interface:=unix channel:=SOCKET``), e.g. to
     test that killing drive_node stops the drives.
     """
-    import signal
-    import threading
-
     from superb_kinematics.params import load_params
 
     from superb_drivers.drive.bus import BusBridge
@@ -334,13 +324,11 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     ids = tuple(int(v) for v in ns.node_ids.split(","))
     drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
     bridge = BusBridge(ns.socket, make_bus("virtual", channel))
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_a: stop.set())
     print(f"sim_drives: nodes {list(ids)} on {ns.socket} (build {ns.build})", flush=True)
     try:
-        while not stop.wait(0.5):
-            pass
+        with StopSignal() as stop:
+            while not stop.event.wait(0.5):
+                pass
     finally:
         bridge.close()
         drives.stop()

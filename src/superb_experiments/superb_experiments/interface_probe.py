@@ -22,14 +22,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from ament_index_python.resources import get_resource
 from rclpy.action import ActionClient, ActionServer
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosidl_parser import definition as idl
+
+from superb_common import NodeRunner, spin_until
 
 INTERFACE_PACKAGE = "superb_msgs"
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -163,16 +163,11 @@ class ProbeChecker(Node):
 
     def __init__(self) -> None:
         super().__init__("interface_probe_checker")
-        self.executor_: SingleThreadedExecutor | None = None
+        self.executor_: Any = None
 
     def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         assert self.executor_ is not None
-        deadline = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            self.executor_.spin_once(timeout_sec=0.05)
-        return True
+        return spin_until(self.executor_, done, timeout)
 
     def check_message(self, name: str, msg_type: type, timeout: float) -> ProbeResult:
         sent = seeded(msg_type, name.encode())
@@ -267,24 +262,22 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args_with_ros = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(args_with_ros)[1:])
-    rclpy.init(args=args_with_ros)  # Jazzy's rclpy.init() is not a context manager yet
-    try:
+    # a SingleThreadedExecutor (what rclpy.spin uses): few messages, an action server
+    with NodeRunner(args_with_ros, executor="single") as runner:
         if args.mode == "serve":
-            rclpy.spin(ProbeServer())
+            runner.add(ProbeServer())
+            runner.spin()
             return 0
-        checker = ProbeChecker()
-        checker.executor_ = SingleThreadedExecutor()
-        checker.executor_.add_node(checker)
+        checker = runner.add(ProbeChecker())
+        checker.executor_ = runner.executor
         results = checker.run_all(args.timeout)
         for r in results:
             print(f"{'PASS' if r.passed else 'FAIL'}  {r.interface:32s} {r.detail}")
         failed = sum(not r.passed for r in results)
         print(f"{len(results) - failed} interfaces passed, {failed} failed")
         return 0 if failed == 0 else 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        rclpy.try_shutdown()
+    return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

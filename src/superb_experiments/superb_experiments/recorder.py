@@ -20,13 +20,11 @@ only ever touched by that one thread.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
 import importlib
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import threading
@@ -38,15 +36,12 @@ from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -56,7 +51,6 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import (
     Qos,
@@ -69,6 +63,7 @@ from rosbags.interfaces import (
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML, YAMLError
 
+from superb_common import NodeRunner, SpinThread, make_executor
 from superb_experiments.bagio import custom_types
 from superb_experiments.recorder_core import (
     STAMP_CLOCK_TOLERANCE_NS,
@@ -684,20 +679,15 @@ class RecorderServices:
                          context=recorder.context)
         self.node.create_service(StartRecording, "recorder/start", self._on_start)
         self.node.create_service(StopRecording, "recorder/stop", self._on_stop)
-        self.executor = SingleThreadedExecutor(context=recorder.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, name="recorder_services", daemon=True)
+        executor = make_executor("single", context=recorder.context)
+        executor.add_node(self.node)
+        self.spinner = SpinThread(executor, "recorder_services")
 
     def start(self) -> None:
-        self.thread.start()
-
-    def _spin(self) -> None:
-        with contextlib.suppress(ExternalShutdownException):
-            self.executor.spin()
+        self.spinner.start()
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=2.0)
+        self.spinner.close()
         self.node.destroy_node()
 
     def _on_main_thread(self, job: Callable[[Callable[[Any], None]], None],
@@ -779,22 +769,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.topics:
         overrides += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
     ros_argv = argv + (["--ros-args", *overrides] if overrides else [])
-    stop_signal: list[str] = []
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop_signal.append(signal.Signals(signum).name)
-
-    rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node = None
-    services = None
-    code = 0
-    try:
-        node = Recorder()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        services = RecorderServices(node, executor.create_task)
+    # the first signal drains and closes the bag; a second one closes it at once
+    with NodeRunner(ros_argv, raise_on_second_sigint=False) as runner:
+        node = runner.add(Recorder())
+        services = RecorderServices(node, runner.executor.create_task)
+        runner.at_stop(services.close)
+        # (at_stop runs last-registered first: an open bag is closed before the services go)
+        runner.at_stop(lambda: node.recording is not None and node.stop(
+            f"interrupted: {runner.stop.names[0]}" if runner.stop.names else "interrupted"))
         services.start()
         deadline = None
         if args.campaign:
@@ -806,36 +788,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.duration > 0:
                 deadline = time.monotonic() + args.duration
         handled = 0
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-            if len(stop_signal) > handled:
-                handled = len(stop_signal)
+
+        def done() -> bool:
+            nonlocal handled, deadline
+            signals = runner.stop.names
+            if len(signals) > handled:
+                handled = len(signals)
                 if node.recording is None:
-                    break
+                    return True
                 if handled > 1 or node.draining:  # a second signal: close at once
-                    node.stop(f"interrupted: {stop_signal[0]}")
-                    break
-                node.request_stop(f"interrupted: {stop_signal[0]}",
-                                  max_drain_s=SIGNAL_DRAIN_MAX_S)
+                    node.stop(f"interrupted: {signals[0]}")
+                    return True
+                node.request_stop(f"interrupted: {signals[0]}", max_drain_s=SIGNAL_DRAIN_MAX_S)
             if deadline is not None and time.monotonic() >= deadline and node.recording \
                     is not None and not node.draining:
                 node.request_stop("completed: duration elapsed")
                 deadline = None
-            if (args.campaign or stop_signal) and node.recording is None:
-                break  # stopped (drained), by itself (disk full, write error) or by service
-        if node.recording is not None:
-            node.stop(f"interrupted: {stop_signal[0]}" if stop_signal else "interrupted")
-    except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None and node.recording is not None:
-            node.stop("interrupted")
-    finally:
-        if services is not None:
-            services.close()
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+            # stopped (drained), by itself (disk full, write error) or by service
+            return bool(args.campaign or signals) and node.recording is None
+
+        runner.spin(done, stop_on_signal=False)
+    return 0
 
 
 if __name__ == "__main__":

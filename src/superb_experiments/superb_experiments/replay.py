@@ -12,20 +12,19 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
+from superb_common import NodeRunner
 from superb_experiments.bagio import BagError, RunReader, open_run
 from superb_experiments.recorder import import_msg_type
 
@@ -90,8 +89,10 @@ class Replayer(Node):
                 return lonely
             time.sleep(0.05)
 
-    def play(self, run: RunReader, rate: float, progress: bool) -> int:
-        """Publish the bag in real time / ``rate``; returns the number of messages published."""
+    def play(self, run: RunReader, rate: float, progress: bool,
+             stop: Callable[[], bool] = lambda: False) -> int:
+        """Publish the bag in real time / ``rate`` until its end or ``stop()``; returns the
+        number of messages published."""
         t_first = run.start_time
         duration = max(0, run.end_time - run.start_time) / 1e9
         wall0 = time.monotonic()
@@ -99,8 +100,10 @@ class Replayer(Node):
         next_report = wall0 + 1.0
         last_clock = -1.0
         for conn, t_ns, raw in run.messages(self.connections):
+            if stop():
+                break
             target = wall0 + (t_ns - t_first) / 1e9 / rate
-            while (now := time.monotonic()) < target:
+            while (now := time.monotonic()) < target and not stop():
                 if self.clock_pub is not None:
                     bag_now = t_first + int((now - wall0) * rate * 1e9)
                     self.publish_clock(min(bag_now, t_ns))
@@ -140,28 +143,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BagError as exc:
         print(f"replay: {exc}", file=sys.stderr)
         return 1
-    rclpy.init(args=argv)
-    node = None
     try:
-        node = Replayer(run, args.topics, args.clock)
-        if args.wait_subscribers > 0:
-            lonely = node.wait_for_subscribers(args.wait_subscribers)
-            if lonely:
-                node.get_logger().warn(f"no subscriber on {lonely}; replaying anyway")
-        count = node.play(run, args.rate, not args.quiet)
-        node.get_logger().info(f"replayed {count} messages from {args.bag}")
-        return 0
+        with NodeRunner(argv) as runner:
+            node = runner.add(Replayer(run, args.topics, args.clock))
+            if args.wait_subscribers > 0:
+                lonely = node.wait_for_subscribers(args.wait_subscribers)
+                if lonely:
+                    node.get_logger().warn(f"no subscriber on {lonely}; replaying anyway")
+            count = node.play(run, args.rate, not args.quiet, stop=runner.stop.is_set)
+            if runner.stop.is_set():
+                return 130
+            node.get_logger().info(f"replayed {count} messages from {args.bag}")
+            return 0
+        return 130  # (KeyboardInterrupt: a second Ctrl-C)
     except BagError as exc:
         print(f"replay: {exc}", file=sys.stderr)
         return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
     finally:
         run.close()
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
 
 
 if __name__ == "__main__":

@@ -11,22 +11,18 @@ from __future__ import annotations
 import argparse
 import math
 import re
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
 from datetime import datetime
 from typing import Any, TextIO
 
-import rclpy
 import yaml
 from rclpy.action import ActionClient
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from superb_common import NodeRunner
 from superb_experiments.sequencing.spec import (
     BUILDS,
     CENTRE_DEG,
@@ -103,27 +99,23 @@ class ProgressLine:
 class ExperimentClient:
     """Sends experiments to ``experiment/run`` and waits for them, spinning its own node."""
 
-    def __init__(self, node: Node, executor: SingleThreadedExecutor) -> None:
+    def __init__(self, runner: NodeRunner, node: Node) -> None:
+        self.runner = runner
         self.node = node
-        self.executor = executor
         self.client = ActionClient(node, RunExperiment, "experiment/run")
         self.lock_client = node.create_client(SetAxisLock, "drive/set_lock")
-        self.interrupted = False
+
+    @property
+    def interrupted(self) -> bool:
+        """A Ctrl-C or SIGTERM arrived: cancel the current run cleanly."""
+        return self.runner.stop.is_set()
 
     def close(self) -> None:
         """Shut down the executor, the node and the node's (private) ROS context."""
-        context = self.node.context
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        self.runner.close()
 
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.05)
-        return True
+        return self.runner.spin_until(cond, timeout)
 
     def wait_for_sequencer(self, timeout: float) -> bool:
         return self.spin_until(self.client.server_is_ready, timeout)
@@ -155,8 +147,7 @@ class ExperimentClient:
         res_future = handle.get_result_async()
         deadline = time.monotonic() + timeout
         cancel_sent = False
-        while not res_future.done():
-            self.executor.spin_once(timeout_sec=0.05)
+        while not self.spin_until(res_future.done, 0.05):
             if (self.interrupted or time.monotonic() > deadline) and not cancel_sent:
                 handle.cancel_goal_async()
                 cancel_sent = True
@@ -170,31 +161,20 @@ class ExperimentClient:
         refused = result.message.startswith("refused")
         return (EXIT_REFUSED if refused else EXIT_ABORTED), result
 
+
 def open_client(node_name: str, argv: Sequence[str] | None, interrupt_message: str
                 ) -> ExperimentClient:
     """An ExperimentClient on a private ROS context, node and executor for a command-line
     script (:meth:`ExperimentClient.close` ends all three).
 
     The first Ctrl-C (or SIGTERM) only flags ``client.interrupted`` so that the current run is
-    cancelled cleanly; a second one leaves at once (KeyboardInterrupt).
+    cancelled cleanly; a second Ctrl-C leaves at once (KeyboardInterrupt).
     """
-    context = Context()
-    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node(node_name, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    client = ExperimentClient(node, executor)
-
-    def on_sigint(_s: int, _f: Any) -> None:
-        if client.interrupted:
-            raise KeyboardInterrupt
-        client.interrupted = True
-        print(f"\n{interrupt_message}", file=sys.stderr)
-
-    signal.signal(signal.SIGINT, on_sigint)
-    signal.signal(signal.SIGTERM, on_sigint)
-    return client
-
+    runner = NodeRunner(argv, executor="single", private_context=True,
+                        on_first_signal=lambda _name: print(f"\n{interrupt_message}",
+                                                            file=sys.stderr)).open()
+    node = runner.add(Node(node_name, context=runner.context))
+    return ExperimentClient(runner, node)
 
 
 def _theta(deg: Sequence[float]) -> tuple[float, float]:

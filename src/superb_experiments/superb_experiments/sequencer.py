@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import signal
 import sys
 import threading
 import time
@@ -22,20 +21,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import rclpy
 import yaml
 from builtin_interfaces.msg import Duration
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from superb_common import NodeRunner, SpinThread, make_executor
 from superb_experiments.sequencing.blockhdr import block_counters, block_end_stamp
 from superb_experiments.sequencing.core import (
     AxisSnapshot,
@@ -352,24 +349,13 @@ class TopicMonitor:
     """
 
     def __init__(self) -> None:
-        from rclpy.experimental import EventsExecutor
-
         self.node = Node("sequencer_monitor")
-        self._executor = EventsExecutor()
-        self._executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="sequencer-monitor", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        # spin_once in a loop (EventsExecutor.spin() cannot be stopped from another thread here)
-        while not self._stop.is_set() and rclpy.ok():
-            self._executor.spin_once(timeout_sec=0.1)
+        executor = make_executor("events")
+        executor.add_node(self.node)
+        self._spinner = SpinThread(executor, "sequencer-monitor").start()
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self._executor.shutdown(timeout_sec=1.0)
+        self._spinner.close()
         self.node.destroy_node()
 
 
@@ -515,32 +501,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         "auto_confirm_locks (simulation), model_params, bags_root, timeouts (see "
         "docs/experiments.md).")
     parser.parse_args(remove_ros_args(argv)[1:])
-    stop: list[int] = []
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, lambda signum, _f: stop.append(signum))
-    signal.signal(signal.SIGTERM, lambda signum, _f: stop.append(signum))
-    node = None
-    monitor = None
-    try:
+    # a second signal does not cut the safe abort of a running experiment short
+    with NodeRunner(argv, executor="multi", num_threads=4,
+                    raise_on_second_sigint=False) as runner:
         monitor = TopicMonitor()
-        node = Sequencer(monitor.node)
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        while rclpy.ok() and not stop:
-            executor.spin_once(timeout_sec=0.1)
+        runner.at_exit(monitor.close)
+        node = runner.add(Sequencer(monitor.node))
+        runner.spin()
         # a running experiment aborts safely (quick stop, bag closed) before the node goes
         node.shutting_down = True
-        deadline = time.monotonic() + 15.0
-        while node.busy() and time.monotonic() < deadline and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if monitor is not None:
-            monitor.close()
-        rclpy.try_shutdown()
+        runner.spin_until(lambda: not node.busy(), 15.0, period=0.1)
     return 0
 
 

@@ -12,15 +12,14 @@ import math
 import sys
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point, Vector3
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from superb_common import NodeRunner
 from superb_kinematics.dynamics import base_reactions, shaking
 from superb_kinematics.kinematics import (
     forward_kinematics,
@@ -240,26 +239,17 @@ def main(args: list[str] | None = None) -> int:
         "(superb|ds4|FILE), counter_mass_reading (corrected|printed), joint_names "
         "(pass them as --ros-args -p name:=value).",
     ).parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)  # Jazzy's rclpy.init() is not a context manager yet
-    try:
+    with NodeRunner(argv) as runner:
         try:
-            node = KinematicsNode()
+            runner.add(KinematicsNode())
         except ParamsError as exc:
             print(f"kinematics_node: {exc}", file=sys.stderr)
             return 2
-        # EventsExecutor: rclpy's default executor costs about 1 ms of CPU per joint_states
-        # message (250 Hz); spin_once in a loop, since EventsExecutor.spin() starves timers
-        from rclpy.experimental import EventsExecutor
-
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
+        # EventsExecutor (the runner's default): rclpy's default executor costs about 1 ms of
+        # CPU per joint_states message (250 Hz)
+        runner.spin()
     return 0
+
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -24,14 +24,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from ruamel.yaml import YAML
 from sensor_msgs.msg import JointState
 
+from superb_common import NodeRunner, spin_until
 from superb_experiments.bagio import open_run
 from superb_experiments.recover_bag import recover
 from superb_msgs.msg import DriveState, EndEffectorState, LoadCellBlock
@@ -76,8 +75,7 @@ class Rig(Node):
         self.on = False
         self.blocks = 0
         self.ticks = 0
-        self.executor_ = SingleThreadedExecutor()
-        self.executor_.add_node(self)
+        self.executor_: Any = None  # the runner's, set by main()
         self.create_timer(1 / 250, self.tick)
 
     def tick(self) -> None:
@@ -96,12 +94,7 @@ class Rig(Node):
             self.pd.publish(DriveState())
 
     def spin_until(self, cond: Any, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                return False
-            self.executor_.spin_once(timeout_sec=0.005)
-        return True
+        return spin_until(self.executor_, cond, timeout, period=0.005)
 
     def call(self, client: Any, req: Any) -> Any:
         if not self.spin_until(client.service_is_ready, 30):
@@ -189,13 +182,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domain", type=int, default=177)
     args = parser.parse_args(argv)
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
-    rclpy.init()
-    try:
-        rig = Rig()
+    with NodeRunner(executor="single") as runner:
+        rig = runner.add(Rig())
+        rig.executor_ = runner.executor
         out = bench_cpu(rig, args.seconds) if args.what == "cpu" else bench_sigkill(rig, args.kills)
         print(json.dumps(out))
-    finally:
-        rclpy.shutdown()
     return 0
 
 
