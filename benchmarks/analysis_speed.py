@@ -2,9 +2,9 @@
 
 Usage: source scripts/env.sh && python benchmarks/analysis_speed.py [--json] [--seconds S]
 
-Builds a synthetic run (superb_experiments.synthetic_bags) of at least 3 million load-cell samples
-(310 s at 10 kHz by default, a 0.8 g move every 10 s, a 108 Hz mode, noise), then times, each in
-a fresh subprocess (best of ``--repeats``):
+Builds a synthetic run (superb_experiments.analysis.synthetic_bags) of at least 3 million
+load-cell samples (310 s at 10 kHz by default, a 0.8 g move every 10 s, a 108 Hz mode, noise),
+then times, each in a fresh subprocess (best of ``--repeats``):
 - ``bare_read_s``: open the bag with rosbags (AnyReader + our typestore) and deserialize every
   message, nothing else;
 - ``analyze_s``: ``analyze_run`` on it (the per-run analysis behind ``analyze``), with
@@ -28,7 +28,7 @@ from pathlib import Path
 BARE = r"""
 import resource, sys, time
 from rosbags.highlevel import AnyReader
-from superb_experiments.bagio import run_typestore
+from superb_experiments.recording.reader import run_typestore
 store = run_typestore()
 t0 = time.perf_counter()
 n = 0
@@ -47,7 +47,7 @@ ANALYZE = r"""
 import resource, sys, time
 from superb_experiments.analysis.run import AnalysisOptions, analyze_run
 import superb_kinematics.dynamics, superb_kinematics.kinematics
-from superb_experiments.bagio import run_typestore
+from superb_experiments.recording.reader import run_typestore
 run_typestore()  # built before the clock starts, as in the bare read
 opts = AnalysisOptions(lowpass_hz=float(sys.argv[2]))
 t0 = time.perf_counter()
@@ -80,7 +80,7 @@ def _interleaved(jobs: dict[str, tuple[str, ...]], repeats: int
 
 
 def build_bag(root: Path, seconds: float) -> tuple[Path, int, float]:
-    from superb_experiments.synthetic_bags import Mode, SyntheticRunSpec, write_run
+    from superb_experiments.analysis.synthetic_bags import Mode, SyntheticRunSpec, write_run
 
     reps = max(1, int((seconds - 1.0) // 10.0))
     spec = SyntheticRunSpec(run_id="long", campaign="bench", repetitions=reps, period_s=10.0,

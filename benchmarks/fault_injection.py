@@ -223,7 +223,7 @@ class Bench:
     def run(self, exp: Any, during: Callable[[], None] | None = None,
             when: str = "RUNNING", timeout: float = 90.0) -> Any:
         """Send one experiment; call ``during`` once the sequencer reports ``when``."""
-        from superb_experiments.run_experiment import spec_msg
+        from superb_experiments.sequencing.run_experiment import spec_msg
 
         from superb_msgs.action import RunExperiment
 
@@ -351,7 +351,7 @@ def sc_malformed_can_frames(b: Bench) -> tuple[bool, str]:
 def sc_disk_full(b: Bench) -> tuple[bool, str]:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from superb_experiments.bagio import open_run
+    from superb_experiments.recording.reader import open_run
 
     first = b.run(b.experiment("before-disk-full"))
     if not first.success:
@@ -383,7 +383,7 @@ def sc_disk_full(b: Bench) -> tuple[bool, str]:
 
 
 def sc_recorder_sigkill(b: Bench) -> tuple[bool, str]:
-    from superb_experiments.bagio import open_run
+    from superb_experiments.recording.reader import open_run
 
     from superb_msgs.srv import StartRecording
 
@@ -425,7 +425,7 @@ def sc_truncated_bag(b: Bench) -> tuple[bool, str]:
     src = b.completed_bag
     origin = "a recorded bag"
     if src is None:  # no run completed earlier: a synthetic bag written like the recorder's
-        from superb_experiments.synthetic_bags import SyntheticRunSpec, write_run
+        from superb_experiments.analysis.synthetic_bags import SyntheticRunSpec, write_run
 
         src = write_run(b.workdir / "synthetic", SyntheticRunSpec(run_id="complete",
                                                                    campaign="faults")).path

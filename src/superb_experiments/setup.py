@@ -23,14 +23,14 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "analyze = superb_experiments.analyze:main",
-            "interface_probe = superb_experiments.interface_probe:main",
-            "recorder = superb_experiments.recorder:main",
-            "replay = superb_experiments.replay:main",
-            "recover_bag = superb_experiments.recover_bag:main",
-            "sequencer = superb_experiments.sequencer:main",
-            "run_experiment = superb_experiments.run_experiment:main",
-            "campaign = superb_experiments.campaign:main",
+            "analyze = superb_experiments.analysis.cli:main",
+            "interface_probe = superb_experiments.interface_probe.probe:main",
+            "recorder = superb_experiments.recording.node:main",
+            "replay = superb_experiments.replay.player:main",
+            "recover_bag = superb_experiments.recording.recover:main",
+            "sequencer = superb_experiments.sequencing.node:main",
+            "run_experiment = superb_experiments.sequencing.run_experiment:main",
+            "campaign = superb_experiments.sequencing.run_campaign:main",
         ],
     },
 )

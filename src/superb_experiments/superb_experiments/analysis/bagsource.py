@@ -1,9 +1,10 @@
 """Open one recorded run (bag folder + run.yaml) and stream its typed messages.
 
-Built on ``superb_experiments.bagio.open_run`` (the recorder's reader: type registration of
-superb_msgs, clear ``BagError`` for missing, incomplete, truncated or corrupt bags). This module
-adds what the analysis needs on top: topic matching under any namespace, type checks, and a
-deserialized message stream whose every failure is a :class:`BagError` naming the bag.
+Built on ``superb_experiments.recording.reader.open_run`` (the recorder's reader: type
+registration of superb_msgs, clear ``BagError`` for missing, incomplete, truncated or corrupt
+bags). This module adds what the analysis needs on top: topic matching under any namespace,
+type checks, and a deserialized message stream whose every failure is a :class:`BagError`
+naming the bag.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from superb_experiments import bagio
-from superb_experiments.bagio import BagError
+from superb_experiments.recording import reader as bagio
+from superb_experiments.recording.reader import BagError
 
 __all__ = ["BagError", "RunSource", "is_run_dir", "open_run", "typestore"]
 

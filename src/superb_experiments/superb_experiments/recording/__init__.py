@@ -1,1 +1,48 @@
-"""Recorder measurements (benchmarks); the recorder itself is superb_experiments.recorder."""
+"""Recording runs to crash-safe rosbag2 bags, and reading them back (docs/recording.md).
+
+Modules: ``node`` (the ``recorder`` executable: subscriptions, start/stop, metadata),
+``services`` (its start/stop services), ``writer`` (the segmented bag writer), ``drain`` (the
+wait at a stop until every publisher's last message is in), ``provenance`` (software version and
+checkout of a run), ``msgtypes`` (topic types and QoS), ``reader`` (open a run, typed reading),
+``recover`` (the ``recover_bag`` executable), ``benchmark`` (recorder CPU, loss at SIGKILL).
+
+This ``__init__`` names the ROS-free API; the node modules import rclpy and are used through
+their executables.
+"""
+
+from superb_experiments.recording.drain import DrainTopic, StopDrain, header_stamp_ns
+from superb_experiments.recording.reader import (
+    BagError,
+    RunReader,
+    custom_types,
+    open_run,
+    run_typestore,
+)
+from superb_experiments.recording.recover import Recovery, recover
+from superb_experiments.recording.writer import (
+    RecordingError,
+    RunExistsError,
+    SegmentedBagWriter,
+    SegmentInfo,
+    TopicSpec,
+    bag_metadata,
+)
+
+__all__ = [
+    "BagError",
+    "DrainTopic",
+    "RecordingError",
+    "Recovery",
+    "RunExistsError",
+    "RunReader",
+    "SegmentInfo",
+    "SegmentedBagWriter",
+    "StopDrain",
+    "TopicSpec",
+    "bag_metadata",
+    "custom_types",
+    "header_stamp_ns",
+    "open_run",
+    "recover",
+    "run_typestore",
+]

@@ -31,8 +31,8 @@ from ruamel.yaml import YAML
 from sensor_msgs.msg import JointState
 
 from superb_common import NodeRunner, spin_until
-from superb_experiments.bagio import open_run
-from superb_experiments.recover_bag import recover
+from superb_experiments.recording.reader import open_run
+from superb_experiments.recording.recover import recover
 from superb_msgs.msg import DriveState, EndEffectorState, LoadCellBlock
 from superb_msgs.srv import StartRecording, StopRecording
 

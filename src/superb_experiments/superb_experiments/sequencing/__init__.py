@@ -1,5 +1,38 @@
-"""ROS-free core of the experiment sequencer: the run spec, profile planning, the state machine.
+"""Running experiments: the run spec, profile planning, the sequencer's state machine, plans.
 
-``sequencer.py`` (the node) and the scripts only translate between ROS and these modules, so the
-orchestration is unit-tested with a fake rig (test/test_sequencer_core.py).
+ROS-free cores: ``spec`` (an experiment and its validation), ``planner`` (profiles and slow
+moves from the model), ``core`` (the state machine against a ``Rig`` protocol, unit-tested with
+a fake rig), ``plans`` (campaign plan files), ``blockhdr`` (load-cell block headers read from
+the raw bytes). ROS side: ``node`` (the ``sequencer`` executable, action ``experiment/run``),
+``run_experiment`` and ``run_campaign`` (the ``run_experiment`` and ``campaign`` executables).
+The node and the scripts only translate between ROS and the cores.
 """
+
+from superb_experiments.sequencing.core import (
+    ExperimentRunner,
+    Outcome,
+    Rig,
+    SequencerConfig,
+    State,
+)
+from superb_experiments.sequencing.planner import Motion, Planner, SlowMoveLimits
+from superb_experiments.sequencing.plans import Plan, PlanError, load_plan, parse_plan
+from superb_experiments.sequencing.spec import Experiment, SpecError, validate
+
+__all__ = [
+    "Experiment",
+    "ExperimentRunner",
+    "Motion",
+    "Outcome",
+    "Plan",
+    "PlanError",
+    "Planner",
+    "Rig",
+    "SequencerConfig",
+    "SlowMoveLimits",
+    "SpecError",
+    "State",
+    "load_plan",
+    "parse_plan",
+    "validate",
+]

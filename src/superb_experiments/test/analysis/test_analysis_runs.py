@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from superb_experiments.analysis.bagsource import BagError
 from superb_experiments.analysis.campaign import analyze_campaign
+from superb_experiments.analysis.cli import main as analyze_main
 from superb_experiments.analysis.report import markdown, to_json, write_csv
 from superb_experiments.analysis.run import AnalysisOptions, analyze_run
-from superb_experiments.analyze import main as analyze_main
-from superb_experiments.synthetic_bags import SyntheticRunSpec, write_run
+from superb_experiments.analysis.synthetic_bags import SyntheticRunSpec, write_run
 
 SCALE = 0.08  # the "balanced" plant makes 8 % of the unbalanced reactions: 92 % reduction
 LP = AnalysisOptions(lowpass_hz=50.0)

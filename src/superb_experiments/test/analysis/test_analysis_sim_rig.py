@@ -12,25 +12,22 @@ by value.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from superb_experiments.analysis.campaign import analyze_campaign
 from superb_experiments.analysis.run import AnalysisOptions
-from superb_experiments.bagio import open_run
+from superb_experiments.recording.reader import open_run
 
-from tests.harness.sim_graph import start_sim_graph
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # --import-mode=importlib
-from test_recorder_helpers import (
+from tests.harness.recorder_topics import (
     committed,
     recorder_clients,
     start_req,
     stop_req,
     values_equal,
 )
+from tests.harness.sim_graph import start_sim_graph
 
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
 

@@ -9,7 +9,7 @@ import pytest
 from superb_experiments.analysis.campaign import analyze_campaign
 from superb_experiments.analysis.plots import plot_campaign
 from superb_experiments.analysis.run import analyze_run
-from superb_experiments.synthetic_bags import Mode, SyntheticRunSpec, write_run
+from superb_experiments.analysis.synthetic_bags import Mode, SyntheticRunSpec, write_run
 
 MODES = {1: (108.0, 146.0), 2: (91.0, 122.0)}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from superb_experiments.analysis.bagsource import open_run
-from superb_experiments.synthetic_bags import SyntheticRunSpec, write_run
+from superb_experiments.analysis.synthetic_bags import SyntheticRunSpec, write_run
 
 
 def test_messages_of_a_topic_the_bag_lacks_are_none(tmp_path: Path) -> None:

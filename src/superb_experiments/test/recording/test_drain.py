@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
+from superb_experiments.recording.drain import StopDrain, header_stamp_ns, message_has_header
+from superb_experiments.recording.reader import open_run
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # pytest runs with --import-mode=importlib
-from superb_experiments.bagio import open_run
-from superb_experiments.recorder_core import StopDrain, header_stamp_ns, message_has_header
-from test_recorder_helpers import qos_reliable, recorder_clients, run_yaml, start_req, stop_req
+from tests.harness.recorder_topics import (
+    qos_reliable,
+    recorder_clients,
+    run_yaml,
+    start_req,
+    stop_req,
+)
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -25,8 +25,8 @@ from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability, 
 from rosgraph_msgs.msg import Clock
 
 from superb_common import NodeRunner
-from superb_experiments.bagio import BagError, RunReader, open_run
-from superb_experiments.recorder import import_msg_type
+from superb_experiments.recording.msgtypes import import_msg_type
+from superb_experiments.recording.reader import BagError, RunReader, open_run
 
 CLOCK_PERIOD = 0.01  # s of wall time between /clock messages while waiting
 

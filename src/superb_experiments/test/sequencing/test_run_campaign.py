@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from superb_experiments.sequencer import experiment_from_msg
+from superb_experiments.sequencing import run_campaign as campaign
+from superb_experiments.sequencing import run_experiment
+from superb_experiments.sequencing.node import experiment_from_msg
+from superb_experiments.sequencing.plans import load_plan
 from superb_experiments.sequencing.spec import SpecError
 
-from superb_experiments import campaign, run_experiment
-from superb_experiments.plans import load_plan
-
-PLANS = Path(__file__).resolve().parent.parent / "plans"
+PLANS = Path(__file__).resolve().parents[2] / "plans"
 
 
 def test_spec_round_trip_through_the_message() -> None:

@@ -16,8 +16,8 @@ from typing import Any
 import pytest
 import yaml
 from rclpy.action import ActionClient
-from superb_experiments.bagio import open_run
-from superb_experiments.run_experiment import spec_msg
+from superb_experiments.recording.reader import open_run
+from superb_experiments.sequencing.run_experiment import spec_msg
 from superb_experiments.sequencing.spec import (
     CENTRE_DEG,
     THESIS_GOAL_DEG,

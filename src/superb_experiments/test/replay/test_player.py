@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
+from superb_experiments.recording.reader import open_run
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # pytest runs with --import-mode=importlib
-from superb_experiments.bagio import open_run
-from test_recorder_helpers import (
+from tests.harness.recorder_topics import (
     FakeRig,
     committed,
     recorder_clients,
@@ -30,8 +28,9 @@ def read_all(run_dir: Path) -> dict[str, list]:
 
 
 def test_value_comparison_sees_differences() -> None:
-    from superb_experiments.bagio import run_typestore
-    from test_recorder_helpers import values_equal
+    from superb_experiments.recording.reader import run_typestore
+
+    from tests.harness.recorder_topics import values_equal
 
     ts = run_typestore()
     point = ts.types["geometry_msgs/msg/Point"]
@@ -40,7 +39,7 @@ def test_value_comparison_sees_differences() -> None:
 
 
 def test_replay_rejects_bad_input(tmp_path: Path) -> None:
-    from superb_experiments.replay import main
+    from superb_experiments.replay.player import main
 
     assert main(["replay", str(tmp_path / "missing")]) == 1
     with pytest.raises(SystemExit):

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import json
 import signal
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from superb_experiments.recording.reader import open_run
+from superb_experiments.recording.recover import recover
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # pytest runs with --import-mode=importlib
-from superb_experiments.bagio import open_run
-from superb_experiments.recover_bag import recover
-from test_recorder_helpers import (
+from tests.harness.recorder_topics import (
     FakeRig,
     committed,
     recorder_clients,

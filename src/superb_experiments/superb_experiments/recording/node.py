@@ -4,13 +4,13 @@ Service mode (used by the sequencer): ``recorder/start`` (superb_msgs/StartRecor
 ``<bags_root>/<campaign>/<run_id>/``, ``recorder/stop`` (superb_msgs/StopRecording) closes it.
 CLI mode: ``recorder --campaign C --run R [--duration S]`` records at once until the duration
 elapses or SIGINT/SIGTERM. Messages are received serialized (``raw=True``) on an EventsExecutor
-and written as bytes by ``recorder_core.SegmentedBagWriter`` (see docs/recording.md). The run
+and written as bytes by ``writer.SegmentedBagWriter`` (see docs/recording.md). The run
 metadata (superb_msgs/RunMetadata) is published latched on ``experiment/metadata``, written into
 the bag at start and stop, and kept beside the bag as ``run.yaml``.
 
 A stop (service, ``--duration``, signal) first *drains*: recording goes on until every live topic
 has delivered a message dated at or after the stop time, or ``stop_drain_timeout`` expires
-(``recorder_core.StopDrain``), so messages still in flight are not lost. The services run on a
+(``drain.StopDrain``), so messages still in flight are not lost. The services run on a
 second node (``recorder_services``) in its own thread, because the stop answer has to wait for
 the drain while the EventsExecutor (no asynchronous service callbacks) keeps receiving; the
 requests themselves execute on the executor's thread (``create_task``), so the bag writer is
@@ -21,18 +21,13 @@ from __future__ import annotations
 
 import argparse
 import errno
-import importlib
 import os
 import re
-import shutil
-import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
@@ -54,44 +49,41 @@ from rclpy.serialization import serialize_message
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import (
     Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
 )
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML, YAMLError
 
-from superb_common import NodeRunner, SpinThread, make_executor
-from superb_experiments.bagio import custom_types
-from superb_experiments.recorder_core import (
+from superb_common import NodeRunner
+from superb_experiments.recording.drain import (
     STAMP_CLOCK_TOLERANCE_NS,
+    StopDrain,
+    header_stamp_ns,
+    message_has_header,
+)
+from superb_experiments.recording.msgtypes import (
+    KNOWN_TYPES,
+    import_msg_type,
+    parse_topic_entry,
+    to_bag_qos,
+)
+from superb_experiments.recording.provenance import (
+    checkout_root,
+    free_mb,
+    git_commit,
+    software_version,
+)
+from superb_experiments.recording.reader import custom_types
+from superb_experiments.recording.services import RecorderServices
+from superb_experiments.recording.writer import (
     RecordingError,
     RunExistsError,
     SegmentedBagWriter,
-    StopDrain,
     dump_yaml,
-    header_stamp_ns,
-    message_has_header,
     write_text_atomic,
 )
 from superb_msgs.msg import RunMetadata
-from superb_msgs.srv import StartRecording, StopRecording
 
 METADATA_TOPIC = "experiment/metadata"
-#: Types of the rig's topics (docs/graph.md); other topics may be given as "name:pkg/msg/Type".
-KNOWN_TYPES = {
-    "joint_states": "sensor_msgs/msg/JointState",
-    "drive/state": "superb_msgs/msg/DriveState",
-    "drive/setpoints": "sensor_msgs/msg/JointState",
-    "loadcell/blocks": "superb_msgs/msg/LoadCellBlock",
-    "loadcell/wrench": "geometry_msgs/msg/WrenchStamped",
-    "end_effector_state": "superb_msgs/msg/EndEffectorState",
-    "experiment/status": "superb_msgs/msg/ExperimentStatus",
-    "experiment/metadata": "superb_msgs/msg/RunMetadata",
-    "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
 DEFAULT_TOPICS = list(KNOWN_TYPES)
 #: Published on events, not streamed: a stop cannot wait for their next message
 #: (the sequencer, which calls recorder/stop, publishes experiment/status itself).
@@ -104,87 +96,6 @@ METADATA_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-
-
-def checkout_root() -> Path:
-    """The checkout: $SUPERB_ROOT (set by scripts/env.sh), else the working directory."""
-    return Path(os.environ.get("SUPERB_ROOT") or os.getcwd())
-
-
-def git_commit(root: Path) -> str:
-    """``git rev-parse HEAD`` of ``root`` (with ``+dirty`` for local changes), or ''."""
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-            timeout=5, check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=5,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return head + ("+dirty" if dirty else "")
-
-
-def software_version() -> str:
-    try:
-        return importlib_metadata.version("superb_experiments")
-    except importlib_metadata.PackageNotFoundError:
-        return "unknown"
-
-
-def free_mb(path: Path) -> float:
-    """Free space (MB) of the file system holding ``path`` (or its nearest existing parent)."""
-    probe = path
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    return shutil.disk_usage(probe).free / 1e6
-
-
-def import_msg_type(msgtype: str) -> Any:
-    """The Python class of ``pkg/msg/Type``."""
-    pkg, kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-
-
-def _qtime(duration: Any) -> QosTime:
-    ns = int(duration.nanoseconds)
-    return QosTime(ns // 10**9, ns % 10**9)
-
-
-def to_bag_qos(profile: QoSProfile) -> Qos:
-    """rclpy QoSProfile -> rosbags Qos (what the bag stores as offered_qos_profiles)."""
-
-    def enum(cls: Any, value: Any) -> Any:
-        try:
-            return cls[value.name]
-        except KeyError:
-            return cls.UNKNOWN
-
-    return Qos(
-        history=enum(QosHistory, profile.history),
-        depth=int(profile.depth),
-        reliability=enum(QosReliability, profile.reliability),
-        durability=enum(QosDurability, profile.durability),
-        deadline=_qtime(profile.deadline),
-        lifespan=_qtime(profile.lifespan),
-        liveliness=enum(QosLiveliness, profile.liveliness),
-        liveliness_lease_duration=_qtime(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
-
-
-def parse_topic_entry(entry: str) -> tuple[str, str | None]:
-    """``name`` or ``name:pkg/msg/Type`` -> (relative name, type or None)."""
-    name, _, msgtype = entry.partition(":")
-    name = name.strip().lstrip("/")
-    if not name:
-        raise ValueError(f"empty topic name in {entry!r}")
-    msgtype = msgtype.strip() or KNOWN_TYPES.get(name)
-    if msgtype and msgtype.count("/") != 2:
-        raise ValueError(f"type of {entry!r} must look like pkg/msg/Type")
-    return name, msgtype
 
 
 @dataclass
@@ -662,78 +573,6 @@ class Recorder(Node):
             f"{rec.campaign}/{rec.run_id} {time.monotonic() - rec.started_mono:.0f} s, "
             f"{len(rec.writer.segments)} segments: " + "; ".join(parts)
         )
-
-
-class RecorderServices:
-    """``recorder/start`` and ``recorder/stop`` on their own node, spun in their own thread.
-
-    Each request is handed to the recorder's executor thread with ``post`` (the EventsExecutor's
-    ``create_task``, which wakes its ``spin_once``) and the answer awaited here, so a stop can
-    answer after the drain without blocking the subscriptions.
-    """
-
-    def __init__(self, recorder: Recorder, post: Callable[[Callable[[], None]], Any]) -> None:
-        self.recorder = recorder
-        self.post = post
-        self.node = Node("recorder_services", namespace=recorder.get_namespace(),
-                         context=recorder.context)
-        self.node.create_service(StartRecording, "recorder/start", self._on_start)
-        self.node.create_service(StopRecording, "recorder/stop", self._on_stop)
-        executor = make_executor("single", context=recorder.context)
-        executor.add_node(self.node)
-        self.spinner = SpinThread(executor, "recorder_services")
-
-    def start(self) -> None:
-        self.spinner.start()
-
-    def close(self) -> None:
-        self.spinner.close()
-        self.node.destroy_node()
-
-    def _on_main_thread(self, job: Callable[[Callable[[Any], None]], None],
-                        timeout: float) -> Any:
-        """Run ``job(done)`` on the recorder's thread; the value passed to ``done``, or None."""
-        ready = threading.Event()
-        box: list[Any] = []
-
-        def done(value: Any) -> None:
-            box.append(value)
-            ready.set()
-
-        def run() -> None:
-            try:
-                job(done)
-            except Exception as exc:  # never leave the caller hanging
-                done(exc)
-
-        self.post(run)
-        if not ready.wait(timeout):
-            return None
-        return box[0]
-
-    def _on_start(self, req: StartRecording.Request, res: StartRecording.Response
-                  ) -> StartRecording.Response:
-        rec = self.recorder
-        out = self._on_main_thread(lambda done: done(rec.start(
-            req.campaign, req.run_id, req.metadata_yaml, "service recorder/start")), 30.0)
-        if out is None or isinstance(out, Exception):
-            res.success, res.message = False, f"recorder did not start: {out or 'no answer'}"
-        else:
-            res.success, res.message, res.bag_path = out
-        if not res.success:
-            rec.get_logger().warn(f"start refused: {res.message}")
-        return res
-
-    def _on_stop(self, req: StopRecording.Request, res: StopRecording.Response
-                 ) -> StopRecording.Response:
-        rec = self.recorder
-        timeout = float(rec.get_parameter("stop_drain_timeout").value) + 30.0
-        out = self._on_main_thread(lambda done: rec.request_stop(req.reason, done), timeout)
-        if out is None or isinstance(out, Exception):
-            res.success, res.message = False, f"recorder did not stop: {out or 'no answer'}"
-        else:
-            res.success, res.message, res.bag_path, res.messages_written = out
-        return res
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:

@@ -73,7 +73,7 @@ def builtin_plan_path(name: str) -> Path | None:
             return path
     except (ImportError, LookupError, ValueError):
         pass
-    here = Path(__file__).resolve().parent.parent / "plans" / f"{name}.yaml"  # source tree
+    here = Path(__file__).resolve().parents[2] / "plans" / f"{name}.yaml"  # source tree
     return here if here.is_file() else None
 
 

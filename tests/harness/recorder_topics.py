@@ -1,4 +1,4 @@
-"""Shared helpers of the recorder, recovery and replay tests (no tests here).
+"""Shared helpers of the recorder, recovery, replay and analysis tests.
 
 ``FakeRig`` publishes the rig's topics from the test node like the real drivers would (load-cell
 blocks of 100 samples at 100 Hz with a gap-free sample counter, joint states, drive state,

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from superb_experiments.recording.msgtypes import parse_topic_entry
+from superb_experiments.recording.reader import open_run
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # pytest runs with --import-mode=importlib
-from superb_experiments.bagio import open_run
-from superb_experiments.recorder import parse_topic_entry
-from test_recorder_helpers import (
+from tests.harness.recorder_topics import (
     FakeRig,
     committed,
     recorder_clients,
@@ -110,7 +108,7 @@ def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path
 def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from superb_experiments.recorder import METADATA_QOS
+    from superb_experiments.recording.node import METADATA_QOS
 
     from superb_msgs.msg import RunMetadata
 

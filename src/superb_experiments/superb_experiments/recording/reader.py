@@ -8,7 +8,7 @@ when installed, else in the source tree), so bags written without definitions re
 
 Stable API (the analysis builds on it)::
 
-    from superb_experiments.bagio import open_run, BagError
+    from superb_experiments.recording.reader import open_run, BagError
     with open_run("bags/thesis/dof1_bal_1g6", required_topics=["loadcell/blocks"]) as run:
         run.run_metadata["campaign"]              # run.yaml as a dict ({} if absent)
         run.complete                              # False if the recording did not stop cleanly
@@ -72,7 +72,7 @@ def find_msg_dirs(package: str) -> list[Path]:
         if marker.exists() and msg_dir.is_dir():
             found.append(msg_dir)
     here = Path(__file__).resolve()
-    for parent in here.parents[1:4]:
+    for parent in here.parents[1:5]:
         candidate = parent / package / "msg"
         if candidate.is_dir() and candidate not in found:
             found.append(candidate)

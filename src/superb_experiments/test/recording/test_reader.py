@@ -7,8 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from superb_experiments.bagio import BagError, custom_types, find_msg_dirs, open_run, run_typestore
-from superb_experiments.recorder_core import SegmentedBagWriter
+from superb_experiments.recording.reader import (
+    BagError,
+    custom_types,
+    find_msg_dirs,
+    open_run,
+    run_typestore,
+)
+from superb_experiments.recording.writer import SegmentedBagWriter
 
 BLOCK = "superb_msgs/msg/LoadCellBlock"
 JOINTS = "sensor_msgs/msg/JointState"

@@ -9,10 +9,9 @@ from pathlib import Path
 import pytest
 import yaml
 from superb_experiments.sequencing.planner import Planner
+from superb_experiments.sequencing.plans import PlanError, load_plan, parse_plan
 
-from superb_experiments.plans import PlanError, load_plan, parse_plan
-
-PLANS = Path(__file__).resolve().parent.parent / "plans"
+PLANS = Path(__file__).resolve().parents[2] / "plans"
 
 
 @pytest.fixture(scope="module")

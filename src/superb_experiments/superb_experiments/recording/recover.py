@@ -23,8 +23,8 @@ from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import Reader, Writer
 from ruamel.yaml import YAML
 
-from superb_experiments.bagio import run_typestore
-from superb_experiments.recorder_core import (
+from superb_experiments.recording.reader import run_typestore
+from superb_experiments.recording.writer import (
     BAG_VERSION,
     PARTIAL_DIR,
     STORAGES,

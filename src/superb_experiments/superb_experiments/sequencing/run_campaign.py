@@ -25,8 +25,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.utilities import remove_ros_args
 
-from superb_experiments.plans import Plan, PlanError, load_plan
-from superb_experiments.run_experiment import (
+from superb_experiments.sequencing.plans import Plan, PlanError, load_plan
+from superb_experiments.sequencing.run_experiment import (
     EXIT_ABORTED,
     EXIT_NO_SEQUENCER,
     EXIT_OK,
