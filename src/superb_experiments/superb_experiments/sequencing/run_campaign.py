@@ -1,6 +1,6 @@
 """``campaign``: run every experiment of a plan file on the sequencer, with a progress display.
 
-Runs are grouped by build (plans.py). Before each build, on real hardware the operator is asked
+Runs are grouped by build (sequencing/plans.py). Before each build, on real hardware the operator is asked
 to fit or remove the counter-masses (stdin; ``--yes`` skips the prompt); with ``--sim`` the
 simulated plant is reconfigured instead by setting the ``build`` parameter of the sim_rig node
 (rcl_interfaces/SetParameters). When the sequencer waits for a lock confirmation (parameter

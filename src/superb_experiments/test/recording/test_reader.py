@@ -1,4 +1,4 @@
-"""bagio: reading run bags with rosbags only (multi-segment bags, clear errors on bad bags)."""
+"""recording.reader: reading run bags with rosbags only (multi-segment bags, clear errors on bad bags)."""
 
 from __future__ import annotations
 
