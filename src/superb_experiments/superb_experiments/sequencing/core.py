@@ -10,6 +10,7 @@ first one: cancel the motion, quick stop, close the bag with the reason ("aborte
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
@@ -169,9 +170,13 @@ class Aborted(Exception):
         self.reason = reason
 
 
-#: Feedback while the sequencer waits for the operator (the scripts parse it to prompt).
+#: Feedback while the sequencer waits for the operator (the scripts parse it to prompt, with
+#: OPERATOR_RE); repeated every OPERATOR_FEEDBACK_PERIOD s with the time left.
 OPERATOR_WAIT = ("waiting for the operator to confirm the mechanical lock on {joint} {what} "
                  "(drive/set_lock confirmed=true)")
+OPERATOR_RE = re.compile(r"waiting for the operator to confirm the mechanical lock on "
+                         r"(?P<joint>actuator_[12]) (?P<what>fitted|removed)")
+OPERATOR_FEEDBACK_PERIOD = 1.0
 
 # fractions of the overall progress reached at the end of each phase
 _P_PREFLIGHT, _P_MOVE, _P_LOCK, _P_TARE, _P_REPS = 0.03, 0.15, 0.2, 0.25, 0.95
@@ -361,18 +366,36 @@ class ExperimentRunner:
         return [snap.axes[j].position for j in JOINTS]
 
     def _set_lock(self, joint: str, lock: bool) -> None:
+        """Lock or unlock ``joint``: with ``auto_confirm_locks`` (simulation) at once; otherwise
+        the drive is asked (it disables the axis for a lock), then the operator fits or removes
+        the lock and confirms it with ``drive/set_lock confirmed=true``. The wait is bounded by
+        ``operator_timeout``, cancellable, and repeated in the feedback with the time left."""
         auto = self.cfg.auto_confirm_locks
         verb = "lock" if lock else "unlock"
         self._call(self.rig.set_lock(joint, lock, auto), f"{verb} {joint}")
+
+        def is_done(snap: DriveSnapshot) -> bool:
+            return snap.axes[joint].locked == lock
+
         if auto:
-            timeout = self.cfg.lock_timeout
-            what = f"{joint} to show {'locked' if lock else 'unlocked'}"
-        else:
-            timeout = self.cfg.operator_timeout
-            wait = OPERATOR_WAIT.format(joint=joint, what="fitted" if lock else "removed")
-            what = wait.removeprefix("waiting for ")
-            self._emit(message=wait)
-        self._wait_for(lambda s: s.axes[joint].locked == lock, timeout, what)
+            self._wait_for(is_done, self.cfg.lock_timeout,
+                           f"{joint} to show {'locked' if lock else 'unlocked'}")
+            return
+        timeout = self.cfg.operator_timeout
+        wait = OPERATOR_WAIT.format(joint=joint, what="fitted" if lock else "removed")
+        start = self.rig.now()
+        next_feedback = start
+        while True:
+            self.check()
+            if is_done(self._drive()):
+                return
+            now = self.rig.now()
+            if now - start > timeout:
+                raise Aborted(f"timed out after {timeout:g} s {wait.split(' (')[0]}")
+            if now >= next_feedback:
+                self._emit(message=f"{wait}: {timeout - (now - start):.0f} s left")
+                next_feedback = now + OPERATOR_FEEDBACK_PERIOD
+            self.rig.wait(self.cfg.poll_period)
 
     def _move_to_start(self, exp: Experiment, motion: Motion) -> None:
         self._emit(State.MOVING_TO_START, "releasing locks and enabling the drives", _P_PREFLIGHT)

@@ -1,6 +1,6 @@
 """``campaign``: run every experiment of a plan file on the sequencer, with a progress display.
 
-Runs are grouped by build (sequencing/plans.py). Before each build, on real hardware the operator is asked
+Runs are grouped by build (plans). Before each build, on real hardware the operator is asked
 to fit or remove the counter-masses (stdin; ``--yes`` skips the prompt); with ``--sim`` the
 simulated plant is reconfigured instead by setting the ``build`` parameter of the sim_rig node
 (rcl_interfaces/SetParameters). When the sequencer waits for a lock confirmation (parameter
@@ -34,7 +34,7 @@ from superb_experiments.sequencing.run_experiment import (
     ExperimentClient,
     ProgressLine,
     open_client,
-    operator_hook,
+    operator_console,
     spec_msg,
 )
 from superb_msgs.srv import DriveCommand
@@ -210,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("campaign: note: sim_rig builds its plant at start-up; unless it applies "
                   f"'{args.sim_build_param}' at run time, run one build per sim_rig start "
                   "(--builds; scripts/demo_campaign.sh does)", file=sys.stderr)
-        hook = operator_hook(client, auto=args.sim or args.yes)
+        operator = operator_console(client, auto=args.sim or args.yes)
         build = None
         failed = 0
         for i, exp in enumerate(runs, start=1):
@@ -235,7 +235,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             def on_fb(fb: Any, lines: list[ProgressLine] = lines) -> None:
                 lines[-1].show(fb.state, fb.progress, fb.repetition, fb.message)
-                hook(fb)
 
             attempt_exp = exp
             for attempt in range(args.retries + 1):
@@ -248,7 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     lines.append(ProgressLine(
                         prefix=f"[{i}/{len(runs)}] {attempt_exp.run_id:<24} "))
                 t0 = time.monotonic()
-                code, result = client.run(spec_msg(attempt_exp), on_fb, args.timeout)
+                code, result = client.run(spec_msg(attempt_exp), on_fb, args.timeout, operator)
                 ok = code == EXIT_OK
                 lines[-1].end(f"{'ok' if ok else 'FAILED'} in {time.monotonic() - t0:.1f} s: "
                               f"{result.message}")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +22,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from superb_common import NodeRunner
+from superb_experiments.sequencing.operator import OperatorConsole
 from superb_experiments.sequencing.spec import (
     BUILDS,
     CENTRE_DEG,
@@ -37,9 +37,6 @@ from superb_msgs.msg import ExperimentSpec, ProfileSpec
 from superb_msgs.srv import SetAxisLock
 
 EXIT_OK, EXIT_ABORTED, EXIT_REFUSED, EXIT_NO_SEQUENCER = 0, 1, 2, 3
-#: The sequencer's feedback while it waits for an operator (sequencing/core.py, _set_lock).
-OPERATOR_RE = re.compile(r"waiting for the operator to confirm the mechanical lock on "
-                         r"(?P<joint>actuator_[12]) (?P<what>fitted|removed)")
 
 
 def spec_msg(exp: Experiment) -> ExperimentSpec:
@@ -132,11 +129,19 @@ class ExperimentClient:
         return bool(res.success), res.message
 
     def run(self, spec: ExperimentSpec, on_feedback: Callable[[Any], None],
-            timeout: float) -> tuple[int, RunExperiment.Result]:
-        """Run one experiment; returns (exit code, result). Ctrl-C cancels it cleanly."""
+            timeout: float, operator: OperatorConsole | None = None
+            ) -> tuple[int, RunExperiment.Result]:
+        """Run one experiment; returns (exit code, result). Ctrl-C cancels it cleanly, and so
+        does an ``operator`` who cannot confirm a lock (closed stdin)."""
         result = RunExperiment.Result()
+
+        def feedback(fb: Any) -> None:
+            on_feedback(fb.feedback)
+            if operator is not None:
+                operator.on_feedback(fb.feedback.message)
+
         goal_future = self.client.send_goal_async(
-            RunExperiment.Goal(spec=spec), feedback_callback=lambda fb: on_feedback(fb.feedback))
+            RunExperiment.Goal(spec=spec), feedback_callback=feedback)
         if not self.spin_until(goal_future.done, 10.0):
             result.message = "no answer from the sequencer to the goal"
             return EXIT_NO_SEQUENCER, result
@@ -147,8 +152,14 @@ class ExperimentClient:
         res_future = handle.get_result_async()
         deadline = time.monotonic() + timeout
         cancel_sent = False
+        cancel_reason = ""
         while not self.spin_until(res_future.done, 0.05):
-            if (self.interrupted or time.monotonic() > deadline) and not cancel_sent:
+            if operator is not None and not cancel_sent and not cancel_reason:
+                cancel_reason = operator.poll() or ""  # (outside any callback: may call)
+            if (self.interrupted or cancel_reason or time.monotonic() > deadline) \
+                    and not cancel_sent:
+                if cancel_reason:
+                    print(f"\ncancelling the run: {cancel_reason}", file=sys.stderr)
                 handle.cancel_goal_async()
                 cancel_sent = True
                 deadline = time.monotonic() + 30.0  # let it stop safely and close the bag
@@ -156,6 +167,8 @@ class ExperimentClient:
                 result.message = "the sequencer did not confirm the cancel within 30 s"
                 return EXIT_ABORTED, result
         result = res_future.result().result
+        if cancel_reason and not result.success:
+            result.message += f" ({cancel_reason})"
         if result.success:
             return EXIT_OK, result
         refused = result.message.startswith("refused")
@@ -217,7 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="s to wait for the sequencer to appear")
     ap.add_argument("--confirm-locks", action="store_true",
                     help="when the sequencer waits for the operator's lock confirmation, "
-                    "confirm without asking (simulation / scripts)")
+                    "confirm without asking (simulation / scripts); without it the operator "
+                    "is prompted on the terminal, and a closed stdin cancels the run")
     return ap
 
 
@@ -244,32 +258,9 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
     return validate(exp)
 
 
-def operator_hook(client: ExperimentClient, auto: bool, stream: TextIO = sys.stdout
-                  ) -> Callable[[Any], None]:
-    """Feedback hook: when the sequencer waits for a lock, ask the operator (or confirm)."""
-    asked: set[str] = set()
-
-    def hook(fb: Any) -> None:
-        m = OPERATOR_RE.search(fb.message)
-        if m is None:
-            return
-        key = f"{m['joint']}-{m['what']}"
-        if key in asked:
-            return
-        asked.add(key)
-        lock = m["what"] == "fitted"
-        if not auto:
-            stream.write(f"\n>>> {'Fit' if lock else 'Remove'} the mechanical lock on "
-                         f"{m['joint']}, then press Enter ")
-            stream.flush()
-            if not sys.stdin.readline():
-                stream.write("stdin closed: not confirming\n")
-                return
-        ok, msg = client.confirm_lock(m["joint"], lock)
-        if not ok:
-            stream.write(f"\nlock confirmation refused: {msg}\n")
-
-    return hook
+def operator_console(client: ExperimentClient, auto: bool) -> OperatorConsole:
+    """The operator's prompts for this client: confirmed over ``drive/set_lock``."""
+    return OperatorConsole(client.confirm_lock, auto=auto)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -289,13 +280,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                   file=sys.stderr)
             return EXIT_NO_SEQUENCER
         line = ProgressLine(prefix=f"{exp.run_id} ")
-        hook = operator_hook(client, args.confirm_locks)
 
         def on_fb(fb: Any) -> None:
             line.show(fb.state, fb.progress, fb.repetition, fb.message)
-            hook(fb)
 
-        code, result = client.run(spec_msg(exp), on_fb, args.timeout)
+        code, result = client.run(spec_msg(exp), on_fb, args.timeout,
+                                  operator_console(client, args.confirm_locks))
         line.end(("done: " if code == EXIT_OK else "FAILED: ") + result.message)
         for path in result.bag_paths:
             print(f"  bag: {path}")

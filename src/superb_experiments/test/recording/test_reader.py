@@ -1,4 +1,4 @@
-"""recording.reader: reading run bags with rosbags only (multi-segment bags, clear errors on bad bags)."""
+"""recording.reader: run bags read with rosbags only (multi-segment bags, clear errors)."""
 
 from __future__ import annotations
 

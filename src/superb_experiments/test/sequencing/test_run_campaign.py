@@ -79,9 +79,9 @@ def test_summary_merges_parts(tmp_path: Path) -> None:
 
 
 def test_operator_prompt_pattern_matches_the_core_message() -> None:
-    from superb_experiments.sequencing.core import OPERATOR_WAIT
+    from superb_experiments.sequencing.core import OPERATOR_RE, OPERATOR_WAIT
 
     for joint in ("actuator_1", "actuator_2"):
         for what in ("fitted", "removed"):
-            m = run_experiment.OPERATOR_RE.search(OPERATOR_WAIT.format(joint=joint, what=what))
+            m = OPERATOR_RE.search(OPERATOR_WAIT.format(joint=joint, what=what))
             assert m and m["joint"] == joint and m["what"] == what
