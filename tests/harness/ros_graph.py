@@ -81,6 +81,12 @@ class ManagedProcess:
         except OSError:
             return ""
 
+    def write_stdin(self, text: str) -> None:
+        """Type ``text`` into the process' standard input (started with ``stdin_pipe``)."""
+        assert self.popen.stdin is not None, "started without stdin_pipe"
+        self.popen.stdin.write(text.encode())
+        self.popen.stdin.flush()
+
     def send_signal(self, sig: int) -> None:
         if self.alive():
             os.killpg(self.popen.pid, sig)
@@ -125,8 +131,12 @@ class RosGraph:
         ros_args: list[str] | None = None,
         name: str | None = None,
         extra_env: dict[str, str] | None = None,
+        stdin_pipe: bool = False,
     ) -> ManagedProcess:
-        """Start ``ros2 run package executable args`` (plus ``--ros-args ros_args``)."""
+        """Start ``ros2 run package executable args`` (plus ``--ros-args ros_args``).
+
+        ``stdin_pipe`` gives the process a pipe as standard input (``proc.write_stdin``, a
+        scripted operator); otherwise it reads from /dev/null."""
         exe = resolve_executable(package, executable)
         cmd = [str(exe), *args]
         if ros_args:
@@ -137,7 +147,7 @@ class RosGraph:
         env = dict(self.env, **(extra_env or {}))
         popen = subprocess.Popen(
             cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env, start_new_session=True,
-            stdin=subprocess.DEVNULL,
+            stdin=subprocess.PIPE if stdin_pipe else subprocess.DEVNULL,
         )
         log_file.close()
         proc = ManagedProcess(label, popen, log_path)

@@ -34,12 +34,22 @@ def require_executables() -> None:
             pytest.skip(f"executable {package}/{exe} not built yet")
 
 
-def start_sim_graph(ros_graph: Any, bags: Path) -> None:
-    """Start the four processes of the simulated rig graph on the test's domain."""
+def start_sim_graph(ros_graph: Any, bags: Path, *, operator_timeout: float | None = None
+                    ) -> None:
+    """Start the four processes of the simulated rig graph on the test's domain.
+
+    By default locks are confirmed automatically (the simulation's convenience). With
+    ``operator_timeout`` the graph has the real rig's defaults instead: neither sim_rig's
+    drive_node nor the sequencer confirms a lock; an operator must (``drive/set_lock
+    confirmed=true``), within ``operator_timeout`` s.
+    """
     require_executables()
-    ros_graph.start("superb_drivers", "sim_rig", ros_args=SIM_SLACK)
+    operator = operator_timeout is not None
+    ros_graph.start("superb_drivers", "sim_rig", ros_args=[
+        *SIM_SLACK, "-p", f"auto_confirm_lock:={'false' if operator else 'true'}"])
     ros_graph.start("superb_kinematics", "kinematics_node")
     ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"])
+    locks = (["-p", "auto_confirm_locks:=false", "-p", f"operator_timeout:={operator_timeout}"]
+             if operator else ["-p", "auto_confirm_locks:=true"])
     ros_graph.start("superb_experiments", "sequencer",
-                    ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={bags}",
-                              *SEQ_SLACK])
+                    ros_args=[*locks, "-p", f"bags_root:={bags}", *SEQ_SLACK])
