@@ -24,3 +24,15 @@ def test_every_interface_file_is_listed_in_cmakelists() -> None:
     )
     missing = [f for f in files if f'"{f}"' not in cmake]
     assert missing == []
+
+
+def test_architecture_doc_names_every_package_and_subpackage() -> None:
+    """docs/architecture.md matches the tree: every package and subpackage is placed in it."""
+    text = (ROOT / "docs/architecture.md").read_text()
+    packages = sorted(p.parent.name for p in (ROOT / "src").glob("*/package.xml"))
+    assert [p for p in packages if f"`{p}`" not in text] == []
+    subpackages = sorted(
+        f"{init.parent.parent.name}/{init.parent.name}/"
+        for init in (ROOT / "src").glob("*/superb_*/*/__init__.py"))
+    assert subpackages, "no subpackages found"
+    assert [s for s in subpackages if s not in text] == []
