@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from superb_kinematics.params import CounterMass, ModelParams, with_counter_masses
+from superb_kinematics.params import Beam, CounterMass, ModelParams, with_counter_masses
 
 BUILDS = ("balanced", "unbalanced")
 
@@ -126,7 +126,7 @@ def cim_inertia_about_origin(params: ModelParams, theta: np.ndarray,
     o1, o2 = params.counter_angle_offsets
     pay = params.payload
 
-    def rod(beam) -> float:
+    def rod(beam: Beam) -> float:
         return beam.inertia + beam.mass * (beam.p**2 + beam.q**2)
 
     const = (rod(b["beam_1"]) + rod(b["beam_2"]) + rod(b["beam_1s"]) + rod(b["beam_2s"])
@@ -160,7 +160,7 @@ def cim_dof_inertia(params: ModelParams, dof: int, build: str = "balanced") -> f
     pay = params.payload
     star = build == "balanced"
 
-    def rod(beam) -> float:
+    def rod(beam: Beam) -> float:
         return beam.inertia + beam.mass * (beam.p**2 + beam.q**2)
 
     if dof == 1:

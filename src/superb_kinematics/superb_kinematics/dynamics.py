@@ -114,7 +114,8 @@ def _src_rates(qd: np.ndarray) -> np.ndarray:
     return out
 
 
-def _terms(sel: _Selectors, phi: np.ndarray, d: np.ndarray, dd: np.ndarray):
+def _terms(sel: _Selectors, phi: np.ndarray, d: np.ndarray,
+           dd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Term vectors U (N,T,2), dU/dq_k D (N,T,2) and the q_k^2 part DD (N,T,2)."""
     tab = sel.table
     src = tab.term_source

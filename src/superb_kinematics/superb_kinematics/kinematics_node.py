@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 from geometry_msgs.msg import Point, Vector3
+from numpy.typing import ArrayLike
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
@@ -42,7 +43,7 @@ from superb_msgs.msg import EndEffectorState, ProfileSpec
 from superb_msgs.srv import ForwardKinematics, InverseKinematics, PlanProfile, PredictReactions
 
 
-def _finite(*values) -> bool:
+def _finite(*values: ArrayLike) -> bool:
     return all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in values)
 
 
@@ -70,7 +71,8 @@ class KinematicsNode(Node):
         self.get_logger().info(f"kinematics_node serving params={self.model.name}")
 
     # --- services -----------------------------------------------------------------------
-    def _on_fk(self, request, response):
+    def _on_fk(self, request: ForwardKinematics.Request,
+               response: ForwardKinematics.Response) -> ForwardKinematics.Response:
         try:
             q, qd, qdd = (np.asarray(v, dtype=float) for v in
                           (request.q, request.q_dot, request.q_ddot))
@@ -89,7 +91,8 @@ class KinematicsNode(Node):
             response.success, response.message = False, f"invalid request: {exc}"
         return response
 
-    def _on_ik(self, request, response):
+    def _on_ik(self, request: InverseKinematics.Request,
+               response: InverseKinematics.Response) -> InverseKinematics.Response:
         try:
             xy = np.array([request.position.x, request.position.y], dtype=float)
             if not _finite(xy):
@@ -107,7 +110,8 @@ class KinematicsNode(Node):
             response.success, response.message = False, f"unreachable: {exc}"
         return response
 
-    def _on_plan(self, request, response):
+    def _on_plan(self, request: PlanProfile.Request,
+                 response: PlanProfile.Response) -> PlanProfile.Response:
         try:
             traj = self._plan(request.spec)
             response.trajectory = self._to_msg(traj)
@@ -161,7 +165,8 @@ class KinematicsNode(Node):
             msg.points.append(pt)
         return msg
 
-    def _on_predict(self, request, response):
+    def _on_predict(self, request: PredictReactions.Request,
+                    response: PredictReactions.Response) -> PredictReactions.Response:
         try:
             pts = request.trajectory.points
             if not pts:

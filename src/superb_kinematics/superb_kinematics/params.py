@@ -272,10 +272,11 @@ def params_from_dict(data: Mapping[str, Any], counter_mass_reading: str = "corre
     readings = _get(data, "counter_masses", "params")
     reading = counter_mass_reading if counter_mass_reading in readings else "corrected"
     cms = _get(readings, reading, "counter_masses")
-    four_bars = tuple(
+    four_bar_1, four_bar_2 = (
         _four_bar(_get(fbs, k, "four_bars"), _get(cms, k, f"counter_masses.{reading}"),
                   f"four_bars.{k}", f"counter_masses.{reading}.{k}")
         for k in ("dof1", "dof2"))
+    four_bars = (four_bar_1, four_bar_2)
     act = _get(data, "actuators", "params")
     actuators = Actuators(
         rotor_inertia=_num(act, "rotor_inertia_kgm2", "actuators", minimum=0.0),
@@ -286,8 +287,8 @@ def params_from_dict(data: Mapping[str, Any], counter_mass_reading: str = "corre
                         coulomb=_num(fr, "coulomb_nm", "friction", minimum=0.0),
                         smoothing=_num(fr, "smoothing_rad_s", "friction", positive=True))
     lim = _get(data, "limits", "params")
-    t1 = tuple(math.radians(v) for v in _pair(lim, "theta1_deg", "limits"))
-    t2 = tuple(math.radians(v) for v in _pair(lim, "theta2_deg", "limits"))
+    (a1, b1), (a2, b2) = _pair(lim, "theta1_deg", "limits"), _pair(lim, "theta2_deg", "limits")
+    t1, t2 = (math.radians(a1), math.radians(b1)), (math.radians(a2), math.radians(b2))
     for key, rng in (("theta1_deg", t1), ("theta2_deg", t2)):
         if not rng[0] < rng[1]:
             raise ParamsError(f"limits.{key}: expected [min, max] with min < max")
@@ -342,6 +343,6 @@ def with_counter_masses(params: ModelParams,
                         counter_masses: tuple[tuple[CounterMass, CounterMass],
                                               tuple[CounterMass, CounterMass]]) -> ModelParams:
     """Copy of ``params`` with ((coupler, link3) for dof1, (coupler, link3) for dof2) replaced."""
-    fbs = tuple(replace(fb, coupler_cm=cm[0], link3_cm=cm[1])
+    fb1, fb2 = (replace(fb, coupler_cm=cm[0], link3_cm=cm[1])
                 for fb, cm in zip(params.four_bars, counter_masses, strict=True))
-    return replace(params, four_bars=fbs)
+    return replace(params, four_bars=(fb1, fb2))

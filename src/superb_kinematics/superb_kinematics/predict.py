@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,8 @@ from superb_kinematics.params import COUNTER_MASS_READINGS, ModelParams, ParamsE
 from superb_kinematics.profiles import ProfileLimitError, Trajectory, plan_single_actuator
 
 
-def predict_move(params: ModelParams, dof: int, from_theta_deg, to_theta_deg,
+def predict_move(params: ModelParams, dof: int, from_theta_deg: Sequence[float],
+                 to_theta_deg: Sequence[float],
                  peak_tip_accel_g: float, rate_hz: float = 10000.0
                  ) -> tuple[dict[str, Any], Trajectory]:
     """Plan the move (balanced feedforward) and compare balanced and unbalanced reactions."""

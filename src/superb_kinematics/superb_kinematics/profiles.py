@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from ruckig import InputParameter, Result, Ruckig
 from ruckig import Trajectory as RuckigTrajectory
 
@@ -77,7 +78,7 @@ class Trajectory:
         return float(self.t[-1] - self.t[0])
 
 
-def _finite(name: str, value: np.ndarray | float) -> np.ndarray:
+def _finite(name: str, value: ArrayLike) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ProfileLimitError("input", f"{name} must be finite, got {value!r}")
@@ -172,7 +173,8 @@ def _time_grid(duration: float, rate: float) -> np.ndarray:
     return np.arange(n) / rate
 
 
-def plan_single_actuator(params: ModelParams, dof: int, start_theta, goal_theta,
+def plan_single_actuator(params: ModelParams, dof: int, start_theta: ArrayLike,
+                         goal_theta: ArrayLike,
                          peak_tip_accel_g: float | None = None,
                          limits: ProfileLimits | None = None, rate_hz: float = 1000.0,
                          build: str = "balanced") -> Trajectory:
@@ -236,7 +238,7 @@ def _peak_tip(params: ModelParams, q0: np.ndarray, k: int, s: np.ndarray, sd: np
     return float(np.max(np.hypot(fk.xy_dd[:, 0], fk.xy_dd[:, 1])))
 
 
-def plan_end_effector(params: ModelParams, start_xy, goal_xy,
+def plan_end_effector(params: ModelParams, start_xy: ArrayLike, goal_xy: ArrayLike,
                       peak_tip_accel_g: float | None = None,
                       limits: ProfileLimits | None = None, rate_hz: float = 1000.0,
                       build: str = "balanced") -> Trajectory:
@@ -279,7 +281,7 @@ def plan_end_effector(params: ModelParams, start_xy, goal_xy,
     return _finish(params, t, ik.q, ik.qd, ik.qdd, build, "end_effector", vlim)
 
 
-def chirp_profile(params: ModelParams, dof: int, centre_theta, f0: float, f1: float,
+def chirp_profile(params: ModelParams, dof: int, centre_theta: ArrayLike, f0: float, f1: float,
                   duration: float, amplitude_rad: float, rate: float = 10000.0,
                   build: str = "balanced", taper: float = 0.05) -> Trajectory:
     """Linear frequency sweep of actuator ``dof`` about the pose ``centre_theta`` (rad).
