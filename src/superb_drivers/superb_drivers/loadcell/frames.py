@@ -22,9 +22,12 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import can
 
 FRAME_BYTES = 64
 SAMPLES_PER_FRAME = 6
@@ -149,7 +152,7 @@ def _empty_decoded() -> DecodedFrames:
     return decode_frames(np.zeros((0, FRAME_BYTES), dtype=np.uint8), np.zeros(0))
 
 
-def batch_from_messages(messages: Iterable[Any], arbitration_id: int) -> FrameBatch:
+def batch_from_messages(messages: Iterable[can.Message], arbitration_id: int) -> FrameBatch:
     """Validate python-can messages and decode the good ones in one vectorised pass.
 
     Frames with another arbitration id are counted as foreign; frames with our id that are

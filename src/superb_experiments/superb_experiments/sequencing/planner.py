@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from superb_kinematics.kinematics import q_from_theta, theta_from_q
 from superb_kinematics.params import ModelParams, load_params
 from superb_kinematics.profiles import (
@@ -98,10 +99,10 @@ class Planner:
         self.slow = slow or SlowMoveLimits()
 
     # --- conversions -------------------------------------------------------------------------
-    def q_of(self, theta: Any) -> np.ndarray:
+    def q_of(self, theta: ArrayLike) -> np.ndarray:
         return np.asarray(q_from_theta(self.params, np.asarray(theta, dtype=float)), dtype=float)
 
-    def theta_of(self, q: Any) -> np.ndarray:
+    def theta_of(self, q: ArrayLike) -> np.ndarray:
         return np.asarray(theta_from_q(self.params, np.asarray(q, dtype=float)), dtype=float)
 
     # --- the run profile -----------------------------------------------------------------------
@@ -121,6 +122,8 @@ class Planner:
                         max_velocity=exp.max_velocity or self.params.actuators.velocity_limit,
                         max_acceleration=exp.max_acceleration or DEFAULT_MAX_ACCELERATION,
                         max_jerk=exp.max_jerk or DEFAULT_MAX_JERK)
+                if exp.goal_theta is None:
+                    raise PlanError("input", "goal_theta: required for a profile run")
                 traj = plan_single_actuator(self.params, exp.dof, exp.start_theta,
                                             exp.goal_theta, peak_tip_accel_g=exp.peak_tip_accel_g,
                                             limits=limits, rate_hz=exp.sample_rate,
@@ -141,7 +144,7 @@ class Planner:
         return plan_single_actuator(self.params, dof, th_from, th_to, limits=lim, rate_hz=rate,
                                     build=build)
 
-    def return_move(self, exp: Experiment, q_now: Any, rate: float = 1000.0) -> Motion | None:
+    def return_move(self, exp: Experiment, q_now: ArrayLike, rate: float = 1000.0) -> Motion | None:
         """Slow move of the moving actuator alone back to the start pose (idle axis locked)."""
         k = exp.dof - 1
         th_now = self.theta_of(q_now)
@@ -154,7 +157,7 @@ class Planner:
             raise PlanError(exc.limit_name, f"return to start refused: {exc}") from exc
         return None if leg is None else _columns(leg, [k], "positioning")
 
-    def move_to(self, q_now: Any, theta_goal: Any, build: str = "balanced",
+    def move_to(self, q_now: ArrayLike, theta_goal: ArrayLike, build: str = "balanced",
                 rate: float = 1000.0) -> Motion | None:
         """Slow move of both actuators from ``q_now`` to the pose ``theta_goal`` (None: there).
 
