@@ -19,7 +19,7 @@ from superb_experiments.sequencing.core import (
     SequencerConfig,
     State,
 )
-from superb_experiments.sequencing.planner import Motion, Planner
+from superb_experiments.sequencing.planner import Motion, PlanError, Planner
 from superb_experiments.sequencing.spec import (
     CENTRE_DEG,
     JOINTS,
@@ -276,6 +276,13 @@ def test_workspace_violation_refused(planner: Planner) -> None:
     out, _ = run(rig, planner, exp)
     assert out.refused and "workspace" in out.message
     assert rig.log == []
+
+
+def test_planner_refuses_a_profile_without_goal(planner: Planner) -> None:
+    # the sequencer validates the spec first; the planner does not rely on it
+    with pytest.raises(PlanError, match="goal_theta") as info:
+        planner.plan(replace(profile_exp(), goal_theta=None))
+    assert info.value.limit == "input"
 
 
 @pytest.mark.parametrize("field,value,needle", [
