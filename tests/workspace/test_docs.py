@@ -1,7 +1,9 @@
-"""The docs that are generated from the sources are current."""
+"""The docs: the generated ones are current, and every doc stands alone (refers only to files
+in the repo)."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -24,3 +26,27 @@ def test_every_interface_file_is_listed_in_cmakelists() -> None:
     )
     missing = [f for f in files if f'"{f}"' not in cmake]
     assert missing == []
+
+
+def _docs() -> list[Path]:
+    """README.md, docs/*.md and the Markdown files under src/ (not in hidden folders: caches)."""
+    in_src = [p for p in sorted((ROOT / "src").glob("**/*.md"))
+              if not any(part.startswith(".") for part in p.relative_to(ROOT).parts)]
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *in_src]
+
+
+def test_docs_refer_only_to_files_inside_the_repo() -> None:
+    problems = []
+    for doc in _docs():
+        text = doc.read_text(encoding="utf-8")
+        name = doc.relative_to(ROOT)
+        problems += [f"{name}: path out of its folder '{m.group(0)}'"
+                     for m in re.finditer(r"(?<![\w.])\.\./\S*", text)]
+        for m in re.finditer(r"(?<![\w./-])[\w./-]*\w\.(?:md|txt|pdf)\b", text):
+            ref = m.group(0)
+            inside = not ref.startswith("/") and any(
+                (base / ref).is_file() and (base / ref).resolve().is_relative_to(ROOT)
+                for base in (ROOT, doc.parent))
+            if not inside:
+                problems.append(f"{name}: '{ref}' is not a file of the repo")
+    assert problems == [], "\n".join(problems)

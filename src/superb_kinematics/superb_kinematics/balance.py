@@ -1,7 +1,7 @@
 """Balance conditions of the Super-B: eq. 1 (CIM), the imaginary beams, Case II four-bars.
 
 Everything here is a closed-form function of the parameters (no time integration). Conventions
-(MODEL_NOTES): beam i lies along e(theta_i); counter beams along e(theta_i + offset_i); the
+(docs/model.md): beam i lies along e(theta_i); counter beams along e(theta_i + offset_i); the
 inverted four-bar of DoF k has link 1 pointing opposite to the imaginary beam's CoM.
 """
 

@@ -10,7 +10,7 @@ def test_eq1_holds_with_payload_only(superb):
     e = balance.eq1_sides(superb)
     assert abs(e.relative_residual) < 5e-6
     without = balance.eq1_sides(superb, include_payload=False)
-    assert abs(without.relative_residual) > 0.1  # the payload is needed (MODEL_NOTES)
+    assert abs(without.relative_residual) > 0.1  # the payload is needed (docs/model.md)
 
 
 def test_cim_inertia_constant_only_when_balanced(superb):
@@ -38,7 +38,7 @@ def test_superb_case_ii_residuals(superb, superb_printed):
     c1, c2 = balance.case_ii(superb, 1), balance.case_ii(superb, 2)
     assert abs(c1.residual_eq9) < 1e-5 and abs(c1.residual_eq10) < 1e-5
     assert abs(c2.residual_eq10) < 1e-5
-    # DoF 2 coupler counter-mass a few percent heavy (MODEL_NOTES)
+    # DoF 2 coupler counter-mass a few percent heavy (docs/model.md)
     solved = balance.solve_counter_masses(superb).four_bars[1].coupler_cm.mass
     assert 0.01 < superb.four_bars[1].coupler_cm.mass / solved - 1 < 0.05
     assert -c2.residual_eq9 / c2.coupler_moment > 1e-3

@@ -38,7 +38,7 @@ four_bars:
     coupler: {com_m: 0.22388, mass_kg: 1.58620, inertia_kgm2: 0.0319564449}
     link3:   {com_m: 0.01629, mass_kg: 2.29083, inertia_kgm2: 0.0185019230}
 # Four-bar counter-masses. "printed" is Table I as printed; "corrected" swaps the m*/I* values
-# of rows p*_3th1 and p*_2th2 (MODEL_NOTES errata), the only reading that is force balanced.
+# of rows p*_3th1 and p*_2th2 (docs/model.md, errata), the only reading that is force balanced.
 counter_masses:
   corrected:
     dof1:
