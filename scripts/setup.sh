@@ -8,6 +8,7 @@ ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
 VENV="$ROOT/.venv"
 PYTHON=${PYTHON:-python3.11}
+mkdir -p log   # pip and colcon logs; also after `make clean`, which keeps .venv
 
 die() { echo "setup: error: $*" >&2; exit 1; }
 say() { echo "setup: $*"; }
@@ -32,7 +33,6 @@ fi
 req_stamp=$(hash_of requirements/requirements.txt requirements/constraints.txt scripts/fix_ros_wheel_paths.py)
 if [ "$(cat "$VENV/.superb-requirements" 2>/dev/null)" != "$req_stamp" ]; then
   say "installing pinned packages (requirements/requirements.txt, requirements/constraints.txt)"
-  mkdir -p log
   "$VENV/bin/python" -m pip install --disable-pip-version-check \
     -r requirements/requirements.txt -c requirements/constraints.txt > log/pip-install.log 2>&1 \
     || { grep -v 'is ignored: it is neither' log/pip-install.log | tail -40 >&2; die "pip install failed (full log: log/pip-install.log)"; }
