@@ -168,10 +168,9 @@ def test_locked_axis_holds_and_a_slip_faults_the_run(ros_graph):
 def test_killing_drive_node_stops_the_drives(ros_graph, tmp_path):
     """sim_drives and drive_node in two processes joined by the UNIX-socket CAN bridge."""
     import canopen
+    from superb_drivers.drive import cia402
     from superb_drivers.drive.bus import UnixSocketBus
     from superb_drivers.sim.drive import default_eds_path
-
-    from superb_drivers import cia402
 
     sock = str(tmp_path / "can.sock")
     ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)

@@ -38,8 +38,8 @@ import can
 import canopen
 import numpy as np
 
-from superb_drivers import cia402 as c
-from superb_drivers.cia402 import State
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.frames import FrameMonitor
 from superb_drivers.drive.limits import (
     AxisLimits,

@@ -10,9 +10,9 @@ Each :class:`SimulatedDrive` is a ``canopen.LocalNode`` built from the installed
 - PDOs as configured over SDO in 0x1400/0x1600 (RPDO) and 0x1800/0x1A00 (TPDO): RPDOs are
   decoded into the object dictionary, synchronous TPDOs (transmission type 1..240) are sampled
   and sent at SYNC; RPDO deadline monitoring with the RPDO event timer (0x1400 sub 5);
-- CiA 402 state machine (:mod:`superb_drivers.cia402`) driven by the controlword (SDO or RPDO),
-  quick stop (0x605A option 2 or 6, ramp 0x6085), fault reaction, fault reset; EMCY on faults
-  (heartbeat loss 0x8130, RPDO deadline 0x8250, following error 0x8611 with 0x6065/0x6066);
+- CiA 402 state machine (:mod:`superb_drivers.drive.cia402`) driven by the controlword (SDO or
+  RPDO), quick stop (0x605A option 2 or 6, ramp 0x6085), fault reaction, fault reset; EMCY on
+  faults (heartbeat loss 0x8130, RPDO deadline 0x8250, following error 0x8611 with 0x6065/0x6066);
   loss of the master (0x6007 abort connection option: 1 fault, 2 disable voltage, 3 quick stop);
 - cyclic synchronous position mode (0x6060 = 8): the target position 0x607A is interpolated
   linearly over the SYNC period, a PID position loop (gains 0x2000-0x2002, SI) plus the torque
@@ -41,8 +41,8 @@ import canopen
 from canopen import objectdictionary
 from canopen.sdo import SdoAbortedError
 
-from superb_drivers import cia402 as c
-from superb_drivers.cia402 import State
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.units import COUNTS_PER_RAD
 from superb_drivers.sim.plant import Plant
 

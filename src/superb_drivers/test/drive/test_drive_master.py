@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from superb_drivers.cia402 import State
+from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.limits import TrajectoryRejected, resample
 from superb_drivers.drive.master import HIST, DriveError
 

@@ -8,10 +8,9 @@ import time
 import can
 import canopen
 import pytest
-from superb_drivers.cia402 import State
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.units import COUNTS_PER_RAD
-
-from superb_drivers import cia402 as c
 
 MASTER_ID = 0x7F
 

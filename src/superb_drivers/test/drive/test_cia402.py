@@ -1,9 +1,8 @@
 """CiA 402 state machine and word coding (pure functions)."""
 
 import pytest
-from superb_drivers.cia402 import State
-
-from superb_drivers import cia402 as c
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
 
 ALL = [s for s in State if s != State.UNKNOWN]
 
