@@ -170,7 +170,7 @@ def test_killing_drive_node_stops_the_drives(ros_graph, tmp_path):
     import canopen
     from superb_drivers.drive import cia402
     from superb_drivers.drive.bus import UnixSocketBus
-    from superb_drivers.sim.drive import default_eds_path
+    from superb_drivers.drive.eds import default_eds_path
 
     sock = str(tmp_path / "can.sock")
     ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)

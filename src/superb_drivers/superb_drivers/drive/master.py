@@ -40,6 +40,7 @@ import numpy as np
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.cia402 import State
+from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.frames import FrameMonitor
 from superb_drivers.drive.limits import (
     AxisLimits,
@@ -239,8 +240,8 @@ class DriveMaster:
                  on_event: Callable[[str], None] | None = None,
                  pace: Callable[[], object] | None = None) -> None:
         """``pace()`` (simulation): called right after every SYNC, it lets simulated devices
-        handle the cycle's frames in this thread (``sim.drive.SimulatedDriveSet.pump``), so that
-        they keep step with the master whatever the scheduling of other threads."""
+        handle the cycle's frames in this thread (the caller passes the simulated drives' pump),
+        so that they keep step with the master whatever the scheduling of other threads."""
         self.config = config
         self._pace = pace
         self.bus = bus
@@ -295,8 +296,6 @@ class DriveMaster:
         """Connect, configure every drive over SDO, start heartbeat, NMT start, setpoint loop."""
         eds = self.config.eds
         if eds is None:
-            from superb_drivers.sim.drive import default_eds_path
-
             eds = str(default_eds_path())
         if not Path(eds).is_file():
             raise DriveError(f"EDS file not found: {eds}")

@@ -43,6 +43,7 @@ from canopen.sdo import SdoAbortedError
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.cia402 import State
+from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.units import COUNTS_PER_RAD
 from superb_drivers.sim.plant import Plant
 
@@ -53,19 +54,6 @@ SDO_ABORT_NOT_MAPPABLE = 0x06040041
 SDO_ABORT_PDO_LENGTH = 0x06040042
 SDO_ABORT_VALUE_RANGE = 0x06090030
 EMCY_PDO_LENGTH = 0x8210
-
-
-def default_eds_path() -> Path:
-    """The EDS installed with the package (falls back to the source tree)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        p = Path(get_package_share_directory("superb_drivers")) / "config" / "etel_cia402.eds"
-        if p.is_file():
-            return p
-    except Exception:
-        pass
-    return Path(__file__).resolve().parents[2] / "config" / "etel_cia402.eds"
 
 
 @dataclass

@@ -10,7 +10,8 @@ from typing import Any
 import can
 import canopen
 import pytest
-from superb_drivers.sim.drive import SimulatedDriveSet, default_eds_path
+from superb_drivers.drive.eds import default_eds_path
+from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import make_plant
 
 from tests.harness.ros_graph import wait_until
