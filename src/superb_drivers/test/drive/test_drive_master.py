@@ -34,7 +34,7 @@ def moving(rig, wait, delta, duration, progress):
 
 def set_tpdo1_valid(master, k, valid):
     """CiA 301: bit 31 of a TPDO's COB-ID marks it not valid; drive k + 1 stops or resumes."""
-    with master._sdo_lock:
+    with master.sdo.lock:
         master.nodes[k].sdo[0x1800][1].raw = (0 if valid else 0x80000000) | (0x180 + k + 1)
 
 
@@ -180,7 +180,7 @@ def test_master_loss_stops_the_drives(rig, wait):
     wait(lambda: run.progress > 0.4 or run.done.is_set(), 3.0, "mid-profile")
     assert not run.done.is_set(), run.message
     assert abs(rig.plant.velocity(1)) > 0.3
-    m._stop.set()
+    m.loop.stop()
     m._hb_task.stop()
     d = rig.sim.drives[1]
     wait(lambda: d.state == State.FAULT, 3.0, "drive fault after master loss")
@@ -213,7 +213,7 @@ def test_malformed_frames_are_counted_not_fatal(rig, wait):
 def stall(rig, seconds):
     """Block the master's SYNC loop for ``seconds`` (its next cycle waits for the state lock), as a
     descheduled or GIL-starved host does. The sleep is the stall being simulated."""
-    with rig.master._state_lock:
+    with rig.master.state.lock:
         time.sleep(seconds)
 
 
@@ -330,6 +330,6 @@ def test_feedback_samples_resume_after_an_axis_was_silent(rig_factory, wait):
          "samples with both axes again")
     # a TPDO is attributed to the newest SYNC sent before it, whatever came before
     n = m.snapshot().cycles - 5
-    assert m._sync_of(float(m._sync_sent[n % HIST]) + 1e-7) == n
-    assert m._sync_of(123.4) == 0  # stamped on an interface's own clock: counted instead
-    assert m._sync_of(None) == 0
+    assert m.history.sync_of(float(m.history.sent[n % HIST]) + 1e-7) == n
+    assert m.history.sync_of(123.4) == 0  # stamped on an interface's own clock: counted instead
+    assert m.history.sync_of(None) == 0

@@ -1,0 +1,134 @@
+"""DriveCommand (ENABLE, DISABLE, QUICK_STOP, FAULT_RESET): the CiA 402 state machine of each
+drive walked with controlword writes over SDO (state changes are rare; the setpoints go by PDO).
+
+ENABLE arms the master for profiles; locked axes are never enabled.
+"""
+
+from __future__ import annotations
+
+import time
+
+import canopen
+
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
+from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.sdo import SdoAccess
+from superb_drivers.drive.state import DriveError, MasterState
+
+COMMANDS = {1: "ENABLE", 2: "DISABLE", 3: "QUICK_STOP", 4: "FAULT_RESET"}
+
+
+class StateCommands:
+    """The drive commands of the master (ROS service threads; SDO serialised by ``sdo``)."""
+
+    def __init__(self, config: MasterConfig, state: MasterState, sdo: SdoAccess,
+                 nodes: list[canopen.RemoteNode]) -> None:
+        """``nodes``: the master's list of drive nodes (filled at start-up)."""
+        self.config = config
+        self.state = state
+        self.sdo = sdo
+        self.nodes = nodes
+
+    def indices(self, names: list[str] | tuple[str, ...]) -> list[int]:
+        """Axis indices of the joints ``names`` (every axis if empty); DriveError if unknown."""
+        if not names:
+            return list(range(len(self.state.axes)))
+        out = []
+        for n in names:
+            if n not in self.config.joint_names:
+                raise DriveError(f"unknown joint {n!r} (axes: {list(self.config.joint_names)})")
+            out.append(self.config.joint_names.index(n))
+        return out
+
+    def drive_to(self, k: int, goal: State) -> None:
+        """Walk the CiA 402 state machine of axis k to ``goal`` with SDO controlword writes."""
+        node, axis = self.nodes[k], self.state.axes[k]
+        deadline = time.monotonic() + self.config.state_timeout
+        prev_cw = None
+        while True:
+            sw = int(self.sdo.read(node, c.STATUSWORD))
+            state = c.decode_statusword(sw)
+            with self.state.lock:
+                axis.statusword, axis.state = sw, state
+            if state == goal:
+                return
+            cw = c.controlword_towards(state, goal)
+            if time.monotonic() > deadline:
+                raise DriveError(f"{axis.joint_name}: stuck in {state.value} on the way to "
+                                 f"{goal.value}")
+            if cw is None:
+                time.sleep(0.005)
+                continue
+            if cw == c.CMD_FAULT_RESET and prev_cw == c.CMD_FAULT_RESET:
+                self.sdo.write(node, c.CONTROLWORD, None, 0)  # rising edge again
+            self.sdo.write(node, c.CONTROLWORD, None, cw)
+            prev_cw = cw
+
+    def command(self, command: int, names: list[str] | tuple[str, ...] = ()) -> str:
+        """Run a DriveCommand (1 ENABLE, 2 DISABLE, 3 QUICK_STOP, 4 FAULT_RESET); returns a message,
+        raises DriveError when refused or failed."""
+        if command not in COMMANDS:
+            raise DriveError(f"unknown command {command}")
+        idx = self.indices(names)
+        name = COMMANDS[command]
+        if command == 1:
+            return self._enable(idx, explicit=bool(names))
+        state, axes = self.state, self.state.axes
+        if command in (2, 3):
+            with state.lock:
+                run = state.active_run()
+                if run is not None:
+                    state.finish_run(run, False, f"aborted: {name} requested")
+            errors = []
+            for k in idx:
+                axis = axes[k]
+                try:
+                    if command == 3:
+                        if axis.enabled:
+                            self.sdo.write(self.nodes[k], c.CONTROLWORD, None, c.CMD_QUICK_STOP)
+                    elif not axis.fault:
+                        self.drive_to(k, State.SWITCH_ON_DISABLED)
+                except DriveError as exc:
+                    errors.append(str(exc))
+            with state.lock:
+                if not any(a.enabled for a in axes if not a.fault) or command == 3:
+                    state.armed = False
+            if errors:
+                raise DriveError("; ".join(errors))
+            return f"{name} done on {[axes[k].joint_name for k in idx]}"
+        # FAULT_RESET
+        for k in idx:
+            if axes[k].fault or axes[k].state == State.QUICK_STOP_ACTIVE:
+                self.drive_to(k, State.SWITCH_ON_DISABLED)
+        with state.lock:
+            state.safety_message = ""
+        return f"FAULT_RESET done on {[axes[k].joint_name for k in idx]}"
+
+    def _enable(self, idx: list[int], explicit: bool) -> str:
+        axes = self.state.axes
+        targets = []
+        for k in idx:
+            axis = axes[k]
+            if axis.locked or axis.lock_pending:
+                if explicit:
+                    raise DriveError(f"{axis.joint_name} is locked: unlock it before ENABLE")
+                continue
+            if axis.fault:
+                raise DriveError(f"{axis.joint_name} is in {axis.state.value}: FAULT_RESET "
+                                 "first")
+            if not axis.heartbeat_ok:
+                raise DriveError(f"{axis.joint_name}: no heartbeat from node {axis.node_id}")
+            targets.append(k)
+        if not targets:
+            raise DriveError("no unlocked axis to enable")
+        for k in targets:
+            self.sdo.write(self.nodes[k], c.MODES_OF_OPERATION, None, c.MODE_CSP)
+            with self.state.lock:
+                axes[k].position_setpoint = axes[k].position
+                axes[k].torque_setpoint = 0.0
+            self.drive_to(k, State.OPERATION_ENABLED)
+        with self.state.lock:
+            self.state.armed = True
+            self.state.safety_message = ""
+        return f"enabled {[axes[k].joint_name for k in targets]}"

@@ -1,0 +1,137 @@
+"""Start-up configuration of one drive (NMT reset, SDO writes, PDO mapping): see docs/drives.md.
+
+NMT reset node and boot-up, device type check (CiA 402), rated torque and encoder resolution
+read over SDO, configuration written over SDO (heartbeat producer/consumer, communication cycle
+period, CSP mode, following error window, software position limits, max torque, quick stop
+deceleration, abort connection option, optional servo gains), PDO mapping written over SDO with
+the canopen PDO API. The PDO layouts mapped here are packed and unpacked directly by the cyclic
+paths (:data:`RPDO1`, :data:`TPDO1`, :data:`TPDO2`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+import threading
+import time
+
+import canopen
+
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.frames import FrameMonitor
+from superb_drivers.drive.sdo import SdoAccess
+from superb_drivers.drive.state import AxisStatus, DriveError
+from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
+
+LOG = logging.getLogger(__name__)
+
+# the PDO layouts mapped by map_pdos, packed/unpacked directly in the 1 kHz paths (the generic
+# canopen variable access per object costs more than the rest of the cycle)
+RPDO1 = struct.Struct("<ih")  # target position 0x607A (i32), torque offset 0x60B2 (i16)
+TPDO1 = struct.Struct("<Hih")  # statusword 0x6041 (u16), position 0x6064 (i32), torque 0x6077
+TPDO2 = struct.Struct("<ii")  # velocity 0x606C (i32), following error 0x60F4 (i32)
+
+
+class DriveConfigurator:
+    """Brings one drive after another from power-on defaults to the master's configuration."""
+
+    def __init__(self, config: MasterConfig, network: canopen.Network, sdo: SdoAccess,
+                 monitor: FrameMonitor) -> None:
+        self.config = config
+        self.network = network
+        self.sdo = sdo
+        self.monitor = monitor
+
+    def reset(self, node: canopen.RemoteNode) -> None:
+        """NMT reset node (power-on defaults) and wait for its boot-up message."""
+        booted = threading.Event()
+
+        def on_bootup(can_id: int, data: bytearray, timestamp: float) -> None:
+            if len(data) == 1 and data[0] == 0:
+                booted.set()
+
+        self.network.subscribe(0x700 + node.id, on_bootup)
+        try:
+            node.nmt.send_command(0x81)
+            if not booted.wait(self.config.boot_timeout):
+                LOG.warning("no boot-up from node %d; trying SDO anyway", node.id)
+        finally:
+            self.network.unsubscribe(0x700 + node.id, on_bootup)
+
+    def configure(self, axis: AxisStatus, node: canopen.RemoteNode
+                  ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:
+        """Write the configuration and the PDO mapping; fill ``axis`` with what the drive
+        reports. Returns TPDO1 and TPDO2 as mapped, for the caller's feedback callbacks."""
+        cfg = self.config
+        r = self.sdo.read
+        dtype = int(r(node, c.DEVICE_TYPE))
+        if dtype & 0xFFFF != 402:
+            raise DriveError(f"node {node.id}: device type 0x{dtype:08X} is not CiA 402")
+        axis.rated_torque = float(r(node, c.RATED_TORQUE)) / 1000.0
+        inc = int(r(node, c.ENCODER_RESOLUTION, 1))
+        rev = int(r(node, c.ENCODER_RESOLUTION, 2))
+        axis.counts_per_rad = inc / rev / (2 * math.pi)
+        cpr = axis.counts_per_rad
+        w = self.sdo.write
+        w(node, c.PRODUCER_HEARTBEAT, None, round(cfg.drive_heartbeat_period * 1000))
+        w(node, c.CONSUMER_HEARTBEAT, 1,
+          (cfg.master_node_id << 16) | round(cfg.drive_consumer_timeout * 1000))
+        w(node, c.COMM_CYCLE_PERIOD, None, round(cfg.sync_period * 1e6))
+        w(node, c.ABORT_CONNECTION_OPTION, None, 1)
+        w(node, c.MODES_OF_OPERATION, None, c.MODE_CSP)
+        w(node, c.FOLLOWING_ERROR_WINDOW, None, round(cfg.drive_following_error_window * cpr))
+        w(node, c.FOLLOWING_ERROR_TIMEOUT, None, round(cfg.drive_following_error_timeout * 1000))
+        w(node, c.MAX_TORQUE, None,
+          min(65535, max(0, nm_to_permille(cfg.max_torque, axis.rated_torque))))
+        w(node, c.QUICK_STOP_DECELERATION, None, round(cfg.quick_stop_deceleration * cpr))
+        lim = cfg.limits.get(axis.joint_name)
+        if lim is not None:
+            w(node, c.SOFTWARE_POSITION_LIMIT, 1, max(INT32_MIN, round(lim.position_min * cpr)))
+            w(node, c.SOFTWARE_POSITION_LIMIT, 2, min(INT32_MAX, round(lim.position_max * cpr)))
+        if cfg.servo_gains is not None:
+            for index, value in zip((c.SERVO_KP, c.SERVO_KD, c.SERVO_KI), cfg.servo_gains,
+                                    strict=True):
+                w(node, index, None, float(value))
+        with self.sdo.pdo_mapping(node):
+            tpdos = self.map_pdos(node)
+        axis.statusword = int(r(node, c.STATUSWORD))
+        axis.state = c.decode_statusword(axis.statusword)
+        axis.position = int(r(node, c.POSITION_ACTUAL)) / cpr
+        axis.position_setpoint = axis.position
+        axis.heartbeat_time = time.monotonic()
+        axis.heartbeat_ok = True
+        return tpdos
+
+    def map_pdos(self, node: canopen.RemoteNode
+                 ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:
+        """RPDO1 (setpoints), TPDO1 and TPDO2 (feedback), all synchronous; RPDO2 off."""
+        nid = node.id
+        node.rpdo.read(from_od=True)
+        node.tpdo.read(from_od=True)
+        r1 = node.rpdo[1]
+        r1.clear()
+        r1.add_variable(c.TARGET_POSITION)
+        r1.add_variable(c.TORQUE_OFFSET)
+        r1.cob_id, r1.trans_type, r1.enabled = 0x200 + nid, 1, True
+        r1.event_timer = round(self.config.rpdo_deadline * 1000)
+        r2 = node.rpdo[2]
+        r2.clear()
+        r2.cob_id, r2.enabled = 0x300 + nid, False
+        t1 = node.tpdo[1]
+        t1.clear()
+        t1.add_variable(c.STATUSWORD)
+        t1.add_variable(c.POSITION_ACTUAL)
+        t1.add_variable(c.TORQUE_ACTUAL)
+        t1.cob_id, t1.trans_type, t1.enabled = 0x180 + nid, 1, True
+        t2 = node.tpdo[2]
+        t2.clear()
+        t2.add_variable(c.VELOCITY_ACTUAL)
+        t2.add_variable(c.FOLLOWING_ERROR_ACTUAL)
+        t2.cob_id, t2.trans_type, t2.enabled = 0x280 + nid, 1, True
+        for m in (r1, r2, t1, t2):
+            m.save()
+        self.monitor.expect_pdo(t1.cob_id, 8)
+        self.monitor.expect_pdo(t2.cob_id, 8)
+        return t1, t2

@@ -1,0 +1,175 @@
+"""The cyclic loop of the master: the SYNC producer on its schedule (with the simulation's
+catch-up), and per cycle supervision, the profile sample, the RPDO setpoints, then SYNC.
+
+One thread runs :meth:`SyncLoop._loop` at the SYNC period. A cycle up to ``sync_catch_up`` late
+(simulation only, 0 on a real bus) is run late, back to back, and stamped with the time it was
+due; later ones are skipped and counted (:attr:`SyncLoop.lost_sync`). See docs/drives.md,
+"Simulated time".
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import can
+import canopen
+import numpy as np
+
+from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.configure import RPDO1
+from superb_drivers.drive.history import SyncHistory
+from superb_drivers.drive.profile import ProfileRunner
+from superb_drivers.drive.state import MasterState
+from superb_drivers.drive.supervision import Supervisor
+from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
+
+LOG = logging.getLogger(__name__)
+
+STATS_DEPTH = 200_000  # cycles of SYNC period and lateness statistics kept
+
+
+def _tail(values: deque[float], last: int | None) -> np.ndarray:
+    if last is None or last >= len(values):
+        return np.array(values)
+    return np.fromiter(itertools.islice(reversed(values), last), float, last)[::-1]
+
+
+class SyncLoop:
+    """The SYNC thread (see module docstring); ``pace()`` is called right after each SYNC."""
+
+    def __init__(self, config: MasterConfig, network: canopen.Network, state: MasterState,
+                 history: SyncHistory, supervisor: Supervisor, profiles: ProfileRunner,
+                 nodes: list[canopen.RemoteNode], pace: Callable[[], object] | None) -> None:
+        """``nodes``: the master's list of drive nodes (filled at start-up)."""
+        self.config = config
+        self.network = network
+        self.state = state
+        self.history = history
+        self.supervisor = supervisor
+        self.profiles = profiles
+        self.nodes = nodes
+        self.pace = pace
+        self.cycles = 0  # SYNC cycles run
+        self.lost_sync = 0  # cycles skipped because the loop was too late for them
+        self.periods: deque[float] = deque(maxlen=STATS_DEPTH)  # s between SYNCs sent
+        self.lateness: deque[float] = deque(maxlen=STATS_DEPTH)  # s past due, per cycle sent
+        self.record: list[tuple[float, ...]] | None = None  # optional per-cycle log (benchmarks)
+        #: called every cycle while an axis is enabled: (unix time, setpoints rad, torques Nm)
+        self.on_setpoints: Callable[[float, list[float], list[float]], None] | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="drive-master-sync", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """End the loop (no more setpoints nor SYNC); waits for the thread up to 2 s."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def _loop(self) -> None:
+        T = self.config.sync_period
+        catch_up = self.config.sync_catch_up
+        wall_offset = time.time() - time.monotonic()  # due times (monotonic) -> unix stamps
+        next_t = time.monotonic() + T
+        prev_sync = None
+        while not self._stop.is_set():
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            now = time.monotonic()
+            late = now - next_t
+            moving = self.state.active_run() is not None
+            bound = (max(catch_up, self.config.sync_catch_up_in_profile)
+                     if moving and catch_up > 0 else catch_up)
+            if late > max(T, bound):
+                missed = int(late / T)
+                self.lost_sync += missed
+                next_t += missed * T
+            due = next_t
+            next_t += T
+            self.lateness.append(max(0.0, now - due))
+            stamp = due + wall_offset if catch_up > 0 else time.time()
+            try:
+                self._cycle(now, stamp)
+                self.history.mark_sent(self.cycles + 1, time.time())
+                self._send_sync(stamp if catch_up > 0 else None)
+                if self.pace is not None:
+                    self.pace()
+            except can.CanError as exc:
+                LOG.error("CAN send failed: %s", exc)
+                self.supervisor.safety_stop(f"CAN send failed: {exc}", quick_stop=False)
+            except Exception:
+                LOG.exception("setpoint cycle failed")
+            sent = time.monotonic()
+            if prev_sync is not None:
+                self.periods.append(sent - prev_sync)
+            prev_sync = sent
+            self.cycles += 1
+
+    def _send_sync(self, stamp: float | None) -> None:
+        """Send the SYNC frame. With ``stamp`` (catch-up mode) the frame carries the time it was
+        due as its timestamp: a simulated bus (``drive.bus.CheapCopyVirtualBus``) delivers it
+        with that time, a real bus ignores it."""
+        if stamp is None:
+            self.network.sync.transmit()
+            return
+        msg = can.Message(arbitration_id=self.network.sync.cob_id, is_extended_id=False,
+                          data=b"", timestamp=stamp)
+        with self.network.send_lock:
+            self.network.bus.send(msg)
+
+    def _cycle(self, now: float, stamp: float) -> None:
+        """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC).
+        ``now``: monotonic time (timeouts); ``stamp``: unix time stamp of this cycle."""
+        state = self.state
+        axes = state.axes
+        run = state.run
+        with state.lock:
+            self.supervisor.check(now, self.cycles)
+            if run is not None and not run.done.is_set():
+                self.profiles.advance(run)
+            for axis, node in zip(axes, self.nodes, strict=True):
+                if axis.locked or axis.lock_pending:
+                    continue
+                if not axis.enabled:
+                    # track the actual position so that ENABLE is bumpless
+                    axis.position_setpoint = axis.position
+                    axis.torque_setpoint = 0.0
+                self.network.send_message(node.rpdo[1].cob_id, RPDO1.pack(
+                    max(INT32_MIN, min(INT32_MAX, round(
+                        axis.position_setpoint * axis.counts_per_rad))),
+                    nm_to_permille(axis.torque_setpoint, axis.rated_torque)))
+            setpoints = [a.position_setpoint for a in axes]
+            self.history.begin(self.cycles + 1, setpoints, stamp)  # the SYNC about to be sent
+            if self.on_setpoints is not None and any(a.enabled for a in axes):
+                self.on_setpoints(stamp, setpoints, [a.torque_setpoint for a in axes])
+            if self.record is not None:
+                self.record.append((now, *setpoints, *(a.position for a in axes),
+                                    *(a.torque_setpoint for a in axes)))
+
+    def sync_periods(self, last: int | None = None) -> np.ndarray:
+        """Measured intervals between consecutive SYNC frames sent (s); the ``last`` ones."""
+        return _tail(self.periods, last)
+
+    def sync_lateness(self, last: int | None = None) -> np.ndarray:
+        """How late each SYNC cycle ran (s past its due time; in catch-up mode a cycle run back
+        to back after a stall is as late as the stall); the ``last`` ones."""
+        return _tail(self.lateness, last)
+
+    def wait_cycles(self, n: int, timeout: float = 5.0) -> bool:
+        """Block until ``n`` more SYNC cycles have been sent."""
+        target = self.cycles + n
+        deadline = time.monotonic() + timeout
+        while self.cycles < target:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(self.config.sync_period)
+        return True

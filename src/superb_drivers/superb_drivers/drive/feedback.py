@@ -1,0 +1,89 @@
+"""The drives' feedback: TPDO1/TPDO2 decoded into the axes, attributed to the SYNC they answer,
+and read back as one coherent sample per SYNC (what the ROS node publishes as joint_states)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+
+import canopen
+
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.configure import TPDO1, TPDO2
+from superb_drivers.drive.history import HIST, SyncHistory
+from superb_drivers.drive.state import FeedbackSample, MasterState
+from superb_drivers.drive.units import permille_to_nm
+
+FEEDBACK_STALE = 0.5  # s without feedback from an axis: left out of the coherent sample
+
+
+class FeedbackReceiver:
+    """TPDO callbacks (bus thread) and the feedback samples (any thread)."""
+
+    def __init__(self, state: MasterState, history: SyncHistory) -> None:
+        self.state = state
+        self.history = history
+
+    def tpdo1_callback(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
+        axis = self.state.axes[k]
+        state, history = self.state, self.history
+
+        def cb(m: canopen.pdo.PdoMap) -> None:
+            if len(m.data) != 8:
+                return  # counted as malformed by the frame monitor
+            sw, pos, tq = TPDO1.unpack(m.data)
+            with state.lock:
+                axis.statusword = sw
+                axis.state = c.decode_statusword(sw)
+                axis.position = pos / axis.counts_per_rad
+                axis.effort = permille_to_nm(tq, axis.rated_torque)
+                axis.feedback_count += 1
+                axis.feedback_sync = history.sync_of(m.timestamp) or axis.feedback_sync + 1
+                axis.feedback_time = time.monotonic()
+                axis.feedback_stamp = history.stamp(axis.feedback_sync)
+        return cb
+
+    def tpdo2_callback(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
+        axis = self.state.axes[k]
+        state, history = self.state, self.history
+
+        def cb(m: canopen.pdo.PdoMap) -> None:
+            if len(m.data) != 8:
+                return
+            vel, fe = TPDO2.unpack(m.data)
+            with state.lock:
+                axis.velocity = vel / axis.counts_per_rad
+                axis.drive_following_error = fe / axis.counts_per_rad
+                # a drive sends TPDO2 right after TPDO1 of the same SYNC: the pair is complete
+                history.store_feedback(axis.feedback_sync, k, axis.position, axis.velocity,
+                                       axis.effort)
+        return cb
+
+    def sample(self, at: int | None = None) -> FeedbackSample | None:
+        """Feedback of one SYNC: position, velocity and torque every answering axis reported at
+        that SYNC, with its stamp. ``at``: that SYNC's number, None for the newest complete one;
+        None if it is not (or no longer) complete in the history.
+
+        An axis that has not answered for ``FEEDBACK_STALE`` s (a dead drive) keeps its last
+        values; the others are one coherent sample."""
+        now = time.monotonic()
+        axes = self.state.axes
+        with self.state.lock:
+            live = [k for k, a in enumerate(axes)
+                    if a.feedback_count > 0 and now - a.feedback_time < FEEDBACK_STALE]
+            if not live:
+                return None
+            newest = min(axes[k].feedback_sync for k in live)
+            if at is not None:
+                candidates: Iterable[int] = (at,) if newest - HIST < at <= newest else ()
+            else:
+                candidates = range(newest, max(0, newest - 8), -1)
+            for n in candidates:
+                values = self.history.feedback_of(n, live)
+                if values is not None:
+                    for k, a in enumerate(axes):
+                        if k not in live:
+                            values[k] = (a.position, a.velocity, a.effort)
+                    return FeedbackSample(n, self.history.stamp(n), values[:, 0].tolist(),
+                                          values[:, 1].tolist(), values[:, 2].tolist())
+        return None

@@ -1,0 +1,168 @@
+"""Supervision of the axes: heartbeats, EMCYs, feedback timeouts, following error, lock slips,
+and the safety stop they trigger (see docs/drives.md, "Safety and limits").
+
+A safety stop aborts any run, disarms, and quick-stops the enabled drives. The quick stop is an
+SDO write per drive, done by a worker thread of its own: a stop is often decided in the SYNC
+thread or the bus thread, which must not wait for SDO answers.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+import canopen
+
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.history import SyncHistory
+from superb_drivers.drive.sdo import SdoAccess
+from superb_drivers.drive.state import DriveError, MasterState
+
+LOG = logging.getLogger(__name__)
+
+# a lateness seen must persist this long (s) and this many cycles before it counts
+LATE_CONFIRM_TIME = 0.02
+LATE_CONFIRM_CYCLES = 3
+
+
+class Supervisor:
+    """Watches every axis (callbacks from the bus thread, :meth:`check` every SYNC cycle)."""
+
+    def __init__(self, config: MasterConfig, state: MasterState, history: SyncHistory,
+                 sdo: SdoAccess, nodes: list[canopen.RemoteNode],
+                 on_event: Callable[[str], None]) -> None:
+        """``nodes``: the master's list of drive nodes (filled at start-up)."""
+        self.config = config
+        self.state = state
+        self.history = history
+        self.sdo = sdo
+        self.nodes = nodes
+        self.on_event = on_event
+        n = len(state.axes)
+        self._checked = [0] * n  # feedback_count of each axis at the previous check
+        self._hb_late_since: list[tuple[float, int] | None] = [None] * n
+        self._fb_late_since: list[tuple[float, int] | None] = [None] * n
+        self._worker = threading.Thread(target=self._work, name="drive-master-worker",
+                                        daemon=True)
+        self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
+
+    def start(self) -> None:
+        self._worker.start()
+
+    def close(self) -> None:
+        self._jobs.put(None)
+
+    # --- bus callbacks (notifier thread) ---------------------------------------------------------
+    def heartbeat_callback(self, k: int) -> Callable[[int, bytearray, float], None]:
+        axis = self.state.axes[k]
+
+        def cb(can_id: int, data: bytearray, timestamp: float) -> None:
+            if len(data) == 1:
+                axis.heartbeat_time = time.monotonic()
+        return cb
+
+    def emcy_callback(self, k: int) -> Callable[[canopen.emcy.EmcyError], None]:
+        axis = self.state.axes[k]
+
+        def cb(err: canopen.emcy.EmcyError) -> None:
+            axis.last_emcy_code = err.code
+            if err.code & 0xFF00:
+                self.safety_stop(f"EMCY 0x{err.code:04X} ({c.emcy_name(err.code)}) from "
+                                 f"{axis.joint_name}", quick_stop=True)
+        return cb
+
+    # --- every SYNC cycle (SYNC thread, state lock held) -----------------------------------------
+    def _still_late(self, since: list[tuple[float, int] | None], k: int, late: bool,
+                    now: float, cycles: int) -> bool:
+        """Whether axis ``k`` is late (``late``) and still was 20 ms and 3 cycles after it was
+        first seen late (``since[k]`` keeps when): a frame queued while this process was
+        descheduled gets the chance to be processed before anything is declared lost."""
+        if not late:
+            since[k] = None
+            return False
+        seen = since[k]
+        if seen is None:
+            seen = since[k] = (now, cycles)
+        return now - seen[0] >= LATE_CONFIRM_TIME and cycles - seen[1] >= LATE_CONFIRM_CYCLES
+
+    def check(self, now: float, cycles: int) -> None:
+        """Check every axis before the setpoints of the next SYNC are sent. ``now``: monotonic
+        time; ``cycles``: SYNC cycles sent so far."""
+        cfg = self.config
+        state = self.state
+        for k, axis in enumerate(state.axes):
+            fresh = axis.feedback_count > self._checked[k]
+            self._checked[k] = axis.feedback_count
+            n = axis.feedback_sync
+            ok = now - axis.heartbeat_time <= cfg.drive_heartbeat_timeout
+            if (self._still_late(self._hb_late_since, k, not ok, now, cycles)
+                    and axis.heartbeat_ok):
+                axis.heartbeat_ok = False
+                self.safety_stop(f"heartbeat of {axis.joint_name} (node {axis.node_id}) "
+                                 "lost", quick_stop=True)
+            elif ok:
+                axis.heartbeat_ok = True
+            # no TPDO for feedback_timeout (after a stall of this thread, late cycles run
+            # back to back before the frames they produced have been read)
+            silent = now - axis.feedback_time
+            if self._still_late(self._fb_late_since, k, axis.enabled and state.armed
+                                and axis.feedback_count > 0
+                                and silent > cfg.feedback_timeout, now, cycles):
+                self._fb_late_since[k] = None
+                self.safety_stop(f"no feedback (TPDO) from {axis.joint_name} for "
+                                 f"{silent:.3f} s", quick_stop=True)
+            if axis.locked and abs(axis.position - axis.lock_reference) > cfg.lock_tolerance:
+                self.safety_stop(
+                    f"locked axis {axis.joint_name} moved "
+                    f"{axis.position - axis.lock_reference:+.4f} rad (tolerance "
+                    f"{cfg.lock_tolerance} rad)", quick_stop=True)
+                axis.lock_reference = axis.position  # report once
+            # the position at SYNC n is the target sent with SYNC n-1 (CSP interpolation)
+            target = self.history.setpoint(n - 1, k) if axis.enabled and fresh else None
+            if target is not None:
+                axis.following_error = target - axis.position
+                if abs(axis.following_error) > cfg.following_error_limit and state.armed:
+                    self.safety_stop(
+                        f"following error {axis.following_error:+.4f} rad on "
+                        f"{axis.joint_name} beyond {cfg.following_error_limit} rad",
+                        quick_stop=True)
+            elif not axis.enabled:
+                axis.following_error = 0.0
+
+    # --- safety stop (any thread) ----------------------------------------------------------------
+    def safety_stop(self, reason: str, quick_stop: bool) -> None:
+        """Abort any run, disarm, and quick-stop the enabled drives (from any thread)."""
+        state = self.state
+        with state.lock:
+            run = state.active_run()
+            if run is not None:
+                state.finish_run(run, False, f"aborted: {reason}")
+            first = not state.safety_message or state.armed
+            state.armed = False
+            state.safety_message = reason
+            targets = [k for k, a in enumerate(state.axes) if a.enabled]
+        if first:
+            self.on_event(reason)
+        if quick_stop and targets:
+            self._jobs.put(lambda: self._quick_stop(targets))
+
+    def _quick_stop(self, targets: list[int]) -> None:
+        for k in targets:
+            try:
+                self.sdo.write(self.nodes[k], c.CONTROLWORD, None, c.CMD_QUICK_STOP)
+            except DriveError as exc:
+                LOG.error("quick stop of %s failed: %s", self.state.axes[k].joint_name, exc)
+
+    def _work(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            try:
+                job()
+            except Exception:
+                LOG.exception("drive job failed")
