@@ -1,9 +1,101 @@
 """Drive driver core (no ROS): CANopen CiA 402 master for the two Super-B direct drives.
 
+The public API is :data:`__all__` (``from superb_drivers.drive import DriveMaster, ...``). The
+modules, by concern:
+
+- :mod:`.master`: :class:`DriveMaster`, the front the ROS node uses, composed of one part per
+  CANopen service: :mod:`.configure` (NMT reset, SDO configuration, PDO mapping) over
+  :mod:`.sdo`, :mod:`.cycle` (the SYNC loop) with :mod:`.history`, :mod:`.feedback` (TPDOs),
+  :mod:`.supervision` (heartbeat, EMCY, timeouts, following error, safety stops),
+  :mod:`.commands` (CiA 402 state machine), :mod:`.locks`, :mod:`.profile`, sharing
+  :mod:`.state`; its settings in :mod:`.config`;
 - :mod:`.cia402`: the CiA 402 device profile (objects, state machine, words; shared with the
   simulated drives);
 - :mod:`.units`: units on the bus;
 - :mod:`.limits`: actuator limits and the trajectory check done before any motion;
+- :mod:`.frames`: counting malformed and unexpected frames;
 - :mod:`.bus`: creating the python-can bus (incl. the loopback socket bridge for simulation);
-- :mod:`.master`: the CANopen master (NMT, PDO mapping over SDO, SYNC, heartbeat, EMCY, CSP).
+- :mod:`.eds`: where the drives' EDS is installed.
+
+The names are loaded on first use (PEP 562 ``__getattr__``): importing a light module of this
+package (``units``, ``cia402``) does not load canopen and the master.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from superb_drivers.drive.bus import MASTER_RX_DEPTH, BusBridge, UnixSocketBus, make_bus
+    from superb_drivers.drive.config import MasterConfig
+    from superb_drivers.drive.eds import default_eds_path
+    from superb_drivers.drive.history import HIST
+    from superb_drivers.drive.limits import (
+        AxisLimits,
+        SampledTrajectory,
+        TrajectoryRejected,
+        check_trajectory,
+        model_axis_limits,
+        resample,
+    )
+    from superb_drivers.drive.master import DriveMaster
+    from superb_drivers.drive.profile import ProfileRun
+    from superb_drivers.drive.state import AxisStatus, DriveError, FeedbackSample, Snapshot
+
+_HOME = {
+    "DriveMaster": "master",
+    "MasterConfig": "config",
+    "DriveError": "state",
+    "AxisStatus": "state",
+    "Snapshot": "state",
+    "FeedbackSample": "state",
+    "ProfileRun": "profile",
+    "HIST": "history",
+    "AxisLimits": "limits",
+    "SampledTrajectory": "limits",
+    "TrajectoryRejected": "limits",
+    "check_trajectory": "limits",
+    "model_axis_limits": "limits",
+    "resample": "limits",
+    "make_bus": "bus",
+    "BusBridge": "bus",
+    "UnixSocketBus": "bus",
+    "MASTER_RX_DEPTH": "bus",
+    "default_eds_path": "eds",
+}
+
+__all__ = [
+    "HIST",
+    "MASTER_RX_DEPTH",
+    "AxisLimits",
+    "AxisStatus",
+    "BusBridge",
+    "DriveError",
+    "DriveMaster",
+    "FeedbackSample",
+    "MasterConfig",
+    "ProfileRun",
+    "SampledTrajectory",
+    "Snapshot",
+    "TrajectoryRejected",
+    "UnixSocketBus",
+    "check_trajectory",
+    "default_eds_path",
+    "make_bus",
+    "model_axis_limits",
+    "resample",
+]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])
