@@ -1,0 +1,385 @@
+"""The protocol side of a simulated CiA 402 drive: a real CANopen device on the bus.
+
+:class:`SimulatedDrive` is a ``canopen.LocalNode`` built from the installed EDS
+(``config/etel_cia402.eds``). It speaks the protocol itself, as a real drive would:
+
+- object dictionary with live objects (statusword, actual values, error code) and validated
+  writes; SDO server (canopen) with aborts for unknown objects, read-only objects, wrong sizes;
+- PDOs as configured over SDO (:mod:`.drive_pdo`); RPDO deadline monitoring with the RPDO
+  event timer (0x1400 sub 5);
+- CiA 402 state machine (:mod:`superb_drivers.drive.cia402`) driven by the controlword (SDO or
+  RPDO), quick stop (0x605A option 2 or 6, ramp 0x6085), fault reaction, fault reset; EMCY on
+  faults (heartbeat loss 0x8130, RPDO deadline 0x8250, following error 0x8611 with
+  0x6065/0x6066); loss of the master (0x6007 abort connection option: 1 fault, 2 disable
+  voltage, 3 quick stop);
+- NMT: boot-up message, pre-operational -> operational, reset node / communication; heartbeat
+  producer (0x1017) and consumer (0x1016; monitoring starts at the first heartbeat received).
+
+The servo physics it drives (interpolation, PID, torque offset, ramps) is :mod:`.servo`; the
+stepping of the plant and the bus of several drives is :mod:`.drive` (``SimulatedDriveSet``).
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import canopen
+from canopen import objectdictionary
+from canopen.sdo import SdoAbortedError
+
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
+from superb_drivers.drive.eds import default_eds_path
+from superb_drivers.drive.units import COUNTS_PER_RAD
+from superb_drivers.sim.drive_pdo import PDO_OBJECTS_END, DevicePdos
+from superb_drivers.sim.plant import Plant
+from superb_drivers.sim.servo import CspServo, ServoMode
+
+LOG = logging.getLogger(__name__)
+
+HARDWARE_TORQUE_LIMIT_NM = 131.0  # ETEL RTMBi140-100 peak torque
+SDO_ABORT_VALUE_RANGE = 0x06090030
+NMT_START, NMT_STOP, NMT_RESET_NODE, NMT_RESET_COMMUNICATION = 1, 2, 129, 130
+_RAMPING = (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
+
+
+@dataclass
+class DriveStats:
+    """Counters of one simulated drive (for tests)."""
+
+    syncs: int = 0
+    rpdos: int = 0
+    bad_rpdos: int = 0
+    tpdos: int = 0
+    emcys: list[int] = field(default_factory=list)
+
+
+class SimulatedDrive:
+    """One simulated CiA 402 drive on ``axis`` (0 or 1) of the plant (see module docstring)."""
+
+    def __init__(self, node_id: int, axis: int, plant: Plant, eds: str | Path | None = None,
+                 rated_torque_nm: float | None = None) -> None:
+        self.axis = axis
+        self.plant = plant
+        self.node = canopen.LocalNode(node_id, str(eds or default_eds_path()))
+        self.id = node_id
+        self.lock = threading.RLock()
+        self.state = State.NOT_READY_TO_SWITCH_ON
+        self.stats = DriveStats()
+        self.servo = CspServo()
+        self.pdos = DevicePdos(self.node, self.get, self.stats, self.lock)
+        self._cw_prev = 0
+        self._ramp_then = State.FAULT  # the state the running stop ramp ends in
+        self._fe_since: float | None = None
+        self._fe_flag = False
+        self._hb_last: float | None = None
+        self._hb_lost = False
+        self._suspect_hb = False
+        self._suspect_rpdo = False
+        self._error_code = 0
+        self._cfg: dict[str, float] = {}
+        self._cfg_gen = 0  # bumped by every invalidation (a build racing with one is dropped)
+        if rated_torque_nm is not None:
+            self.node.data_store.setdefault(c.RATED_TORQUE, {})[0] = struct.pack(
+                "<I", int(rated_torque_nm * 1000))
+        self.node.add_read_callback(self._on_read)
+        self.node.add_write_callback(self._on_write)
+
+    # --- OD access -------------------------------------------------------------------------------
+    def get(self, index: int, subindex: int = 0) -> int | float:
+        obj = self.node._find_object(index, subindex)
+        return obj.decode_raw(self.node.get_data(index, subindex))
+
+    def _store(self, index: int, subindex: int, value: int | float) -> None:
+        obj = self.node._find_object(index, subindex)
+        self.node.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
+
+    def _on_read(self, index: int, subindex: int, od: objectdictionary.ODVariable):
+        """Live objects, computed from the device state."""
+        if index == c.STATUSWORD:
+            return self.statusword()
+        if index == c.POSITION_ACTUAL:
+            return self.plant.encoder_counts(self.axis)
+        if index == c.VELOCITY_ACTUAL:
+            return round(self.servo.velocity * COUNTS_PER_RAD)
+        if index == c.TORQUE_ACTUAL:
+            rated = self._cfg.get("rated", 40.0)
+            return max(-32768, min(32767, round(self.servo.torque_command / rated * 1000.0)))
+        if index == c.MODES_DISPLAY:
+            return int(self.get(c.MODES_OF_OPERATION))
+        if index == c.FOLLOWING_ERROR_ACTUAL:
+            return round((self.servo.target - self.plant.position(self.axis)) * COUNTS_PER_RAD)
+        if index == c.POSITION_DEMAND:
+            return round(self.servo.target * COUNTS_PER_RAD)
+        if index == c.ERROR_CODE:
+            return self._error_code
+        if index == c.ERROR_REGISTER:
+            return 0x01 if self._error_code else 0
+        return None
+
+    def _on_write(self, index: int, subindex: int, od: objectdictionary.ODVariable,
+                  data: bytes) -> None:
+        """Validate writes (abort = raise SdoAbortedError) and react to commands."""
+        if c.RPDO_COMM <= index < PDO_OBJECTS_END:
+            self.pdos.validate_write(index, subindex, data)
+            self.pdos.dirty = True
+        if index == c.CONTROLWORD:
+            (cw,) = struct.unpack("<H", data)
+            with self.lock:
+                self._apply_controlword(cw)
+        elif index == c.MODES_OF_OPERATION:
+            (mode,) = struct.unpack("<b", data)
+            if mode not in (c.MODE_NONE, c.MODE_CSP):
+                raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
+        elif index == c.CONSUMER_HEARTBEAT:
+            self._hb_last = None
+            self._hb_lost = False
+        if index not in (c.TARGET_POSITION, c.TORQUE_OFFSET, c.CONTROLWORD):
+            # configuration may have changed: re-read at the next cycle (a new dict, never
+            # cleared in place: the servo loop of another thread may hold the old one)
+            self._invalidate_config()
+
+    def _invalidate_config(self) -> None:
+        self._cfg_gen += 1
+        self._cfg = {}
+
+    # --- CiA 402 ---------------------------------------------------------------------------------
+    def statusword(self) -> int:
+        return c.statusword_for(
+            self.state, remote=True, internal_limit=self.servo.limit_active,
+            following_error=self._fe_flag,
+            drive_follows=self.state == State.OPERATION_ENABLED,
+            voltage=True)
+
+    def _apply_controlword(self, cw: int) -> None:
+        old = self.state
+        new = c.device_transition(old, cw, self._cw_prev, int(self.get(c.QUICK_STOP_OPTION)))
+        self._cw_prev = cw
+        if new == old:
+            return
+        if new == State.QUICK_STOP_ACTIVE:
+            self._start_ramp(State.QUICK_STOP_ACTIVE)
+            return
+        if new == State.OPERATION_ENABLED:
+            self._enter_operation()
+        if old == State.FAULT:
+            self._error_code = 0
+            self._fe_flag = False
+            self.node.emcy.reset()
+        self.state = new
+        LOG.info("drive %d: %s -> %s", self.id, old.value, new.value)
+
+    def _enter_operation(self) -> None:
+        self.servo.hold(self.plant.position(self.axis))
+        self._fe_since = None
+        self.pdos.last_rpdo = None
+        # a bumpless start: the target object follows the actual position until a setpoint comes
+        self._store(c.TARGET_POSITION, 0, self.plant.encoder_counts(self.axis))
+        self._store(c.TORQUE_OFFSET, 0, 0)
+
+    def _start_ramp(self, state: State, then: State | None = None) -> None:
+        """Enter QUICK_STOP_ACTIVE or FAULT_REACTION_ACTIVE: ramp the velocity down."""
+        if state == State.QUICK_STOP_ACTIVE:
+            option = int(self.get(c.QUICK_STOP_OPTION))
+            then = State.QUICK_STOP_ACTIVE if option in (5, 6, 7, 8) else State.SWITCH_ON_DISABLED
+        powered = self.state in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE,
+                                 State.FAULT_REACTION_ACTIVE)
+        self.state = state
+        if not powered:
+            self.state = then or State.FAULT
+            self.servo.ramp = None
+            return
+        decel = max(float(self.get(c.QUICK_STOP_DECELERATION)) / COUNTS_PER_RAD, 1e-3)
+        self.servo.start_ramp(self.plant.t, self.plant.position(self.axis), decel)
+        self._ramp_then = then or State.FAULT
+        LOG.info("drive %d: %s (ramp %.1f rad/s^2)", self.id, state.value, decel)
+
+    def _ramp_done(self) -> None:
+        with self.lock:
+            ramp = self.servo.ramp
+            if ramp is None:
+                return
+            if self._ramp_then == State.QUICK_STOP_ACTIVE:
+                # option 5-8: stay in QUICK_STOP_ACTIVE, holding the final position
+                ramp.v0 = 0.0
+                return
+            self.servo.ramp = None
+            self.state = self._ramp_then
+            LOG.info("drive %d: ramp done -> %s", self.id, self._ramp_then.value)
+
+    def fault(self, code: int) -> None:
+        """Enter the fault reaction (ramp down, then FAULT) and send an EMCY."""
+        with self.lock:
+            if c.is_fault(self.state):
+                return
+            self._error_code = code
+            self.stats.emcys.append(code)
+            try:
+                self.node.emcy.send(code, 0x01)
+            except Exception as exc:
+                LOG.warning("drive %d: EMCY not sent: %s", self.id, exc)
+            LOG.warning("drive %d: fault %s", self.id, c.emcy_name(code))
+            self._start_ramp(State.FAULT_REACTION_ACTIVE, State.FAULT)
+
+    def _comm_lost(self, code: int) -> None:
+        """The master is gone (heartbeat) or stopped sending setpoints: 0x6007 reaction."""
+        option = int(self.get(c.ABORT_CONNECTION_OPTION))
+        with self.lock:
+            if option == 2:
+                self.state = State.SWITCH_ON_DISABLED if self.state not in (
+                    State.FAULT, State.FAULT_REACTION_ACTIVE) else self.state
+                self.servo.ramp = None
+            elif option == 3 and self.state == State.OPERATION_ENABLED:
+                self.node.emcy.send(code, 0x10)
+                self.stats.emcys.append(code)
+                self._start_ramp(State.QUICK_STOP_ACTIVE)
+                return
+            elif option == 0:
+                return
+        if option == 1:
+            self.fault(code)
+
+    # --- configuration cache ---------------------------------------------------------------------
+    def _config(self) -> dict[str, float]:
+        cfg = self._cfg
+        if not cfg:
+            gen = self._cfg_gen
+            rated = float(self.get(c.RATED_TORQUE)) / 1000.0
+            hb = int(self.get(c.CONSUMER_HEARTBEAT, 1))
+            cfg = dict(
+                rated=rated,
+                kp=float(self.get(c.SERVO_KP)), kd=float(self.get(c.SERVO_KD)),
+                ki=float(self.get(c.SERVO_KI)),
+                tau_max=min(HARDWARE_TORQUE_LIMIT_NM, float(self.get(c.MAX_TORQUE)) * rated / 1e3),
+                fe_window=float(self.get(c.FOLLOWING_ERROR_WINDOW)) / COUNTS_PER_RAD,
+                fe_timeout=float(self.get(c.FOLLOWING_ERROR_TIMEOUT)) / 1000.0,
+                pmin=float(self.get(c.SOFTWARE_POSITION_LIMIT, 1)) / COUNTS_PER_RAD,
+                pmax=float(self.get(c.SOFTWARE_POSITION_LIMIT, 2)) / COUNTS_PER_RAD,
+                mode=float(self.get(c.MODES_OF_OPERATION)),
+                cycle=float(self.get(c.COMM_CYCLE_PERIOD)) * 1e-6,
+                hb_consumer=float(hb),  # 0x1016 sub 1: producer id << 16 | time ms
+            )
+            if gen == self._cfg_gen:
+                self._cfg = cfg
+        return cfg
+
+    def cycle_period(self) -> float:
+        """Communication cycle period 0x1006 (s; 0 when not set)."""
+        return self._config()["cycle"]
+
+    # --- cyclic behaviour (called by SimulatedDriveSet) ------------------------------------------
+    def tpdo_frames(self) -> list[tuple[int, bytes]]:
+        """Sample the synchronous TPDOs due at this SYNC."""
+        return self.pdos.tpdo_frames()
+
+    def begin_cycle(self, period: float, new_setpoint: bool) -> None:
+        """At SYNC (new_setpoint) or a free-running cycle: latch the target for this cycle."""
+        if self.pdos.dirty:
+            self.pdos.parse()
+        cfg = self._config()
+        if new_setpoint:
+            self.pdos.sync_counter += 1
+            self.stats.syncs += 1
+        target, offset = None, 0.0
+        if self.state == State.OPERATION_ENABLED and cfg["mode"] == c.MODE_CSP and new_setpoint:
+            target = float(self.get(c.TARGET_POSITION)) / COUNTS_PER_RAD
+            offset = float(self.get(c.TORQUE_OFFSET)) * cfg["rated"] / 1000.0
+        elif self.state != State.OPERATION_ENABLED:
+            self.servo.follow(self.plant.position(self.axis))
+        self.servo.begin_cycle(self.plant.t, period, target, offset, cfg["pmin"], cfg["pmax"])
+
+    def torque(self, t: float, dt: float) -> float:
+        """Servo loop, one plant sub-step: returns the motor torque (Nm)."""
+        cfg = self._cfg or self._config()
+        state = self.state
+        servo = self.servo
+        if state == State.OPERATION_ENABLED:
+            mode = ServoMode.TRACKING
+        elif state in _RAMPING and servo.ramp is not None:
+            mode = ServoMode.RAMPING
+        else:
+            mode = ServoMode.OFF
+        tau = servo.torque(t, dt, self.plant.encoder_counts(self.axis) / COUNTS_PER_RAD, mode,
+                           cfg)
+        if mode is ServoMode.TRACKING:
+            aerr = abs(servo.error)
+            if not (aerr <= cfg["fe_window"] and self._fe_since is None and not self._fe_flag):
+                self._check_following_error(aerr, t, cfg)
+        elif mode is ServoMode.RAMPING and servo.ramp_at_rest:
+            self._ramp_done()
+        return tau
+
+    def _check_following_error(self, err: float, t: float, cfg: dict[str, float]) -> None:
+        if err <= cfg["fe_window"]:
+            self._fe_since = None
+            self._fe_flag = False
+            return
+        if self._fe_since is None:
+            self._fe_since = t
+        if t - self._fe_since >= cfg["fe_timeout"]:
+            self._fe_flag = True
+            self.fault(c.EMCY_FOLLOWING_ERROR)
+
+    # --- NMT, heartbeat consumer, RPDO deadline --------------------------------------------------
+    def check_deadlines(self, now: float) -> None:
+        """Heartbeat consumer and RPDO deadline monitoring (wall clock, from the watchdog).
+
+        An expiry must be seen on two consecutive watchdog ticks: frames that are queued but not
+        yet processed (this process was descheduled) get one tick to arrive.
+        """
+        hb = int(self._config()["hb_consumer"])
+        hb_time = (hb & 0xFFFF) / 1000.0
+        hb_late = (hb_time > 0 and self._hb_last is not None and not self._hb_lost
+                   and now - self._hb_last > hb_time)
+        if hb_late and self._suspect_hb:
+            self._hb_lost = True
+            LOG.warning("drive %d: heartbeat of node %d lost", self.id, (hb >> 16) & 0x7F)
+            self._comm_lost(c.EMCY_HEARTBEAT)
+        self._suspect_hb = hb_late
+        rpdo_late = False
+        pdos = self.pdos
+        if self.state == State.OPERATION_ENABLED and pdos.rpdos and pdos.last_rpdo:
+            timer = pdos.rpdos[0].event_timer_ms / 1000.0
+            rpdo_late = timer > 0 and now - pdos.last_rpdo > timer
+            if rpdo_late and self._suspect_rpdo:
+                pdos.last_rpdo = None
+                rpdo_late = False
+                self._comm_lost(c.EMCY_RPDO_TIMEOUT)
+        self._suspect_rpdo = rpdo_late
+
+    def heartbeat_producer_id(self) -> int | None:
+        hb = int(self._config()["hb_consumer"])
+        return (hb >> 16) & 0x7F if hb & 0xFFFF else None
+
+    def on_heartbeat(self, now: float) -> None:
+        self._hb_last = now
+        self._hb_lost = False
+
+    def on_nmt_command(self, command: int) -> None:
+        """An NMT command addressed to this drive (or to all)."""
+        if command in (NMT_RESET_NODE, NMT_RESET_COMMUNICATION):
+            with self.lock:
+                self.node.nmt.stop_heartbeat()
+                if command == NMT_RESET_NODE:  # power-on defaults
+                    self.node.data_store.clear()
+                    self._invalidate_config()
+                    self.servo.ramp = None
+                    self._error_code = 0
+                self.pdos.dirty = True
+                self._hb_last = None
+                self.boot()
+        elif command == NMT_START:
+            with self.lock:
+                self.pdos.parse()  # RPDOs are received from the first frame on
+        elif command == NMT_STOP and self.state == State.OPERATION_ENABLED:
+            self._comm_lost(c.EMCY_GENERIC)  # stopped by NMT while powered
+
+    def boot(self) -> None:
+        """Power-on: boot-up message, PRE-OPERATIONAL, CiA 402 -> SWITCH_ON_DISABLED."""
+        self.node.nmt.send_command(0)  # INITIALISING: sends the boot-up message
+        self.node.nmt.state = "PRE-OPERATIONAL"
+        self.state = State.SWITCH_ON_DISABLED
