@@ -1,4 +1,10 @@
-"""Fixtures for the drive master tests: simulated drives + the production master on one bus."""
+"""Fixtures for the drive master tests: simulated drives + the production master on one bus.
+
+The test files follow the master's parts: start-up configuration (test_configure.py), profile
+runs (test_profile.py), locks (test_locks.py), supervision (test_supervision.py), the SYNC
+cycle (test_cycle.py), feedback samples (test_feedback.py), the SYNC history (test_history.py,
+no bus).
+"""
 
 from __future__ import annotations
 
@@ -8,9 +14,10 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import can
+import numpy as np
 import pytest
 from superb_drivers.drive.bus import make_bus
-from superb_drivers.drive.limits import model_axis_limits
+from superb_drivers.drive.limits import SampledTrajectory, model_axis_limits, resample
 from superb_drivers.drive.master import DriveMaster, MasterConfig
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
@@ -60,6 +67,45 @@ class Rig:
     def close(self) -> None:
         self.master.close()
         self.sim.stop()
+
+    @staticmethod
+    def cosine_move(joint: str, q0: float, delta: float, duration: float,
+                    period: float = 1e-3) -> SampledTrajectory:
+        t = np.arange(0.0, duration + 1e-12, period)
+        q = q0 + 0.5 * delta * (1 - np.cos(np.pi * t / duration))
+        return resample([joint], t, q[:, None], None, period)
+
+    def axis(self, name: str) -> Any:
+        return next(a for a in self.master.snapshot().axes if a.joint_name == name)
+
+    def moving(self, wait: Callable[..., Any], delta: float, duration: float,
+               progress: float) -> tuple[Any, float]:
+        """Enable, start a cosine move of actuator_2 and return its run once ``progress`` is
+        done."""
+        m = self.master
+        m.command(1)
+        q1 = self.axis("actuator_2").position_setpoint
+        run = m.start_profile(self.cosine_move("actuator_2", q1, delta, duration))
+        wait(lambda: run.progress > progress or run.done.is_set(), 3.0, "profile under way")
+        assert not run.done.is_set(), run.message
+        return run, q1
+
+    def set_tpdo1_valid(self, k: int, valid: bool) -> None:
+        """CiA 301: bit 31 of a TPDO's COB-ID marks it not valid; drive k + 1 stops or
+        resumes."""
+        master = self.master
+        with master.sdo.lock:
+            master.nodes[k].sdo[0x1800][1].raw = (0 if valid else 0x80000000) | (0x180 + k + 1)
+
+    def stall(self, seconds: float) -> None:
+        """Block the master's SYNC loop for ``seconds`` (its next cycle waits for the state
+        lock), as a descheduled or GIL-starved host does. The sleep is the stall being
+        simulated."""
+        with self.master.state.lock:
+            time.sleep(seconds)
+
+    def stamp_intervals(self) -> np.ndarray:
+        return np.diff(np.array([s for s, _q in self.setpoints]))
 
 
 @pytest.fixture

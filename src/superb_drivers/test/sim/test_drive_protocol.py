@@ -1,4 +1,5 @@
-"""Protocol-level tests of the simulated CiA 402 drive, driven by a plain canopen client."""
+"""Protocol-level tests of the simulated CiA 402 drive (sim.drive_protocol, sim.drive_pdo, hosted
+by sim.drive.SimulatedDriveSet), driven by a plain canopen client."""
 
 from __future__ import annotations
 

@@ -1,0 +1,78 @@
+"""Supervision (drive.supervision, drive.frames): following error, heartbeat and feedback loss,
+the drives' own reaction to a lost master, malformed frames counted."""
+
+from __future__ import annotations
+
+from superb_drivers.drive.cia402 import State
+
+
+def test_following_error_limit_quick_stops(rig_factory, wait):
+    rig = rig_factory(servo_gains=(50.0, 1.0, 0.0), following_error_limit=0.01)
+    m = rig.master
+    m.command(1, ["actuator_2"])
+    q1 = rig.axis("actuator_2").position_setpoint
+    run = m.start_profile(rig.cosine_move("actuator_2", q1, 0.4, 0.3))
+    assert run.done.wait(3.0)
+    assert not run.success and "following error" in run.message
+    wait(lambda: rig.axis("actuator_2").state == State.SWITCH_ON_DISABLED, 3.0,
+         "quick stop ramp completed")
+    wait(lambda: abs(rig.plant.velocity(1)) < 0.05, 2.0, "axis at rest")
+
+
+def test_drive_heartbeat_loss_aborts_the_run(rig, wait):
+    run, _q1 = rig.moving(wait, 0.3, 1.0, progress=0.2)
+    rig.sim.drives[0].node.nmt.stop_heartbeat()  # drive 1 falls silent
+    assert run.done.wait(3.0)
+    assert not run.success and "heartbeat of actuator_1" in run.message
+    assert not rig.axis("actuator_1").heartbeat_ok
+
+
+def test_feedback_loss_with_heartbeat_aborts_the_run(rig, wait):
+    """A drive whose TPDOs stop while its heartbeat goes on: the master does not run blind."""
+    run, _q1 = rig.moving(wait, 0.3, 1.0, progress=0.2)
+    rig.set_tpdo1_valid(1, False)  # drive 2 stops sending TPDO1
+    assert run.done.wait(3.0)
+    assert not run.success and "no feedback (TPDO) from actuator_2" in run.message, run.message
+    assert rig.axis("actuator_2").heartbeat_ok  # its heartbeat never stopped
+
+
+def test_master_loss_stops_the_drives(rig, wait):
+    """The drive side stops on its own when the master dies (heartbeat consumer 0x1016).
+
+    In one process the master "dies" by stopping its setpoint loop and heartbeat without a word
+    to the drives; the cross-process version (SIGKILL of drive_node) is in test_sim_rig.py.
+    """
+    m = rig.master
+    m.command(1)
+    q1 = rig.axis("actuator_2").position_setpoint
+    run = m.start_profile(rig.cosine_move("actuator_2", q1, 0.5, 1.0))
+    wait(lambda: run.progress > 0.4 or run.done.is_set(), 3.0, "mid-profile")
+    assert not run.done.is_set(), run.message
+    assert abs(rig.plant.velocity(1)) > 0.3
+    m.loop.stop()
+    m._hb_task.stop()
+    d = rig.sim.drives[1]
+    wait(lambda: d.state == State.FAULT, 3.0, "drive fault after master loss")
+    assert d.stats.emcys and d.stats.emcys[0] in (0x8130, 0x8250)
+    wait(lambda: abs(rig.plant.velocity(1)) < 0.05, 2.0, "axis at rest")
+
+
+def test_malformed_frames_are_counted_not_fatal(rig, wait):
+    import can
+
+    m = rig.master
+    bus = can.Bus(interface="virtual", channel=rig.channel)
+    try:
+        bus.send(can.Message(arbitration_id=0x181, data=b"\x01\x02", is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x701, data=b"\x05\x05", is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x081, data=b"\x00", is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x456, data=b"x", is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x1234567, data=b"", is_extended_id=True))
+        wait(lambda: m.snapshot().malformed_frames >= 3, 2.0, "malformed frames counted")
+        wait(lambda: m.snapshot().unexpected_frames >= 2, 2.0, "unexpected frames counted")
+    finally:
+        bus.shutdown()
+    assert m.snapshot().malformed_frames == 3
+    assert m.snapshot().unexpected_frames == 2
+    assert "enabled" in m.command(1)  # still fully working
+    assert m.wait_cycles(10)
