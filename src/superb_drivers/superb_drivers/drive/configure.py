@@ -34,6 +34,14 @@ TPDO1 = struct.Struct("<Hih")  # statusword 0x6041 (u16), position 0x6064 (i32),
 TPDO2 = struct.Struct("<ii")  # velocity 0x606C (i32), following error 0x60F4 (i32)
 
 
+def node_id(node: canopen.RemoteNode) -> int:
+    """The id of a node of this master (canopen types it optional: ours are created with one)."""
+    nid = node.id
+    if nid is None:
+        raise DriveError("a drive node without a node id")
+    return nid
+
+
 class DriveConfigurator:
     """Brings one drive after another from power-on defaults to the master's configuration."""
 
@@ -47,18 +55,19 @@ class DriveConfigurator:
     def reset(self, node: canopen.RemoteNode) -> None:
         """NMT reset node (power-on defaults) and wait for its boot-up message."""
         booted = threading.Event()
+        cob = 0x700 + node_id(node)
 
         def on_bootup(can_id: int, data: bytearray, timestamp: float) -> None:
             if len(data) == 1 and data[0] == 0:
                 booted.set()
 
-        self.network.subscribe(0x700 + node.id, on_bootup)
+        self.network.subscribe(cob, on_bootup)
         try:
             node.nmt.send_command(0x81)
             if not booted.wait(self.config.boot_timeout):
                 LOG.warning("no boot-up from node %d; trying SDO anyway", node.id)
         finally:
-            self.network.unsubscribe(0x700 + node.id, on_bootup)
+            self.network.unsubscribe(cob, on_bootup)
 
     def configure(self, axis: AxisStatus, node: canopen.RemoteNode
                   ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:
@@ -107,7 +116,7 @@ class DriveConfigurator:
     def map_pdos(self, node: canopen.RemoteNode
                  ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:
         """RPDO1 (setpoints), TPDO1 and TPDO2 (feedback), all synchronous; RPDO2 off."""
-        nid = node.id
+        nid = node_id(node)
         node.rpdo.read(from_od=True)
         node.tpdo.read(from_od=True)
         r1 = node.rpdo[1]

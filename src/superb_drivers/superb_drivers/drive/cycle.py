@@ -123,8 +123,11 @@ class SyncLoop:
             return
         msg = can.Message(arbitration_id=self.network.sync.cob_id, is_extended_id=False,
                           data=b"", timestamp=stamp)
+        bus = self.network.bus
+        if bus is None:
+            raise can.CanOperationError("the network is not connected")
         with self.network.send_lock:
-            self.network.bus.send(msg)
+            bus.send(msg)
 
     def _cycle(self, now: float, stamp: float) -> None:
         """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC).

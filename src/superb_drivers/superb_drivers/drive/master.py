@@ -47,7 +47,7 @@ import numpy as np
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.commands import StateCommands
 from superb_drivers.drive.config import MasterConfig
-from superb_drivers.drive.configure import DriveConfigurator
+from superb_drivers.drive.configure import DriveConfigurator, node_id
 from superb_drivers.drive.cycle import SyncLoop
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.feedback import FeedbackReceiver
@@ -88,7 +88,8 @@ class DriveMaster:
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.1  # quick shutdown
         self.monitor = FrameMonitor(config.node_ids)
-        self.network.listeners.append(self.monitor)
+        # (canopen types its listeners as its own; its notifier takes any python-can Listener)
+        self.network.listeners.append(self.monitor)  # type: ignore[arg-type]
         self.state = MasterState(config)
         self.nodes: list[canopen.RemoteNode] = []  # filled by start(), shared with the services
         self.sdo = SdoAccess()
@@ -145,7 +146,7 @@ class DriveMaster:
             self.nodes.append(node)
         self.network.subscribe(0x80, lambda *a: None)  # SYNC of another master: not an error
         for k, node in enumerate(self.nodes):
-            self.network.subscribe(0x700 + node.id, self.supervisor.heartbeat_callback(k))
+            self.network.subscribe(0x700 + node_id(node), self.supervisor.heartbeat_callback(k))
             node.emcy.add_callback(self.supervisor.emcy_callback(k))
         for k, (axis, node) in enumerate(zip(self.state.axes, self.nodes, strict=True)):
             self.configurator.reset(node)

@@ -98,7 +98,8 @@ class SimulatedDrive:
         obj = self.node._find_object(index, subindex)
         self.node.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
 
-    def _on_read(self, index: int, subindex: int, od: objectdictionary.ODVariable):
+    def _on_read(self, index: int, subindex: int, od: objectdictionary.ODVariable
+                 ) -> int | None:
         """Live objects, computed from the device state."""
         if index == c.STATUSWORD:
             return self.statusword()
