@@ -1,4 +1,5 @@
-"""Protocol-level tests of the simulated CiA 402 drive, driven by a plain canopen client."""
+"""Protocol-level tests of the simulated CiA 402 drive (sim.drive_protocol, sim.drive_pdo, hosted
+by sim.drive.SimulatedDriveSet), driven by a plain canopen client."""
 
 from __future__ import annotations
 
@@ -8,10 +9,9 @@ import time
 import can
 import canopen
 import pytest
-from superb_drivers.cia402 import State
+from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.units import COUNTS_PER_RAD
-
-from superb_drivers import cia402 as c
 
 MASTER_ID = 0x7F
 
