@@ -317,7 +317,7 @@ def load_params(name_or_path: str | Path = "superb",
     """Load a built-in set ("superb", "ds4") or a YAML file path, validated.
 
     ``counter_mass_reading`` selects the Table I reading of the four-bar counter-masses:
-    "corrected" (default, MODEL_NOTES errata) or "printed" (as printed).
+    "corrected" (default, errata (docs/model.md)) or "printed" (as printed).
     """
     text: str
     key = str(name_or_path)

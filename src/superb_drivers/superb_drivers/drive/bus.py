@@ -63,7 +63,7 @@ def _recv_exact(sock: socket.socket, n: int) -> bytes | None:
 class UnixSocketBus(can.BusABC):
     """A python-can bus that is a client of a :class:`BusBridge` (``channel`` = socket path)."""
 
-    def __init__(self, channel: str, connect_timeout: float = 5.0, **kwargs: object) -> None:
+    def __init__(self, channel: str, connect_timeout: float = 5.0, **kwargs: Any) -> None:
         self.channel_info = f"unix bridge {channel}"
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         deadline = time.monotonic() + connect_timeout

@@ -9,8 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from superb_kinematics.params import ModelParams
 
 
 class TrajectoryRejected(ValueError):
@@ -35,7 +39,7 @@ class AxisLimits:
                 raise ValueError(f"{name} limit must be > 0")
 
 
-def model_axis_limits(params: object, velocity: float | None = None,
+def model_axis_limits(params: ModelParams, velocity: float | None = None,
                       acceleration: float = 3000.0, torque: float | None = None,
                       margin: float = 0.0) -> tuple[AxisLimits, AxisLimits]:
     """Actuator ranges from the model's workspace (theta limits mapped through the four-bars).
@@ -45,8 +49,8 @@ def model_axis_limits(params: object, velocity: float | None = None,
     """
     from superb_kinematics.kinematics import q_from_theta
 
-    lim = params.limits  # type: ignore[attr-defined]
-    act = params.actuators  # type: ignore[attr-defined]
+    lim = params.limits
+    act = params.actuators
     # each four-bar maps its own theta_k to q_k; sample the range to get min/max robustly
     t1 = np.linspace(lim.theta1[0], lim.theta1[1], 101)
     t2 = np.linspace(lim.theta2[0], lim.theta2[1], 101)
