@@ -223,14 +223,36 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
 
 
 def build_sim_rig(control: SimRigNode) -> SimRig:
-    """Plant, simulated drives, drive_node (and load cells) from the sim_rig parameters."""
+    """Plant, simulated drives, drive_node (and load cells) from the sim_rig parameters.
+
+    The plant and the simulated load cells use the as-built parameters (read-only parameter
+    ``as_built``: shipped overlay names or paths, comma-separated, applied in order; "" is the
+    nominal set); drive_node's planner and feedforward keep the nominal ``params_set``. Which
+    as-built was used is published as the read-only parameters ``as_built_name`` and
+    ``as_built_sha256`` (superb_kinematics.as_built) for a run's metadata.
+    """
     from superb_kinematics.params import load_params
 
     from superb_drivers.drive_node import DriveNode
+    from superb_drivers.sim.as_built import load_rig_params, shipped
 
+    S = ParameterType.PARAMETER_STRING
+    control.declare_parameter("as_built", "", ParameterDescriptor(
+        description="as-built overlays of the simulated plant and load cells: shipped names "
+        f"{list(shipped())} or paths, comma-separated, applied in order ('' = nominal model)",
+        type=S, read_only=True))
     build = control.value("build")
-    params = load_params(control.value("params_set"))
-    plant = make_plant(params, build, start_q0(params, control.value("start_pose")))
+    nominal = load_params(control.value("params_set"))
+    rig_params = load_rig_params(control.value("params_set"), control.value("as_built"))
+    for name, value, text in (
+            ("as_built_name", rig_params.name, "name of the as-built the plant uses"),
+            ("as_built_sha256", rig_params.sha256,
+             "sha256 of the applied overlays' canonical text ('' for nominal)")):
+        control.declare_parameter(name, value, ParameterDescriptor(
+            description=text, type=S, read_only=True))
+    params = rig_params.params
+    # the start pose is commanded in the nominal model's angles, as the planner does
+    plant = make_plant(params, build, start_q0(nominal, control.value("start_pose")))
     control.plant = plant
     channel = f"superb_sim_{os.getpid()}"
     ids = tuple(int(v) for v in control.value("drive_node_ids"))
@@ -255,7 +277,9 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     if control.value("with_loadcells"):
         add_loadcells(rig, control)
     control.get_logger().info(
-        f"simulated rig up: build {build}, q0 = ({plant.position(0):.4f}, "
+        f"simulated rig up: build {build}, as built {rig_params.name}"
+        f"{' ' + rig_params.sha256[:12] if rig_params.sha256 else ''}, "
+        f"q0 = ({plant.position(0):.4f}, "
         f"{plant.position(1):.4f}) rad, nodes {[n.get_name() for n in rig.nodes]}")
     return rig
 

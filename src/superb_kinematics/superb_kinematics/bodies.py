@@ -106,9 +106,9 @@ def body_list(params: ModelParams, build: str = "balanced") -> tuple[Body, ...]:
         if full:
             out += [
                 Body(f"{tag}_coupler_cm", fb.coupler_cm.mass, fb.coupler_cm.inertia, cp,
-                     (joint, (cp, (fb.coupler_cm.position, 0.0)))),
+                     (joint, (cp, (fb.coupler_cm.position, fb.coupler_cm.offset)))),
                 Body(f"{tag}_link3_cm", fb.link3_cm.mass, fb.link3_cm.inertia, cr,
-                     ((CONST, pivot), (cr, (-fb.link3_cm.position, 0.0)))),
+                     ((CONST, pivot), (cr, (-fb.link3_cm.position, -fb.link3_cm.offset)))),
             ]
     return tuple(out)
 

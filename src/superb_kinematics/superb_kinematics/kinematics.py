@@ -48,7 +48,10 @@ def geometry(params: ModelParams) -> Geometry:
     """Derived kinematic constants of ``params`` (computed once, cached by identity)."""
     L = np.array([params.beams["beam_1"].length, params.beams["beam_2"].length])
     offs = []
-    for dof in (1, 2):
+    for dof, fb in zip((1, 2), params.four_bars, strict=True):
+        if fb.theta_m is not None:  # as built: link 1 welded at theta_m (eq. 24) to its beam
+            offs.append(np.pi - fb.theta_m)
+            continue
         s = dof_first_moment(params, dof, "balanced")
         offs.append(np.arctan2(s[1], s[0]) + np.pi)
     fb1, fb2 = params.four_bars

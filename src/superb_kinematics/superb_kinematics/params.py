@@ -59,11 +59,16 @@ class LinkMass:
 
 @dataclass(frozen=True)
 class CounterMass:
-    """A counter-mass on a four-bar link: position along the link, mass, CoM inertia."""
+    """A counter-mass on a four-bar link: position along the link, mass, CoM inertia.
+
+    ``offset`` (optional key ``offset_m``, default 0) is the CoM's distance across the link, to
+    the left of the direction from the link's joint toward the counter-mass (as-built trims).
+    """
 
     position: float
     mass: float
     inertia: float
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -72,7 +77,10 @@ class FourBar:
 
     Link 1 (length l1) pivots at the origin, tied to the imaginary beam; link 3 (l3) pivots at
     the actuator; the coupler (l2) joins their tips; the ground link is l4 = |O P|.
-    ``ground_angle`` is gamma_thk of eq. 22 in rad.
+    ``ground_angle`` is gamma_thk of eq. 22 in rad. ``theta_m`` (optional key ``theta_m_deg``)
+    is eq. 24's angle between the imaginary beam and its parallelogram link as built, in rad;
+    None (the default) derives it from the first moments, i.e. link 1 exactly opposite the
+    imaginary beam's CoM.
     """
 
     l1: float
@@ -85,6 +93,7 @@ class FourBar:
     link3: LinkMass
     coupler_cm: CounterMass
     link3_cm: CounterMass
+    theta_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -114,11 +123,17 @@ class Limits:
 
 @dataclass(frozen=True)
 class LoadCells:
-    """Load-cell geometry; ``reference_point`` None means the mechanism CoM (eq. 25 frame)."""
+    """Load-cell geometry; ``reference_point`` None means the mechanism CoM (eq. 25 frame).
+
+    ``cell_gains`` and ``cell_offsets`` (optional keys ``cell_gains``, ``cell_offsets_n``, order
+    y, x low, x high) are as-built properties of the cells, used by the simulated DAQ only.
+    """
 
     x_cell_offset: float
     reference_point: tuple[float, float] | None
     range_n: float
+    cell_gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    cell_offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,7 +232,21 @@ def _counter(node: Mapping[str, Any], where: str) -> CounterMass:
         position=_num(node, "position_m", where),
         mass=_num(node, "mass_kg", where, minimum=0.0),
         inertia=_num(node, "inertia_kgm2", where, minimum=0.0),
+        offset=_num(node, "offset_m", where) if "offset_m" in node else 0.0,
     )
+
+
+def _triple(node: Mapping[str, Any], key: str, where: str,
+            default: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Optional list of three finite numbers (``default`` when the key is absent)."""
+    if key not in node:
+        return default
+    value = node[key]
+    if (not isinstance(value, (list, tuple)) or len(value) != 3
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in value)):
+        raise ParamsError(f"{where}.{key}: expected a list of three finite numbers, got {value!r}")
+    return float(value[0]), float(value[1]), float(value[2])
 
 
 def _four_bar(node: Mapping[str, Any], cms: Mapping[str, Any], where: str,
@@ -236,6 +265,7 @@ def _four_bar(node: Mapping[str, Any], cms: Mapping[str, Any], where: str,
         ground = eq19_ground_angle(l1, l4, centre)
     else:
         ground = math.radians(_num(node, "ground_angle_deg", where))
+    theta_m = node.get("theta_m_deg")
     return FourBar(
         l1=l1, l2=l2, l3=l3, l4=l4, ground_angle=ground,
         link1=_link(_get(node, "link1", where), f"{where}.link1"),
@@ -243,6 +273,7 @@ def _four_bar(node: Mapping[str, Any], cms: Mapping[str, Any], where: str,
         link3=_link(_get(node, "link3", where), f"{where}.link3"),
         coupler_cm=_counter(_get(cms, "coupler", cm_where), f"{cm_where}.coupler"),
         link3_cm=_counter(_get(cms, "link3", cm_where), f"{cm_where}.link3"),
+        theta_m=None if theta_m is None else math.radians(_num(node, "theta_m_deg", where)),
     )
 
 
@@ -302,7 +333,9 @@ def params_from_dict(data: Mapping[str, Any], counter_mass_reading: str = "corre
     load_cells = LoadCells(
         x_cell_offset=_num(lc, "x_cell_offset_m", "load_cells", positive=True),
         reference_point=None if ref is None else _pair(lc, "reference_point_m", "load_cells"),
-        range_n=_num(lc, "range_n", "load_cells", positive=True))
+        range_n=_num(lc, "range_n", "load_cells", positive=True),
+        cell_gains=_triple(lc, "cell_gains", "load_cells", (1.0, 1.0, 1.0)),
+        cell_offsets=_triple(lc, "cell_offsets_n", "load_cells", (0.0, 0.0, 0.0)))
     return ModelParams(
         name=name, description=str(data.get("description", "")), beams=beams,
         counter_angle_offsets=(math.radians(offs[0]), math.radians(offs[1])),

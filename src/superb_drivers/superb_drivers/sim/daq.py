@@ -25,7 +25,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import can
@@ -410,6 +410,13 @@ class SimulatedDaq:
         daq = cls(PlantMotion(plant), config=config, channel=channel,
                   reactions=ModelReactions(dyn.params, dyn.build), **kwargs)
         daq._owns_motion = True
+        # as-built cells (superb_kinematics.as_built): gains and offsets on top of the
+        # precision drawn above; the nominal set has 1 and 0
+        cells = getattr(dyn.params, "load_cells", None)
+        if cells is not None:
+            daq.gains = daq.gains * np.asarray(cells.cell_gains, dtype=float)
+            daq.config = replace(daq.config, preload_n=tuple(float(a + b) for a, b in zip(
+                daq.config.preload_n, cells.cell_offsets, strict=True)))
         return daq
 
     # --- hooks -----------------------------------------------------------------------------------
