@@ -1,0 +1,224 @@
+"""Identification of a campaign: estimate, name what cannot be estimated, recommend.
+
+The result's ``summary()`` is the ``--json`` document of docs/identification.md:
+``counter_masses``, ``identified``, ``not_identifiable``, ``predicted_after``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from superb_kinematics.params import ModelParams
+
+from superb_experiments.identification.data import CampaignData, coverage
+from superb_experiments.identification.estimation import (
+    BUILDS,
+    Estimate,
+    describe_direction,
+    estimate,
+)
+from superb_experiments.identification.recommendation import (
+    DofRecommendation,
+    force_residual_matrix,
+    recommend_dof,
+)
+from superb_experiments.identification.regressor import PARAMETERS, parameter_vector
+
+DOFS = (1, 2)
+RESIDUAL_NAMES = ("coupler_along_kgm", "coupler_across_kgm", "link3_along_kgm",
+                  "link3_across_kgm")
+#: (Re, Im) of the complex residuals -> along/across the counter-mass direction (the link-3
+#: counter-mass sits at -x of its frame, its left normal is -y)
+RESIDUAL_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
+WHY_SINGLE_AXIS = ("single-actuator moves with the other axis locked excite only some "
+                   "combinations of the parameters; the reactions of these runs do not change "
+                   "along")
+
+
+@dataclass
+class Identification:
+    campaign: str
+    estimate: Estimate | None
+    identified: list[dict[str, Any]] = field(default_factory=list)
+    not_identifiable: list[dict[str, str]] = field(default_factory=list)
+    recommendations: list[DofRecommendation] = field(default_factory=list)
+    predicted_after: dict[str, dict[str, float]] = field(default_factory=dict)
+    runs: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """The ``--json`` document."""
+        cms = [{"dof": c.dof, "name": c.name, "delta_mass_kg": c.delta_mass_kg,
+                "sigma_kg": c.sigma_kg, "position_m": c.position_m,
+                "delta_inertia_kgm2": c.delta_inertia_kgm2, "angle_deg": c.angle_deg}
+               for rec in self.recommendations for c in rec.changes]
+        return {"counter_masses": cms, "identified": self.identified,
+                "not_identifiable": self.not_identifiable,
+                "predicted_after": self.predicted_after}
+
+
+def _null_projection(est: Estimate, functional: np.ndarray) -> float:
+    """Relative size of a linear functional's component along the unexcited directions."""
+    n = np.linalg.norm(functional)
+    if n == 0 or est.null_space.shape[1] == 0:
+        return 0.0
+    return float(np.max(np.abs(functional @ est.null_space)) / n)
+
+
+def _why_direction(v: np.ndarray, names: list[str]) -> str:
+    big = [names[i] for i in np.flatnonzero(np.abs(v) > 0.05)]
+    if big and all(n.endswith("J_kgm2") and ".dof" in n for n in big) \
+            and len({n.split(".")[1] for n in big}) == 1:
+        return ("an antiparallelogram's angles satisfy psi2 = theta + q + const, so the three "
+                "inertias of a four-bar act only through two combinations")
+    return f"{WHY_SINGLE_AXIS} it"
+
+
+def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
+             null_tolerance: float = 0.05) -> Identification:
+    """Identify what ``data`` supports; everything else is named in ``not_identifiable``."""
+    out = Identification(campaign=data.campaign, estimate=None,
+                         runs=[d.rows.id for d in data.runs])
+    out.not_identifiable.extend(data.statements)
+    have = coverage(data.runs)
+    for build in BUILDS:
+        for dof in DOFS:
+            if (dof, build) not in have:
+                out.not_identifiable.append({
+                    "name": f"{build}.dof{dof}.*",
+                    "why": f"no usable {build} profile runs of DoF {dof}"})
+    if not data.runs:
+        for dof in DOFS:
+            out.not_identifiable.append({"name": f"counter-masses of DoF {dof}",
+                                         "why": "no usable profile runs in the campaign"})
+        return out
+    est = estimate([d.rows for d in data.runs], params.load_cells.x_cell_offset, rcond=rcond,
+                   null_tolerance=null_tolerance)
+    out.estimate = est
+    sig = est.sigma()
+    nominal = {b: parameter_vector(params, b) for b in BUILDS}
+    theta = {b: nominal[b] + est.delta[est.block(b)] for b in BUILDS}
+    # individual parameters
+    hidden = []
+    for i, name in enumerate(est.names):
+        build = name.split(".", 1)[0]
+        dof_tag = name.split(".")[1]
+        if build not in est.builds:
+            continue
+        if dof_tag.startswith("dof") and (int(dof_tag[3]), build) not in have:
+            continue
+        if est.identified[i]:
+            out.identified.append({"parameter": name,
+                                   "value": float(theta[build][i % len(PARAMETERS)]),
+                                   "sigma": float(sig[i])})
+        else:
+            hidden.append(name)
+    # the force-balance residuals of each four-bar (what the recommendation needs)
+    residuals: dict[tuple[int, str], np.ndarray] = {}
+    for dof in DOFS:
+        L = force_residual_matrix(params, dof) * RESIDUAL_SIGNS[:, None]
+        for build in BUILDS:
+            if (dof, build) not in have:
+                continue
+            full = np.zeros((4, len(est.names)))
+            full[:, est.block(build)] = L
+            cov = full @ est.cov @ full.T
+            for j, rname in enumerate(RESIDUAL_NAMES):
+                name = f"{build}.dof{dof}.force_residual.{rname}"
+                if _null_projection(est, full[j]) < null_tolerance:
+                    out.identified.append({"parameter": name,
+                                           "value": float(L[j] @ theta[build]),
+                                           "sigma": float(np.sqrt(max(cov[j, j], 0.0)))})
+                    residuals[(dof, build)] = L @ theta[build]
+                else:
+                    hidden.append(name)
+        if (dof, "balanced") in have and (dof, "unbalanced") in have:
+            # what the counter-masses (and beams 3*, 4*) add, against their design
+            full = np.zeros((4, len(est.names)))
+            full[:, est.block("balanced")] = L
+            full[:, est.block("unbalanced")] = -L
+            cov = full @ est.cov @ full.T
+            design = L @ (nominal["balanced"] - nominal["unbalanced"])
+            for j, rname in enumerate(RESIDUAL_NAMES):
+                if _null_projection(est, full[j]) < null_tolerance:
+                    out.identified.append({
+                        "parameter": f"counter_masses.dof{dof}.force_residual_error.{rname}",
+                        "value": float(L[j] @ (theta["balanced"] - theta["unbalanced"])
+                                       - design[j]),
+                        "sigma": float(np.sqrt(max(cov[j, j], 0.0)))})
+    if hidden:
+        out.not_identifiable.append({
+            "name": ", ".join(hidden),
+            "why": "not identified on its own: each lies partly along the combinations below"})
+    for j in range(est.null_space.shape[1]):
+        v = est.null_space[:, j]
+        out.not_identifiable.append({"name": f"combination {describe_direction(est.names, v)}",
+                                     "why": _why_direction(v, est.names)})
+    # recommendations per DoF
+    for dof in DOFS:
+        label = f"counter-masses of DoF {dof}"
+        if (dof, "balanced") not in have:
+            out.not_identifiable.append({"name": label,
+                                         "why": f"no usable balanced profile runs of DoF {dof}"})
+            continue
+        if (dof, "balanced") not in residuals:
+            out.not_identifiable.append({"name": label, "why": "the force-balance residuals "
+                                         f"of DoF {dof} are not identified by these runs"})
+            continue
+        Ys = [d.Y_raw for d in data.runs if d.rows.dof == dof and d.rows.build == "balanced"]
+        bb = est.block("balanced")
+        unb = theta["unbalanced"] if (dof, "unbalanced") in have else None
+        rec = recommend_dof(params, dof, theta["balanced"], est.cov[bb, bb], Ys, unb)
+        out.recommendations.append(rec)
+        if unb is None:
+            out.not_identifiable.append({
+                "name": f"predicted_after.dof{dof}",
+                "why": f"no usable unbalanced profile runs of DoF {dof}: the reduction has no "
+                       "measured unbalanced reference"})
+        else:
+            out.predicted_after[f"dof{dof}"] = {
+                "force_reduction": rec.reduction(rec.force_after_n, rec.unbalanced_force_n),
+                "moment_reduction": rec.reduction(rec.moment_after_nm, rec.unbalanced_moment_nm)}
+    return out
+
+
+def format_text(res: Identification) -> str:
+    """Human-readable report."""
+    lines = [f"identification of campaign {res.campaign}: {len(res.runs)} profile runs used"]
+    est = res.estimate
+    if est is not None:
+        lines.append(f"  samples {est.samples}, rank {est.rank} of {len(est.names)}, condition "
+                     f"{est.condition:.3g}, residual RMS Fx {est.residual_rms['fx']:.3f} N, "
+                     f"Fy {est.residual_rms['fy']:.3f} N, Mz {est.residual_rms['mz']:.4f} N m "
+                     f"(correlation inflation {est.correlation_inflation:.1f})")
+    if res.recommendations:
+        lines.append("")
+        lines.append("recommendation (point mass at the counter-mass' design distance; angle off "
+                     "the link, counter-clockwise):")
+        for rec in res.recommendations:
+            for c in rec.changes:
+                verb = "add" if c.delta_mass_kg >= 0 else "remove"
+                lines.append(
+                    f"  DoF {c.dof} {c.name:7s}: {verb} {abs(c.delta_mass_kg) * 1e3:7.1f} +- "
+                    f"{c.sigma_kg * 1e3:.1f} g at {c.position_m:.3f} m, angle "
+                    f"{c.angle_deg:+6.1f} +- {c.sigma_angle_deg:.1f} deg, inertia "
+                    f"{c.delta_inertia_kgm2:+.2e} +- {c.sigma_inertia_kgm2:.1e} kg m^2")
+            red = res.predicted_after.get(f"dof{rec.dof}")
+            lines.append(
+                f"  DoF {rec.dof} predicted peak |F| {rec.force_before_n:.3f} -> "
+                f"{rec.force_after_n:.3f} N, |Mz| {rec.moment_before_nm:.4f} -> "
+                f"{rec.moment_after_nm:.4f} N m"
+                + (f"; reductions after: force {red['force_reduction']:.2%}, moment "
+                   f"{red['moment_reduction']:.2%}" if red else ""))
+    if res.identified:
+        lines.append("")
+        lines.append("identified:")
+        for item in res.identified:
+            lines.append(f"  {item['parameter']:58s} {item['value']:+.6g} +- {item['sigma']:.2g}")
+    if res.not_identifiable:
+        lines.append("")
+        lines.append("not identifiable:")
+        for item in res.not_identifiable:
+            lines.append(f"  {item['name']}: {item['why']}")
+    return "\n".join(lines)

@@ -1,0 +1,116 @@
+"""A campaign's profile runs as regression rows, read with the analysis' own bag reading.
+
+``superb_experiments.analysis`` reads each run once (``analyze_campaign``): the measured wrench
+as tared 1 ms bin means and the joint states on a uniform grid with their derivatives (the same
+series its model comparison uses). Here both are low-passed with the same zero-phase filter
+(the regressor is linear, so filtering its columns filters the prediction), the wrench is
+sampled on the joint grid, and the analysis window is kept. Only bags are read: never the
+as-built values the simulated rig was given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+from superb_kinematics.params import ModelParams
+
+from superb_experiments.analysis.campaign import CampaignResult, analyze_campaign
+from superb_experiments.analysis.run import STATUS_OK, AnalysisOptions, RunResult
+from superb_experiments.identification.estimation import RunRows
+from superb_experiments.identification.regressor import parameter_vector, regressor
+
+DEFAULT_CUTOFF_HZ = 30.0  # below the simulated/real structural modes (91-108 Hz), above the
+# rigid-body content of the thesis profiles
+
+
+@dataclass
+class RunData:
+    """One usable profile run: rows for the estimation and the unfiltered regressor."""
+
+    rows: RunRows
+    Y_raw: np.ndarray          # (n, 3, 20) on the joint grid, in the window, unfiltered
+    peak_tip_accel_g: float | None
+
+
+@dataclass
+class CampaignData:
+    runs: list[RunData]
+    statements: list[dict[str, str]] = field(default_factory=list)  # {name, why}: left out
+    campaign: str = ""
+    analysis: CampaignResult | None = None
+
+
+def _lowpass(x: np.ndarray, fs: float, cutoff: float) -> np.ndarray:
+    if cutoff <= 0 or cutoff >= 0.45 * fs or x.shape[0] < 30:
+        return x
+    sos = signal.butter(4, cutoff, fs=fs, output="sos")
+    return signal.sosfiltfilt(sos, x, axis=0)
+
+
+def run_rows(params: ModelParams, r: RunResult, cutoff_hz: float = DEFAULT_CUTOFF_HZ
+             ) -> RunData:
+    """Rows of one analysed profile run (``ValueError`` when its series lack what is needed)."""
+    s = r.series
+    for key in ("t", "fx", "fy", "mz", "model_t", "q", "qd", "qdd"):
+        if key not in s or len(s[key]) == 0:
+            raise ValueError(f"run {r.id}: the analysis has no {key!r} series")
+    if r.dof not in (1, 2) or r.build not in ("balanced", "unbalanced"):
+        raise ValueError(f"run {r.id}: dof {r.dof!r} / build {r.build!r} not usable")
+    t, grid = np.asarray(s["t"]), np.asarray(s["model_t"])
+    fs_m = 1.0 / float(np.median(np.diff(t)))
+    meas = _lowpass(np.stack((s["fx"], s["fy"], s["mz"]), -1), fs_m, cutoff_hz)
+    wrench = np.stack([np.interp(grid, t, meas[:, c]) for c in range(3)], -1)
+    Y = regressor(params, s["q"], s["qd"], s["qdd"])
+    fs_j = 1.0 / float(np.median(np.diff(grid)))
+    Yf = _lowpass(Y.reshape(Y.shape[0], -1), fs_j, cutoff_hz).reshape(Y.shape)
+    lo, hi = r.window_s
+    inwin = (grid >= lo) & (grid <= hi) & (grid >= t[0]) & (grid <= t[-1])
+    if inwin.sum() < 20:
+        raise ValueError(f"run {r.id}: fewer than 20 joint states inside its window")
+    b = wrench[inwin] - Yf[inwin] @ parameter_vector(params, r.build)
+    rows = RunRows(id=r.id, dof=int(r.dof), build=str(r.build), Y=Yf[inwin], b=b)
+    return RunData(rows=rows, Y_raw=Y[inwin], peak_tip_accel_g=r.peak_tip_accel_g)
+
+
+def select_runs(params: ModelParams, result: CampaignResult,
+                cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> CampaignData:
+    """Usable profile runs of an analysed campaign; the others named with the reason."""
+    runs: list[RunData] = []
+    left: list[dict[str, str]] = []
+    for r in result.runs:
+        if r.kind != "profile":
+            continue
+        if r.status != STATUS_OK:
+            left.append({"name": f"run {r.id}", "why": f"run {r.status}: not used"})
+            continue
+        if r.saturated:
+            left.append({"name": f"run {r.id}", "why": "saturated load cells "
+                         f"{r.saturated_cells}: the measured reactions are clipped, not used"})
+            continue
+        try:
+            runs.append(run_rows(params, r, cutoff_hz))
+        except ValueError as err:
+            left.append({"name": f"run {r.id}", "why": str(err)})
+    for err in result.errors:
+        left.append({"name": "bag", "why": f"not readable: {err}"})
+    return CampaignData(runs=runs, statements=left, analysis=result)
+
+
+def load_campaign(params: ModelParams, path: str | Path,
+                  opts: AnalysisOptions | None = None,
+                  cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> CampaignData:
+    """Analyse a campaign folder's bags and select its usable profile runs."""
+    opts = opts or AnalysisOptions()
+    result = analyze_campaign(path, opts=opts)
+    data = select_runs(params, result, cutoff_hz)
+    data.campaign = Path(path).resolve().name
+    return data
+
+
+def coverage(runs: Sequence[RunData]) -> set[tuple[int, str]]:
+    """(dof, build) pairs that have at least one usable run."""
+    return {(d.rows.dof, d.rows.build) for d in runs}

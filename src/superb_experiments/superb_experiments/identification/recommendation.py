@@ -1,0 +1,239 @@
+"""From identified parameters to counter-mass changes: grams at the design position, an angle,
+extra inertia, and the reactions predicted after the change.
+
+Force balance of four-bar k (loop closure l1 e(theta + off) + l2 e(psi2) - l3 e(q) = P): the
+first moments (complex numbers, each in its own frame) V_theta, V_coupler, V_link3 give a force
+that does not depend on q exactly when they are c (l1 e^(i off), l2, -l3) for some complex c.
+So a single-actuator move sees only the two complex residuals
+
+    r_coupler = V_coupler - l2 V_theta / (l1 e^(i off)),   r_link3 = V_link3 + l3 V_theta / (...)
+
+(``force_residuals``), which the estimation identifies. A point mass m at the coupler
+counter-mass (distance p, angle a) changes V_coupler by m p e^(ia) and V_theta by m l1 e^(i off)
+(the mass also rides on link 1's tip), so r_coupler by m (p e^(ia) - l2) and r_link3 by m l3;
+one on link 3 changes r_link3 by -m p e^(ia). Setting both residuals to zero is four real
+equations in the four unknowns (two masses, two angles), solved exactly. Then the two extra CoM
+inertias are the least-squares fit that cancels the predicted moment of the recorded balanced
+runs of that DoF. Uncertainties: linear propagation of the estimate's covariance (numerical
+Jacobian of the whole solution).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from superb_kinematics.kinematics import geometry
+from superb_kinematics.params import ModelParams
+
+from superb_experiments.identification.regressor import (
+    N_PARAMS,
+    counter_mass_change,
+    moment_index,
+)
+
+COUNTER_MASSES = ("coupler", "link3")
+
+
+@dataclass
+class CounterMassChange:
+    dof: int
+    name: str                 # coupler | link3 (as in params/superb.yaml)
+    delta_mass_kg: float
+    sigma_kg: float
+    position_m: float         # design distance from the link's joint
+    angle_deg: float          # off the link, counter-clockwise (the side of offset_m)
+    sigma_angle_deg: float
+    delta_inertia_kgm2: float
+    sigma_inertia_kgm2: float
+
+
+@dataclass
+class DofRecommendation:
+    dof: int
+    changes: list[CounterMassChange]
+    force_before_n: float      # predicted peak |F| of the recorded balanced runs, as identified
+    moment_before_nm: float
+    force_after_n: float       # ... after the change
+    moment_after_nm: float
+    unbalanced_force_n: float | None   # identified unbalanced build on the same trajectories
+    unbalanced_moment_nm: float | None
+    notes: list[str] = field(default_factory=list)
+
+    def reduction(self, after: float, unbalanced: float | None) -> float | None:
+        if unbalanced is None or not unbalanced > 0:
+            return None
+        return float(1.0 - after / unbalanced)
+
+
+def _complex(theta: np.ndarray, dof: int, group: str) -> complex:
+    return complex(theta[moment_index(dof, group, 0)], theta[moment_index(dof, group, 1)])
+
+
+def force_residuals(params: ModelParams, theta: np.ndarray, dof: int) -> np.ndarray:
+    """(Re, Im) of r_coupler and r_link3 (kg m) of four-bar ``dof`` for parameters ``theta``."""
+    geo = geometry(params)
+    fb = params.four_bars[dof - 1]
+    j = fb.l1 * np.exp(1j * geo.link_offset[dof - 1])
+    c = _complex(theta, dof, "theta") / j
+    r_cp = _complex(theta, dof, "coupler") - fb.l2 * c
+    r_cr = _complex(theta, dof, "link3") + fb.l3 * c
+    return np.array([r_cp.real, r_cp.imag, r_cr.real, r_cr.imag])
+
+
+def force_residual_matrix(params: ModelParams, dof: int) -> np.ndarray:
+    """The linear map theta (20,) -> force_residuals (4,)."""
+    out = np.zeros((4, N_PARAMS))
+    for i in range(N_PARAMS):
+        e = np.zeros(N_PARAMS)
+        e[i] = 1.0
+        out[:, i] = force_residuals(params, e, dof)
+    return out
+
+
+def mass_angle(along: float, across: float) -> tuple[float, float]:
+    """A trim given as mass-equivalents along and across the link -> (mass, angle in
+    (-pi/2, pi/2]): a negative mass is material removed."""
+    mass = float(np.hypot(along, across))
+    if along < 0.0 or (along == 0.0 and across < 0.0):
+        mass = -mass
+    angle = float(np.arctan(across / along)) if along != 0.0 else (np.pi / 2 if mass else 0.0)
+    return mass, angle
+
+
+def _trim(params: ModelParams, dof: int, x: np.ndarray, inertias: Sequence[float] = (0.0, 0.0)
+          ) -> np.ndarray:
+    """Parameter change of trims x = (along, across) of the coupler's then of link 3's
+    counter-mass (kg: mass times cos / sin of its angle off the link)."""
+    mc, ac = mass_angle(x[0], x[1])
+    ml, al = mass_angle(x[2], x[3])
+    return (counter_mass_change(params, dof, "coupler", mc, ac, inertias[0])
+            + counter_mass_change(params, dof, "link3", ml, al, inertias[1]))
+
+
+def solve_masses(params: ModelParams, theta: np.ndarray, dof: int) -> np.ndarray:
+    """Trims (along, across) of both counter-masses that zero the force residuals."""
+    return _masses_for(params, dof, force_residuals(params, theta, dof))
+
+
+def _masses_for(params: ModelParams, dof: int, r0: np.ndarray) -> np.ndarray:
+    # first guess from the linear map at small trims
+    basis = [force_residuals(params, _trim(params, dof, e), dof) for e in np.eye(4) * 1e-3]
+    x0, *_ = np.linalg.lstsq(np.stack(basis, 1) / 1e-3, -r0, rcond=None)
+    scale = max(float(np.max(np.abs(r0))), 1e-9)
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        return (r0 + force_residuals(params, _trim(params, dof, x), dof)) / scale
+
+    return least_squares(fun, x0, xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+
+
+def solve_inertias(params: ModelParams, theta: np.ndarray, dof: int, masses: np.ndarray,
+                   Y_moment: np.ndarray) -> np.ndarray:
+    """Extra CoM inertias (coupler, link3) that best cancel the moment rows ``Y_moment``."""
+    base = theta + _trim(params, dof, masses)
+    cols = np.stack([Y_moment @ _trim(params, dof, np.zeros(4), unit) for unit in
+                     ((1.0, 0.0), (0.0, 1.0))], axis=1)
+    sol, *_ = np.linalg.lstsq(cols, -(Y_moment @ base), rcond=None)
+    return sol
+
+
+def solve(params: ModelParams, theta: np.ndarray, dof: int, Y_moment: np.ndarray) -> np.ndarray:
+    """(along_c, across_c, I_c, along_l, across_l, I_l) for balanced parameters ``theta``."""
+    x = solve_masses(params, theta, dof)
+    inertia = solve_inertias(params, theta, dof, x, Y_moment)
+    return np.array([x[0], x[1], inertia[0], x[2], x[3], inertia[1]])
+
+
+def change_vector(params: ModelParams, dof: int, u: np.ndarray) -> np.ndarray:
+    """Parameter change (20,) of a solution u of :func:`solve`."""
+    return _trim(params, dof, np.array([u[0], u[1], u[3], u[4]]), (u[2], u[5]))
+
+
+def propagate(params: ModelParams, theta: np.ndarray, cov: np.ndarray, dof: int,
+              Y_moment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solution and its covariance (6, 6) from the parameters' covariance (20, 20).
+
+    The chain rule through what the solution depends on (the four force residuals, then the
+    moment rows), so that the directions the runs do not excite (large or undefined variance)
+    cannot leak in through numerical noise.
+    """
+    u0 = solve(params, theta, dof, Y_moment)
+    L = force_residual_matrix(params, dof)
+    r0 = L @ theta
+    x0 = np.array([u0[0], u0[1], u0[3], u0[4]])
+    h = 1e-7
+    dx_dr = np.zeros((4, 4))
+    for i in range(4):
+        e = np.zeros(4)
+        e[i] = h
+        up, dn = _masses_for(params, dof, r0 + e), _masses_for(params, dof, r0 - e)
+        dx_dr[:, i] = (up - dn) / (2 * h)
+    Jx = dx_dr @ L                                          # (4, 20)
+    T = np.zeros((N_PARAMS, 4))                             # d trim / d x
+    for i in range(4):
+        e = np.zeros(4)
+        e[i] = h
+        T[:, i] = (_trim(params, dof, x0 + e) - _trim(params, dof, x0 - e)) / (2 * h)
+    cols = np.stack([Y_moment @ _trim(params, dof, np.zeros(4), unit) for unit in
+                     ((1.0, 0.0), (0.0, 1.0))], axis=1)
+    JI = -np.linalg.pinv(cols) @ Y_moment @ (np.eye(N_PARAMS) + T @ Jx)  # (2, 20)
+    J = np.stack((Jx[0], Jx[1], JI[0], Jx[2], Jx[3], JI[1]))
+    return u0, J @ cov @ J.T
+
+
+def peaks(Y: np.ndarray, theta: np.ndarray) -> tuple[float, float]:
+    """Peak |F| and |Mz| of the reactions Y @ theta (Y: (n, 3, 20))."""
+    w = Y @ theta
+    return float(np.max(np.hypot(w[:, 0], w[:, 1]))), float(np.max(np.abs(w[:, 2])))
+
+
+def recommend_dof(params: ModelParams, dof: int, theta_bal: np.ndarray, cov_bal: np.ndarray,
+                  Y_runs: Sequence[np.ndarray], theta_unb: np.ndarray | None) -> DofRecommendation:
+    """Recommendation for four-bar ``dof`` from its balanced runs' regressors ``Y_runs``."""
+    Ym = np.concatenate([Y[:, 2, :] for Y in Y_runs])
+    u, cov_u = propagate(params, theta_bal, cov_bal, dof, Ym)
+    su = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
+    fb = params.four_bars[dof - 1]
+    changes = []
+    for k, (name, cm) in enumerate((("coupler", fb.coupler_cm), ("link3", fb.link3_cm))):
+        i = 3 * k
+        mass, angle = mass_angle(u[i], u[i + 1])
+        h = max(abs(mass), 1e-12)
+        g_mass = np.array([u[i], u[i + 1]]) / h * np.sign(mass or 1.0)
+        g_angle = np.array([-u[i + 1], u[i]]) / h**2
+        c2 = cov_u[i:i + 2, i:i + 2]
+        changes.append(CounterMassChange(
+            dof=dof, name=name, delta_mass_kg=mass,
+            sigma_kg=float(np.sqrt(max(g_mass @ c2 @ g_mass, 0.0))),
+            position_m=float(np.hypot(cm.position, cm.offset)), angle_deg=float(np.degrees(angle)),
+            sigma_angle_deg=float(np.degrees(np.sqrt(max(g_angle @ c2 @ g_angle, 0.0)))),
+            delta_inertia_kgm2=float(u[i + 2]), sigma_inertia_kgm2=float(su[i + 2])))
+    after = theta_bal + change_vector(params, dof, u)
+    fbf, mbf, faf, maf = 0.0, 0.0, 0.0, 0.0
+    fu, mu = (0.0, 0.0) if theta_unb is not None else (None, None)
+    for Y in Y_runs:
+        f, m = peaks(Y, theta_bal)
+        fbf, mbf = max(fbf, f), max(mbf, m)
+        f, m = peaks(Y, after)
+        faf, maf = max(faf, f), max(maf, m)
+        if theta_unb is not None:
+            f, m = peaks(Y, theta_unb)
+            fu, mu = max(fu, f), max(mu, m)  # type: ignore[type-var]
+    return DofRecommendation(dof=dof, changes=changes, force_before_n=fbf, moment_before_nm=mbf,
+                             force_after_n=faf, moment_after_nm=maf, unbalanced_force_n=fu,
+                             unbalanced_moment_nm=mu)
+
+
+def overlay(recommendations: Sequence[DofRecommendation], campaign: str) -> dict:
+    """The recommendation as an as-built overlay (``trim`` section, superb_kinematics.as_built)."""
+    trim: dict[str, dict[str, dict[str, float]]] = {}
+    for rec in recommendations:
+        trim[f"dof{rec.dof}"] = {
+            c.name: {"mass_kg": round(c.delta_mass_kg, 7), "angle_deg": round(c.angle_deg, 4),
+                     "inertia_kgm2": round(c.delta_inertia_kgm2, 9)} for c in rec.changes}
+    return {"name": f"recommended-{campaign}",
+            "description": f"counter-mass changes identified from campaign {campaign}",
+            "trim": trim}
