@@ -22,9 +22,14 @@ from superb_experiments.identification.estimation import (
 from superb_experiments.identification.recommendation import (
     DofRecommendation,
     force_residual_matrix,
+    force_residuals,
     recommend_dof,
 )
-from superb_experiments.identification.regressor import PARAMETERS, parameter_vector
+from superb_experiments.identification.regressor import (
+    PARAMETERS,
+    counter_mass_change,
+    parameter_vector,
+)
 
 DOFS = (1, 2)
 RESIDUAL_NAMES = ("coupler_along_kgm", "coupler_across_kgm", "link3_along_kgm",
@@ -58,6 +63,19 @@ class Identification:
                 "predicted_after": self.predicted_after}
 
 
+def mass_error_map(params: ModelParams, dof: int) -> np.ndarray:
+    """(2, 4): complex force residuals (Re, Im of coupler, link 3) -> the mass errors of the
+    coupler and link-3 counter-masses at their design positions that explain their along-link
+    parts (a counter-mass' mass error changes only those, exactly)."""
+    cols = np.stack([force_residuals(params, counter_mass_change(params, dof, name, 1.0, 0.0,
+                                                                   0.0), dof)
+                     for name in ("coupler", "link3")], axis=1)  # (4, 2)
+    along = cols[[0, 2]]  # Re parts
+    out = np.zeros((2, 4))
+    out[:, [0, 2]] = np.linalg.inv(along)
+    return out
+
+
 def _null_projection(est: Estimate, functional: np.ndarray) -> float:
     """Relative size of a linear functional's component along the unexcited directions."""
     n = np.linalg.norm(functional)
@@ -66,13 +84,35 @@ def _null_projection(est: Estimate, functional: np.ndarray) -> float:
     return float(np.max(np.abs(functional @ est.null_space)) / n)
 
 
-def _why_direction(v: np.ndarray, names: list[str]) -> str:
-    big = [names[i] for i in np.flatnonzero(np.abs(v) > 0.05)]
-    if big and all(n.endswith("J_kgm2") and ".dof" in n for n in big) \
-            and len({n.split(".")[1] for n in big}) == 1:
-        return ("an antiparallelogram's angles satisfy psi2 = theta + q + const, so the three "
-                "inertias of a four-bar act only through two combinations")
-    return f"{WHY_SINGLE_AXIS} it"
+def _explained_null_space(est: Estimate, have: set[tuple[int, str]]
+                          ) -> list[tuple[np.ndarray, str]]:
+    """An orthonormal basis of the unexcited directions, the known ones first with their
+    reason: per build and four-bar, psi2 = theta + q + const ties the three inertias (their
+    change by (+1, -1, +1) does nothing). The rest: what these single-axis runs leave open."""
+    N = est.null_space
+    if N.shape[1] == 0:
+        return []
+    Q, _ = np.linalg.qr(N)
+    known: list[np.ndarray] = []
+    for build in est.builds:
+        for dof in DOFS:
+            if (dof, build) not in have:
+                continue
+            v = np.zeros(len(est.names))
+            for group, sign in (("theta", 1.0), ("coupler", -1.0), ("link3", 1.0)):
+                v[est.names.index(f"{build}.dof{dof}.{group}.J_kgm2")] = sign
+            v /= np.linalg.norm(v)
+            if np.linalg.norm(v - Q @ (Q.T @ v)) < 1e-6:
+                known.append(v)
+    out = [(v, "an antiparallelogram's angles satisfy psi2 = theta + q + const, so the three "
+               "inertias of a four-bar act only through two combinations") for v in known]
+    if known:
+        K = np.stack(known, axis=1)
+        rest = Q - K @ np.linalg.lstsq(K, Q, rcond=None)[0]
+        U, sv, _ = np.linalg.svd(rest, full_matrices=False)
+        Q = U[:, sv > 1e-8]
+    out += [(Q[:, j], f"{WHY_SINGLE_AXIS} it") for j in range(Q.shape[1])]
+    return out
 
 
 def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
@@ -140,21 +180,29 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
             full[:, est.block("unbalanced")] = -L
             cov = full @ est.cov @ full.T
             design = L @ (nominal["balanced"] - nominal["unbalanced"])
+            error = L @ (theta["balanced"] - theta["unbalanced"]) - design
+            ok = [_null_projection(est, full[j]) < null_tolerance for j in range(4)]
             for j, rname in enumerate(RESIDUAL_NAMES):
-                if _null_projection(est, full[j]) < null_tolerance:
+                if ok[j]:
                     out.identified.append({
                         "parameter": f"counter_masses.dof{dof}.force_residual_error.{rname}",
-                        "value": float(L[j] @ (theta["balanced"] - theta["unbalanced"])
-                                       - design[j]),
-                        "sigma": float(np.sqrt(max(cov[j, j], 0.0)))})
+                        "value": float(error[j]), "sigma": float(np.sqrt(max(cov[j, j], 0.0)))})
+            if ok[0] and ok[2]:
+                # the same error as grams missing at each counter-mass' design position
+                M = mass_error_map(params, dof) @ np.diag(RESIDUAL_SIGNS)
+                cm_cov = M @ cov @ M.T
+                for j, name in enumerate(("coupler", "link3")):
+                    out.identified.append({
+                        "parameter": f"counter_masses.dof{dof}.{name}.mass_error_kg",
+                        "value": float(M[j] @ error),
+                        "sigma": float(np.sqrt(max(cm_cov[j, j], 0.0)))})
     if hidden:
         out.not_identifiable.append({
             "name": ", ".join(hidden),
             "why": "not identified on its own: each lies partly along the combinations below"})
-    for j in range(est.null_space.shape[1]):
-        v = est.null_space[:, j]
+    for v, why in _explained_null_space(est, have):
         out.not_identifiable.append({"name": f"combination {describe_direction(est.names, v)}",
-                                     "why": _why_direction(v, est.names)})
+                                     "why": why})
     # recommendations per DoF
     for dof in DOFS:
         label = f"counter-masses of DoF {dof}"
