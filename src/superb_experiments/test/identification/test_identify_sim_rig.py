@@ -1,0 +1,109 @@
+"""identify on the simulated rig (issue 15): a campaign on a rig built as ``as_built/thesis.yaml``
+(DoF 1's counter-masses too light, theta_j off, inertias off), ``identify`` on its bags alone,
+then the balanced run again on the same rig with the recommended overlay on top: the measured
+balanced force reduction of DoF 1 must reach 98 %.
+
+DoF 1 only, at 3.1 G (the largest acceleration the thesis could measure unbalanced), balanced
+and unbalanced: three runs in all, to keep the test's share of CI small.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rcl_interfaces.srv import GetParameters
+from superb_drivers.sim.as_built import load_rig_params
+from superb_experiments.analysis.campaign import analyze_campaign
+from superb_experiments.analysis.run import AnalysisOptions
+
+from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK, require_executables
+
+pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
+
+PLAN = """\
+campaign: {name}
+description: DoF 1 at 3.1 G on the as-built rig
+defaults: {{repetitions: 1, settle_time: 0.4, sample_rate: 1000.0}}
+runs:
+  - id: "dof1-3.1g-{{build}}"
+    matrix: {{build: [{builds}]}}
+    dof: 1
+    peak_tip_accel_g: 3.1
+"""
+#: the analysis' low-pass for the reductions: the rigid-body band of a 3.1 G move, not the
+#: simulated structural modes (91-108 Hz) nor most of the environmental vibration (5-150 Hz)
+LOWPASS_HZ = 20.0
+
+
+def _start_graph(ros_graph: Any, bags: Path, as_built: str) -> Any:
+    require_executables()
+    rig = ros_graph.start("superb_drivers", "sim_rig",
+                          ros_args=[*SIM_SLACK, "-p", f"as_built:={as_built}"])
+    for package, exe, args in (
+            ("superb_kinematics", "kinematics_node", []),
+            ("superb_experiments", "recorder", ["-p", f"bags_root:={bags}"]),
+            ("superb_experiments", "sequencer",
+             ["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={bags}", *SEQ_SLACK])):
+        if not any(p.name == exe and p.alive() for p in ros_graph.processes):
+            ros_graph.start(package, exe, ros_args=args)
+    return rig
+
+
+def _campaign(ros_graph: Any, tmp_path: Path, name: str, builds: str) -> None:
+    plan = tmp_path / f"{name}.yaml"
+    plan.write_text(PLAN.format(name=name, builds=builds))
+    out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
+                        "--retries", "1", "--wait-sequencer", "60", timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+
+
+def _sim_rig_parameters(ros_graph: Any) -> dict[str, str]:
+    client = ros_graph.node.create_client(GetParameters, "/sim_rig/get_parameters")
+    names = ["as_built", "as_built_name", "as_built_sha256"]
+    reply = ros_graph.call(client, GetParameters.Request(names=names), timeout=30.0)
+    return {n: v.string_value for n, v in zip(names, reply.values, strict=True)}
+
+
+def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: Path,
+                                                      tmp_path: Path) -> None:
+    rig = _start_graph(ros_graph, tmp_bags, "thesis")
+    _campaign(ros_graph, tmp_path, "asbuilt", "balanced, unbalanced")
+    # the run's as-built is exposed by name and hash (the plant's values stay in the plant)
+    shown = _sim_rig_parameters(ros_graph)
+    expected = load_rig_params("superb", "thesis")
+    assert shown == {"as_built": "thesis", "as_built_name": "thesis",
+                     "as_built_sha256": expected.sha256}
+
+    before = analyze_campaign(tmp_bags / "asbuilt", opts=AnalysisOptions(lowpass_hz=LOWPASS_HZ))
+    [red] = [r for r in before.reductions if r.dof == 1]
+    # the nominal model still predicts a balanced DoF 1; the as-built rig is not
+    assert red.model_force_reduction > 0.99
+    assert red.force_reduction < 0.97, red
+
+    overlay = tmp_path / "recommended.yaml"
+    out = ros_graph.run("superb_experiments", "identify", str(tmp_bags / "asbuilt"), "--json",
+                        "--write-overlay", str(overlay), timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    doc = json.loads(out.stdout)
+    changes = {c["name"]: c for c in doc["counter_masses"] if c["dof"] == 1}
+    assert set(changes) == {"coupler", "link3"}
+    # thesis.yaml made both DoF 1 counter-masses lighter (75 g and 140 g): identify asks to
+    # add to both, within 10 % or 2 sigma of what was taken away
+    for name, removed in (("coupler", 0.075), ("link3", 0.140)):
+        c = changes[name]
+        assert abs(c["delta_mass_kg"] - removed) <= max(0.1 * removed, 2 * c["sigma_kg"]), c
+    assert "dof1" in doc["predicted_after"]
+    assert any(i["name"] == "counter-masses of DoF 2" for i in doc["not_identifiable"])
+
+    # the same rig with the recommended change
+    rig.stop()
+    _start_graph(ros_graph, tmp_bags, f"thesis,{overlay}")
+    _campaign(ros_graph, tmp_path, "fixed", "balanced")
+    after = analyze_campaign(tmp_bags / "fixed", baseline=tmp_bags / "asbuilt",
+                             opts=AnalysisOptions(lowpass_hz=LOWPASS_HZ))
+    [red_after] = [r for r in after.reductions if r.dof == 1]
+    assert red_after.force_reduction >= 0.98, (red.force_reduction, red_after)
+    assert red_after.force_reduction > red.force_reduction
