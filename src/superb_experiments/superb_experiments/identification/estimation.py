@@ -7,7 +7,8 @@ deviations from the nominal model, so that what the runs do not excite stays nom
 so a moment row counts like a cell force) of every sample inside each run's analysis window,
 weighted by each channel's residual RMS (two passes).
 
-Identifiability: the columns are scaled to unit norm and decomposed (SVD). Singular values
+Identifiability: the columns are scaled to unit norm and decomposed (SVD, through the
+eigen-decomposition of the 40 x 40 normal matrix). Singular values
 below ``rcond`` times the largest span the directions the runs do not excite; a parameter is
 identified when it has (almost) no component along them (``null_tolerance``), else it is
 named with the unexcited combinations it is part of. Uncertainties: covariance sigma^2 (A^T
@@ -113,14 +114,20 @@ def estimate(rows: Sequence[RunRows], moment_arm: float, rcond: float = 1e-3,
         live = norms > 0.0
         As = np.zeros_like(A)
         As[:, live] = A[:, live] / norms[live]
-        U, s, Vt = np.linalg.svd(As, full_matrices=False)
+        # singular values and right vectors from the 40 x 40 normal matrix (the tall SVD
+        # costs seconds on a shared machine; cond <= 1 / rcond keeps the squares accurate)
+        # (einsum: no multi-threaded BLAS, which stalls on a loaded 2-core machine)
+        ev, V = np.linalg.eigh(np.einsum("ni,nj->ij", As, As))
+        order = np.argsort(ev)[::-1]
+        s = np.sqrt(np.clip(ev[order], 0.0, None))
+        Vt = V[:, order].T
         keep = s > rcond * s[0] if s.size and s[0] > 0 else np.zeros(s.size, bool)
         r = int(keep.sum())
-        Ur, sr, Vr = U[:, :r], s[:r], Vt[:r].T
-        xs = Vr @ ((Ur.T @ b) / sr)
+        sr, Vr = s[:r], Vt[:r].T
+        xs = Vr @ ((Vr.T @ np.einsum("ni,n->i", As, b)) / sr**2)
         sol = np.zeros(2 * N_PARAMS)
         sol[live] = xs[live] / norms[live]
-        res = b - A @ sol
+        res = b - np.einsum("ni,i->n", A, sol)
         # per channel residual RMS (in the weighted units), for the second pass
         per = res.reshape(-1, 3)
         rms = np.sqrt(np.mean(per**2, axis=0))
@@ -150,7 +157,7 @@ def estimate(rows: Sequence[RunRows], moment_arm: float, rcond: float = 1e-3,
     for j in range(N.shape[1]):
         v = np.where(live, N[:, j] / np.where(live, norms, 1.0), N[:, j])
         phys[:, j] = v / np.linalg.norm(v)
-    per_w = (b - A @ sol).reshape(-1, 3) / weights[None, :]
+    per_w = res.reshape(-1, 3) / weights[None, :]
     rms_ch = np.sqrt(np.mean(per_w**2, axis=0))
     names = [f"{bld}.{p}" for bld in BUILDS for p in PARAMETERS]
     return Estimate(

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import least_squares
 from superb_kinematics.kinematics import geometry
 from superb_kinematics.params import ModelParams
 
@@ -83,14 +83,20 @@ def force_residuals(params: ModelParams, theta: np.ndarray, dof: int) -> np.ndar
     return np.array([r_cp.real, r_cp.imag, r_cr.real, r_cr.imag])
 
 
-def force_residual_matrix(params: ModelParams, dof: int) -> np.ndarray:
-    """The linear map theta (20,) -> force_residuals (4,)."""
+@lru_cache(maxsize=16)
+def _force_residual_matrix(params: ModelParams, dof: int) -> np.ndarray:
     out = np.zeros((4, N_PARAMS))
     for i in range(N_PARAMS):
         e = np.zeros(N_PARAMS)
         e[i] = 1.0
         out[:, i] = force_residuals(params, e, dof)
+    out.setflags(write=False)
     return out
+
+
+def force_residual_matrix(params: ModelParams, dof: int) -> np.ndarray:
+    """The linear map theta (20,) -> force_residuals (4,)."""
+    return _force_residual_matrix(params, dof)
 
 
 def mass_angle(along: float, across: float) -> tuple[float, float]:
@@ -103,31 +109,79 @@ def mass_angle(along: float, across: float) -> tuple[float, float]:
     return mass, angle
 
 
+@lru_cache(maxsize=16)
+def _trim_basis(params: ModelParams, dof: int) -> np.ndarray:
+    """(2 counter-masses, 4, 20): parameter change per unit of (mass, mass cos a, mass sin a,
+    inertia) of a trim; ``counter_mass_change`` is linear in each of them."""
+    out = np.zeros((2, 4, N_PARAMS))
+    for k, name in enumerate(COUNTER_MASSES):
+        at0 = counter_mass_change(params, dof, name, 1.0, 0.0, 0.0)
+        at180 = counter_mass_change(params, dof, name, 1.0, np.pi, 0.0)
+        at90 = counter_mass_change(params, dof, name, 1.0, np.pi / 2, 0.0)
+        per_mass = 0.5 * (at0 + at180)
+        out[k] = (per_mass, 0.5 * (at0 - at180), at90 - per_mass,
+                  counter_mass_change(params, dof, name, 0.0, 0.0, 1.0))
+    return out
+
+
 def _trim(params: ModelParams, dof: int, x: np.ndarray, inertias: Sequence[float] = (0.0, 0.0)
           ) -> np.ndarray:
     """Parameter change of trims x = (along, across) of the coupler's then of link 3's
     counter-mass (kg: mass times cos / sin of its angle off the link)."""
-    mc, ac = mass_angle(x[0], x[1])
-    ml, al = mass_angle(x[2], x[3])
-    return (counter_mass_change(params, dof, "coupler", mc, ac, inertias[0])
-            + counter_mass_change(params, dof, "link3", ml, al, inertias[1]))
+    basis = _trim_basis(params, dof)
+    mc, _ = mass_angle(x[0], x[1])
+    ml, _ = mass_angle(x[2], x[3])
+    return (np.array([mc, x[0], x[1], inertias[0]]) @ basis[0]
+            + np.array([ml, x[2], x[3], inertias[1]]) @ basis[1])
 
 
 def solve_masses(params: ModelParams, theta: np.ndarray, dof: int) -> np.ndarray:
     """Trims (along, across) of both counter-masses that zero the force residuals."""
-    return _masses_for(params, dof, force_residuals(params, theta, dof))
+    return _masses_for(params, dof, force_residuals(params, theta, dof))[0]
 
 
-def _masses_for(params: ModelParams, dof: int, r0: np.ndarray) -> np.ndarray:
-    # first guess from the linear map at small trims
-    basis = [force_residuals(params, _trim(params, dof, e), dof) for e in np.eye(4) * 1e-3]
-    x0, *_ = np.linalg.lstsq(np.stack(basis, 1) / 1e-3, -r0, rcond=None)
-    scale = max(float(np.max(np.abs(r0))), 1e-9)
+def _masses_for(params: ModelParams, dof: int, r0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Trims for residuals ``r0``, and d trims / d r0 (4, 4) there."""
+    # the residuals are linear in (mass, along, across) of each trim: precomputed, the solve
+    # costs microseconds per evaluation
+    L = force_residual_matrix(params, dof)
+    B = np.einsum("rp,kcp->kcr", L, _trim_basis(params, dof))  # (2, 4, 4)
+    x0, *_ = np.linalg.lstsq(np.stack((B[0, 0] + B[0, 1], B[0, 2], B[1, 0] + B[1, 1], B[1, 2]),
+                                      1), -r0, rcond=None)
+    def residual(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals after trims x and their Jacobian (4, 4)."""
+        f, J = r0.copy(), np.zeros((4, 4))
+        for k in (0, 1):
+            al, ac = x[2 * k], x[2 * k + 1]
+            m, _ = mass_angle(al, ac)
+            f += m * B[k, 0] + al * B[k, 1] + ac * B[k, 2]
+            h = abs(m)
+            dm = np.sign(m) * np.array([al, ac]) / h if h > 0 else np.array([1.0, 0.0])
+            J[:, 2 * k:2 * k + 2] = np.outer(B[k, 0], dm) + B[k, 1:3].T
+        return f, J
 
-    def fun(x: np.ndarray) -> np.ndarray:
-        return (r0 + force_residuals(params, _trim(params, dof, x), dof)) / scale
-
-    return least_squares(fun, x0, xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+    # Gauss-Newton with step halving (the map is smooth away from a zero trim); where no exact
+    # solution exists it ends at the least-squares one
+    tol = 1e-13  # kg m: far below anything a load cell can see
+    x = x0.copy()
+    f, J = residual(x)
+    for _ in range(50):
+        if np.max(np.abs(f)) < tol:
+            break
+        step = np.linalg.lstsq(J, -f, rcond=None)[0]
+        for _half in range(12):
+            fn, Jn = residual(x + step)
+            if fn @ fn < f @ f:
+                break
+            step *= 0.5
+        else:
+            break  # no descent left: the least-squares point
+        x = x + step
+        gain = f @ f - fn @ fn
+        f, J = fn, Jn
+        if gain <= 1e-12 * (f @ f):
+            break
+    return x, -np.linalg.pinv(J)
 
 
 def solve_inertias(params: ModelParams, theta: np.ndarray, dof: int, masses: np.ndarray,
@@ -164,13 +218,8 @@ def propagate(params: ModelParams, theta: np.ndarray, cov: np.ndarray, dof: int,
     L = force_residual_matrix(params, dof)
     r0 = L @ theta
     x0 = np.array([u0[0], u0[1], u0[3], u0[4]])
+    _, dx_dr = _masses_for(params, dof, r0)
     h = 1e-7
-    dx_dr = np.zeros((4, 4))
-    for i in range(4):
-        e = np.zeros(4)
-        e[i] = h
-        up, dn = _masses_for(params, dof, r0 + e), _masses_for(params, dof, r0 - e)
-        dx_dr[:, i] = (up - dn) / (2 * h)
     Jx = dx_dr @ L                                          # (4, 20)
     T = np.zeros((N_PARAMS, 4))                             # d trim / d x
     for i in range(4):

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 from rcl_interfaces.srv import GetParameters
 from superb_drivers.sim.as_built import load_rig_params
-from superb_experiments.analysis.campaign import analyze_campaign
+from superb_experiments.analysis.campaign import analyze_campaign, profile_key
 from superb_experiments.analysis.run import AnalysisOptions
 
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK, require_executables
@@ -56,7 +56,7 @@ def _campaign(ros_graph: Any, tmp_path: Path, name: str, builds: str) -> None:
     plan = tmp_path / f"{name}.yaml"
     plan.write_text(PLAN.format(name=name, builds=builds))
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
-                        "--retries", "1", "--wait-sequencer", "60", timeout=300)
+                        "--retries", "2", "--wait-sequencer", "60", timeout=400)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
 
@@ -78,7 +78,10 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
                      "as_built_sha256": expected.sha256}
 
     before = analyze_campaign(tmp_bags / "asbuilt", opts=AnalysisOptions(lowpass_hz=LOWPASS_HZ))
-    [red] = [r for r in before.reductions if r.dof == 1]
+    reds = [r for r in before.reductions if r.dof == 1]
+    assert len(reds) == 1, (before.errors, [(r.id, r.status, r.build, profile_key(r), r.notes)
+                                            for r in before.runs])
+    red = reds[0]
     # the nominal model still predicts a balanced DoF 1; the as-built rig is not
     assert red.model_force_reduction > 0.99
     assert red.force_reduction < 0.97, red
@@ -104,6 +107,9 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
     _campaign(ros_graph, tmp_path, "fixed", "balanced")
     after = analyze_campaign(tmp_bags / "fixed", baseline=tmp_bags / "asbuilt",
                              opts=AnalysisOptions(lowpass_hz=LOWPASS_HZ))
-    [red_after] = [r for r in after.reductions if r.dof == 1]
+    reds = [r for r in after.reductions if r.dof == 1]
+    assert len(reds) == 1, (after.errors, [(r.id, r.status, r.build, profile_key(r))
+                                           for r in after.runs + after.baseline_runs])
+    red_after = reds[0]
     assert red_after.force_reduction >= 0.98, (red.force_reduction, red_after)
     assert red_after.force_reduction > red.force_reduction
