@@ -270,21 +270,24 @@ def canonical_text(overlays: Sequence[Mapping[str, Any]]) -> str:
     return yaml.safe_dump([dict(o) for o in overlays], sort_keys=True, default_flow_style=False)
 
 
-def parse_as_built_list(value: str | Sequence[str] | None) -> list[str]:
+def parse_as_built_list(value: str | Path | Sequence[str | Path] | None) -> list[str]:
     """``"thesis,fix.yaml"``, ``["thesis", "fix.yaml"]``, ``""``/``"none"``/None -> names."""
     if value is None:
         return []
-    items = value.split(",") if isinstance(value, str) else list(value)
+    if isinstance(value, Path):
+        value = str(value)
+    items = value.split(",") if isinstance(value, str) else [str(v) for v in value]
     items = [str(v).strip() for v in items if str(v).strip()]
     return [] if items in ([NOMINAL], ["none"]) else items
 
 
-def load_as_built(overlays: str | Sequence[str | Path] | None, base: str | Path = "superb",
+def load_as_built(overlays: str | Path | Sequence[str | Path] | None,
+                  base: str | Path = "superb",
                   counter_mass_reading: str = "corrected", folders: Sequence[Any] = ()
                   ) -> AsBuilt:
     """``base`` with ``overlays`` (names shipped in ``folders``, or paths, or a comma-separated
     string of them) applied in order; empty/None/"none": the nominal set, unchanged."""
-    names = parse_as_built_list(overlays if not isinstance(overlays, Path) else str(overlays))
+    names = parse_as_built_list(overlays)
     data, base_key = _base_data(base)
     if not names:
         params = params_from_dict(data, counter_mass_reading, source=f"nominal:{base_key}")

@@ -49,7 +49,7 @@ class Identification:
     identified: list[dict[str, Any]] = field(default_factory=list)
     not_identifiable: list[dict[str, str]] = field(default_factory=list)
     recommendations: list[DofRecommendation] = field(default_factory=list)
-    predicted_after: dict[str, dict[str, float]] = field(default_factory=dict)
+    predicted_after: dict[str, dict[str, float | None]] = field(default_factory=dict)
     runs: list[str] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:

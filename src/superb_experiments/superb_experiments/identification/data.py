@@ -95,8 +95,8 @@ def select_runs(params: ModelParams, result: CampaignResult,
             runs.append(run_rows(params, r, cutoff_hz))
         except ValueError as err:
             left.append({"name": f"run {r.id}", "why": str(err)})
-    for err in result.errors:
-        left.append({"name": "bag", "why": f"not readable: {err}"})
+    for message in result.errors:
+        left.append({"name": "bag", "why": f"not readable: {message}"})
     return CampaignData(runs=runs, statements=left, analysis=result)
 
 
