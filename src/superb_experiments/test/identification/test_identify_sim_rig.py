@@ -63,7 +63,7 @@ def _campaign(ros_graph: Any, tmp_path: Path, name: str, builds: str) -> None:
 def _sim_rig_parameters(ros_graph: Any) -> dict[str, str]:
     client = ros_graph.node.create_client(GetParameters, "/sim_rig/get_parameters")
     names = ["as_built", "as_built_name", "as_built_sha256"]
-    reply = ros_graph.call(client, GetParameters.Request(names=names), timeout=30.0)
+    reply = ros_graph.call(client, GetParameters.Request(names=names), timeout=60.0)
     return {n: v.string_value for n, v in zip(names, reply.values, strict=True)}
 
 
@@ -104,6 +104,10 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
     # the same rig with the recommended change
     rig.stop()
     _start_graph(ros_graph, tmp_bags, f"thesis,{overlay}")
+    # (waits for the new sim_rig to answer before the campaign sets its build)
+    shown = _sim_rig_parameters(ros_graph)
+    assert shown["as_built_name"] == "thesis+recommended-asbuilt"
+    assert shown["as_built_sha256"] not in ("", expected.sha256)
     _campaign(ros_graph, tmp_path, "fixed", "balanced")
     after = analyze_campaign(tmp_bags / "fixed", baseline=tmp_bags / "asbuilt",
                              opts=AnalysisOptions(lowpass_hz=LOWPASS_HZ))
@@ -111,5 +115,11 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
     assert len(reds) == 1, (after.errors, [(r.id, r.status, r.build, profile_key(r))
                                            for r in after.runs + after.baseline_runs])
     red_after = reds[0]
+    # (the figures, shown with -s or when a check fails)
+    print(f"DoF 1 measured force reduction {red.force_reduction:.4f} -> "
+          f"{red_after.force_reduction:.4f}, moment {red.moment_reduction:.4f} -> "
+          f"{red_after.moment_reduction:.4f}; recommended "
+          + ", ".join(f"{n} {c['delta_mass_kg'] * 1e3:+.1f} +- {c['sigma_kg'] * 1e3:.1f} g at "
+                      f"{c['angle_deg']:+.1f} deg" for n, c in changes.items()))
     assert red_after.force_reduction >= 0.98, (red.force_reduction, red_after)
     assert red_after.force_reduction > red.force_reduction
