@@ -31,6 +31,7 @@ setup(
             "sequencer = superb_experiments.sequencing.node:main",
             "run_experiment = superb_experiments.sequencing.run_experiment:main",
             "campaign = superb_experiments.sequencing.run_campaign:main",
+            "identify = superb_experiments.identification.cli:main",
         ],
     },
 )
