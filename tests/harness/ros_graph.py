@@ -13,7 +13,7 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -125,10 +125,12 @@ class RosGraph:
         ros_args: list[str] | None = None,
         name: str | None = None,
         extra_env: dict[str, str] | None = None,
+        prefix: Sequence[str] = (),
     ) -> ManagedProcess:
-        """Start ``ros2 run package executable args`` (plus ``--ros-args ros_args``)."""
+        """Start ``ros2 run package executable args`` (plus ``--ros-args ros_args``);
+        ``prefix`` goes before the command (e.g. ``ip netns exec NAME``, tests/harness/netns.py)."""
         exe = resolve_executable(package, executable)
-        cmd = [str(exe), *args]
+        cmd = [*prefix, str(exe), *args]
         if ros_args:
             cmd += ["--ros-args", *ros_args]
         label = name or executable
@@ -144,13 +146,13 @@ class RosGraph:
         self.processes.append(proc)
         return proc
 
-    def run(self, package: str, executable: str, *args: str, timeout: float = 60.0
-            ) -> subprocess.CompletedProcess:
+    def run(self, package: str, executable: str, *args: str, timeout: float = 60.0,
+            prefix: Sequence[str] = ()) -> subprocess.CompletedProcess:
         """Run an executable to completion on this graph's domain, capturing its output."""
         exe = resolve_executable(package, executable)
         return subprocess.run(
-            [str(exe), *args], env=self.env, capture_output=True, text=True, timeout=timeout,
-            stdin=subprocess.DEVNULL,
+            [*prefix, str(exe), *args], env=self.env, capture_output=True, text=True,
+            timeout=timeout, stdin=subprocess.DEVNULL,
         )
 
     # --- the test's own node ---------------------------------------------------------------------

@@ -7,6 +7,7 @@ simulated rig on a loaded 2-core machine (docs/testing.md).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +35,15 @@ def require_executables() -> None:
             pytest.skip(f"executable {package}/{exe} not built yet")
 
 
-def start_sim_graph(ros_graph: Any, bags: Path) -> None:
-    """Start the four processes of the simulated rig graph on the test's domain."""
+def start_sim_graph(ros_graph: Any, bags: Path, rig_prefix: Sequence[str] = (),
+                    lab_prefix: Sequence[str] = ()) -> None:
+    """Start the four processes of the simulated rig graph on the test's domain: sim_rig with
+    ``rig_prefix``, the others with ``lab_prefix`` (two hosts: tests/harness/netns.py)."""
     require_executables()
-    ros_graph.start("superb_drivers", "sim_rig", ros_args=SIM_SLACK)
-    ros_graph.start("superb_kinematics", "kinematics_node")
-    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"])
+    ros_graph.start("superb_drivers", "sim_rig", ros_args=SIM_SLACK, prefix=rig_prefix)
+    ros_graph.start("superb_kinematics", "kinematics_node", prefix=lab_prefix)
+    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"],
+                    prefix=lab_prefix)
     ros_graph.start("superb_experiments", "sequencer",
                     ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={bags}",
-                              *SEQ_SLACK])
+                              *SEQ_SLACK], prefix=lab_prefix)

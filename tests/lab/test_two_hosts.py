@@ -1,0 +1,312 @@
+"""The rig and the lab on two hosts: experiments over DDS across a link (docs/lab-network.md).
+
+Two network namespaces joined by a veth link stand for two machines (tests/harness/netns.py):
+the rig host runs sim_rig; the lab host runs kinematics_node, recorder, sequencer and, for each
+case, run_experiment. Discovery is ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` on a private
+``ROS_DOMAIN_ID``. The test's own node sits on the rig host, where it sees what the rig does
+while the lab is out of reach. One namespace pair and one graph serve every case, in order: a
+run across the link, a run with delay and loss (netem), a partition shorter than the watchdogs
+(the run completes, nothing lost), a partition longer than them (the run aborts "drive_node
+lost", the bag is closed with the reason, the rig finishes its profile and ends at rest).
+
+Here rather than in a package's test/: the subject is the deployment of three packages' nodes
+on two machines, not one package.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import re
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.harness.netns import NetnsUnavailable, TwoHosts, missing_prerequisite
+from tests.harness.ros_graph import (
+    ManagedProcess,
+    RosGraph,
+    allocate_domain_id,
+    graph_environment,
+    resolve_executable,
+)
+from tests.harness.sim_graph import SEQ_SLACK, require_executables, start_sim_graph
+
+pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
+
+ROOT = Path(__file__).resolve().parents[2]
+REQUIRED = ("/loadcell/blocks", "/joint_states", "/drive/state", "/end_effector_state",
+            "/experiment/metadata")
+#: the sequencer's drive/state watchdog in this graph (sim_graph.SEQ_SLACK)
+DRIVE_TIMEOUT = float(SEQ_SLACK[SEQ_SLACK.index("-p") + 1].split(":=")[1])
+SHORT_PARTITION = 0.5  # s, a third of DRIVE_TIMEOUT and the load-cell watchdog
+LONG_PARTITION = 3.0   # s, well beyond them
+#: a slow profile on DoF 2 (thesis poses, 0.25 rad/s): 2.5 s, longer than the watchdog, shorter
+#: than the long partition, so the lab gives up mid-profile and the rig finishes it alone
+SLOW_PROFILE = ["--dof", "2", "--max-velocity", "0.25", "--settle", "0.3"]
+GOAL_Q2 = -2.48506621  # rad, actuator_2 at the thesis goal pose of DoF 2 (planner)
+
+
+@dataclass
+class Lab:
+    """The two hosts, the graph on them and what the rig-side test node receives."""
+
+    hosts: TwoHosts
+    graph: RosGraph
+    bags: Path
+    drive: list[Any] = field(default_factory=list)   # (monotonic receive time, DriveState)
+    joint_stamps: list[float] = field(default_factory=list)  # joint_states as seen on the rig
+    status: list[str] = field(default_factory=lambda: [""])  # experiment/status states
+    runs: itertools.count = field(default_factory=itertools.count)
+
+    def latest(self) -> Any:
+        return self.drive[-1][1]
+
+    def start_experiment(self, *args: str, run_id: str) -> ManagedProcess:
+        """run_experiment on the lab host, as a process of its own (exit code = outcome)."""
+        exe = resolve_executable("superb_experiments", "run_experiment")
+        log_path = self.graph.log_dir / f"run-{next(self.runs):02d}-{run_id}.log"
+        with open(log_path, "wb") as log:
+            popen = subprocess.Popen(
+                [*self.hosts.lab.prefix(), str(exe), "--campaign", "lab", "--run-id", run_id,
+                 "--wait-sequencer", "60", "--timeout", "120", *args],
+                stdout=log, stderr=subprocess.STDOUT, env=self.graph.env,
+                start_new_session=True, stdin=subprocess.DEVNULL)
+        return ManagedProcess(run_id, popen, log_path)
+
+    def finish(self, proc: ManagedProcess, timeout: float = 150.0) -> tuple[int, str]:
+        """Wait for run_experiment (spinning the test node) and return (exit code, output)."""
+        try:
+            self.graph.wait_until(lambda: not proc.alive(), timeout, f"run_experiment {proc.name}")
+        finally:
+            proc.stop()
+        return proc.popen.returncode, proc.log_text()
+
+    def run(self, *args: str, run_id: str) -> tuple[int, str]:
+        return self.finish(self.start_experiment(*args, run_id=run_id))
+
+    def at_rest(self) -> bool:
+        state = self.latest()
+        return (not state.running_profile and all(abs(a.velocity) < 0.01 for a in state.axes))
+
+
+
+def bag_of(output: str) -> Path:
+    paths = re.findall(r"bag: (\S+)", output)
+    assert len(paths) == 1, f"one bag expected in the output of run_experiment:\n{output}"
+    return Path(paths[0])
+
+
+def cdr_stamp(data: bytes) -> float:
+    """header.stamp of a serialized message that starts with a std_msgs/Header (CDR: 4 bytes of
+    encapsulation, then int32 sec and uint32 nanosec)."""
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec + 1e-9 * nsec
+
+
+def check_gap_free(lab: Lab, bag: Path, expect_reason: str) -> dict[str, Any]:
+    """The bag holds every load-cell block (contiguous sample indices, no DAQ gap) and every
+    joint_states message the rig host saw published while it recorded; returns figures."""
+    from superb_experiments.bagio import open_run
+
+    with open_run(bag, required_topics=REQUIRED) as reader:
+        meta = reader.run_metadata
+        blocks = [m for _t, m in reader.read("/loadcell/blocks")]
+        js = [stamp(m) for _t, m in reader.read("/joint_states")]
+        lost_sync = [int(m.lost_sync_cycles) for _t, m in reader.read("/drive/state")]
+    assert meta["stop_reason"] == expect_reason
+    assert sum(int(b.gap_before) for b in blocks) == 0
+    for a, b in itertools.pairwise(blocks):  # contiguous: no block lost on the way either
+        assert b.first_sample_index == a.first_sample_index + a.sample_count
+    assert len(blocks) >= 50 and len(lost_sync) >= 10
+    # joint_states: the rig's own series has holes on a loaded machine (late SYNC cycles
+    # skipped, feedback missing for a cycle); what matters is that none is added on the way
+    seen_on_rig = [t for t in lab.joint_stamps if js[0] <= t <= js[-1]]
+    assert len(seen_on_rig) > 100, "the rig-side node saw too few joint_states"
+    missing = sorted(set(seen_on_rig) - set(js))
+    assert not missing, (f"{len(missing)} of {len(seen_on_rig)} joint_states lost on the way, "
+                         f"first at {missing[0]:.3f}")
+    return {"blocks": len(blocks), "joint_states": len(js),
+            "max_joint_state_step_s": round(max(b - a for a, b in itertools.pairwise(js)), 3),
+            "rig_lost_sync_cycles": max(lost_sync) - min(lost_sync)}
+
+
+def stamp(msg: Any) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
+    reason = missing_prerequisite()
+    if reason:
+        pytest.skip(f"two hosts need network namespaces: {reason}")
+    require_executables()
+    hosts = TwoHosts()
+    try:
+        hosts.create()
+    except NetnsUnavailable as exc:
+        pytest.skip(f"two hosts need network namespaces: {exc}")
+    bags = tmp_path_factory.mktemp("lab") / "bags"
+    bags.mkdir()
+    log_dir = ROOT / "log" / "tests" / "tests_lab_test_two_hosts"
+    (log_dir / "ros").mkdir(parents=True, exist_ok=True)
+    domain = allocate_domain_id()
+    env = graph_environment(domain, log_dir)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    graph = RosGraph(domain_id=domain, log_dir=log_dir, env=env)
+    saved_range = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    try:
+        start_sim_graph(graph, bags, rig_prefix=hosts.rig.prefix(),
+                        lab_prefix=hosts.lab.prefix())
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # read when the node is made
+        with hosts.rig.entered():
+            from rclpy.qos import QoSProfile
+            from sensor_msgs.msg import JointState
+
+            from superb_msgs.msg import DriveState, ExperimentStatus
+
+            lab = Lab(hosts, graph, bags)
+            node = graph.node  # its DDS participant lives on the rig host
+            node.create_subscription(
+                DriveState, "drive/state",
+                lambda m: lab.drive.append((time.monotonic(), m)), 50)
+            node.create_subscription(ExperimentStatus, "experiment/status",
+                                     lambda m: lab.status.append(m.state), 50)
+            # raw: only the stamp is read (250 Hz); deep enough that this node loses nothing
+            node.create_subscription(JointState, "joint_states",
+                                     lambda d: lab.joint_stamps.append(cdr_stamp(d)),
+                                     QoSProfile(depth=5000), raw=True)
+            graph.wait_until(lambda: len(lab.drive) >= 3, 90, "drive/state on the rig host")
+            # the sequencer on the lab host is discovered across the link
+            graph.wait_until(lambda: node.count_publishers("/experiment/status") > 0, 60,
+                             "the lab host's sequencer (experiment/status) seen from the rig")
+            yield lab
+    finally:
+        if saved_range is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved_range
+        try:
+            hosts.heal()
+            hosts.clear_shaping()
+        except NetnsUnavailable:
+            pass
+        graph.close()
+        hosts.close()
+
+
+@pytest.fixture
+def case(lab: Lab, request: pytest.FixtureRequest) -> Iterator[Lab]:
+    """One case on the shared graph; the logs of every process when it failed.
+
+    A drive fault left by an earlier case is reset first, as the operator would (the simulated
+    drives fault on their RPDO deadline when a loaded machine starves the SYNC producer)."""
+    faulted = [a.joint_name for a in lab.latest().axes if a.fault]
+    if faulted:
+        from superb_msgs.srv import DriveCommand
+
+        print(f"resetting the drive fault of {faulted} left before this case")
+        client = lab.graph.node.create_client(DriveCommand, "drive/command")
+        lab.graph.call(client, DriveCommand.Request(command=DriveCommand.Request.FAULT_RESET))
+        lab.graph.wait_until(lambda: not any(a.fault for a in lab.latest().axes), 10,
+                             "the drive fault reset")
+    yield lab
+    report = getattr(request.node, "rep_call", None)
+    if report is not None and report.failed:
+        sys.stderr.write(f"\n===== logs of the two-host graph (domain {lab.graph.domain_id}) "
+                         "=====\n" + lab.graph.logs() + "\n")
+
+
+def test_experiment_across_the_link(case: Lab) -> None:
+    before = case.hosts.lab.counters()
+    code, out = case.run("--dof", "2", "--accel-g", "1.6", "--settle", "0.3", run_id="across")
+    assert code == 0, out
+    figures = check_gap_free(case, bag_of(out), "completed")
+    after = case.hosts.lab.counters()
+    rx = after["rx_bytes"] - before["rx_bytes"]
+    print(f"across: {figures}, lab host received {rx} B over the link")
+    # the rig's data reached the lab host through the veth, not a shared-memory shortcut
+    # between the namespaces: at least the load-cell blocks' worth of bytes crossed it
+    assert rx > figures["blocks"] * 1000
+
+
+def test_delay_and_loss(case: Lab) -> None:
+    missing = case.hosts.netem_missing()
+    if missing:
+        pytest.skip(missing)
+    case.hosts.shape(delay_ms=2.0, jitter_ms=1.0, loss_pct=2.0)
+    try:
+        code, out = case.run("--dof", "2", "--accel-g", "1.6", "--settle", "0.3",
+                             run_id="delay-loss")
+    finally:
+        case.hosts.clear_shaping()
+    assert code == 0, out
+    print(f"delay and loss: {check_gap_free(case, bag_of(out), 'completed')}")
+
+
+def partition_while_running(case: Lab, seconds: float, run_id: str) -> tuple[Any, list[Any]]:
+    """Start the slow profile, cut the link once the rig runs it, heal after ``seconds``;
+    returns the run_experiment process and the drive states the rig published meanwhile."""
+    proc = case.start_experiment(*SLOW_PROFILE, run_id=run_id)
+    try:
+        case.graph.wait_until(lambda: not proc.alive() or (
+            case.status[-1] == "RUNNING" and case.latest().running_profile), 120,
+            "the profile running on the rig")
+        assert proc.alive(), f"the run ended before its profile:\n{proc.log_text()}"
+        n = len(case.drive)
+        case.hosts.partition()
+        cut = time.monotonic()
+        try:
+            case.graph.spin_for(seconds)  # the partition's length is the case's input
+        finally:
+            case.hosts.heal()
+        print(f"{run_id}: link down {time.monotonic() - cut:.2f} s")
+        return proc, [m for t, m in case.drive[n:] if t <= cut + seconds]
+    except BaseException:
+        proc.stop()
+        raise
+
+
+def test_partition_shorter_than_the_watchdogs_loses_nothing(case: Lab) -> None:
+    assert SHORT_PARTITION < DRIVE_TIMEOUT
+    proc, _during = partition_while_running(case, SHORT_PARTITION, "short-partition")
+    code, out = case.finish(proc)
+    assert code == 0, out
+    print(f"short partition: {check_gap_free(case, bag_of(out), 'completed')}")
+
+
+def test_partition_longer_than_the_watchdogs_aborts(case: Lab) -> None:
+    proc, during = partition_while_running(case, LONG_PARTITION, "long-partition")
+    code, out = case.finish(proc)
+    # the lab side: aborted with the reason, the bag closed with it
+    assert code == 1, out
+    assert "aborted: drive_node lost" in out, out
+    from superb_experiments.bagio import open_run
+
+    with open_run(bag_of(out)) as reader:
+        reason = reader.run_metadata["stop_reason"]
+    assert reason.startswith("aborted: drive_node lost"), reason
+    # the rig side alone: it ran the profile it was given to its end and held the goal pose
+    assert during, "no drive/state on the rig host during the partition"
+    ran = [m for m in during if m.running_profile]
+    assert ran, "the profile had ended before the link was cut"
+    last = during[-1]
+    print("long partition, rig side: running for", len(ran), "of", len(during),
+          "drive states; last:", [(a.state, round(a.position, 4), round(a.velocity, 4))
+                                  for a in last.axes])
+    assert not last.running_profile, "the profile was still running when the link came back"
+    assert last.axes[1].position == pytest.approx(GOAL_Q2, abs=0.01)
+    assert all(not a.fault for m in during for a in m.axes)
+    # after the link is back: at rest, no fault, no profile
+    case.graph.wait_until(case.at_rest, 10, "the rig at rest after the partition")
+    n = len(case.drive)
+    case.graph.wait_until(lambda: len(case.drive) > n + 40, 10, "2 s more of drive/state")
+    print("after the partition:", [(a.state, a.enabled) for a in case.latest().axes])
+    assert case.at_rest() and not any(a.fault for a in case.latest().axes)
