@@ -56,6 +56,7 @@ export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export CMAKE_PREFIX_PATH="$VENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export COLCON_LOG_PATH="$ROOT/log/colcon"
 export PYTHONDONTWRITEBYTECODE=1
+mkdir -p log  # also when the venv step above was skipped (a fresh worktree sharing a venv)
 colcon build --base-paths src --build-base build --install-base install --symlink-install \
   --event-handlers console_cohesion- summary+ status- \
   --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \

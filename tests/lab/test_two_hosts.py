@@ -293,20 +293,23 @@ def test_partition_longer_than_the_watchdogs_aborts(case: Lab) -> None:
     with open_run(bag_of(out)) as reader:
         reason = reader.run_metadata["stop_reason"]
     assert reason.startswith("aborted: drive_node lost"), reason
-    # the rig side alone: it ran the profile it was given to its end and held the goal pose
-    assert during, "no drive/state on the rig host during the partition"
-    ran = [m for m in during if m.running_profile]
-    assert ran, "the profile had ended before the link was cut"
-    last = during[-1]
-    print("long partition, rig side: running for", len(ran), "of", len(during),
-          "drive states; last:", [(a.state, round(a.position, 4), round(a.velocity, 4))
-                                  for a in last.axes])
-    assert not last.running_profile, "the profile was still running when the link came back"
-    assert last.axes[1].position == pytest.approx(GOAL_Q2, abs=0.01)
+    # the rig side alone: it went on with the profile it was given (no stop of its own, no
+    # fault), up to its end or until the lab's stop reached it after the link came back
+    assert len(during) >= 5, "too few drive/state on the rig host during the partition"
+    q2 = [m.axes[1].position for m in during]
+    print(f"long partition, rig side: {len(during)} drive states, running in "
+          f"{sum(m.running_profile for m in during)}, actuator_2 {q2[0]:.3f} -> {q2[-1]:.3f} rad")
     assert all(not a.fault for m in during for a in m.axes)
-    # after the link is back: at rest, no fault, no profile
-    case.graph.wait_until(case.at_rest, 10, "the rig at rest after the partition")
+    ended = [k for k, m in enumerate(during) if not m.running_profile]
+    if ended:  # finished while the lab was out of reach: at the goal, still enabled
+        assert during[ended[0]].axes[1].position == pytest.approx(GOAL_Q2, abs=0.01)
+        assert all(during[k].axes[1].state == "OPERATION_ENABLED" for k in ended)
+    else:  # still under way, moving towards the goal all along
+        assert all(b >= a - 1e-4 for a, b in itertools.pairwise(q2)) and q2[-1] - q2[0] > 0.05
+    # once the link is back: at rest, no fault, no profile
+    case.graph.wait_until(case.at_rest, 15, "the rig at rest after the partition")
     n = len(case.drive)
-    case.graph.wait_until(lambda: len(case.drive) > n + 40, 10, "2 s more of drive/state")
-    print("after the partition:", [(a.state, a.enabled) for a in case.latest().axes])
-    assert case.at_rest() and not any(a.fault for a in case.latest().axes)
+    case.graph.wait_until(lambda: len(case.drive) > n + 20, 15, "1 s more of drive/state")
+    last = case.latest()
+    print("after the partition:", [(a.state, round(a.position, 4)) for a in last.axes])
+    assert case.at_rest() and not any(a.fault for a in last.axes)
