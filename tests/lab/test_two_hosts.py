@@ -22,13 +22,14 @@ import struct
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from superb_common import spin_for
 from tests.harness.netns import NetnsUnavailable, TwoHosts, missing_prerequisite
 from tests.harness.ros_graph import (
     ManagedProcess,
@@ -36,6 +37,7 @@ from tests.harness.ros_graph import (
     allocate_domain_id,
     graph_environment,
     resolve_executable,
+    wait_until,
 )
 from tests.harness.sim_graph import SEQ_SLACK, require_executables, start_sim_graph
 
@@ -65,6 +67,24 @@ class Lab:
     joint_stamps: list[float] = field(default_factory=list)  # joint_states as seen on the rig
     status: list[str] = field(default_factory=lambda: [""])  # experiment/status states
     runs: itertools.count = field(default_factory=itertools.count)
+    runner: Any = None  # superb_common.NodeRunner of the rig-side node (EventsExecutor)
+    node: Any = None
+
+    def spin_for(self, seconds: float) -> None:
+        spin_for(self.runner.executor, seconds)
+
+    def wait_until(self, condition: Callable[[], Any], timeout: float, what: str) -> Any:
+        """Spin the rig-side node until ``condition()`` holds; fail at once if a node of the
+        graph died (run_experiment is not one of them: its exit code is the outcome)."""
+
+        def check() -> Any:
+            dead = [p for p in self.graph.processes if not p.alive()]
+            if dead:
+                raise AssertionError(f"{dead[0].name} exited with {dead[0].popen.returncode} "
+                                     f"while waiting for {what}:\n{dead[0].log_text()[-3000:]}")
+            return condition()
+
+        return wait_until(check, timeout, what, self.spin_for)
 
     def latest(self) -> Any:
         return self.drive[-1][1]
@@ -84,7 +104,7 @@ class Lab:
     def finish(self, proc: ManagedProcess, timeout: float = 150.0) -> tuple[int, str]:
         """Wait for run_experiment (spinning the test node) and return (exit code, output)."""
         try:
-            self.graph.wait_until(lambda: not proc.alive(), timeout, f"run_experiment {proc.name}")
+            self.wait_until(lambda: not proc.alive(), timeout, f"run_experiment {proc.name}")
         finally:
             proc.stop()
         return proc.popen.returncode, proc.log_text()
@@ -162,31 +182,39 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
     graph = RosGraph(domain_id=domain, log_dir=log_dir, env=env)
     saved_range = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    lab: Lab | None = None
     try:
         start_sim_graph(graph, bags, rig_prefix=hosts.rig.prefix(),
                         lab_prefix=hosts.lab.prefix())
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # read when the node is made
         with hosts.rig.entered():
+            from rclpy.node import Node
             from rclpy.qos import QoSProfile
             from sensor_msgs.msg import JointState
 
+            from superb_common import NodeRunner
             from superb_msgs.msg import DriveState, ExperimentStatus
 
             lab = Lab(hosts, graph, bags)
-            node = graph.node  # its DDS participant lives on the rig host
+            # the rig-side node, created (with its DDS participant) on the rig host; an
+            # EventsExecutor of its own: 250 Hz joint_states cost a Single/MultiThreadedExecutor
+            # 1-2.5 ms of CPU each, a quarter core on a 2-core machine (docs/testing.md)
+            lab.runner = NodeRunner(executor="events", private_context=True,
+                                    handle_signals=False, domain_id=domain).open()
+            node = lab.node = lab.runner.add(Node(f"rig_probe_{os.getpid()}",
+                                                  context=lab.runner.context))
             node.create_subscription(
-                DriveState, "drive/state",
-                lambda m: lab.drive.append((time.monotonic(), m)), 50)
+                DriveState, "drive/state", lambda m: lab.drive.append((time.monotonic(), m)), 50)
             node.create_subscription(ExperimentStatus, "experiment/status",
                                      lambda m: lab.status.append(m.state), 50)
-            # raw: only the stamp is read (250 Hz); deep enough that this node loses nothing
+            # raw: only the stamp is read; deep enough that this node loses nothing
             node.create_subscription(JointState, "joint_states",
                                      lambda d: lab.joint_stamps.append(cdr_stamp(d)),
                                      QoSProfile(depth=5000), raw=True)
-            graph.wait_until(lambda: len(lab.drive) >= 3, 90, "drive/state on the rig host")
+            lab.wait_until(lambda: len(lab.drive) >= 3, 90, "drive/state on the rig host")
             # the sequencer on the lab host is discovered across the link
-            graph.wait_until(lambda: node.count_publishers("/experiment/status") > 0, 60,
-                             "the lab host's sequencer (experiment/status) seen from the rig")
+            lab.wait_until(lambda: node.count_publishers("/experiment/status") > 0, 60,
+                           "the lab host's sequencer (experiment/status) seen from the rig")
             yield lab
     finally:
         if saved_range is None:
@@ -199,6 +227,8 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
         except NetnsUnavailable:
             pass
         graph.close()
+        if lab is not None and lab.runner is not None:
+            lab.runner.close()
         hosts.close()
 
 
@@ -213,9 +243,12 @@ def case(lab: Lab, request: pytest.FixtureRequest) -> Iterator[Lab]:
         from superb_msgs.srv import DriveCommand
 
         print(f"resetting the drive fault of {faulted} left before this case")
-        client = lab.graph.node.create_client(DriveCommand, "drive/command")
-        lab.graph.call(client, DriveCommand.Request(command=DriveCommand.Request.FAULT_RESET))
-        lab.graph.wait_until(lambda: not any(a.fault for a in lab.latest().axes), 10,
+        client = lab.node.create_client(DriveCommand, "drive/command")
+        lab.wait_until(client.service_is_ready, 10, "drive/command")
+        future = client.call_async(DriveCommand.Request(command=DriveCommand.Request.FAULT_RESET))
+        lab.wait_until(future.done, 10, "the answer of drive/command FAULT_RESET")
+        lab.node.destroy_client(client)
+        lab.wait_until(lambda: not any(a.fault for a in lab.latest().axes), 10,
                              "the drive fault reset")
     yield lab
     report = getattr(request.node, "rep_call", None)
@@ -256,7 +289,7 @@ def partition_while_running(case: Lab, seconds: float, run_id: str) -> tuple[Any
     returns the run_experiment process and the drive states the rig published meanwhile."""
     proc = case.start_experiment(*SLOW_PROFILE, run_id=run_id)
     try:
-        case.graph.wait_until(lambda: not proc.alive() or (
+        case.wait_until(lambda: not proc.alive() or (
             case.status[-1] == "RUNNING" and case.latest().running_profile), 120,
             "the profile running on the rig")
         assert proc.alive(), f"the run ended before its profile:\n{proc.log_text()}"
@@ -264,7 +297,7 @@ def partition_while_running(case: Lab, seconds: float, run_id: str) -> tuple[Any
         case.hosts.partition()
         cut = time.monotonic()
         try:
-            case.graph.spin_for(seconds)  # the partition's length is the case's input
+            case.spin_for(seconds)  # the partition's length is the case's input
         finally:
             case.hosts.heal()
         print(f"{run_id}: link down {time.monotonic() - cut:.2f} s")
@@ -307,9 +340,9 @@ def test_partition_longer_than_the_watchdogs_aborts(case: Lab) -> None:
     else:  # still under way, moving towards the goal all along
         assert all(b >= a - 1e-4 for a, b in itertools.pairwise(q2)) and q2[-1] - q2[0] > 0.05
     # once the link is back: at rest, no fault, no profile
-    case.graph.wait_until(case.at_rest, 15, "the rig at rest after the partition")
+    case.wait_until(case.at_rest, 15, "the rig at rest after the partition")
     n = len(case.drive)
-    case.graph.wait_until(lambda: len(case.drive) > n + 20, 15, "1 s more of drive/state")
+    case.wait_until(lambda: len(case.drive) > n + 20, 15, "1 s more of drive/state")
     last = case.latest()
     print("after the partition:", [(a.state, round(a.position, 4)) for a in last.axes])
     assert case.at_rest() and not any(a.fault for a in last.axes)
