@@ -339,7 +339,10 @@ def test_partition_longer_than_the_watchdogs_aborts(case: Lab) -> None:
         assert all(during[k].axes[1].state == "OPERATION_ENABLED" for k in ended)
     else:  # still under way, moving towards the goal all along
         assert all(b >= a - 1e-4 for a, b in itertools.pairwise(q2)) and q2[-1] - q2[0] > 0.05
-    # once the link is back: at rest, no fault, no profile
+    # once the link is back: the lab's quick stop, sent during the outage, arrives (DDS kept
+    # it) and the rig ends at rest with the drives stopped, no fault, no profile
+    case.wait_until(lambda: case.latest().axes[1].state != "OPERATION_ENABLED", 15,
+                    "the lab's quick stop reaching the rig after the partition")
     case.wait_until(case.at_rest, 15, "the rig at rest after the partition")
     n = len(case.drive)
     case.wait_until(lambda: len(case.drive) > n + 20, 15, "1 s more of drive/state")
