@@ -106,6 +106,29 @@ class Host:
             os.close(own)
 
 
+@dataclass
+class Outage:
+    """A link outage in progress (:meth:`TwoHosts.start_outage`)."""
+
+    popen: subprocess.Popen
+
+    def done(self) -> bool:
+        return self.popen.poll() is not None
+
+    def times(self) -> tuple[float, float]:
+        """(down, up) in system time (time.time()), once :meth:`done`."""
+        out, err = self.popen.communicate(timeout=20)
+        stamps = [float(x) for x in out.split()]
+        if self.popen.returncode != 0 or len(stamps) != 2:
+            raise NetnsUnavailable(f"the outage failed: {err.strip()}")
+        return stamps[0], stamps[1]
+
+    def stop(self) -> None:
+        if not self.done():
+            self.popen.kill()
+        self.popen.communicate(timeout=20)
+
+
 class TwoHosts:
     """Namespaces ``<tag>-rig`` and ``<tag>-lab`` joined by a veth link; a context manager.
 
@@ -176,6 +199,20 @@ class TwoHosts:
         """Cut the link: both veth ends down (a pulled cable; works without netem)."""
         for host in self.hosts:
             host.ip("link", "set", host.dev, "down")
+
+    def start_outage(self, seconds: float) -> Outage:
+        """Cut the link for ``seconds`` in a process of its own, at real-time priority where
+        allowed (``chrt``): the outage's length is a test's input and must not stretch with the
+        machine's load. :meth:`Outage.times` gives when the link went down and up again."""
+        steps = [f"ip -n {h.name} link set {h.dev} down" for h in self.hosts]
+        steps += ["date +%s.%N", f"sleep {seconds:g}"]
+        steps += [f"ip -n {h.name} link set {h.dev} up" for h in self.hosts]
+        steps += ["date +%s.%N"]
+        cmd = ["sh", "-c", "; ".join(steps)]
+        if shutil.which("chrt") and os.geteuid() == 0:
+            cmd = ["chrt", "-f", "50", *cmd]
+        return Outage(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                       text=True, stdin=subprocess.DEVNULL))
 
     def heal(self) -> None:
         """Both ends up again (the kernel restores the /30's route with the link)."""

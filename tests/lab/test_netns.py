@@ -14,6 +14,7 @@ from collections.abc import Iterator
 import pytest
 
 from tests.harness.netns import NetnsUnavailable, TwoHosts, missing_prerequisite
+from tests.harness.ros_graph import wait_until
 
 PORT = 47999
 #: one datagram to the rig host's address; prints what came back (or "none" after 1 s)
@@ -67,6 +68,11 @@ def test_link_partition_heal_and_clean_up(hosts: TwoHosts) -> None:
         hosts.partition()
         assert ping(hosts).startswith("none")
         hosts.heal()
+        assert ping(hosts) == "pong"
+        outage = hosts.start_outage(0.3)  # timed in a process of its own (real-time priority)
+        wait_until(outage.done, 20, "the outage", None)
+        down, up = outage.times()
+        assert 0.3 <= up - down < 0.4
         assert ping(hosts) == "pong"
         counters = hosts.lab.counters()
         assert counters["tx_packets"] >= 2 and counters["rx_packets"] >= 2

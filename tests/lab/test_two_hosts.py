@@ -47,11 +47,12 @@ ROOT = Path(__file__).resolve().parents[2]
 REQUIRED = ("/loadcell/blocks", "/joint_states", "/drive/state", "/end_effector_state",
             "/experiment/metadata")
 #: the sequencer's drive/state watchdog in this graph (sim_graph.SEQ_SLACK)
-DRIVE_TIMEOUT = float(SEQ_SLACK[SEQ_SLACK.index("-p") + 1].split(":=")[1])
-SHORT_PARTITION = 0.5  # s, a third of DRIVE_TIMEOUT and the load-cell watchdog
+DRIVE_TIMEOUT = next(float(a.split(":=")[1]) for a in SEQ_SLACK if a.startswith("drive_timeout"))
+SHORT_PARTITION = 0.5  # s, a third of DRIVE_TIMEOUT and of the load-cell watchdog
 LONG_PARTITION = 3.0   # s, well beyond them
-#: a slow profile on DoF 2 (thesis poses, 0.25 rad/s): 2.5 s, longer than the watchdog, shorter
-#: than the long partition, so the lab gives up mid-profile and the rig finishes it alone
+#: a slow profile on DoF 2 (thesis poses, 0.25 rad/s): 2.5 s planned, longer than the watchdog,
+#: so the lab gives up mid-profile and the rig goes on alone (to the end, or until the lab's stop
+#: arrives: on a loaded machine the simulated rig runs slower than planned)
 SLOW_PROFILE = ["--dof", "2", "--max-velocity", "0.25", "--settle", "0.3"]
 GOAL_Q2 = -2.48506621  # rad, actuator_2 at the thesis goal pose of DoF 2 (planner)
 
@@ -284,24 +285,27 @@ def test_delay_and_loss(case: Lab) -> None:
     print(f"delay and loss: {check_gap_free(case, bag_of(out), 'completed')}")
 
 
-def partition_while_running(case: Lab, seconds: float, run_id: str) -> tuple[Any, list[Any]]:
-    """Start the slow profile, cut the link once the rig runs it, heal after ``seconds``;
-    returns the run_experiment process and the drive states the rig published meanwhile."""
+def partition_while_running(case: Lab, seconds: float, run_id: str
+                            ) -> tuple[ManagedProcess, list[Any]]:
+    """Start the slow profile, cut the link for ``seconds`` once the rig runs it; returns the
+    run_experiment process and the drive states the rig published while the link was down."""
     proc = case.start_experiment(*SLOW_PROFILE, run_id=run_id)
     try:
         case.wait_until(lambda: not proc.alive() or (
             case.status[-1] == "RUNNING" and case.latest().running_profile), 120,
             "the profile running on the rig")
         assert proc.alive(), f"the run ended before its profile:\n{proc.log_text()}"
-        n = len(case.drive)
-        case.hosts.partition()
-        cut = time.monotonic()
+        outage = case.hosts.start_outage(seconds)
         try:
-            case.spin_for(seconds)  # the partition's length is the case's input
+            case.wait_until(outage.done, seconds + 20, "the end of the outage")
+            down, up = outage.times()
         finally:
-            case.hosts.heal()
-        print(f"{run_id}: link down {time.monotonic() - cut:.2f} s")
-        return proc, [m for t, m in case.drive[n:] if t <= cut + seconds]
+            outage.stop()
+            case.hosts.heal()  # (a no-op unless the outage process failed)
+        print(f"{run_id}: link down {up - down:.3f} s")
+        assert up - down < seconds + 0.1, f"the outage lasted {up - down:.3f} s"
+        case.wait_until(lambda: stamp(case.latest()) > up, 10, "a drive/state from after it")
+        return proc, [m for _t, m in case.drive if down <= stamp(m) <= up]
     except BaseException:
         proc.stop()
         raise
