@@ -7,6 +7,7 @@ simulated rig on a loaded 2-core machine (docs/testing.md).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +35,11 @@ def require_executables() -> None:
             pytest.skip(f"executable {package}/{exe} not built yet")
 
 
-def start_sim_graph(ros_graph: Any, bags: Path, *, operator_timeout: float | None = None
+def start_sim_graph(ros_graph: Any, bags: Path, rig_prefix: Sequence[str] = (),
+                    lab_prefix: Sequence[str] = (), *, operator_timeout: float | None = None
                     ) -> None:
-    """Start the four processes of the simulated rig graph on the test's domain.
+    """Start the four processes of the simulated rig graph on the test's domain: sim_rig with
+    ``rig_prefix``, the others with ``lab_prefix`` (two hosts: tests/harness/netns.py).
 
     By default locks are confirmed automatically (the simulation's convenience). With
     ``operator_timeout`` the graph has the real rig's defaults instead: neither sim_rig's
@@ -45,11 +48,12 @@ def start_sim_graph(ros_graph: Any, bags: Path, *, operator_timeout: float | Non
     """
     require_executables()
     operator = operator_timeout is not None
-    ros_graph.start("superb_drivers", "sim_rig", ros_args=[
+    ros_graph.start("superb_drivers", "sim_rig", prefix=rig_prefix, ros_args=[
         *SIM_SLACK, "-p", f"auto_confirm_lock:={'false' if operator else 'true'}"])
-    ros_graph.start("superb_kinematics", "kinematics_node")
-    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"])
+    ros_graph.start("superb_kinematics", "kinematics_node", prefix=lab_prefix)
+    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"],
+                    prefix=lab_prefix)
     locks = (["-p", "auto_confirm_locks:=false", "-p", f"operator_timeout:={operator_timeout}"]
              if operator else ["-p", "auto_confirm_locks:=true"])
     ros_graph.start("superb_experiments", "sequencer",
-                    ros_args=[*locks, "-p", f"bags_root:={bags}", *SEQ_SLACK])
+                    ros_args=[*locks, "-p", f"bags_root:={bags}", *SEQ_SLACK], prefix=lab_prefix)
