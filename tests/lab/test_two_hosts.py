@@ -286,9 +286,10 @@ def test_delay_and_loss(case: Lab) -> None:
 
 
 def partition_while_running(case: Lab, seconds: float, run_id: str
-                            ) -> tuple[ManagedProcess, list[Any]]:
+                            ) -> tuple[ManagedProcess, list[Any], float]:
     """Start the slow profile, cut the link for ``seconds`` once the rig runs it; returns the
-    run_experiment process and the drive states the rig published while the link was down."""
+    run_experiment process, the drive states the rig published while the link was down and how
+    long it was down."""
     proc = case.start_experiment(*SLOW_PROFILE, run_id=run_id)
     try:
         case.wait_until(lambda: not proc.alive() or (
@@ -303,9 +304,9 @@ def partition_while_running(case: Lab, seconds: float, run_id: str
             outage.stop()
             case.hosts.heal()  # (a no-op unless the outage process failed)
         print(f"{run_id}: link down {up - down:.3f} s")
-        assert up - down < seconds + 0.1, f"the outage lasted {up - down:.3f} s"
+        assert up - down >= seconds
         case.wait_until(lambda: stamp(case.latest()) > up, 10, "a drive/state from after it")
-        return proc, [m for _t, m in case.drive if down <= stamp(m) <= up]
+        return proc, [m for _t, m in case.drive if down <= stamp(m) <= up], up - down
     except BaseException:
         proc.stop()
         raise
@@ -313,14 +314,15 @@ def partition_while_running(case: Lab, seconds: float, run_id: str
 
 def test_partition_shorter_than_the_watchdogs_loses_nothing(case: Lab) -> None:
     assert SHORT_PARTITION < DRIVE_TIMEOUT
-    proc, _during = partition_while_running(case, SHORT_PARTITION, "short-partition")
+    proc, _during, down_for = partition_while_running(case, SHORT_PARTITION, "short-partition")
+    assert down_for < DRIVE_TIMEOUT / 2, f"the outage lasted {down_for:.3f} s"
     code, out = case.finish(proc)
     assert code == 0, out
     print(f"short partition: {check_gap_free(case, bag_of(out), 'completed')}")
 
 
 def test_partition_longer_than_the_watchdogs_aborts(case: Lab) -> None:
-    proc, during = partition_while_running(case, LONG_PARTITION, "long-partition")
+    proc, during, _down_for = partition_while_running(case, LONG_PARTITION, "long-partition")
     code, out = case.finish(proc)
     # the lab side: aborted with the reason, the bag closed with it
     assert code == 1, out

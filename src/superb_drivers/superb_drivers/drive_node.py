@@ -72,10 +72,12 @@ def _str(desc: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=desc, type=ParameterType.PARAMETER_STRING)
 
 
-#: s of joint_states and drive/state the publishers keep for a subscriber that stopped
-#: acknowledging (a link outage between the rig and the lab host): longer than the sequencer's
-#: drive watchdog (drive_timeout, 1.5 s on a loaded machine), so an outage the run survives
-#: loses none of them on the way (docs/lab-network.md; 100 joint_states were 0.4 s)
+#: s of joint_states the publisher keeps for a subscriber that stopped acknowledging (a link
+#: outage between the rig and the lab host): longer than the sequencer's drive watchdog
+#: (drive_timeout, 1.5 s on a loaded machine), so an outage the run survives loses none of them
+#: on the way to the recorder (100 were 0.4 s: a 0.5 s outage lost 52). drive/state keeps 10:
+#: a full history makes Fast DDS repair a reader at once, a deeper one waits for the next
+#: heartbeat, and the sequencer's watchdog needs it back soonest (docs/lab-network.md)
 OUTAGE_HISTORY_S = 2.0
 MAX_JOINT_BURST = 64  # joint_states messages per publishing tick at most (after a stall)
 PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
@@ -202,11 +204,9 @@ class DriveNode(Node):
             f"{1 / self.period:.0f} Hz; ranges "
             + ", ".join(f"{n} [{lim.position_min:.3f}, {lim.position_max:.3f}] rad"
                         for n, lim in limits.items()))
-        # history for subscribers that stopped acknowledging (a link outage to the lab host)
         js_depth = max(100, math.ceil(OUTAGE_HISTORY_S * float(g("joint_state_rate").value)))
-        state_depth = max(10, math.ceil(OUTAGE_HISTORY_S * float(g("state_rate").value)))
         self.pub_js = self.create_publisher(JointState, "joint_states", QoSProfile(depth=js_depth))
-        self.pub_state = self.create_publisher(DriveState, "drive/state", state_depth)
+        self.pub_state = self.create_publisher(DriveState, "drive/state", 10)
         self.pub_sp = self.create_publisher(JointState, "drive/setpoints", QoSProfile(depth=2000))
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         cb = ReentrantCallbackGroup()
