@@ -41,7 +41,7 @@ from tests.harness.ros_graph import (
 )
 from tests.harness.sim_graph import SEQ_SLACK, require_executables, start_sim_graph
 
-pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
+pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e, pytest.mark.two_hosts]
 
 ROOT = Path(__file__).resolve().parents[2]
 REQUIRED = ("/loadcell/blocks", "/joint_states", "/drive/state", "/end_effector_state",
