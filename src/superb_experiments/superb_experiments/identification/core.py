@@ -219,6 +219,9 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
         unb = theta["unbalanced"] if (dof, "unbalanced") in have else None
         rec = recommend_dof(params, dof, theta["balanced"], est.cov[bb, bb], Ys, unb)
         out.recommendations.append(rec)
+        for note in rec.notes:
+            out.not_identifiable.append({"name": f"inertia change, counter-masses of DoF {dof}",
+                                         "why": note})
         if unb is None:
             out.not_identifiable.append({
                 "name": f"predicted_after.dof{dof}",
@@ -252,6 +255,7 @@ def format_text(res: Identification) -> str:
                     f"{c.sigma_kg * 1e3:.1f} g at {c.position_m:.3f} m, angle "
                     f"{c.angle_deg:+6.1f} +- {c.sigma_angle_deg:.1f} deg, inertia "
                     f"{c.delta_inertia_kgm2:+.2e} +- {c.sigma_inertia_kgm2:.1e} kg m^2")
+            lines.extend(f"  note: {n}" for n in rec.notes)
             red = res.predicted_after.get(f"dof{rec.dof}")
             lines.append(
                 f"  DoF {rec.dof} predicted peak |F| {rec.force_before_n:.3f} -> "

@@ -184,20 +184,51 @@ def _masses_for(params: ModelParams, dof: int, r0: np.ndarray) -> tuple[np.ndarr
     return x, -np.linalg.pinv(J)
 
 
-def solve_inertias(params: ModelParams, theta: np.ndarray, dof: int, masses: np.ndarray,
-                   Y_moment: np.ndarray) -> np.ndarray:
-    """Extra CoM inertias (coupler, link3) that best cancel the moment rows ``Y_moment``."""
-    base = theta + _trim(params, dof, masses)
-    cols = np.stack([Y_moment @ _trim(params, dof, np.zeros(4), unit) for unit in
+#: an inertia trim may take at most this fraction of a counter-mass' design CoM inertia away:
+#: asking for more means the moment left is not a counter-mass inertia error (it would also
+#: make the trimmed counter-mass' inertia negative)
+MAX_INERTIA_REMOVED = 0.5
+
+
+def _inertia_columns(params: ModelParams, dof: int, Y_moment: np.ndarray) -> np.ndarray:
+    return np.stack([Y_moment @ _trim(params, dof, np.zeros(4), unit) for unit in
                      ((1.0, 0.0), (0.0, 1.0))], axis=1)
-    sol, *_ = np.linalg.lstsq(cols, -(Y_moment @ base), rcond=None)
-    return sol
+
+
+def inertia_lower_bounds(params: ModelParams, dof: int) -> np.ndarray:
+    fb = params.four_bars[dof - 1]
+    return -MAX_INERTIA_REMOVED * np.array([fb.coupler_cm.inertia, fb.link3_cm.inertia])
+
+
+def solve_inertias(params: ModelParams, theta: np.ndarray, dof: int, masses: np.ndarray,
+                   Y_moment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Extra CoM inertias (coupler, link3) that best cancel the moment rows ``Y_moment``, each
+    at least ``inertia_lower_bounds``; and which of them are free (not at their bound)."""
+    target = -(Y_moment @ (theta + _trim(params, dof, masses)))
+    cols = _inertia_columns(params, dof, Y_moment)
+    lb = inertia_lower_bounds(params, dof)
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for free in ((True, True), (True, False), (False, True), (False, False)):
+        f = np.array(free)
+        x = lb.copy()
+        if f.any():
+            rhs = target - cols[:, ~f] @ lb[~f]
+            x[f] = np.linalg.lstsq(cols[:, f], rhs, rcond=None)[0]
+        if np.any(x < lb - 1e-15):
+            continue
+        cost = float(np.sum((cols @ x - target) ** 2))
+        if best is None or cost < best[0] - 1e-18:
+            best = (cost, x, f)
+        if f.all():
+            break  # the unconstrained solution is feasible
+    assert best is not None  # (False, False) is always feasible
+    return best[1], best[2]
 
 
 def solve(params: ModelParams, theta: np.ndarray, dof: int, Y_moment: np.ndarray) -> np.ndarray:
     """(along_c, across_c, I_c, along_l, across_l, I_l) for balanced parameters ``theta``."""
     x = solve_masses(params, theta, dof)
-    inertia = solve_inertias(params, theta, dof, x, Y_moment)
+    inertia, _ = solve_inertias(params, theta, dof, x, Y_moment)
     return np.array([x[0], x[1], inertia[0], x[2], x[3], inertia[1]])
 
 
@@ -226,9 +257,11 @@ def propagate(params: ModelParams, theta: np.ndarray, cov: np.ndarray, dof: int,
         e = np.zeros(4)
         e[i] = h
         T[:, i] = (_trim(params, dof, x0 + e) - _trim(params, dof, x0 - e)) / (2 * h)
-    cols = np.stack([Y_moment @ _trim(params, dof, np.zeros(4), unit) for unit in
-                     ((1.0, 0.0), (0.0, 1.0))], axis=1)
-    JI = -np.linalg.pinv(cols) @ Y_moment @ (np.eye(N_PARAMS) + T @ Jx)  # (2, 20)
+    cols = _inertia_columns(params, dof, Y_moment)
+    _, free = solve_inertias(params, theta, dof, x0, Y_moment)
+    JI = np.zeros((2, N_PARAMS))  # an inertia held at its bound does not move
+    if free.any():
+        JI[free] = -np.linalg.pinv(cols[:, free]) @ Y_moment @ (np.eye(N_PARAMS) + T @ Jx)
     J = np.stack((Jx[0], Jx[1], JI[0], Jx[2], Jx[3], JI[1]))
     return u0, J @ cov @ J.T
 
@@ -260,6 +293,14 @@ def recommend_dof(params: ModelParams, dof: int, theta_bal: np.ndarray, cov_bal:
             position_m=float(np.hypot(cm.position, cm.offset)), angle_deg=float(np.degrees(angle)),
             sigma_angle_deg=float(np.degrees(np.sqrt(max(g_angle @ c2 @ g_angle, 0.0)))),
             delta_inertia_kgm2=float(u[i + 2]), sigma_inertia_kgm2=float(su[i + 2])))
+    notes = []
+    x = np.array([u[0], u[1], u[3], u[4]])
+    _, free = solve_inertias(params, theta_bal, dof, x, Ym)
+    for k, name in enumerate(COUNTER_MASSES):
+        if not free[k]:
+            notes.append(f"DoF {dof} {name}: the inertia change is held at -"
+                         f"{MAX_INERTIA_REMOVED:.0%} of the counter-mass' design inertia; the "
+                         "moment asks for more, which is not a counter-mass inertia error")
     after = theta_bal + change_vector(params, dof, u)
     fbf, mbf, faf, maf = 0.0, 0.0, 0.0, 0.0
     fu, mu = (0.0, 0.0) if theta_unb is not None else (None, None)
@@ -273,7 +314,7 @@ def recommend_dof(params: ModelParams, dof: int, theta_bal: np.ndarray, cov_bal:
             fu, mu = max(fu, f), max(mu, m)  # type: ignore[type-var]
     return DofRecommendation(dof=dof, changes=changes, force_before_n=fbf, moment_before_nm=mbf,
                              force_after_n=faf, moment_after_nm=maf, unbalanced_force_n=fu,
-                             unbalanced_moment_nm=mu)
+                             unbalanced_moment_nm=mu, notes=notes)
 
 
 def overlay(recommendations: Sequence[DofRecommendation], campaign: str) -> dict:

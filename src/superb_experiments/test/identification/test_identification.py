@@ -22,6 +22,7 @@ from superb_experiments.analysis.run import RunResult
 from superb_experiments.identification import identify, select_runs
 from superb_experiments.identification.recommendation import force_residuals, overlay
 from superb_experiments.identification.regressor import (
+    PARAMETERS,
     parameter_vector,
     regressor,
 )
@@ -236,3 +237,26 @@ def test_unexcited_combinations_are_named(tmp_path: Path) -> None:
     assert len(combos) >= 8
     assert sum("psi2 = theta + q" in c["why"] for c in combos) == 4
     assert res.estimate is not None and res.estimate.rank < 40
+
+
+def test_inertia_trims_never_take_away_more_than_half_a_counter_mass() -> None:
+    """A moment that asks for a large inertia removal (here: a made-up 0.01 kg m^2 excess on
+    link 3) is not a counter-mass inertia error: the trim stops at the bound and says so."""
+    from superb_experiments.identification.recommendation import (
+        inertia_lower_bounds,
+        solve_inertias,
+    )
+
+    tr = plan_single_actuator(NOMINAL, 1, np.radians(START[1]), np.radians(GOAL[1]), 3.1,
+                              rate_hz=250.0)
+    Ym = regressor(NOMINAL, tr.q, tr.qd, tr.qdd)[:, 2, :]
+    theta = parameter_vector(NOMINAL).copy()
+    theta[PARAMETERS.index("dof1.link3.J_kgm2")] += 0.01
+    x, free = solve_inertias(NOMINAL, theta, 1, np.zeros(4), Ym)
+    lb = inertia_lower_bounds(NOMINAL, 1)
+    assert np.all(x >= lb - 1e-15) and not free.all()
+    assert x[~free] == pytest.approx(lb[~free])
+    # a small excess is taken off whole, both free
+    theta[PARAMETERS.index("dof1.link3.J_kgm2")] -= 0.01 - 2e-4
+    x, free = solve_inertias(NOMINAL, theta, 1, np.zeros(4), Ym)
+    assert free.all() and np.all(x > lb)
