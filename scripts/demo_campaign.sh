@@ -4,6 +4,7 @@
 # ROS domain, run the thesis campaign into bags/<timestamp>-thesis/ (bags/latest -> it), analyse
 # it and print the results table. Logs: log/demo/<timestamp>/. Everything is stopped on exit.
 #   DEMO_PLAN=demo  scripts/demo_campaign.sh     # the short plan instead of thesis
+#   DEMO_AS_BUILT=nominal scripts/demo_campaign.sh  # the nominal plant instead of as_built thesis
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
@@ -81,7 +82,8 @@ for build in balanced unbalanced; do
     continue  # no run of this build in the plan
   fi
   echo "== sim_rig (build $build) =="
-  start "sim_rig_$build" superb_drivers sim_rig --ros-args -p build:="$build"
+  start "sim_rig_$build" superb_drivers sim_rig --ros-args -p build:="$build" \
+    -p as_built:="${DEMO_AS_BUILT:-thesis}"
   alive kinematics recorder sequencer "sim_rig_$build"
   if ! ros2 run superb_experiments campaign "$PLAN" --campaign "$CAMPAIGN" --builds "$build" \
       --sim --yes --keep-going --retries 2; then

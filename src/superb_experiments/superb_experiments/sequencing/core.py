@@ -187,8 +187,13 @@ class ExperimentRunner:
 
     def __init__(self, rig: Rig, planner: Planner, config: SequencerConfig | None = None,
                  feedback: Callable[[Progress], None] | None = None,
-                 cancelled: Callable[[], bool] | None = None) -> None:
+                 cancelled: Callable[[], bool] | None = None,
+                 extra_metadata: Callable[[], dict[str, Any] | None] | None = None) -> None:
+        """``extra_metadata()``, asked once per run, adds to every bag's metadata (the
+        simulated plant's as-built parameters: ``simulated_plant``)."""
         self.rig = rig
+        self._extra_metadata = extra_metadata
+        self._extra: dict[str, Any] | None = None
         self.planner = planner
         self.cfg = config or SequencerConfig()
         self._feedback = feedback or (lambda _p: None)
@@ -514,6 +519,7 @@ class ExperimentRunner:
             "plan_entry": exp.plan_entry,
             "notes": exp.notes,
             "sequencer": asdict(self.cfg),
+            **({"simulated_plant": self._extra} if self._extra else {}),
         }
 
     def _repetition(self, exp: Experiment, motion: Motion, rep: int, run_id: str,
@@ -558,6 +564,7 @@ class ExperimentRunner:
         self.repetitions = max(1, int(exp.repetitions or 1))
         done = 0
         try:
+            self._extra = self._extra_metadata() if self._extra_metadata else None
             motion = self._preflight(exp)
             self._move_to_start(exp, motion)
             self._emit(State.LOCKING, f"locking {exp.idle_joint}", _P_MOVE)

@@ -24,6 +24,7 @@ from typing import Any
 import yaml
 from builtin_interfaces.msg import Duration
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -211,6 +212,7 @@ class RosRig:
                                      METADATA_QOS, **sub_kw)
         self.cmd = node.create_client(DriveCommand, "drive/command", **kw)
         self.lock_cli = node.create_client(SetAxisLock, "drive/set_lock", **kw)
+        self.sim_params_cli = node.create_client(GetParameters, "/sim_rig/get_parameters", **kw)
         self.tare_cli = node.create_client(Tare, "loadcell/tare", **kw)
         self.start_cli = node.create_client(StartRecording, "recorder/start", **kw)
         self.stop_cli = node.create_client(StopRecording, "recorder/stop", **kw)
@@ -294,6 +296,18 @@ class RosRig:
         if exc is not None:
             return f"{client.srv_name} failed: {exc}"
         return future.result()
+
+    def simulated_plant(self) -> dict[str, str] | None:
+        """Which as-built parameters the simulated plant uses (sim_rig's ``as_built_name`` and
+        ``as_built_sha256``), for the run metadata; None on a rig without sim_rig."""
+        if not self.sim_params_cli.wait_for_service(timeout_sec=0.5):
+            return None
+        res = self._call(self.sim_params_cli,
+                         GetParameters.Request(names=["as_built_name", "as_built_sha256"]), 2.0)
+        if isinstance(res, str) or len(res.values) != 2:
+            return None
+        return {"as_built_name": res.values[0].string_value,
+                "as_built_sha256": res.values[1].string_value}
 
     def drive_command(self, command: str, joints: Sequence[str]) -> Reply:
         timeout = 3.0 if command == "quick_stop" else SERVICE_TIMEOUT  # aborts stay quick
@@ -470,7 +484,8 @@ class Sequencer(Node):
             runner = ExperimentRunner(
                 self.rig, self.planner, self.config,
                 feedback=lambda p: self._status(exp, p, goal_handle),
-                cancelled=lambda: goal_handle.is_cancel_requested or self.shutting_down)
+                cancelled=lambda: goal_handle.is_cancel_requested or self.shutting_down,
+                extra_metadata=self.rig.simulated_plant)
             out = runner.run(exp)
             result.success, result.message = out.success, out.message
             result.bag_paths, result.repetitions_done = out.bag_paths, out.repetitions_done
