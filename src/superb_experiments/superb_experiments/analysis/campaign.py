@@ -1,6 +1,6 @@
 """Campaign analysis: find the runs, analyse each, match balanced with unbalanced, reductions.
 
-Only runs that ended as planned (status ``ok``: see ``run.run_status``) are matched; aborted,
+Only runs that ended as planned (status ``ok``: see ``result.run_status``) are matched; aborted,
 crashed, interrupted and incomplete runs are reported with their status and reason but left out
 (``excluded`` of the group). Runs match when they have the same DoF and profile: the planned peak
 tip acceleration (rounded to 0.01 g; the measured one rounded to 0.1 g when none is planned) and
@@ -23,13 +23,9 @@ import numpy as np
 import yaml
 
 from superb_experiments.analysis.bagsource import BagError, is_run_dir
-from superb_experiments.analysis.run import (
-    STATUS_OK,
-    AnalysisOptions,
-    RunResult,
-    analyze_run,
-    run_status,
-)
+from superb_experiments.analysis.options import AnalysisOptions
+from superb_experiments.analysis.result import STATUS_OK, RunResult, run_status
+from superb_experiments.analysis.run import analyze_run
 
 
 @dataclass

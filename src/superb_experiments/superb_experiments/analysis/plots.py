@@ -15,7 +15,7 @@ import numpy as np
 from scipy import signal
 
 from superb_experiments.analysis.campaign import CampaignResult
-from superb_experiments.analysis.run import RunResult
+from superb_experiments.analysis.result import RunResult
 
 COLORS = {"unbalanced": "tab:red", "balanced": "tab:blue"}
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from superb_experiments.analysis.campaign import CampaignResult
-from superb_experiments.analysis.run import STATUS_OK
+from superb_experiments.analysis.result import STATUS_OK
 
 RUN_COLUMNS = ("id", "dof", "build", "kind", "peak_tip_accel_g", "planned_peak_tip_accel_g",
                "max_force_n", "max_moment_nm", "max_force_raw_n", "max_moment_raw_nm",

@@ -11,7 +11,7 @@ than the load cells).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,112 +29,17 @@ from superb_experiments.analysis.bagsource import (
     RunSource,
     open_run,
 )
+from superb_experiments.analysis.options import AnalysisOptions
+from superb_experiments.analysis.result import STATUS_OK, RunResult, run_status
 from superb_experiments.analysis.streams import BinnedSeries, SegmentedFiltFilt
+
+# the per-run entry point with its options and result (imported from here by the CLI and tools)
+__all__ = ["STATUS_OK", "AnalysisOptions", "RunResult", "analyze_run", "run_status"]
 
 JOINT_NAMES = ("actuator_1", "actuator_2")
 #: Relative variation of ``LoadCellBlock.sample_rate`` accepted within one run: the load-cell node
 #: publishes its drift-corrected estimate of the DAQ rate (tens of ppm); more is an inconsistency.
 RATE_TOLERANCE = 1e-3
-#: Run status from the recorder's stop reason (docs/analysis.md, "Run status").
-STATUS_OK = "ok"
-EXCLUDED_STATUSES = ("aborted", "crashed", "interrupted", "incomplete")
-
-
-def run_status(stop_reason: str | None) -> str:
-    """``ok`` for a run that ended as planned, else why it is not used for the reductions.
-
-    ``aborted`` (``aborted: ...``, ``disk full: ...``), ``crashed`` (recovered by recover_bag),
-    ``interrupted`` (recording cut by SIGINT/SIGTERM), ``incomplete`` (no stop reason: the
-    recorder never closed the run). Anything else (``completed``, ``stopped``, ...) is ``ok``.
-    """
-    reason = (stop_reason or "").strip().lower()
-    if not reason:
-        return "incomplete"
-    if reason.startswith("crashed"):
-        return "crashed"
-    if reason.startswith(("aborted", "disk full")):
-        return "aborted"
-    if reason.startswith("interrupted"):
-        return "interrupted"
-    return STATUS_OK
-
-
-@dataclass
-class AnalysisOptions:
-    """Settings of the per-run analysis (docs/analysis.md gives the defaults' reasons)."""
-
-    tare_s: float = 0.1              # tare window at the start of the recording, s (0: no tare)
-    lowpass_hz: float = 0.0          # zero-phase Butterworth cutoff, filtered figures (0: off)
-    lowpass_order: int = 4
-    bin_s: float = 1e-3              # bin width of the stored series, s
-    motion_fraction: float = 0.05    # motion = |qd_k| above this fraction of its peak
-    motion_min_rad_s: float = 0.01   # ... and above this absolute speed
-    pre_s: float = 0.05              # window starts this long before the motion
-    post_s: float = 0.3              # ... and ends this long after it (ringing, settling)
-    accel_window_s: float = 0.02     # Savitzky-Golay window for qdd from qd, s (5 at 250 Hz)
-    joint_time: str = "auto"         # joint-state time axis: auto, stamps, motion (motion_time)
-    setpoint_rate: float = 1000.0    # Hz, spacing of the cycles batched in one drive/setpoints msg
-    segment: int = 1 << 15           # load-cell samples per vectorized segment
-    model_params: str = "superb"
-    sweep_nperseg_s: float = 1.0     # Welch segment length for sweeps, s
-    sweep_min_coherence: float = 0.8
-    sweep_prominence_db: float = 6.0  # a resonance stands this far above its surroundings
-    sweep_min_channels: int = 2  # ... in at least this many of Fx, Fy, Mz
-
-
-@dataclass
-class RunResult:
-    """Figures of one run (SI units). ``None``: not available (reason in ``notes``)."""
-
-    id: str
-    path: str
-    campaign: str
-    dof: int | None
-    build: str | None
-    kind: str
-    profile: dict[str, Any]
-    planned_peak_tip_accel_g: float | None
-    peak_tip_accel_g: float | None
-    samples: int
-    sample_rate: float
-    duration_s: float
-    motion_window_s: tuple[float, float] | None
-    window_s: tuple[float, float]
-    tare_n: tuple[float, float, float]
-    max_force_n: float
-    max_moment_nm: float
-    max_force_raw_n: float
-    max_moment_raw_nm: float
-    max_force_filtered_n: float | None
-    max_moment_filtered_nm: float | None
-    rms_force_n: float
-    rms_moment_nm: float
-    t_max_force_s: float
-    t_max_moment_s: float
-    saturated: bool
-    saturated_samples: int
-    saturated_cells: list[int]
-    lost_samples: int
-    gaps: int
-    unflagged_gaps: int
-    model_max_force_n: float | None
-    model_max_moment_nm: float | None
-    residual_rms_force_n: float | None
-    residual_rms_moment_nm: float | None
-    notes: list[str] = field(default_factory=list)
-    stop_reason: str | None = None   # the recorder's (run.yaml, else the bag's last metadata)
-    status: str = STATUS_OK          # run_status(stop_reason); not "ok": left out of reductions
-    sample_rate_range: tuple[float, float] | None = None  # min, max of the blocks' rates
-    sweep: dict[str, Any] | None = None
-    series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready dict (no time series)."""
-        out = {k: v for k, v in self.__dict__.items() if k != "series"}
-        for k in ("motion_window_s", "window_s", "tare_n", "sample_rate_range"):
-            if out[k] is not None:
-                out[k] = list(out[k])
-        return out
 
 
 # ----------------------------------------------------------------------------- streaming
