@@ -5,12 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import signal
-from superb_experiments.analysis.run import (
-    AnalysisOptions,
-    analysis_window,
-    motion_time,
-    motion_window,
-)
+from superb_experiments.analysis.options import AnalysisOptions
+from superb_experiments.analysis.window import analysis_window, motion_time, motion_window
 
 OPTS = AnalysisOptions()  # pre_s 0.05, post_s 0.3
 
