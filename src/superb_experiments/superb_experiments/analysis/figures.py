@@ -5,6 +5,8 @@
 - :func:`measured_series`: the bin means of Fx, Fy, Mz (plots, residual, sweeps);
 - :func:`trajectory_figures`: the recorded joint states through the model: the measured peak tip
   acceleration, the model's reactions for the recorded trajectory and the residual;
+- :func:`settling_figures`: how long the base reactions and the tip take to settle after the
+  motion (``settling``);
 - :func:`run_figures`: the run's description (DoF, build, kind, planned profile), its windows,
   all of the above and the sweep's figures, as a :class:`RunResult`.
 """
@@ -22,6 +24,12 @@ from superb_experiments.analysis import model
 from superb_experiments.analysis.bagsource import BagError, RunSource
 from superb_experiments.analysis.options import AnalysisOptions
 from superb_experiments.analysis.result import STATUS_OK, RunResult, run_status
+from superb_experiments.analysis.settling import (
+    NOT_SETTLED,
+    Settling,
+    reaction_settling,
+    tip_settling,
+)
 from superb_experiments.analysis.streams import BinnedSeries, JointStream, LoadCellStream
 from superb_experiments.analysis.window import analysis_window, motion_time, motion_window
 
@@ -155,6 +163,28 @@ def trajectory_figures(tj: np.ndarray, qj: np.ndarray, qdj: np.ndarray, k: int, 
     return out
 
 
+def settling_figures(measured: dict[str, np.ndarray], tj: np.ndarray, qj: np.ndarray,
+                     motion: tuple[float, float] | None, window: tuple[float, float],
+                     opts: AnalysisOptions) -> tuple[dict[str, Settling], list[str]]:
+    """Settling of |F|, |Mz| (``measured``: :func:`measured_series`) and of the tip (joint
+    states ``tj``, ``qj`` through the forward kinematics) after the motion, and notes."""
+    force, moment = reaction_settling(measured["t"], measured["fx"], measured["fy"],
+                                      measured["mz"], motion, window, opts)
+    try:
+        p = model.params(opts.model_params)
+        rows = tj >= motion[0] if motion is not None else np.zeros(tj.size, bool)
+        tip = tip_settling(tj[rows], model.tip_position(p, qj[rows]), motion, opts)
+    except model.ModelUnavailable as err:
+        tip = Settling(None, f"model unavailable: {err}")
+    out = {"force": force, "moment": moment, "tip": tip}
+    notes = [f"{what} {NOT_SETTLED} (band {s.band:.3g} {unit}, "
+             f"{s.recorded_after_s:.3f} s recorded after the motion)"
+             for (what, unit), s in zip((("|F|", "N"), ("|Mz|", "N m"), ("the tip", "m")),
+                                        out.values(), strict=True)
+             if s.status == NOT_SETTLED]
+    return out, notes
+
+
 def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: JointStream,
                 sp: JointStream, opts: AnalysisOptions) -> RunResult:
     """Every figure of a run whose streams have been read (``meta``: run.yaml and the bag's
@@ -197,6 +227,8 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
     series = measured_series(lc.bins)
     traj = trajectory_figures(tj, qj, qdj, k, kind, build, win, series, opts)
     notes.extend(traj.notes)
+    settling, snotes = settling_figures(series, tj, qj, mw, win, opts)
+    notes.extend(snotes)
     series.update(traj.series)
 
     stop_reason = meta.get("stop_reason")
@@ -232,7 +264,9 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
         model_max_force_n=traj.model_max_force_n, model_max_moment_nm=traj.model_max_moment_nm,
         residual_rms_force_n=traj.residual_rms_force_n,
         residual_rms_moment_nm=traj.residual_rms_moment_nm, notes=notes,
-        stop_reason=stop_reason, status=status, sample_rate_range=rate_range, series=series)
+        stop_reason=stop_reason, status=status, sample_rate_range=rate_range,
+        settling_force_s=settling["force"].time_s, settling_moment_s=settling["moment"].time_s,
+        settling_tip_s=settling["tip"].time_s, settling=settling, series=series)
     if kind == "sweep":
         from superb_experiments.analysis.sweep import analyze_sweep
 

@@ -1,7 +1,7 @@
 """Thin adapter to the superb_kinematics model: the one place that knows its API.
 
-The analysis needs the tip acceleration of a recorded trajectory and the rigid-body base
-reactions of a build; both come from superb_kinematics (docs/model.md). Reactions are taken
+The analysis needs the tip position and acceleration of a recorded trajectory and the rigid-body
+base reactions of a build; both come from superb_kinematics (docs/model.md). Reactions are taken
 about the load-cell reference point, the point the load cells report Mz about.
 """
 
@@ -32,6 +32,15 @@ def q_from_theta(p: Any, theta: np.ndarray) -> np.ndarray:
     from superb_kinematics.kinematics import q_from_theta as _q
 
     return _q(p, np.asarray(theta, dtype=float))
+
+
+def tip_position(p: Any, q: np.ndarray) -> np.ndarray:
+    """Tip position (..., 2) in m (base frame) from actuator positions q (..., 2)."""
+    try:
+        from superb_kinematics.kinematics import forward_kinematics
+    except Exception as err:
+        raise ModelUnavailable(f"superb_kinematics.kinematics: {err}") from err
+    return forward_kinematics(p, q).xy
 
 
 def tip_acceleration(p: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

@@ -26,3 +26,9 @@ class AnalysisOptions:
     sweep_min_coherence: float = 0.8
     sweep_prominence_db: float = 6.0  # a resonance stands this far above its surroundings
     sweep_min_channels: int = 2  # ... in at least this many of Fx, Fy, Mz
+    # settling after the motion (settling.py): bands and how long a settled signal stays inside
+    settle_noise_factor: float = 3.0    # |F|, |Mz| band: at least this x their RMS at rest ...
+    settle_peak_fraction: float = 0.05  # ... and at least this fraction of their peak
+    settle_tip_fraction: float = 0.01   # tip band: this fraction of the travel ...
+    settle_tip_min_m: float = 1e-4      # ... but at least this, m
+    settle_hold_s: float = 0.1          # settled: inside the band this long before the end

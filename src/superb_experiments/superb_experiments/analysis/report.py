@@ -10,14 +10,16 @@ from typing import Any
 import numpy as np
 
 from superb_experiments.analysis.campaign import CampaignResult
-from superb_experiments.analysis.result import STATUS_OK
+from superb_experiments.analysis.result import STATUS_OK, RunResult
+from superb_experiments.analysis.settling import NOT_SETTLED, Settling
 
 RUN_COLUMNS = ("id", "dof", "build", "kind", "peak_tip_accel_g", "planned_peak_tip_accel_g",
                "max_force_n", "max_moment_nm", "max_force_raw_n", "max_moment_raw_nm",
                "max_force_filtered_n", "max_moment_filtered_nm", "rms_force_n", "rms_moment_nm",
                "model_max_force_n", "model_max_moment_nm", "residual_rms_force_n",
                "residual_rms_moment_nm", "saturated", "saturated_samples", "lost_samples",
-               "gaps", "samples", "status", "aborted", "stop_reason")
+               "gaps", "samples", "settling_force_s", "settling_moment_s", "settling_tip_s",
+               "status", "aborted", "stop_reason")
 RED_COLUMNS = ("dof", "peak_tip_accel_g", "force_reduction", "moment_reduction",
                "model_force_reduction", "model_moment_reduction", "saturated", "balanced",
                "unbalanced", "force_reduction_range", "moment_reduction_range", "excluded")
@@ -67,6 +69,37 @@ def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100 * v:.1f} %"
 
 
+def _settle_time(s: Settling | None) -> str:
+    if s is None or s.status not in (NOT_SETTLED, "settled"):
+        return "-"
+    return "not settled" if s.time_s is None else f"{s.time_s:.3f}"
+
+
+def _settle_band(s: Settling | None, scale: float = 1.0) -> str:
+    if s is None or s.band is None:
+        return "-"
+    return f"{s.band * scale:.3g}" + (" (noise)" if s.band_from == "noise" else "")
+
+
+def settling_table(runs: list[RunResult]) -> list[str]:
+    """Markdown lines of the settling table (docs/analysis.md, "Settling")."""
+    out = ["## Settling after the motion", "",
+           "From the end of the motion window to the last exit from the band; \"not settled\": "
+           "the recording ended first. Band: the larger of 3x the noise RMS at rest "
+           "(\"(noise)\") and 5 % of the peak; tip: of 1 % of the travel and 0.1 mm.", "",
+           "| run | abs F [s] | band F [N] | abs Mz [s] | band Mz [N m] | tip [s] | "
+           "band tip [mm] | recorded after the motion [s] |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        f, m, tip = (r.settling.get(k) for k in ("force", "moment", "tip"))
+        after = f.recorded_after_s if f is not None else None
+        rid = r.id if r.status == STATUS_OK else f"{r.id} ({r.status.upper()})"
+        out.append("| " + " | ".join((
+            rid, _settle_time(f), _settle_band(f), _settle_time(m), _settle_band(m),
+            _settle_time(tip), _settle_band(tip, 1e3), _fmt(after))) + " |")
+    return out
+
+
 def markdown(res: CampaignResult) -> str:
     out = ["## Runs", "",
            "| run | DoF | build | peak tip acc. [g] | max abs F [N] | max abs Mz [N m] | "
@@ -80,6 +113,8 @@ def markdown(res: CampaignResult) -> str:
             r.lost_samples)) + " |")
     for k in res.skipped:
         out.append(f"| {k.id} ({k.status.upper()}) | " + " | ".join(["-"] * 10) + " |")
+    if res.runs:
+        out += ["", *settling_table(res.runs)]
     out += ["", "## Reductions (1 - balanced / unbalanced)", "",
             "Means of the maxima of every completed run of a build (repetitions and retries "
             "alike); the range is over every balanced/unbalanced pair.", "",

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from superb_experiments.analysis.settling import Settling
+
 #: Run status from the recorder's stop reason (docs/analysis.md, "Run status").
 STATUS_OK = "ok"
 EXCLUDED_STATUSES = ("aborted", "crashed", "interrupted", "incomplete")
@@ -75,6 +77,12 @@ class RunResult:
     status: str = STATUS_OK          # run_status(stop_reason); not "ok": left out of reductions
     sample_rate_range: tuple[float, float] | None = None  # min, max of the blocks' rates
     sweep: dict[str, Any] | None = None
+    # settling after the motion (settling.py); None: not settled within the recording, or not
+    # available (``settling[...].status`` says which)
+    settling_force_s: float | None = None
+    settling_moment_s: float | None = None
+    settling_tip_s: float | None = None
+    settling: dict[str, Settling] = field(default_factory=dict)  # "force", "moment", "tip"
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict[str, Any]:
@@ -83,4 +91,5 @@ class RunResult:
         for k in ("motion_window_s", "window_s", "tare_n", "sample_rate_range"):
             if out[k] is not None:
                 out[k] = list(out[k])
+        out["settling"] = {k: s.summary() for k, s in self.settling.items()}
         return out
