@@ -177,12 +177,18 @@ def settling_figures(measured: dict[str, np.ndarray], tj: np.ndarray, qj: np.nda
     except model.ModelUnavailable as err:
         tip = Settling(None, f"model unavailable: {err}")
     out = {"force": force, "moment": moment, "tip": tip}
-    notes = [f"{what} {NOT_SETTLED} (band {s.band:.3g} {unit}, "
-             f"{s.recorded_after_s:.3f} s recorded after the motion)"
+    notes = [f"{what} {NOT_SETTLED} (band {s.band:.3g} {unit}; {_recorded_after(s)})"
              for (what, unit), s in zip((("|F|", "N"), ("|Mz|", "N m"), ("the tip", "m")),
                                         out.values(), strict=True)
-             if s.status == NOT_SETTLED]
+             if s.status == NOT_SETTLED and s.band is not None]
     return out, notes
+
+
+def _recorded_after(s: Settling) -> str:
+    after = s.recorded_after_s or 0.0
+    if after < 0:
+        return f"its recording ends {-after:.3f} s before the motion does"
+    return f"{after:.3f} s recorded after the motion"
 
 
 def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: JointStream,
