@@ -14,6 +14,7 @@ import pytest
 from scipy import signal
 from scipy.optimize import brentq
 from superb_experiments.analysis.campaign import analyze_campaign
+from superb_experiments.analysis.cli import main as analyze_main
 from superb_experiments.analysis.options import AnalysisOptions
 from superb_experiments.analysis.report import markdown, write_csv
 from superb_experiments.analysis.run import analyze_run
@@ -25,7 +26,6 @@ from superb_experiments.analysis.settling import (
     settling_time,
     tip_settling,
 )
-from superb_experiments.analysis.cli import main as analyze_main
 from superb_experiments.analysis.synthetic_bags import (
     START_THETA_DEG,
     Mode,
