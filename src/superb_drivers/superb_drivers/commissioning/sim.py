@@ -1,0 +1,85 @@
+"""Simulated devices for ``commission --sim``: the simulated drives and DAQ of the simulated rig
+in this process, each on a private python-can virtual channel, so that the check can be seen
+to pass without hardware (python-can's virtual bus works only inside one process).
+
+The drives are ``sim.drive.SimulatedDriveSet`` on a plant at rest (no SYNC: the check never
+starts one, and the plant is not free-run), the DAQ ``sim.daq.SimulatedDaq`` at rest at the
+plant's pose. Like ``sim_rig``'s relaxed timeouts, the heartbeat check allows 1 s between two
+heartbeats on the shared, often overloaded machine (the real-bus bound is drive_node's
+``drive_heartbeat_timeout``, 0.2 s).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from dataclasses import replace
+
+import can
+
+from superb_drivers.commissioning.settings import DaqSettings, DriveSettings
+
+SIM_HEARTBEAT_TIMEOUT = 1.0  # s, as sim_rig's relaxed_timeouts
+_CHANNELS = itertools.count()
+
+
+class SimulatedDevices:
+    """Simulated drives and DAQ at rest on private virtual channels (a context manager)."""
+
+    def __init__(self, node_ids: tuple[int, ...] = (1, 2), eds: str | None = None,
+                 drives: bool = True, daq: bool = True, build: str = "balanced") -> None:
+        tag = f"{os.getpid()}-{next(_CHANNELS)}-{time.monotonic_ns()}"
+        self.drive_channel = f"commission-drives-{tag}"
+        self.daq_channel = f"commission-daq-{tag}"
+        self.node_ids = node_ids
+        self.eds = eds or None
+        self.build = build
+        self._want_drives, self._want_daq = drives, daq
+        self.drives = None  # superb_drivers.sim.drive.SimulatedDriveSet once started
+        self.daq = None  # superb_drivers.sim.daq.SimulatedDaq once started
+
+    def start(self) -> SimulatedDevices:
+        from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq, sine_motion
+        from superb_drivers.sim.drive import SimulatedDriveSet
+        from superb_drivers.sim.plant import make_plant
+
+        plant = make_plant("superb", self.build)
+        if self._want_drives:
+            bus = can.Bus(interface="virtual", channel=self.drive_channel)
+            self.drives = SimulatedDriveSet(plant, bus, self.node_ids, eds=self.eds,
+                                            free_run=False).start()
+        if self._want_daq:
+            self.daq = SimulatedDaq(sine_motion(plant.state().q), SimDaqConfig(build=self.build),
+                                    channel=self.daq_channel)
+            self.daq.start()
+        return self
+
+    def stop(self) -> None:
+        if self.daq is not None:
+            self.daq.stop()
+            self.daq = None
+        if self.drives is not None:
+            self.drives.stop()
+            self.drives = None
+
+    def __enter__(self) -> SimulatedDevices:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def drive_settings(self, base: DriveSettings) -> DriveSettings:
+        """``base`` on the simulated drives' channel."""
+        return replace(base, interface="virtual", channel=self.drive_channel,
+                       eds_path=self.eds or base.eds_path,
+                       drive_heartbeat_timeout=max(base.drive_heartbeat_timeout,
+                                                   SIM_HEARTBEAT_TIMEOUT))
+
+    def daq_settings(self, base: DaqSettings) -> DaqSettings:
+        """``base`` on the simulated DAQ's channel (its id, CAN FD, no bit rates)."""
+        from superb_drivers.sim.daq import SimDaqConfig
+
+        return replace(base, interface="virtual", channel=self.daq_channel, fd=True,
+                       bitrate=0, data_bitrate=0,
+                       arbitration_id=SimDaqConfig().arbitration_id)
