@@ -36,6 +36,7 @@ from superb_drivers.loadcell.pipeline import LoadCellPipeline
 
 MIN_RANGE_COUNTS = 1000.0  # counts over a cell's range at least (0.1 % resolution)
 MIN_RATE_SPAN = 0.5  # s of receive time needed to measure the sample rate
+SILENCE = 2.0  # s without a valid frame: the DAQ is not answering (loadcell_node: 0.25 s)
 
 
 def make_backend(settings: DaqSettings) -> CanFdDaq:
@@ -58,6 +59,7 @@ class Recording:
     saturation: list[np.ndarray] = field(default_factory=list)
     gaps: list[int] = field(default_factory=list)  # gap_before of the blocks that have one
     elapsed: float = 0.0  # s of wall time read
+    stopped: str = ""  # why reading stopped early: "silent" or "deadline" ("": enough samples)
     first: tuple[int, float] | None = None  # (sample index, receive time) after the 1st batch
     last: tuple[int, float] | None = None
 
@@ -70,17 +72,19 @@ class Recording:
 
 def read_daq(backend: DaqBackend, pipeline: LoadCellPipeline, seconds: float,
              sample_rate: float) -> Recording:
-    """Read ``seconds`` of DAQ time (or give up after twice that plus 1 s of wall time)."""
+    """Read ``seconds`` of DAQ time; give up after ``SILENCE`` s without a valid frame, or
+    after ``10 seconds + 5`` s (a DAQ far slower than its nominal rate)."""
     rec = Recording()
     backend.start()
-    start = time.monotonic()
-    deadline = start + 2.0 * seconds + 1.0
+    start = last_frame = time.monotonic()
+    deadline = start + 10.0 * seconds + 5.0
     wanted = seconds * sample_rate
     try:
-        while time.monotonic() < deadline:
+        while (now := time.monotonic()) < deadline and now - last_frame < SILENCE:
             batch = backend.read(0.05)
             blocks = pipeline.process(batch)
             if len(batch.frames):
+                last_frame = time.monotonic()
                 mark = (int(pipeline.counter.next_index or 0), float(batch.frames.rx_time[-1]))
                 rec.first = rec.first or mark
                 rec.last = mark
@@ -93,6 +97,8 @@ def read_daq(backend: DaqBackend, pipeline: LoadCellPipeline, seconds: float,
             if rec.first is not None and rec.last is not None \
                     and rec.last[0] - rec.first[0] >= wanted:
                 break
+        else:
+            rec.stopped = "deadline" if time.monotonic() >= deadline else "silent"
         for b in pipeline.flush():
             rec.raw.append(b.raw)
             rec.forces.append(b.cell_forces)
@@ -189,11 +195,13 @@ class DaqCommissioner:
             return Check("daq_link", "daq", False, "no frames", expected, "; ".join(why))
         span = (rec.last[0] - rec.first[0]) / self.settings.sample_rate \
             if rec.first and rec.last else 0.0
-        ok = span >= 0.9 * self.settings.seconds
+        ok = not rec.stopped
+        why = (f"no frame for {SILENCE:g} s: the DAQ stopped sending" if rec.stopped == "silent"
+               else "the DAQ sends far slower than its nominal rate")
         return Check("daq_link", "daq", ok, f"{st.frames} frames, {st.samples} samples "
                      f"({span:.2f} s) in {rec.elapsed:.2f} s", expected,
-                     desc if ok else f"{desc}: the DAQ stopped or is too slow; "
-                     f"{self.backend.error or ''}".rstrip("; "))
+                     desc if ok else "; ".join(filter(None, (f"{desc}: {why}",
+                                                             self.backend.error))))
 
     def _sample_rate(self, rec: Recording) -> Check:
         nominal, tol = self.settings.sample_rate, self.settings.rate_tolerance

@@ -76,3 +76,13 @@ def test_implausible_gain_is_named(daq_settings, tmp_path) -> None:
     assert not plausible.passed
     assert plausible.detail.startswith("x_pos: sensitivity 1e-09 N/count puts its 44.5 N range "
                                        "on 44500000000 counts")
+
+
+def test_silent_daq_is_named(sim_daq, daq_settings) -> None:
+    sim_daq.daq.disconnect()  # the simulated DAQ stops answering
+    checks = check_daq(make_backend(daq_settings), daq_settings)
+    link = named(checks)[("daq", "daq_link")]
+    assert [c.name for c in failures(checks)] == ["daq_link"]
+    assert link.value == "no frames"
+    assert link.detail.startswith(f"no valid frame from the DAQ on virtual:{sim_daq.daq_channel}")
+    assert checks[-1] is link  # nothing else to check without samples
