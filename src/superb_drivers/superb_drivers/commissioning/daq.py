@@ -183,16 +183,16 @@ class DaqCommissioner:
         expected = f"{self.settings.seconds:g} s of samples"
         if st.frames == 0:
             rejected = sum(st.rejected.values())
-            why = [f"no valid frame from the DAQ on {desc} in {rec.elapsed:.1f} s"]
+            causes = [f"no valid frame from the DAQ on {desc} in {rec.elapsed:.1f} s"]
             if rejected:
-                why.append(f"{rejected} malformed frames ({dict(st.rejected)})")
+                causes.append(f"{rejected} malformed frames ({dict(st.rejected)})")
             if st.foreign_frames:
-                why.append(f"{st.foreign_frames} frames with other ids: is arbitration_id "
-                           "right?")
+                causes.append(f"{st.foreign_frames} frames with other ids: is arbitration_id "
+                              "right?")
             if self.backend.error:
-                why.append(self.backend.error)
-            why.append("the other DAQ checks were not run")
-            return Check("daq_link", "daq", False, "no frames", expected, "; ".join(why))
+                causes.append(self.backend.error)
+            causes.append("the other DAQ checks were not run")
+            return Check("daq_link", "daq", False, "no frames", expected, "; ".join(causes))
         span = (rec.last[0] - rec.first[0]) / self.settings.sample_rate \
             if rec.first and rec.last else 0.0
         ok = not rec.stopped

@@ -17,6 +17,7 @@ EDS.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import itertools
 import math
 import queue
@@ -25,6 +26,8 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
+from typing import TypeVar
 
 import can
 import canopen
@@ -35,16 +38,24 @@ from superb_drivers.commissioning.settings import DriveSettings, config_dir
 from superb_drivers.drive.limits import AxisLimits, model_axis_limits
 from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
 
-try:  # drive-split moves cia402 into drive/
-    from superb_drivers.drive import cia402 as c  # type: ignore[attr-defined]
-except ImportError:
-    from superb_drivers import cia402 as c  # type: ignore[no-redef]
+
+def _cia402() -> ModuleType:
+    """The CiA 402 profile module (object indices): ``superb_drivers.cia402``, or
+    ``superb_drivers.drive.cia402`` once the drive package split has moved it there."""
+    for name in ("superb_drivers.drive.cia402", "superb_drivers.cia402"):
+        with contextlib.suppress(ModuleNotFoundError):
+            return importlib.import_module(name)
+    raise ImportError("superb_drivers' cia402 module not found")
+
+
+c = _cia402()
 
 CSP_BIT = 1 << 7  # 0x6502 bit 7: cyclic synchronous position
 PROFILE_CIA402 = 402
 MAX_MOTOR_SPEED = 0x6080  # rpm (CiA 402)
 MAX_PROFILE_VELOCITY = 0x607F  # velocity units (increments/s on this rig)
 QUIET_WINDOW = 0.2  # s listened for another master before anything is written
+T = TypeVar("T")
 
 
 class SdoFailure(RuntimeError):
@@ -59,7 +70,7 @@ def _drain(node: canopen.RemoteNode) -> None:
             node.sdo.responses.get_nowait()
 
 
-def _transfer(what: str, node: canopen.RemoteNode, fn: Callable[[], object]) -> object:
+def _transfer(what: str, node: canopen.RemoteNode, fn: Callable[[], T]) -> T:
     """Run one SDO transfer, once more after a lost frame; SdoFailure names the object."""
     try:
         try:
@@ -80,10 +91,13 @@ def _name(index: int, sub: int | None) -> str:
 
 
 def sdo_read(node: canopen.RemoteNode, index: int, sub: int | None = None) -> int | float:
-    """Read an object through the EDS's data type."""
-    def fn() -> object:
-        return (node.sdo[index] if sub is None else node.sdo[index][sub]).raw
-    return _transfer(f"read {_name(index, sub)}", node, fn)  # type: ignore[return-value]
+    """Read a number through the EDS's data type."""
+    def fn() -> int | float:
+        value = (node.sdo[index] if sub is None else node.sdo[index][sub]).raw
+        if not isinstance(value, int | float):
+            raise SdoFailure(f"node {node.id}: {_name(index, sub)} is not a number ({value!r})")
+        return value
+    return _transfer(f"read {_name(index, sub)}", node, fn)
 
 
 def sdo_write(node: canopen.RemoteNode, index: int, sub: int | None, value: int | float) -> None:
@@ -94,10 +108,10 @@ def sdo_write(node: canopen.RemoteNode, index: int, sub: int | None, value: int 
 
 def sdo_read_u32(node: canopen.RemoteNode, index: int, sub: int = 0) -> int:
     """Read an UNSIGNED32 without the EDS (for the objects that check the EDS itself)."""
-    def fn() -> object:
+    def fn() -> int:
         data = node.sdo.upload(index, sub)
-        return struct.unpack("<I", data[:4].ljust(4, b"\0"))[0]
-    return int(_transfer(f"read {_name(index, sub)}", node, fn))  # type: ignore[arg-type]
+        return int(struct.unpack("<I", data[:4].ljust(4, b"\0"))[0])
+    return _transfer(f"read {_name(index, sub)}", node, fn)
 
 
 @dataclass(frozen=True)
@@ -396,7 +410,7 @@ class DriveCommissioner:
                     states.add(data[0] & 0x7F)
 
         problem = ""
-        self.network.subscribe(0x700 + node.id, on_heartbeat)
+        self.network.subscribe(0x700 + pdo.node_id(node), on_heartbeat)
         try:
             sdo_write(node, c.PRODUCER_HEARTBEAT, None, period_ms)
             start = time.time()  # the drive produces from its SDO response on
@@ -406,7 +420,7 @@ class DriveCommissioner:
             problem = f"0x1017 refused: {exc}"
             start = end = time.time()
         finally:
-            self.network.unsubscribe(0x700 + node.id, on_heartbeat)
+            self.network.unsubscribe(0x700 + pdo.node_id(node), on_heartbeat)
         restored = f"0x1017 = {before} ms at power-on, restored"
         try:
             sdo_write(node, c.PRODUCER_HEARTBEAT, None, before)

@@ -60,6 +60,13 @@ class MappingError(RuntimeError):
     """The drive refused (SDO abort) or did not answer while the mapping was written."""
 
 
+def node_id(node: canopen.RemoteNode) -> int:
+    """A remote node's id (canopen types it as optional; a RemoteNode always has one)."""
+    if node.id is None:
+        raise ValueError("a RemoteNode without a node id")
+    return int(node.id)
+
+
 def _pdo_map(node: canopen.RemoteNode, spec: PdoSpec) -> canopen.pdo.PdoMap:
     return (node.rpdo if spec.receive else node.tpdo)[spec.number]
 
@@ -79,7 +86,7 @@ def write_mapping(node: canopen.RemoteNode, rpdo_deadline_ms: int,
         for index, sub, _bits in spec.entries:
             if m.add_variable(index, sub) is None:
                 raise MappingError(f"{spec.name}: 0x{index:04X} is not in the EDS")
-        m.cob_id, m.enabled = spec.cob_base + node.id, spec.enabled
+        m.cob_id, m.enabled = spec.cob_base + node_id(node), spec.enabled
         if spec.trans_type is not None:
             m.trans_type = spec.trans_type
         if spec.event_timer:
@@ -100,6 +107,8 @@ Snapshot = dict[tuple[int, int], int]
 def _subs(node: canopen.RemoteNode, index: int) -> list[int]:
     """The sub-indices of a record/array object in the EDS (0 excluded), ascending."""
     obj = node.object_dictionary[index]
+    if not isinstance(obj, canopen.objectdictionary.ODRecord | canopen.objectdictionary.ODArray):
+        raise KeyError(f"0x{index:04X} is not a record in the EDS")
     return sorted(s for s in obj.subindices if s != 0)
 
 
@@ -121,7 +130,7 @@ def snapshot(node: canopen.RemoteNode, specs: tuple[PdoSpec, ...] = DRIVE_NODE_P
 
 def read_back(node: canopen.RemoteNode, spec: PdoSpec, rpdo_deadline_ms: int) -> list[str]:
     """What differs between the drive's objects and ``spec`` (empty: the mapping is in)."""
-    nid = node.id
+    nid = node_id(node)
     problems = []
     cob = _upload(node, spec.comm_index, 1)
     if bool(cob & PDO_INVALID) == spec.enabled:

@@ -87,10 +87,8 @@ class DaqSettings:
 def config_dir() -> Path:
     """``config/`` of the installed package (the source tree's when not installed): where the
     EDS, drives.yaml and loadcells.yaml are."""
-    try:  # drive-split moves the EDS look-up into drive/
-        from superb_drivers.drive.eds import default_eds_path  # type: ignore[import-not-found]
-    except ImportError:
-        from superb_drivers.sim.drive import default_eds_path
+    from superb_drivers.sim.drive import default_eds_path
+
     return Path(default_eds_path()).parent
 
 
@@ -126,7 +124,7 @@ def _coerce(cls: type, values: dict[str, Any], source: str) -> dict[str, Any]:
         if f.name not in values or values[f.name] is None:
             continue
         raw = values[f.name]
-        default = f.default
+        default: Any = f.default
         try:
             if isinstance(default, tuple):
                 kind = type(default[0]) if default else str

@@ -15,10 +15,15 @@ import itertools
 import os
 import time
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import can
 
 from superb_drivers.commissioning.settings import DaqSettings, DriveSettings
+
+if TYPE_CHECKING:
+    from superb_drivers.sim.daq import SimulatedDaq
+    from superb_drivers.sim.drive import SimulatedDriveSet
 
 SIM_HEARTBEAT_TIMEOUT = 1.0  # s, as sim_rig's relaxed_timeouts
 _CHANNELS = itertools.count()
@@ -36,8 +41,8 @@ class SimulatedDevices:
         self.eds = eds or None
         self.build = build
         self._want_drives, self._want_daq = drives, daq
-        self.drives = None  # superb_drivers.sim.drive.SimulatedDriveSet once started
-        self.daq = None  # superb_drivers.sim.daq.SimulatedDaq once started
+        self.drives: SimulatedDriveSet | None = None  # once started
+        self.daq: SimulatedDaq | None = None
 
     def start(self) -> SimulatedDevices:
         from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq, sine_motion
