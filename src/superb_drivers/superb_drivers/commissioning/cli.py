@@ -142,16 +142,9 @@ def run_drive_checks(settings: DriveSettings) -> list[Check]:
 
 def run_daq_checks(settings: DaqSettings) -> list[Check]:
     """Open the DAQ link as loadcell_node does (``loadcell.backend.CanFdDaq``) and check it."""
-    import can
-
     from superb_drivers.commissioning.daq import check_daq, make_backend
 
-    try:
-        return check_daq(make_backend(settings), settings)
-    except (can.CanError, OSError, ValueError, ImportError) as exc:
-        return [Check("bus", "daq", False, "not opened",
-                      f"{settings.interface}:{settings.channel} open (CAN FD)",
-                      f"{exc}: is the interface up in FD mode?")]
+    return check_daq(make_backend(settings), settings)
 
 
 def run_checks(drive: DriveSettings | None, daq: DaqSettings | None) -> list[Check]:

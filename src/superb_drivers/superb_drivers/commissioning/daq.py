@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import can
 import numpy as np
 
 from superb_drivers.commissioning.report import Check
@@ -126,7 +127,14 @@ class DaqCommissioner:
         # without a usable file the frames are still read (the link checks need no gains)
         pipeline = LoadCellPipeline(calibration or default_calibration(),
                                     sample_rate=s.sample_rate)
-        rec = read_daq(self.backend, pipeline, s.seconds, s.sample_rate)
+        try:
+            rec = read_daq(self.backend, pipeline, s.seconds, s.sample_rate)
+        except (can.CanError, OSError, ValueError) as exc:
+            out.append(Check("daq_link", "daq", False, "bus not opened",
+                             f"{s.seconds:g} s of samples",
+                             f"{self.backend.description}: {exc}: is the interface up in CAN "
+                             "FD mode? The other DAQ checks were not run"))
+            return out
         link = self._link(pipeline, rec)
         out.append(link)
         if not link.passed:

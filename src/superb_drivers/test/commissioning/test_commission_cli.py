@@ -84,12 +84,18 @@ def test_a_failure_exits_non_zero_and_is_in_the_table(capsys, tmp_path) -> None:
     assert "FAILED: daq: calibration_file" in table.splitlines()[-1]
 
 
-def test_unopenable_bus_is_named(capsys) -> None:
-    assert cli.main(["--no-daq", "--interface", "socketcan", "--channel", "nocan9"]) == 1
-    out = capsys.readouterr().out
-    row = next(ln for ln in out.splitlines() if ln.startswith("drive bus"))
-    assert row.split()[:4] == ["drive", "bus", "bus", "FAIL"]
-    assert "nocan9" in out
+def test_unopenable_buses_are_named(capsys) -> None:
+    assert cli.main(["--json", "--interface", "socketcan", "--channel", "nocan9",
+                     "--daq-interface", "socketcan", "--daq-channel", "nocan8"]) == 1
+    checks = {(c["device"], c["name"]): c for c in json.loads(capsys.readouterr().out)["checks"]}
+    bus = checks[("drive bus", "bus")]
+    assert not bus["passed"] and "nocan9" in bus["expected"]
+    link = checks[("daq", "daq_link")]
+    assert (link["passed"], link["value"]) == (False, "bus not opened")
+    assert link["detail"].startswith("socketcan:nocan8")
+    # the calibration file is checked without the DAQ
+    assert checks[("daq", "calibration_file")]["passed"]
+    assert len(checks) == 4
 
 
 def test_executable_sim_json(ros_graph) -> None:
