@@ -55,7 +55,8 @@ class SimulatedDevices:
             self.drives = SimulatedDriveSet(plant, bus, self.node_ids, eds=self.eds,
                                             free_run=False).start()
         if self._want_daq:
-            self.daq = SimulatedDaq(sine_motion(plant.state().q), SimDaqConfig(build=self.build),
+            rest = [float(q) for q in plant.state().q]  # at rest at the plant's pose
+            self.daq = SimulatedDaq(sine_motion(rest), SimDaqConfig(build=self.build),
                                     channel=self.daq_channel)
             self.daq.start()
         return self
