@@ -1,12 +1,15 @@
 """DriveCommand (ENABLE, DISABLE, QUICK_STOP, FAULT_RESET): the CiA 402 state machine of each
 drive walked with controlword writes over SDO (state changes are rare; the setpoints go by PDO).
 
-ENABLE arms the master for profiles; locked axes are never enabled.
+ENABLE arms the master for profiles; locked axes are never enabled. It completes only with fresh
+feedback (both TPDOs) from every axis, and refuses an axis outside its actuator range (the hold
+at its position would be a setpoint out of range) or with an NMT fault (a rebooted drive).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import canopen
 
@@ -23,12 +26,16 @@ class StateCommands:
     """The drive commands of the master (ROS service threads; SDO serialised by ``sdo``)."""
 
     def __init__(self, config: MasterConfig, state: MasterState, sdo: SdoAccess,
-                 nodes: list[canopen.RemoteNode]) -> None:
-        """``nodes``: the master's list of drive nodes (filled at start-up)."""
+                 nodes: list[canopen.RemoteNode],
+                 wait_fresh: Callable[[float], None] | None = None) -> None:
+        """``nodes``: the master's list of drive nodes (filled at start-up);
+        ``wait_fresh(timeout)``: returns once every axis sent fresh feedback, DriveError
+        otherwise (the supervisor's)."""
         self.config = config
         self.state = state
         self.sdo = sdo
         self.nodes = nodes
+        self.wait_fresh = wait_fresh or (lambda _timeout: None)
 
     def indices(self, names: list[str] | tuple[str, ...]) -> list[int]:
         """Axis indices of the joints ``names`` (every axis if empty); DriveError if unknown."""
@@ -114,6 +121,8 @@ class StateCommands:
                 if explicit:
                     raise DriveError(f"{axis.joint_name} is locked: unlock it before ENABLE")
                 continue
+            if axis.nmt_fault:
+                raise DriveError(f"{axis.joint_name}: {axis.nmt_fault}")
             if axis.fault:
                 raise DriveError(f"{axis.joint_name} is in {axis.state.value}: FAULT_RESET "
                                  "first")
@@ -122,6 +131,14 @@ class StateCommands:
             targets.append(k)
         if not targets:
             raise DriveError("no unlocked axis to enable")
+        self.wait_fresh(self.config.state_timeout)
+        for k in targets:
+            axis = axes[k]
+            lim = self.config.limits.get(axis.joint_name)
+            if lim is not None and not lim.position_min <= axis.position <= lim.position_max:
+                raise DriveError(f"{axis.joint_name} at {axis.position:.4f} rad is outside its "
+                                 f"actuator range [{lim.position_min:.4f}, "
+                                 f"{lim.position_max:.4f}] rad: move it in by hand first")
         for k in targets:
             self.sdo.write(self.nodes[k], c.MODES_OF_OPERATION, None, c.MODE_CSP)
             with self.state.lock:

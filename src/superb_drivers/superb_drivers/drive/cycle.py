@@ -5,6 +5,13 @@ One thread runs :meth:`SyncLoop._loop` at the SYNC period. A cycle up to ``sync_
 (simulation only, 0 on a real bus) is run late, back to back, and stamped with the time it was
 due; later ones are skipped and counted (:attr:`SyncLoop.lost_sync`). See docs/drives.md,
 "Simulated time".
+
+Every setpoint sent to an enabled axis passes the one limit check of the master
+(:func:`.limits.setpoint_violation`: range, velocity and acceleration from the two setpoints
+before it), whatever produced it (a profile, the controlled stop, the hold). A setpoint that
+would break a limit is not sent: the axis keeps the previous one and the drives are
+quick-stopped (profiles and stops are checked before, so this only catches a fault of the
+master itself).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import numpy as np
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.configure import RPDO1
 from superb_drivers.drive.history import SyncHistory
+from superb_drivers.drive.limits import setpoint_violation
 from superb_drivers.drive.profile import ProfileRunner
 from superb_drivers.drive.state import MasterState
 from superb_drivers.drive.supervision import Supervisor
@@ -63,6 +71,8 @@ class SyncLoop:
         self.on_setpoints: Callable[[float, list[float], list[float]], None] | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        # the two setpoints sent before, per enabled axis (None: not enabled, or just enabled)
+        self._sent: list[tuple[float, float] | None] = [None] * len(state.axes)
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._loop, name="drive-master-sync", daemon=True)
@@ -139,13 +149,17 @@ class SyncLoop:
             self.supervisor.check(now, self.cycles)
             if run is not None and not run.done.is_set():
                 self.profiles.advance(run)
-            for axis, node in zip(axes, self.nodes, strict=True):
+            for k, (axis, node) in enumerate(zip(axes, self.nodes, strict=True)):
                 if axis.locked or axis.lock_pending:
+                    self._sent[k] = None
                     continue
                 if not axis.enabled:
                     # track the actual position so that ENABLE is bumpless
                     axis.position_setpoint = axis.position
                     axis.torque_setpoint = 0.0
+                    self._sent[k] = None
+                else:
+                    self._guard(k)
                 self.network.send_message(node.rpdo[1].cob_id, RPDO1.pack(
                     max(INT32_MIN, min(INT32_MAX, round(
                         axis.position_setpoint * axis.counts_per_rad))),
@@ -157,6 +171,22 @@ class SyncLoop:
             if self.record is not None:
                 self.record.append((now, *setpoints, *(a.position for a in axes),
                                     *(a.torque_setpoint for a in axes)))
+
+    def _guard(self, k: int) -> None:
+        """The last check of the setpoint of enabled axis k before it is sent (see module
+        docstring)."""
+        axis = self.state.axes[k]
+        q = axis.position_setpoint
+        sent = self._sent[k]
+        lim = self.config.limits.get(axis.joint_name)
+        why = None if lim is None else setpoint_violation(
+            axis.joint_name, lim, np.array([q]), self.config.sync_period, sent)
+        if why is not None:
+            held = sent[1] if sent is not None else axis.position
+            axis.position_setpoint, axis.torque_setpoint = held, 0.0
+            q = held
+            self.supervisor.safety_stop(f"setpoint refused: {why}", quick_stop=True)
+        self._sent[k] = (sent[1], q) if sent is not None else (q, q)
 
     def sync_periods(self, last: int | None = None) -> np.ndarray:
         """Measured intervals between consecutive SYNC frames sent (s); the ``last`` ones."""

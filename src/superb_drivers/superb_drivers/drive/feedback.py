@@ -53,6 +53,8 @@ class FeedbackReceiver:
             vel, fe = TPDO2.unpack(m.data)
             with state.lock:
                 axis.velocity = vel / axis.counts_per_rad
+                axis.velocity_count += 1
+                axis.velocity_time = time.monotonic()
                 axis.drive_following_error = fe / axis.counts_per_rad
                 # a drive sends TPDO2 right after TPDO1 of the same SYNC: the pair is complete
                 history.store_feedback(axis.feedback_sync, k, axis.position, axis.velocity,

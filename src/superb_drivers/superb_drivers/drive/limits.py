@@ -120,12 +120,52 @@ def resample(joint_names: Sequence[str], times: Sequence[float], positions: np.n
     return SampledTrajectory(names, period, rp, rt)
 
 
+# relative slack of the setpoint checks: the cycle's guard re-checks values the profile check
+# passed, computed from the same floats, so only rounding separates them
+SLACK = 1e-9
+
+
+def setpoint_violation(name: str, lim: AxisLimits, positions: np.ndarray, period: float,
+                       before: tuple[float, float] | None = None,
+                       acceleration: float | None = None) -> str | None:
+    """The one limit check of the setpoints the master sends to an axis: why ``positions`` (one
+    per SYNC cycle) would break a limit of ``lim``, or None.
+
+    ``before``: the last two setpoints sent before them (None: the axis holds the first one), so
+    that the step into the series is checked like the steps within it. ``acceleration``: the
+    limit to use instead of ``lim.acceleration`` (a controlled stop's ramp)."""
+    p = np.asarray(positions, dtype=float)
+    if p.size == 0:
+        return None
+    T = period
+    bad = np.flatnonzero((p < lim.position_min) | (p > lim.position_max))
+    if bad.size:
+        k = int(bad[0])
+        return (f"{name}: position {p[k]:.4f} rad at t={k * T:.3f} s outside the actuator range "
+                f"[{lim.position_min:.4f}, {lim.position_max:.4f}] rad")
+    head = np.asarray(before if before is not None else (p[0], p[0]), dtype=float)
+    q = np.concatenate((head, p))
+    accel = lim.acceleration if acceleration is None else acceleration
+    # (what, finite differences, limit, unit, index in p of the setpoint that values[0] ends at)
+    checks = (("velocity", np.diff(q) / T, lim.velocity, "rad/s", 1 - head.size),
+              ("acceleration", np.diff(q, 2) / T**2, accel, "rad/s^2", 2 - head.size))
+    for what, values, limit, unit, first in checks:
+        k = int(np.argmax(np.abs(values)))
+        if abs(values[k]) > limit * (1.0 + SLACK):
+            t = (k + first) * T  # of the setpoint that breaks it (negative: before the series)
+            return (f"{name}: {what} {values[k]:.3f} {unit} at t={t:.3f} s exceeds the limit "
+                    f"{limit:.3f} {unit}")
+    return None
+
+
 def check_trajectory(traj: SampledTrajectory, limits: dict[str, AxisLimits],
                      current: dict[str, float], start_tolerance: float) -> None:
     """Refuse (TrajectoryRejected) unless every sample of every joint respects the limits.
 
-    Velocity and acceleration are finite differences of the resampled positions, so the check
-    covers exactly what would be sent to the drives.
+    Velocity and acceleration are finite differences of the resampled positions, from the
+    current setpoint (``current``, held at rest) into the first sample and from the last sample
+    into the hold after it, so the check covers exactly what would be sent to the drives
+    (:func:`setpoint_violation`, the check the SYNC cycle applies to every setpoint too).
     """
     T = traj.period
     for j, name in enumerate(traj.joint_names):
@@ -133,24 +173,20 @@ def check_trajectory(traj: SampledTrajectory, limits: dict[str, AxisLimits],
             raise TrajectoryRejected(f"unknown joint {name!r} (axes: {sorted(limits)})")
         lim = limits[name]
         p = traj.positions[:, j]
-        bad = np.flatnonzero((p < lim.position_min) | (p > lim.position_max))
-        if bad.size:
-            k = int(bad[0])
-            raise TrajectoryRejected(
-                f"{name}: position {p[k]:.4f} rad at t={k * T:.3f} s outside the actuator range "
-                f"[{lim.position_min:.4f}, {lim.position_max:.4f}] rad")
         if name in current and abs(p[0] - current[name]) > start_tolerance:
             raise TrajectoryRejected(
                 f"{name}: trajectory starts at {p[0]:.4f} rad but the axis is at "
                 f"{current[name]:.4f} rad (more than {start_tolerance:.4f} rad away)")
-        checks = (("velocity", np.diff(p) / T, lim.velocity, "rad/s"),
-                  ("acceleration", np.diff(p, 2) / T**2, lim.acceleration, "rad/s^2"),
-                  ("feedforward torque", traj.torques[:, j], lim.torque, "Nm"))
-        for what, values, limit, unit in checks:
-            if values.size == 0:
-                continue
-            k = int(np.argmax(np.abs(values)))
-            if abs(values[k]) > limit:
+        before = (current[name], current[name]) if name in current else None
+        # the hold after the last sample: the axis stays at it
+        series = np.concatenate((p, p[-1:], p[-1:]))
+        why = setpoint_violation(name, lim, series, T, before)
+        if why is not None:
+            raise TrajectoryRejected(why)
+        tq = traj.torques[:, j]
+        if tq.size:
+            k = int(np.argmax(np.abs(tq)))
+            if abs(tq[k]) > lim.torque:
                 raise TrajectoryRejected(
-                    f"{name}: {what} {values[k]:.3f} {unit} at t={k * T:.3f} s exceeds the "
-                    f"limit {limit:.3f} {unit}")
+                    f"{name}: feedforward torque {tq[k]:.3f} Nm at t={k * T:.3f} s exceeds the "
+                    f"limit {lim.torque:.3f} Nm")

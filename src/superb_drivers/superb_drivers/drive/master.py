@@ -98,9 +98,12 @@ class DriveMaster:
         self.feedback = FeedbackReceiver(self.state, self.history)
         self.supervisor = Supervisor(config, self.state, self.history, self.sdo, self.nodes,
                                      on_event or (lambda msg: LOG.warning("%s", msg)))
-        self.commands = StateCommands(config, self.state, self.sdo, self.nodes)
+        self.commands = StateCommands(config, self.state, self.sdo, self.nodes,
+                                      self.supervisor.wait_fresh)
         self.locks = AxisLocks(self.state, self.commands, lock_actuator)
-        self.profiles = ProfileRunner(config, self.state)
+        self.profiles = ProfileRunner(
+            config, self.state, self.supervisor.stale,
+            lambda reason: self.supervisor.safety_stop(reason, quick_stop=True))
         self.loop = SyncLoop(config, self.network, self.state, self.history, self.supervisor,
                              self.profiles, self.nodes, pace)
         self._hb_task: canopen.network.PeriodicMessageTask | None = None

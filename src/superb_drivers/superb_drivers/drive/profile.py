@@ -1,15 +1,24 @@
 """Profile runs: a sampled trajectory checked before any motion, then fed to the setpoints one
-sample per SYNC cycle, with the tracking error, a controlled stop on cancel, and the end."""
+sample per SYNC cycle, with the tracking error, a controlled stop on cancel, and the end.
+
+A run starts only with fresh feedback from every axis (:meth:`.supervision.Supervisor.stale`).
+A cancel stops the setpoints on a ramp planned to end inside the actuator ranges
+(:mod:`.stopping`); when no ramp up to the quick-stop one can, the drives are quick-stopped at
+once and the run says so.
+"""
 
 from __future__ import annotations
 
-import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.limits import SampledTrajectory, TrajectoryRejected, check_trajectory
 from superb_drivers.drive.state import MasterState
+from superb_drivers.drive.stopping import plan_stop
 
 SETTLE_CYCLES = 2  # after the last sample: CSP reaches a setpoint two cycles after it is sent
 
@@ -29,7 +38,9 @@ class ProfileRun:
     done: threading.Event = field(default_factory=threading.Event)
     success: bool = False
     message: str = ""
-    _stop_velocity: list[float] = field(default_factory=list)
+    stop_plan: np.ndarray | None = None  # (N, J) setpoints of the controlled stop
+    stop_index: int = 0
+    before: list[float] = field(default_factory=list)  # setpoints sent before the last ones
     errors: list[float] = field(default_factory=list)
 
     @property
@@ -40,9 +51,15 @@ class ProfileRun:
 class ProfileRunner:
     """Starts runs (any thread) and advances the active one (SYNC thread, state lock held)."""
 
-    def __init__(self, config: MasterConfig, state: MasterState) -> None:
+    def __init__(self, config: MasterConfig, state: MasterState,
+                 stale: Callable[[int], str | None] | None = None,
+                 safety_stop: Callable[[str], None] | None = None) -> None:
+        """``stale(k)``: why axis k's feedback is not fresh (None: fresh); ``safety_stop(reason)``:
+        abort, disarm and quick-stop (the supervisor's)."""
         self.config = config
         self.state = state
+        self.stale = stale or (lambda _k: None)
+        self.safety_stop = safety_stop or (lambda _reason: None)
 
     def start(self, traj: SampledTrajectory) -> ProfileRun:
         """Check ``traj`` and start it; raises TrajectoryRejected (nothing moved) when refused."""
@@ -70,9 +87,14 @@ class ProfileRunner:
                 if not axis.heartbeat_ok:
                     raise TrajectoryRejected(f"{name}: heartbeat lost")
                 idx.append(k)
+            for k in range(len(state.axes)):  # the locked ones too: their slip is watched
+                why = self.stale(k)
+                if why is not None:
+                    raise TrajectoryRejected(why)
             current = {state.axes[k].joint_name: state.axes[k].position_setpoint for k in idx}
             check_trajectory(traj, cfg.limits, current, cfg.start_tolerance)
             run = ProfileRun(traj, tuple(idx))
+            run.before = [current[state.axes[k].joint_name] for k in idx]
             state.run = run
             return run
 
@@ -86,7 +108,6 @@ class ProfileRunner:
         state = self.state
         axes = state.axes
         traj = run.trajectory
-        T = traj.period
         if not state.armed:  # a quick stop or safety stop disarmed the drives: no more setpoints
             state.finish_run(run, False, "aborted: drives disarmed"
                              + (f" ({state.safety_message})" if state.safety_message else ""))
@@ -99,39 +120,53 @@ class ProfileRunner:
             run.errors.append(run.tracking_error)
         if run.cancel_requested and not run.stopping:
             run.stopping = True
-            run._stop_velocity = []
-            for j in range(len(run.axis_indices)):
-                i = max(1, min(run.index, traj.samples - 1))
-                run._stop_velocity.append(
-                    float(traj.positions[i, j] - traj.positions[i - 1, j]) / T)
+            if not self._plan_stop(run):
+                return
         if run.stopping:
-            a = self.config.cancel_deceleration * T
-            moving = False
-            for j, k in enumerate(run.axis_indices):
-                v = run._stop_velocity[j]
-                v = math.copysign(max(abs(v) - a, 0.0), v)
-                run._stop_velocity[j] = v
-                axes[k].position_setpoint += v * T
-                axes[k].torque_setpoint = 0.0
-                moving = moving or v != 0.0
-            if not moving:
+            plan = run.stop_plan
+            if plan is None or run.stop_index >= plan.shape[0]:
                 state.finish_run(run, False, "cancelled: controlled stop done")
+                return
+            self._send(run, plan[run.stop_index], None)
+            run.stop_index += 1
             return
         if run.index >= traj.samples:
             # wait for the last setpoints to be reached (2 cycles of CSP latency)
             if run.index >= traj.samples + SETTLE_CYCLES:
                 state.finish_run(run, True, "profile completed")
             run.index += 1
-            for k in run.axis_indices:
-                axes[k].torque_setpoint = 0.0
+            self._send(run, traj.positions[-1], None)
             return
         i = run.index
-        for j, k in enumerate(run.axis_indices):
-            axis = axes[k]
-            axis.position_setpoint = float(traj.positions[i, j])
-            if self.config.feedforward_half_sample and i > 0:
-                axis.torque_setpoint = 0.5 * float(traj.torques[i - 1, j] + traj.torques[i, j])
-            else:
-                axis.torque_setpoint = float(traj.torques[i, j])
+        if self.config.feedforward_half_sample and i > 0:
+            torques = 0.5 * (traj.torques[i - 1] + traj.torques[i])
+        else:
+            torques = traj.torques[i]
+        self._send(run, traj.positions[i], torques)
         run.index += 1
         run.samples_sent += 1
+
+    def _send(self, run: ProfileRun, positions: np.ndarray, torques: np.ndarray | None) -> None:
+        """Set the run's axes' setpoints for the SYNC about to be sent (``torques`` None: no
+        feedforward), keeping the previous ones (the velocity a stop starts from)."""
+        axes = self.state.axes
+        run.before = [axes[k].position_setpoint for k in run.axis_indices]
+        for j, k in enumerate(run.axis_indices):
+            axes[k].position_setpoint = float(positions[j])
+            axes[k].torque_setpoint = 0.0 if torques is None else float(torques[j])
+
+    def _plan_stop(self, run: ProfileRun) -> bool:
+        """Plan the controlled stop of a cancelled run; False (and a quick stop, the run ended)
+        when no ramp keeps the axes inside their ranges."""
+        cfg, axes = self.config, self.state.axes
+        names = [axes[k].joint_name for k in run.axis_indices]
+        last = [axes[k].position_setpoint for k in run.axis_indices]
+        before = run.before if len(run.before) == len(last) else last
+        plan = plan_stop(names, cfg.limits, before, last, run.trajectory.period,
+                         cfg.cancel_deceleration,
+                         max(cfg.cancel_deceleration, cfg.quick_stop_deceleration))
+        if isinstance(plan, str):
+            self.safety_stop(f"cancel: {plan}: quick stop")
+            return False
+        run.stop_plan = plan.positions
+        return True

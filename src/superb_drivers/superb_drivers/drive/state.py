@@ -51,7 +51,13 @@ class AxisStatus:
     feedback_sync: int = 0  # number of the SYNC the last TPDO1 answers (0: none yet)
     feedback_time: float = 0.0  # monotonic time of the last TPDO1
     feedback_stamp: float = 0.0  # stamp of that SYNC, unix time (stamp of joint_states)
+    velocity_count: int = 0  # TPDO2 frames received
+    velocity_time: float = 0.0  # monotonic time of the last TPDO2
     heartbeat_time: float = 0.0
+    nmt_state: int = -1  # NMT state of the last heartbeat (0x05 operational; -1: none yet)
+    # why the drive can no longer be trusted whatever its CiA 402 state (a reboot lost its
+    # configuration; an NMT stop); only a restart of the master clears it
+    nmt_fault: str = ""
 
     @property
     def enabled(self) -> bool:
@@ -59,7 +65,7 @@ class AxisStatus:
 
     @property
     def fault(self) -> bool:
-        return c.is_fault(self.state)
+        return c.is_fault(self.state) or bool(self.nmt_fault)
 
 
 @dataclass

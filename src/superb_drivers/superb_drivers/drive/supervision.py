@@ -3,7 +3,19 @@ and the safety stop they trigger (see docs/drives.md, "Safety and limits").
 
 A safety stop aborts any run, disarms, and quick-stops the enabled drives. The quick stop is an
 SDO write per drive, done by a worker thread of its own: a stop is often decided in the SYNC
-thread or the bus thread, which must not wait for SDO answers.
+thread or the bus thread, which must not wait for SDO answers. The first reason of a stop is
+kept (the later ones it causes, e.g. a rebooted drive's lost heartbeat, are only logged) until
+the next ENABLE.
+
+Feedback is supervised from the start: while armed, every axis (locked ones too: their slip is
+watched) must send both TPDOs, and a silence counts from the master's start-up if no TPDO ever
+came. ENABLE waits for fresh TPDOs from every axis (:meth:`Supervisor.wait_fresh`), a profile
+starts only when none is stale (:meth:`Supervisor.stale`).
+
+Heartbeats are decoded (CiA 301 NMT states): a boot-up (0x00) after start-up means the drive
+rebooted and lost its configuration (PDO mapping, limits, heartbeats); a "stopped" (0x04) or
+pre-operational (0x7F) state after operational means its PDOs stopped. Either faults the axis
+(:attr:`.state.AxisStatus.nmt_fault`, until the master is restarted) and stops everything.
 """
 
 from __future__ import annotations
@@ -20,13 +32,17 @@ from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.history import SyncHistory
 from superb_drivers.drive.sdo import SdoAccess
-from superb_drivers.drive.state import DriveError, MasterState
+from superb_drivers.drive.state import AxisStatus, DriveError, MasterState
 
 LOG = logging.getLogger(__name__)
 
 # a lateness seen must persist this long (s) and this many cycles before it counts
 LATE_CONFIRM_TIME = 0.02
 LATE_CONFIRM_CYCLES = 3
+
+NMT_BOOT_UP, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0x00, 0x04, 0x05, 0x7F
+NMT_NAMES = {NMT_BOOT_UP: "boot-up", NMT_STOPPED: "STOPPED", NMT_OPERATIONAL: "OPERATIONAL",
+             NMT_PRE_OPERATIONAL: "PRE-OPERATIONAL"}
 
 
 class Supervisor:
@@ -49,8 +65,11 @@ class Supervisor:
         self._worker = threading.Thread(target=self._work, name="drive-master-worker",
                                         daemon=True)
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
+        self._since: float | None = None  # monotonic time supervision started (after start-up)
 
     def start(self) -> None:
+        """Start supervising (after every drive is configured and started)."""
+        self._since = time.monotonic()
         self._worker.start()
 
     def close(self) -> None:
@@ -61,9 +80,64 @@ class Supervisor:
         axis = self.state.axes[k]
 
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
-            if len(data) == 1:
-                axis.heartbeat_time = time.monotonic()
+            if len(data) != 1:
+                return  # counted as malformed by the frame monitor
+            nmt = data[0] & 0x7F
+            axis.heartbeat_time = time.monotonic()
+            previous, axis.nmt_state = axis.nmt_state, nmt
+            if self._since is None:
+                return  # start-up: the master resets and starts the drives itself
+            where = f"{axis.joint_name} (node {axis.node_id})"
+            if nmt == NMT_BOOT_UP:
+                self._nmt_fault(axis, f"drive rebooted: {where} sent a boot-up and lost its "
+                                      "configuration (restart drive_node)")
+            elif nmt in (NMT_STOPPED, NMT_PRE_OPERATIONAL) and previous == NMT_OPERATIONAL:
+                self._nmt_fault(axis, f"{where} left OPERATIONAL: its heartbeat says "
+                                      f"{NMT_NAMES[nmt]} (its PDOs stopped)")
         return cb
+
+    def _nmt_fault(self, axis: AxisStatus, reason: str) -> None:
+        with self.state.lock:
+            if not axis.nmt_fault:
+                axis.nmt_fault = reason
+        self.safety_stop(reason, quick_stop=True)
+
+    # --- fresh feedback (any thread) -------------------------------------------------------------
+    def stale(self, k: int, now: float | None = None) -> str | None:
+        """Why the feedback of axis k cannot be trusted now (None: fresh): no TPDO1 or TPDO2
+        yet, none for longer than the supervision allows, or an NMT fault."""
+        axis = self.state.axes[k]
+        if axis.nmt_fault:
+            return axis.nmt_fault
+        if axis.feedback_count == 0 or axis.velocity_count == 0:
+            return f"no feedback (TPDO) from {axis.joint_name} (node {axis.node_id}) yet"
+        now = time.monotonic() if now is None else now
+        silent = now - min(axis.feedback_time, axis.velocity_time)
+        if silent > self.config.feedback_timeout + LATE_CONFIRM_TIME:
+            return f"no feedback (TPDO) from {axis.joint_name} for {silent:.3f} s"
+        return None
+
+    def wait_fresh(self, timeout: float) -> None:
+        """Wait until every axis has sent both TPDOs since this call (up to ``timeout`` s);
+        DriveError naming the silent axes otherwise."""
+        state = self.state
+        with state.lock:
+            start = [(a.feedback_count, a.velocity_count) for a in state.axes]
+        deadline = time.monotonic() + timeout
+        while True:
+            with state.lock:
+                faults = [a.nmt_fault for a in state.axes if a.nmt_fault]
+                silent = [a for a, (n1, n2) in zip(state.axes, start, strict=True)
+                          if a.feedback_count <= n1 or a.velocity_count <= n2]
+            if faults:
+                raise DriveError(faults[0])
+            if not silent:
+                return
+            if time.monotonic() > deadline:
+                raise DriveError("no feedback (TPDO) from "
+                                 + ", ".join(f"{a.joint_name} (node {a.node_id})" for a in silent)
+                                 + f" for {timeout:g} s: not enabled")
+            time.sleep(self.config.sync_period)
 
     def emcy_callback(self, k: int) -> Callable[[canopen.emcy.EmcyError], None]:
         axis = self.state.axes[k]
@@ -106,11 +180,13 @@ class Supervisor:
                                  "lost", quick_stop=True)
             elif ok:
                 axis.heartbeat_ok = True
-            # no TPDO for feedback_timeout (after a stall of this thread, late cycles run
-            # back to back before the frames they produced have been read)
-            silent = now - axis.feedback_time
-            if self._still_late(self._fb_late_since, k, axis.enabled and state.armed
-                                and axis.feedback_count > 0
+            # no TPDO1 or TPDO2 for feedback_timeout while armed, from any axis (a locked one's
+            # slip is read from TPDO1), counted from start-up when none ever came (after a
+            # stall of this thread, late cycles run back to back before the frames they
+            # produced have been read)
+            since = self._since if self._since is not None else now
+            silent = now - max(since, min(axis.feedback_time, axis.velocity_time))
+            if self._still_late(self._fb_late_since, k, state.armed
                                 and silent > cfg.feedback_timeout, now, cycles):
                 self._fb_late_since[k] = None
                 self.safety_stop(f"no feedback (TPDO) from {axis.joint_name} for "
@@ -143,10 +219,13 @@ class Supervisor:
                 state.finish_run(run, False, f"aborted: {reason}")
             first = not state.safety_message or state.armed
             state.armed = False
-            state.safety_message = reason
+            if first:
+                state.safety_message = reason
             targets = [k for k, a in enumerate(state.axes) if a.enabled]
         if first:
             self.on_event(reason)
+        else:
+            LOG.info("after the safety stop: %s", reason)
         if quick_stop and targets:
             self._jobs.put(lambda: self._quick_stop(targets))
 

@@ -83,6 +83,9 @@ class SimulatedDrive:
         self._error_code = 0
         self._cfg: dict[str, float] = {}
         self._cfg_gen = 0  # bumped by every invalidation (a build racing with one is dropped)
+        # fault injection (tests): the drive never sends its TPDOs, as one whose PDO
+        # configuration silently failed while NMT, SDO and heartbeat work
+        self.tpdos_muted = False
         if rated_torque_nm is not None:
             self.node.data_store.setdefault(c.RATED_TORQUE, {})[0] = struct.pack(
                 "<I", int(rated_torque_nm * 1000))
@@ -274,8 +277,9 @@ class SimulatedDrive:
 
     # --- cyclic behaviour (called by SimulatedDriveSet) ------------------------------------------
     def tpdo_frames(self) -> list[tuple[int, bytes]]:
-        """Sample the synchronous TPDOs due at this SYNC."""
-        return self.pdos.tpdo_frames()
+        """Sample the synchronous TPDOs due at this SYNC (none while ``tpdos_muted``)."""
+        frames = self.pdos.tpdo_frames()
+        return [] if self.tpdos_muted else frames
 
     def begin_cycle(self, period: float, new_setpoint: bool) -> None:
         """At SYNC (new_setpoint) or a free-running cycle: latch the target for this cycle."""

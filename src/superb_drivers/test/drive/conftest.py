@@ -36,9 +36,11 @@ def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
 class Rig:
     """Plant + simulated drives + master on one virtual bus."""
 
-    def __init__(self, pumped: bool = False, **config: Any) -> None:
+    def __init__(self, pumped: bool = False, mute_tpdos: tuple[int, ...] = (),
+                 **config: Any) -> None:
         """``pumped``: the sim_rig set-up: the drives' frames handled in the master's SYNC thread
-        (``SimulatedDriveSet.pump``), both on :func:`make_bus` virtual buses."""
+        (``SimulatedDriveSet.pump``), both on :func:`make_bus` virtual buses. ``mute_tpdos``:
+        indices of drives that never send a TPDO (from before the master starts)."""
         self.channel = f"drivetest-{next(_CHANNELS)}-{time.monotonic_ns()}"
         self.plant: Plant = make_plant("superb", "balanced")
 
@@ -48,6 +50,8 @@ class Rig:
             return can.Bus(interface="virtual", channel=self.channel)
 
         self.sim = SimulatedDriveSet(self.plant, bus(), (1, 2), pumped=pumped).start()
+        for k in mute_tpdos:
+            self.sim.drives[k].tpdos_muted = True
         from superb_kinematics.params import load_params
 
         l1, l2 = model_axis_limits(load_params("superb"))

@@ -3,6 +3,7 @@ cancel with a controlled stop."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.limits import TrajectoryRejected, resample
@@ -63,3 +64,83 @@ def test_cancel_gives_a_controlled_stop(rig, wait):
     assert snap.armed and snap.axes[1].state == State.OPERATION_ENABLED  # still enabled
     wait(lambda: abs(rig.plant.velocity(1)) < 0.01, 2.0, "at rest")
     assert q1 < rig.plant.position(1) < q1 + 0.5
+
+
+def test_a_first_point_a_step_too_far_is_refused(rig_factory):
+    """The step from the held setpoint into the first sample is checked like the others: within
+    a wide ``start_tolerance`` it is still refused when it breaks the velocity limit."""
+    rig = rig_factory(start_tolerance=0.1)
+    m = rig.master
+    m.command(1)
+    q1 = rig.axis("actuator_2").position_setpoint
+    sent = rig.sim.drives[1].stats.rpdos
+    with pytest.raises(TrajectoryRejected, match=r"velocity 50\.000 rad/s at t=0\.000 s"):
+        m.start_profile(rig.cosine_move("actuator_2", q1 + 0.05, 0.1, 1.0))
+    assert not m.snapshot().running_profile
+    assert m.wait_cycles(10) and rig.sim.drives[1].stats.rpdos > sent
+    assert abs(rig.plant.position(1) - q1) < 1e-3  # nothing moved
+
+
+def _cruise_to_the_limit(rig, q0: float, goal: float, speed: float = 10.0,
+                         accel: float = 2500.0):
+    """actuator_2 from rest at q0 to rest at ``goal`` (trapezoid: ramp, cruise at ``speed``)."""
+    T = 1e-3
+    ramp = speed / accel
+    cruise = (goal - q0) / speed - ramp
+    assert cruise > 0
+    t = np.arange(0.0, 2 * ramp + cruise + 1e-12, T)
+    v = np.minimum.reduce([accel * t, np.full_like(t, speed), accel * (t[-1] - t)])
+    q = q0 + np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1])) * T))
+    q[-1] = min(q[-1], goal)
+    return resample(["actuator_2"], t, q[:, None], None, T)
+
+
+def _cancel_near_the_limit(rig, wait, remaining: float):
+    """Cruise actuator_2 at 10 rad/s towards its range's end; cancel (from the SYNC thread, at a
+    set point of the run) ``remaining`` rad before the end of the range. Returns the run and the
+    actuator_2 setpoints sent while it ran."""
+    m = rig.master
+    lim = rig.limits["actuator_2"]
+    m.command(1)
+    q0 = rig.axis("actuator_2").position_setpoint
+    traj = _cruise_to_the_limit(rig, q0, lim.position_max - 0.02)
+    sent: list[float] = []
+    box: dict[str, object] = {}
+
+    def on_setpoints(_stamp, q, _tau):
+        run = box.get("run")
+        if run is None or run.done.is_set():
+            return
+        sent.append(q[1])
+        if q[1] > lim.position_max - remaining:
+            m.cancel_profile(run)
+
+    m.on_setpoints = on_setpoints
+    box["run"] = run = m.start_profile(traj)
+    assert run.done.wait(5.0)
+    return run, sent, lim
+
+
+def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait):
+    """At 10 rad/s, 0.22 rad before the end of the range, ``cancel_deceleration`` (200 rad/s^2,
+    0.25 rad) would run past it: a harder ramp (up to the quick-stop one) stops inside."""
+    rig = rig_factory(quick_stop_deceleration=1000.0)
+    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.22)
+    assert not run.success and run.message == "cancelled: controlled stop done", run.message
+    assert max(sent) <= lim.position_max
+    assert max(sent) > lim.position_max - 0.22  # it did brake from the cancel point
+    assert rig.master.snapshot().armed  # a controlled stop: still enabled
+    wait(lambda: abs(rig.plant.velocity(1)) < 0.01, 2.0, "at rest")
+    assert rig.plant.position(1) <= lim.position_max
+
+
+def test_cancel_that_no_ramp_can_stop_in_range_quick_stops_and_says_so(rig, wait):
+    """With the default ramps (cancel 200, quick stop 100 rad/s^2) nothing stops within 0.1 rad
+    at 10 rad/s: the drives are quick-stopped at once and the run says why."""
+    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.1)
+    assert not run.success
+    assert "no controlled stop of actuator_2" in run.message and "quick stop" in run.message
+    assert max(sent) <= lim.position_max
+    snap = rig.master.snapshot()
+    assert not snap.armed and "no controlled stop" in snap.safety_message
+    assert any("no controlled stop" in e for e in rig.events)

@@ -76,3 +76,67 @@ def test_malformed_frames_are_counted_not_fatal(rig, wait):
     assert m.snapshot().unexpected_frames == 2
     assert "enabled" in m.command(1)  # still fully working
     assert m.wait_cycles(10)
+
+
+def test_an_axis_whose_tpdos_never_start_cannot_be_enabled_or_moved(rig_factory):
+    """Silence from the start is no better than silence after feedback: ENABLE waits for fresh
+    TPDOs from every axis and refuses, so no profile can start."""
+    import pytest
+    from superb_drivers.drive.limits import TrajectoryRejected
+    from superb_drivers.drive.master import DriveError
+
+    rig = rig_factory(mute_tpdos=(1,), state_timeout=0.5)
+    m = rig.master
+    assert m.wait_cycles(20)
+    assert rig.axis("actuator_2").heartbeat_ok  # alive on NMT, mute on PDO
+    for names in ([], ["actuator_2"], ["actuator_1"]):
+        with pytest.raises(DriveError, match=r"no feedback \(TPDO\) from actuator_2"):
+            m.command(1, names)
+    snap = m.snapshot()
+    assert not snap.armed and all(a.state == State.SWITCH_ON_DISABLED for a in snap.axes)
+    with pytest.raises(TrajectoryRejected, match="not armed"):
+        m.start_profile(rig.cosine_move("actuator_2", snap.axes[1].position, 0.1, 0.5))
+
+
+def test_feedback_loss_of_a_locked_axis_aborts_the_run(rig, wait):
+    """The lock-slip check reads TPDO1: a locked axis whose TPDO1 stops is not watched blind."""
+    m = rig.master
+    m.set_lock("actuator_1", True, confirmed=True)
+    m.command(1)
+    q1 = rig.axis("actuator_2").position_setpoint
+    run = m.start_profile(rig.cosine_move("actuator_2", q1, 0.3, 1.0))
+    wait(lambda: run.progress > 0.2 or run.done.is_set(), 3.0, "profile under way")
+    assert not run.done.is_set(), run.message
+    rig.set_tpdo1_valid(0, False)  # the locked drive 1 stops sending TPDO1 (TPDO2 goes on)
+    assert run.done.wait(3.0)
+    assert not run.success and "no feedback (TPDO) from actuator_1" in run.message, run.message
+
+
+def test_a_drive_rebooting_mid_profile_stops_the_run(rig, wait):
+    """A boot-up in the heartbeat channel: the drive lost its configuration (PDO mapping,
+    limits, heartbeats); the axis faults until the master restarts, the run stops."""
+    import pytest
+    from superb_drivers.drive.master import DriveError
+    from superb_drivers.sim.drive_protocol import NMT_RESET_NODE
+
+    run, _q1 = rig.moving(wait, 0.3, 1.0, progress=0.2)
+    rig.sim.drives[1].on_nmt_command(NMT_RESET_NODE)  # the drive's own reset: boot-up sent
+    assert run.done.wait(3.0)
+    assert not run.success and "drive rebooted" in run.message, run.message
+    snap = rig.master.snapshot()
+    assert not snap.armed and "drive rebooted" in snap.safety_message
+    assert snap.axes[1].fault and "drive rebooted" in snap.axes[1].nmt_fault
+    wait(lambda: rig.axis("actuator_1").state == State.SWITCH_ON_DISABLED, 3.0,
+         "quick stop of the other axis")
+    rig.master.command(4)  # FAULT_RESET does not restore a lost configuration
+    with pytest.raises(DriveError, match="drive rebooted"):
+        rig.master.command(1)
+
+
+def test_a_drive_leaving_operational_stops_the_run(rig, wait):
+    """NMT STOPPED in the heartbeat (its PDOs stopped): a fault like a lost heartbeat."""
+    run, _q1 = rig.moving(wait, 0.3, 1.0, progress=0.2)
+    rig.sim.drives[0].node.nmt.state = "STOPPED"
+    assert run.done.wait(3.0)
+    assert not run.success and "left OPERATIONAL" in run.message, run.message
+    assert "STOPPED" in run.message

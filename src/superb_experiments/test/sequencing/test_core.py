@@ -9,6 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
+from superb_drivers.drive.locks import AxisLock
+from superb_drivers.drive.state import DriveError
 from superb_experiments.sequencing.core import (
     AxisSnapshot,
     DriveSnapshot,
@@ -60,7 +62,8 @@ class FakeRig:
         self.planner = planner
         self.q = list(planner.q_of(np.radians(start_theta_deg)))
         self.enabled = {j: False for j in JOINTS}
-        self.locked = {j: False for j in JOINTS}
+        # the drive master's own lock rules (drive/locks.py): refused and accepted alike
+        self.locks = {j: AxisLock(j) for j in JOINTS}
         self.fault: dict[str, int] = {}
         self.drive_alive = True
         self.daq_alive = True
@@ -102,7 +105,7 @@ class FakeRig:
     def drive_state(self) -> DriveSnapshot | None:
         if not self.drive_alive:
             return DriveSnapshot(received=-100.0, armed=False, running_profile=False, axes={})
-        axes = {j: AxisSnapshot(j, enabled=self.enabled[j], locked=self.locked[j],
+        axes = {j: AxisSnapshot(j, enabled=self.enabled[j], locked=self.locks[j].locked,
                                 fault=j in self.fault, last_emcy_code=self.fault.get(j, 0),
                                 position=self.q[i]) for i, j in enumerate(JOINTS)}
         running = any(not p.done() for p in self.profiles)
@@ -128,7 +131,7 @@ class FakeRig:
         self.log.append(f"drive_command {command}")
         if command == "enable":
             for j in joints:
-                if not self.locked[j]:
+                if not self.locks[j].held:
                     self.enabled[j] = True
         elif command == "quick_stop":
             for p in self.profiles:
@@ -138,11 +141,14 @@ class FakeRig:
 
     def set_lock(self, joint: str, lock: bool, confirmed: bool) -> Reply:
         self.log.append(f"set_lock {joint} {lock} {confirmed}")
-        if confirmed or self.operator_confirms:
-            self.locked[joint] = lock
-        if lock:
+        # operator_confirms: the drive node's auto_confirm_lock (simulation)
+        try:
+            change = self.locks[joint].request(lock, confirmed or self.operator_confirms)
+        except DriveError as exc:
+            return Reply(False, str(exc))
+        if change.disable:
             self.enabled[joint] = False
-        return Reply(True, "ok")
+        return Reply(True, change.message)
 
     def tare(self, duration: float) -> Reply:
         self.log.append("tare")
@@ -170,7 +176,7 @@ class FakeRig:
     def start_profile(self, motion: Motion) -> FakeProfile:
         self.log.append(f"start_profile {motion.kind} {','.join(motion.joint_names)}")
         for j in motion.joint_names:
-            if self.locked[j] or not self.enabled[j]:
+            if self.locks[j].held or not self.enabled[j]:
                 raise AssertionError(f"profile on a locked/disabled axis {j}")
         p = FakeProfile(self, motion)
         if self.profile_refusal:
@@ -404,7 +410,8 @@ def test_operator_lock_confirmation(planner: Planner) -> None:
             hold["t"] = rig.t
             joint = "actuator_1"
             lock = "fitted" in p.message
-            rig.at(rig.t + 1.0, lambda r: r.locked.__setitem__(joint, lock))
+            # the operator's drive/set_lock confirmed=true
+            rig.at(rig.t + 1.0, lambda r: r.set_lock(joint, lock, True))
         elif "waiting for the operator" not in p.message:
             hold.pop("t", None)
 
@@ -416,7 +423,7 @@ def test_operator_lock_confirmation(planner: Planner) -> None:
 
 def test_locked_axis_released_before_move(planner: Planner) -> None:
     rig = FakeRig(planner)
-    rig.locked["actuator_2"] = True
+    rig.locks["actuator_2"].locked = True
     out, _ = run(rig, planner, profile_exp(2, 1.6))
     assert out.success, out.message
     assert rig.log[0] == "set_lock actuator_2 False True"
