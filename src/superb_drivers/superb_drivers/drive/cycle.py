@@ -179,8 +179,16 @@ class SyncLoop:
         q = axis.position_setpoint
         sent = self._sent[k]
         lim = self.config.limits.get(axis.joint_name)
-        why = None if lim is None else setpoint_violation(
-            axis.joint_name, lim, np.array([q]), self.config.sync_period, sent)
+        why = None
+        if lim is not None:
+            # scalar pre-filter (every cycle, in the SYNC thread); the reason, if any, from the
+            # one check
+            T = self.config.sync_period
+            s0, s1 = sent if sent is not None else (q, q)
+            if (not lim.position_min <= q <= lim.position_max
+                    or abs(q - s1) > lim.velocity * T
+                    or abs(q - 2 * s1 + s0) > lim.acceleration * T * T):
+                why = setpoint_violation(axis.joint_name, lim, np.array([q]), T, sent)
         if why is not None:
             held = sent[1] if sent is not None else axis.position
             axis.position_setpoint, axis.torque_setpoint = held, 0.0

@@ -383,6 +383,12 @@ class SimulatedDrive:
         elif command == NMT_STOP and self.state == State.OPERATION_ENABLED:
             self._comm_lost(c.EMCY_GENERIC)  # stopped by NMT while powered
 
+    def reboot(self) -> None:
+        """The drive resets on its own (a power glitch, its watchdog), as after an NMT reset
+        node: boot-up message, power-on defaults (its configuration is lost), PRE-OPERATIONAL."""
+        self.node.nmt.send_command(NMT_RESET_NODE)  # canopen's slave: state 0, boot-up sent
+        self.on_nmt_command(NMT_RESET_NODE)
+
     def boot(self) -> None:
         """Power-on: boot-up message, PRE-OPERATIONAL, CiA 402 -> SWITCH_ON_DISABLED."""
         self.node.nmt.send_command(0)  # INITIALISING: sends the boot-up message

@@ -39,7 +39,7 @@ def test_check_names_the_broken_limit():
     check_trajectory(ok, LIM, {"a": 0.0}, 0.01)
     # from rest (the held setpoint) into a move at 1.57 rad/s in one cycle: 1571 rad/s^2
     sudden = resample(["a"], t, (0.5 * np.sin(np.pi * t))[:, None], None, 1e-3)
-    with pytest.raises(TrajectoryRejected, match=r"a: acceleration 1570\.8.* at t=0\.001 s"):
+    with pytest.raises(TrajectoryRejected, match=r"a: acceleration 1570\.79.* at t=0\.001 s"):
         check_trajectory(sudden, LIM, {"a": 0.0}, 0.01)
     with pytest.raises(TrajectoryRejected, match="starts at"):
         check_trajectory(ok, LIM, {"a": 0.3}, 0.01)

@@ -49,6 +49,7 @@ def test_operator_workflow_lock_and_unlock_wait_for_the_confirmation(rig, wait):
     assert not rig.plant.locked(0)  # not fitted yet
     with pytest.raises(DriveError, match="locked"):
         m.command(1, ["actuator_1"])
+    assert m.wait_cycles(3)  # a setpoint sent before the request may still be in flight
     rpdos = rig.sim.drives[0].stats.rpdos
     assert m.wait_cycles(10)
     assert rig.sim.drives[0].stats.rpdos == rpdos  # held: no setpoints

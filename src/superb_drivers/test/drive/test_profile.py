@@ -81,8 +81,8 @@ def test_a_first_point_a_step_too_far_is_refused(rig_factory):
     assert abs(rig.plant.position(1) - q1) < 1e-3  # nothing moved
 
 
-def _cruise_to_the_limit(rig, q0: float, goal: float, speed: float = 10.0,
-                         accel: float = 2500.0):
+def _cruise_to_the_limit(rig, q0: float, goal: float, speed: float = 5.0,
+                         accel: float = 1000.0):
     """actuator_2 from rest at q0 to rest at ``goal`` (trapezoid: ramp, cruise at ``speed``)."""
     T = 1e-3
     ramp = speed / accel
@@ -96,14 +96,14 @@ def _cruise_to_the_limit(rig, q0: float, goal: float, speed: float = 10.0,
 
 
 def _cancel_near_the_limit(rig, wait, remaining: float):
-    """Cruise actuator_2 at 10 rad/s towards its range's end; cancel (from the SYNC thread, at a
+    """Cruise actuator_2 at 5 rad/s towards its range's end; cancel (from the SYNC thread, at a
     set point of the run) ``remaining`` rad before the end of the range. Returns the run and the
     actuator_2 setpoints sent while it ran."""
     m = rig.master
     lim = rig.limits["actuator_2"]
     m.command(1)
     q0 = rig.axis("actuator_2").position_setpoint
-    traj = _cruise_to_the_limit(rig, q0, lim.position_max - 0.02)
+    traj = _cruise_to_the_limit(rig, q0, lim.position_max - 0.005)
     sent: list[float] = []
     box: dict[str, object] = {}
 
@@ -122,22 +122,22 @@ def _cancel_near_the_limit(rig, wait, remaining: float):
 
 
 def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait):
-    """At 10 rad/s, 0.22 rad before the end of the range, ``cancel_deceleration`` (200 rad/s^2,
-    0.25 rad) would run past it: a harder ramp (up to the quick-stop one) stops inside."""
+    """At 5 rad/s, 0.05 rad before the end of the range, ``cancel_deceleration`` (200 rad/s^2,
+    0.0625 rad) would run past it: a harder ramp (up to the quick-stop one) stops inside."""
     rig = rig_factory(quick_stop_deceleration=1000.0)
-    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.22)
+    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.05)
     assert not run.success and run.message == "cancelled: controlled stop done", run.message
     assert max(sent) <= lim.position_max
-    assert max(sent) > lim.position_max - 0.22  # it did brake from the cancel point
+    assert max(sent) > lim.position_max - 0.05  # it did brake from the cancel point
     assert rig.master.snapshot().armed  # a controlled stop: still enabled
     wait(lambda: abs(rig.plant.velocity(1)) < 0.01, 2.0, "at rest")
     assert rig.plant.position(1) <= lim.position_max
 
 
 def test_cancel_that_no_ramp_can_stop_in_range_quick_stops_and_says_so(rig, wait):
-    """With the default ramps (cancel 200, quick stop 100 rad/s^2) nothing stops within 0.1 rad
-    at 10 rad/s: the drives are quick-stopped at once and the run says why."""
-    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.1)
+    """With the default ramps (cancel 200, quick stop 100 rad/s^2) nothing stops within 0.025
+    rad at 5 rad/s: the drives are quick-stopped at once and the run says why."""
+    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.025)
     assert not run.success
     assert "no controlled stop of actuator_2" in run.message and "quick stop" in run.message
     assert max(sent) <= lim.position_max

@@ -117,10 +117,9 @@ def test_a_drive_rebooting_mid_profile_stops_the_run(rig, wait):
     limits, heartbeats); the axis faults until the master restarts, the run stops."""
     import pytest
     from superb_drivers.drive.master import DriveError
-    from superb_drivers.sim.drive_protocol import NMT_RESET_NODE
 
     run, _q1 = rig.moving(wait, 0.3, 1.0, progress=0.2)
-    rig.sim.drives[1].on_nmt_command(NMT_RESET_NODE)  # the drive's own reset: boot-up sent
+    rig.sim.drives[1].reboot()  # the drive's own reset: boot-up sent
     assert run.done.wait(3.0)
     assert not run.success and "drive rebooted" in run.message, run.message
     snap = rig.master.snapshot()
