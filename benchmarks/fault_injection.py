@@ -40,6 +40,8 @@ from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402  (after s
 
 SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect",
              "malformed_can_frames", "disk_full", "recorder_sigkill", "truncated_bag",
+             # leaves drive 2 rebooted (drive_node must restart): the last one on this graph
+             "drive_reboot_mid_run",
              "drive_node_sigkill")
 
 
@@ -63,6 +65,12 @@ def host_rig(argv: list[str]) -> int:
                 self.create_service(Trigger, "fault/daq_malformed", self._daq_bad)
                 self.create_service(SetBool, "fault/daq_connected", self._conn)
                 self.create_service(Trigger, "fault/can_malformed", self._can_bad)
+                self.create_service(Trigger, "fault/drive_reboot", self._reboot)
+
+            def _reboot(self, _req: Any, res: Any) -> Any:
+                rig.drives.drives[1].reboot()  # drive 2 resets on its own: boot-up sent
+                res.success, res.message = True, "drive 2 rebooted"
+                return res
 
             def _gap(self, _req: Any, res: Any) -> Any:
                 daq.inject_gap(250)
@@ -274,6 +282,18 @@ def expect_abort(res: Any, needle: str, bench: Bench) -> tuple[bool, str]:
     if not (reason.startswith("aborted") or reason.startswith("disk full")):
         return False, f"bag stop_reason {reason!r}"
     return True, f"{res.message}; bag stop_reason {reason!r}"
+
+
+def sc_drive_reboot_mid_run(b: Bench) -> tuple[bool, str]:
+    """Drive 2 reboots during a profile (boot-up on the bus): the master faults the axis, stops
+    the run with "drive rebooted", the bag is closed as aborted."""
+    from std_srvs.srv import Trigger
+
+    res = b.run(b.experiment("reboot", dof=2), lambda: (
+        b.graph.spin_for(0.05), b.trigger("fault/drive_reboot", Trigger, Trigger.Request())))
+    ok, detail = expect_abort(res, "drive rebooted", b)
+    axis = b.drive[-1].axes[1]
+    return ok and axis.fault, f"{detail}; actuator_2 fault {axis.fault} ({axis.state})"
 
 
 def sc_limit_violation(b: Bench) -> tuple[bool, str]:
@@ -490,7 +510,7 @@ FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "sample_gap": sc_sample_gap, "daq_disconnect": sc_daq_disconnect,
     "malformed_can_frames": sc_malformed_can_frames, "disk_full": sc_disk_full,
     "recorder_sigkill": sc_recorder_sigkill, "truncated_bag": sc_truncated_bag,
-    "drive_node_sigkill": sc_drive_node_sigkill,
+    "drive_reboot_mid_run": sc_drive_reboot_mid_run, "drive_node_sigkill": sc_drive_node_sigkill,
 }
 
 
