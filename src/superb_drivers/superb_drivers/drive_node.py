@@ -325,6 +325,7 @@ class DriveNode(Node):
             s.mode_of_operation = int(a.mode) if a.mode else 8
             s.enabled = a.enabled
             s.locked = a.locked
+            s.lock_pending = a.lock_pending
             s.fault = a.fault
             s.last_emcy_code = int(a.last_emcy_code)
             s.position = float(a.position)

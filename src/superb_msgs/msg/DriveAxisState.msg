@@ -7,6 +7,7 @@ string state                # decoded CiA 402 state, e.g. OPERATION_ENABLED, FAU
 int8 mode_of_operation      # 0x6061 display; 8 = cyclic synchronous position
 bool enabled                # power stage enabled (OPERATION_ENABLED)
 bool locked                 # idle axis locked mechanically (confirmed) and held disabled
+bool lock_pending           # the operator was asked to fit or remove the lock, not yet confirmed (held disabled)
 bool fault                  # drive in FAULT or FAULT_REACTION_ACTIVE
 uint16 last_emcy_code       # last EMCY error code received (0 = none)
 float64 position            # rad, actuator angle q_k

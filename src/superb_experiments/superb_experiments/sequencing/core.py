@@ -48,6 +48,7 @@ class AxisSnapshot:
     state: str = "OPERATION_ENABLED"
     enabled: bool = True
     locked: bool = False
+    lock_pending: bool = False  # asked of the operator, not confirmed (the axis is held)
     fault: bool = False
     last_emcy_code: int = 0
     position: float = 0.0
@@ -406,7 +407,8 @@ class ExperimentRunner:
         self._emit(State.MOVING_TO_START, "releasing locks and enabling the drives", _P_PREFLIGHT)
         snap = self._drive()
         for joint in JOINTS:
-            if snap.axes[joint].locked:
+            # (a pending request, e.g. a fit the operator never confirmed: the lock may be on)
+            if snap.axes[joint].locked or snap.axes[joint].lock_pending:
                 self._set_lock(joint, False)
         for attempt in range(1, self.cfg.enable_attempts + 1):
             # retried: a transient bus error (an SDO timeout on a loaded machine) leaves the

@@ -221,7 +221,8 @@ class RosRig:
     # --- topics ------------------------------------------------------------------------------
     def _on_drive(self, msg: DriveState) -> None:
         axes = {a.joint_name: AxisSnapshot(
-            name=a.joint_name, state=a.state, enabled=a.enabled, locked=a.locked, fault=a.fault,
+            name=a.joint_name, state=a.state, enabled=a.enabled, locked=a.locked,
+            lock_pending=a.lock_pending, fault=a.fault,
             last_emcy_code=a.last_emcy_code, position=a.position, heartbeat_ok=a.heartbeat_ok,
             velocity=a.velocity)
             for a in msg.axes}

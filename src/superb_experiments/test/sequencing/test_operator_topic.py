@@ -3,7 +3,8 @@ auto-confirmed (drive_node nor sequencer), the ``run_experiment`` script prompti
 standard input, a scripted operator typing Enter (docs/experiments.md, "The operator").
 
 One graph for all cases (CPU is scarce): lock, run and unlock confirmed by the operator; an
-operator who never answers (the wait times out, the run ends cleanly before any recording); a
+operator who never answers (the wait times out, the run ends cleanly before any recording; the
+unconfirmed request stands, so the next run first asks for the lock to be removed); a
 cancel (Ctrl-C) while the sequencer waits; and a closed standard input, which cancels at once.
 """
 
@@ -74,9 +75,10 @@ def test_operator_workflow(ros_graph: Any, tmp_bags: Path) -> None:
     ros_graph.wait_until(lambda: not any(a.enabled for a in states[-1].axes), 10.0,
                          "both axes disabled after the abort")
 
-    # 3. Ctrl-C while the sequencer waits for the operator: cancelled cleanly
+    # 3. Ctrl-C while the sequencer waits for the operator: cancelled cleanly. The fit asked for
+    # in 2. was never confirmed, so the lock may be on: first the operator is asked to remove it
     proc = run_experiment(ros_graph, "cancelled")
-    wait_log(ros_graph, proc, FIT)
+    wait_log(ros_graph, proc, REMOVE)
     proc.send_signal(signal.SIGINT)
     assert wait_exit(ros_graph, proc) == 1
     assert "aborted: cancelled" in proc.log_text()
