@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 import tempfile
@@ -63,7 +64,7 @@ def measure(procs: dict[str, psutil.Process], seconds: float) -> dict[str, float
     time.sleep(seconds)  # a measurement window, not a synchronisation
     b, dt = cpu_times(procs), time.monotonic() - t0
     out = {n: round((b[n] - a[n]) / dt, 3) for n in procs}
-    out["total"] = round(sum(v for v in out.values() if v == v), 3)
+    out["total"] = round(sum(v for v in out.values() if not math.isnan(v)), 3)
     return out
 
 

@@ -47,7 +47,7 @@ def _which_recorder() -> str:
     """'real' if `ros2 pkg executables superb_experiments` lists recorder, else 'stand-in'."""
     try:
         out = subprocess.run(["ros2", "pkg", "executables", "superb_experiments"],
-                             capture_output=True, text=True, timeout=30).stdout
+                             capture_output=True, text=True, timeout=30, check=False).stdout
     except (OSError, subprocess.TimeoutExpired):
         return "stand-in"
     return "real" if any(line.split()[-1:] == ["recorder"] for line in out.splitlines()) \

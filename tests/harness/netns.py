@@ -46,7 +46,7 @@ def missing_prerequisite() -> str | None:
 
 def _run(*cmd: str) -> str:
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=20,
-                          stdin=subprocess.DEVNULL)
+                          stdin=subprocess.DEVNULL, check=False)
     if done.returncode != 0:
         raise NetnsUnavailable(f"'{' '.join(cmd)}' failed: {done.stderr.strip()}")
     return done.stdout
@@ -224,7 +224,7 @@ class TwoHosts:
         errors = []
         for name in reversed(self._created):
             done = subprocess.run(["ip", "netns", "del", name], capture_output=True, text=True,
-                                  timeout=20, stdin=subprocess.DEVNULL)
+                                  timeout=20, stdin=subprocess.DEVNULL, check=False)
             if done.returncode != 0 and "No such file" not in done.stderr:
                 errors.append(f"ip netns del {name}: {done.stderr.strip()}")
         self._created.clear()
@@ -236,7 +236,7 @@ class TwoHosts:
         out = []
         for name in self._created:
             done = subprocess.run(["ip", "netns", "pids", name], capture_output=True, text=True,
-                                  timeout=20, stdin=subprocess.DEVNULL)
+                                  timeout=20, stdin=subprocess.DEVNULL, check=False)
             out += [int(p) for p in done.stdout.split()]
         return out
 

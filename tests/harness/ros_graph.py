@@ -162,7 +162,7 @@ class RosGraph:
         exe = resolve_executable(package, executable)
         return subprocess.run(
             [*prefix, str(exe), *args], env=self.env, capture_output=True, text=True,
-            timeout=timeout, stdin=subprocess.DEVNULL,
+            timeout=timeout, stdin=subprocess.DEVNULL, check=False,
         )
 
     # --- the test's own node ---------------------------------------------------------------------
@@ -206,11 +206,11 @@ class RosGraph:
         )
 
     def wait_for_service(self, client: Any, timeout: float = 20.0) -> None:
-        self.wait_until(lambda: client.service_is_ready(), timeout, f"service {client.srv_name}")
+        self.wait_until(client.service_is_ready, timeout, f"service {client.srv_name}")
 
     def wait_for_action_server(self, action_client: Any, timeout: float = 20.0) -> None:
         self.wait_until(
-            lambda: action_client.server_is_ready(), timeout, "action server"
+            action_client.server_is_ready, timeout, "action server"
         )
 
     def wait_future(self, future: Any, timeout: float, what: str) -> Any:

@@ -55,7 +55,7 @@ def hosts() -> Iterator[TwoHosts]:
 def ping(hosts: TwoHosts) -> str:
     done = subprocess.run([*hosts.lab.prefix(), sys.executable, "-c", ECHO_CLIENT,
                            hosts.rig.address, str(PORT)], capture_output=True, text=True,
-                          timeout=20)
+                          timeout=20, check=False)
     return done.stdout.strip()
 
 
@@ -89,5 +89,6 @@ def test_link_partition_heal_and_clean_up(hosts: TwoHosts) -> None:
         probe.close()
     names = [h.name for h in hosts.hosts]
     hosts.close()
-    listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True,
+                            check=False).stdout
     assert not any(name in listed for name in names)

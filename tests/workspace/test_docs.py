@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_interfaces_doc_is_generated_from_the_current_definitions() -> None:
     result = subprocess.run([sys.executable, "scripts/gen_interfaces_doc.py", "--check"],
-                            cwd=ROOT, capture_output=True, text=True)
+                            cwd=ROOT, capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
 
 

@@ -22,7 +22,7 @@ def in_env(command: str, path_prefix: str | None = None, timeout: float = 120
         env["PATH"] = f"{path_prefix}:{env['PATH']}"
     return subprocess.run(
         ["bash", "-c", f"source scripts/env.sh && {command}"], cwd=ROOT, env=env,
-        capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL,
+        capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL, check=False,
     )
 
 

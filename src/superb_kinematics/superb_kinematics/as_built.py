@@ -82,8 +82,8 @@ def shipped_overlays(folders: Sequence[Any] = ()) -> dict[str, Any]:
     with it (``superb_drivers.sim.as_built``, folder ``superb_drivers/as_built``).
     """
     found: dict[str, Any] = {}
-    for folder in folders:
-        folder = Path(folder) if isinstance(folder, str) else folder
+    for entry in folders:
+        folder = Path(entry) if isinstance(entry, str) else entry
         if not folder.is_dir():
             continue
         for item in sorted(folder.iterdir(), key=lambda p: p.name):

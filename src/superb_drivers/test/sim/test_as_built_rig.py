@@ -39,7 +39,8 @@ def test_thesis_overlay_ships_and_differs_like_the_thesis() -> None:
         assert _reductions(nominal, dof)[0] > 0.99
     f1, _ = _reductions(rig.params, 1)
     f2, _ = _reductions(rig.params, 2)
-    assert f1 < 0.97 < 0.99 < f2
+    assert f1 < 0.97
+    assert f2 > 0.99
     # the comments quote the thesis and say these are assumptions
     text = (Path(__file__).resolve().parents[2] / "superb_drivers" / "as_built"
             / "thesis.yaml").read_text()

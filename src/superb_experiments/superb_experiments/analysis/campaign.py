@@ -173,7 +173,7 @@ def _skipped(run_dir: Path, err: BagError) -> SkippedRun | None:
         return None
     stop = doc.get("stop_reason") or None
     status = run_status(stop)
-    if status == STATUS_OK or status == "incomplete":
+    if status in (STATUS_OK, "incomplete"):
         return None  # a completed (or never closed) run that does not read is an error
     return SkippedRun(id=str(doc.get("run_id") or run_dir.name), path=str(run_dir),
                       status=status, stop_reason=stop, error=str(err))

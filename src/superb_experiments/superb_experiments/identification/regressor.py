@@ -83,10 +83,11 @@ def parameter_vector(params: ModelParams, build: str = "balanced",
     for body in body_list(params, build):
         m = body.mass
         terms = []
-        for s, v in body.terms:
+        for s, v0 in body.terms:
+            v = v0
             if s in turn:
                 c, sn = np.cos(turn[s]), np.sin(turn[s])
-                v = (c * v[0] - sn * v[1], sn * v[0] + c * v[1])
+                v = (c * v0[0] - sn * v0[1], sn * v0[0] + c * v0[1])
             terms.append((s, v))
         for s, v in terms:
             cols = _source_column(s)

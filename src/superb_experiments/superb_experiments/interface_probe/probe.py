@@ -218,7 +218,7 @@ class ProbeChecker(Node):
         try:
             if not self._spin_until(client.server_is_ready, timeout):
                 return ProbeResult(f"action/{name}", False, "action server not available")
-            send = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f))
+            send = client.send_goal_async(goal, feedback_callback=feedback.append)
             if not self._spin_until(send.done, timeout) or not send.result().accepted:
                 return ProbeResult(f"action/{name}", False, "goal not accepted")
             result_future = send.result().get_result_async()

@@ -220,7 +220,8 @@ class Recorder(Node):
     def _discover(self) -> None:
         """Subscribe to configured topics (type known or seen on the graph); adapt reliability."""
         graph_types: dict[str, list[str]] | None = None
-        for name, msgtype in list(self.pending.items()):
+        for name, configured in list(self.pending.items()):
+            msgtype = configured
             if msgtype is None:
                 if graph_types is None:
                     graph_types = dict(self.get_topic_names_and_types())
