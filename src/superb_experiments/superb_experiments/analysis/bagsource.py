@@ -3,7 +3,14 @@
 Built on ``superb_experiments.bagio.open_run`` (the recorder's reader: type registration of
 superb_msgs, clear ``BagError`` for missing, incomplete, truncated or corrupt bags). This module
 adds what the analysis needs on top: topic matching under any namespace, type checks, and a
-deserialized message stream whose every failure is a :class:`BagError` naming the bag.
+decoded message stream whose every failure is a :class:`BagError` naming the bag.
+
+Messages are decoded straight from their CDR bytes (:mod:`superb_experiments.analysis.cdr`, the
+layout computed from the typestore's definitions, i.e. the ``.msg`` files) in windows of
+``WINDOW`` messages: the messages of one topic in a window that share a shape (the usual case)
+are decoded column-wise into numpy views, so no per-message deserializer runs. What comes out
+has the attributes of the rosbags message (``msg.header.stamp.sec``, ``msg.fx``, ...) as
+namedtuples; arrays are read-only. Types the decoder does not handle go through rosbags.
 """
 
 from __future__ import annotations
@@ -13,10 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rosbags.interfaces import Nodetype
+
 from superb_experiments import bagio
+from superb_experiments.analysis.cdr import CdrError, Field, MessageLayout, UnsupportedLayout
 from superb_experiments.bagio import BagError
 
-__all__ = ["BagError", "RunSource", "is_run_dir", "open_run", "typestore"]
+__all__ = ["BagError", "RunSource", "is_run_dir", "layout", "open_run", "typestore"]
 
 # Relative topic names of docs/graph.md.
 TOPIC_BLOCKS = "loadcell/blocks"
@@ -27,11 +37,47 @@ TOPIC_METADATA = "experiment/metadata"
 BLOCK_TYPE = "superb_msgs/msg/LoadCellBlock"
 JOINT_TYPE = "sensor_msgs/msg/JointState"
 METADATA_TYPE = "superb_msgs/msg/RunMetadata"
+#: Messages read ahead and decoded together (bounded memory: ~4 KB per load-cell block).
+WINDOW = 256
 
 
 def typestore() -> Any:
     """Jazzy standard types plus every superb_msgs message (for writing synthetic bags)."""
     return bagio.run_typestore()
+
+
+def _fields(store: Any, msgtype: str) -> list[Field]:
+    """The typestore's definition of ``msgtype`` (nested messages expanded) as cdr Fields."""
+    out = []
+    for name, desc in store.fielddefs[msgtype][1]:
+        node, arg = desc
+        if node == Nodetype.NAME:
+            out.append(Field(name, "message", arg, fields=tuple(_fields(store, arg))))
+        elif node == Nodetype.BASE:
+            out.append(Field(name, "base", arg[0]))
+        elif node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+            sub, length = arg
+            kind = "array" if node == Nodetype.ARRAY else "sequence"
+            if sub[0] != Nodetype.BASE:
+                raise UnsupportedLayout(f"{msgtype}.{name}: {kind} of messages")
+            out.append(Field(name, kind, sub[1][0], length))
+        else:
+            raise UnsupportedLayout(f"{msgtype}.{name}: field node {node}")
+    return out
+
+
+_LAYOUTS: dict[tuple[int, str], MessageLayout | None] = {}
+
+
+def layout(store: Any, msgtype: str) -> MessageLayout | None:
+    """The CDR layout of ``msgtype`` in ``store`` (cached), None if the decoder cannot do it."""
+    key = (id(store), msgtype)
+    if key not in _LAYOUTS:
+        try:
+            _LAYOUTS[key] = MessageLayout(msgtype, _fields(store, msgtype))
+        except (UnsupportedLayout, KeyError):
+            _LAYOUTS[key] = None
+    return _LAYOUTS[key]
 
 
 @dataclass
@@ -60,7 +106,7 @@ class RunSource:
             raise BagError(f"{self.path}: topic(s) {', '.join(empty)} hold no messages")
 
     def messages(self, rel_topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:
-        """(relative topic, bag timestamp ns, deserialized message) in bag time order."""
+        """(relative topic, bag timestamp ns, decoded message) in bag time order."""
         wanted = {self.topics[t]: t for t in rel_topics if t in self.topics}
         reader, self._reader = self._reader, None
         if reader is None:
@@ -69,14 +115,40 @@ class RunSource:
             conns = [c for c in reader.connections if c.topic in wanted]
             if not conns:  # rosbags reads every connection when given none
                 return
-            deser = reader.typestore.deserialize_cdr
-            for conn, stamp, raw in reader.messages(conns):
-                try:
-                    msg = deser(raw, conn.msgtype)
-                except Exception as err:  # any decoding failure is corruption
-                    raise BagError(f"{self.path}: corrupt {conn.msgtype} message on "
-                                   f"{conn.topic} at t={stamp} ns: {err}") from err
-                yield wanted[conn.topic], stamp, msg
+            store = reader.typestore
+            window: list[tuple[Any, int, bytes]] = []
+            for item in reader.messages(conns):
+                window.append(item)
+                if len(window) >= WINDOW:
+                    yield from self._decode_window(store, wanted, window)
+                    window = []
+            yield from self._decode_window(store, wanted, window)
+
+    def _decode_window(self, store: Any, wanted: dict[str, str],
+                       window: list[tuple[Any, int, bytes]]) -> list[tuple[str, int, Any]]:
+        """The window's messages decoded, in order: each topic's at once."""
+        by_conn: dict[int, list[int]] = {}  # id() of the connection: not hashable
+        for i, (conn, _stamp, _raw) in enumerate(window):
+            by_conn.setdefault(id(conn), []).append(i)
+        out: list[Any] = [None] * len(window)
+        for idx in by_conn.values():
+            conn = window[idx[0]][0]
+            raws = [window[i][2] for i in idx]
+            lay = layout(store, conn.msgtype)
+            try:
+                if lay is not None:
+                    msgs = lay.decode_many(raws)
+                else:
+                    msgs = [store.deserialize_cdr(r, conn.msgtype) for r in raws]
+            except Exception as err:  # any decoding failure is corruption
+                k = idx[err.index or 0] if isinstance(err, CdrError) else None
+                at = f" at t={window[k][1]} ns" if k is not None else ""
+                raise BagError(f"{self.path}: corrupt {conn.msgtype} message on "
+                               f"{conn.topic}{at}: {err}") from err
+            rel = wanted[conn.topic]
+            for i, msg in zip(idx, msgs, strict=True):
+                out[i] = (rel, window[i][1], msg)
+        return out
 
     def close(self) -> None:
         if self._reader is not None:
