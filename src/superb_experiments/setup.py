@@ -31,6 +31,7 @@ setup(
             "sequencer = superb_experiments.sequencer:main",
             "run_experiment = superb_experiments.run_experiment:main",
             "campaign = superb_experiments.campaign:main",
+            "export = superb_experiments.export.cli:main",
         ],
     },
 )
