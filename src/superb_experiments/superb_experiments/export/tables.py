@@ -116,7 +116,9 @@ class TableWriter:
         self._tmp = path.with_name(path.name + ".partial")
         self._writer: Any
         if fmt == "parquet":
-            self._writer = pq.ParquetWriter(self._tmp, self.schema, compression="snappy")
+            # no dictionary encoding: on sampled signals it never pays and cost 10x the write
+            self._writer = pq.ParquetWriter(self._tmp, self.schema, compression="snappy",
+                                            use_dictionary=False)
         else:
             self._writer = pa_csv.CSVWriter(self._tmp, self.schema)
 
