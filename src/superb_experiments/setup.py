@@ -32,6 +32,7 @@ setup(
             "run_experiment = superb_experiments.sequencing.run_experiment:main",
             "campaign = superb_experiments.sequencing.run_campaign:main",
             "identify = superb_experiments.identification.cli:main",
+            "export = superb_experiments.export.cli:main",
         ],
     },
 )
