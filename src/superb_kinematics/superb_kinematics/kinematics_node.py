@@ -10,16 +10,17 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, Vector3
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from superb_common import NodeRunner
+from superb_common import NodeParameters, NodeRunner, Param, ParameterError
 from superb_kinematics.dynamics import base_reactions, shaking
 from superb_kinematics.kinematics import (
     forward_kinematics,
@@ -46,20 +47,33 @@ def _finite(*values) -> bool:
     return all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in values)
 
 
+#: the model is read-only (loaded at start-up); the joint names may change at run time
+PARAMETERS = {
+    "params": Param("superb", "parameter set: superb, ds4 or a YAML file path", read_only=True),
+    "counter_mass_reading": Param("corrected", "Table I counter-mass reading: corrected or "
+                                  "printed", read_only=True, choices=("corrected", "printed")),
+    "joint_names": Param(["actuator_1", "actuator_2"], "joint_states names of actuator 1 (q1) "
+                         "and actuator 2 (q2); used from the next message or plan"),
+}
+
+
+def check_joint_names(values: Mapping[str, Any], _changed: Any = ()) -> str | None:
+    names = list(values["joint_names"])
+    if len(names) != 2 or len(set(names)) != 2 or not all(names):
+        return f"joint_names must be two different, non-empty names, not {names}"
+    return None
+
+
 class KinematicsNode(Node):
     """Thin ROS wrapper around the numpy model; all maths lives in the library."""
 
     def __init__(self) -> None:
         super().__init__("kinematics_node")
-        self.declare_parameter("params", "superb", ParameterDescriptor(
-            description="parameter set: superb, ds4 or a YAML file path", read_only=True))
-        self.declare_parameter("counter_mass_reading", "corrected", ParameterDescriptor(
-            description="Table I counter-mass reading: corrected or printed", read_only=True))
-        self.declare_parameter("joint_names", ["actuator_1", "actuator_2"], ParameterDescriptor(
-            description="joint_states names of actuator 1 (q1) and actuator 2 (q2)"))
-        params_name = self.get_parameter("params").value
-        reading = self.get_parameter("counter_mass_reading").value
-        self.model = load_params(params_name, counter_mass_reading=reading)
+        self.params = NodeParameters(self)
+        p = self.params.declare_all(PARAMETERS)
+        self.params.on_change(self._apply_joint_names, check_joint_names)
+        self.joint_names: tuple[str, ...] = tuple(p["joint_names"])
+        self.model = load_params(p["params"], counter_mass_reading=p["counter_mass_reading"])
         self.create_service(ForwardKinematics, "kinematics/forward", self._on_fk)
         self.create_service(InverseKinematics, "kinematics/inverse", self._on_ik)
         self.create_service(PlanProfile, "kinematics/plan_profile", self._on_plan)
@@ -70,6 +84,10 @@ class KinematicsNode(Node):
         self.get_logger().info(f"kinematics_node serving params={self.model.name}")
 
     # --- services -----------------------------------------------------------------------
+    def _apply_joint_names(self, values: Mapping[str, Any], _changed: Any) -> None:
+        self.joint_names = tuple(values["joint_names"])
+        self._last = None  # the acceleration estimate restarts on the new joints
+
     def _on_fk(self, request, response):
         try:
             q, qd, qdd = (np.asarray(v, dtype=float) for v in
@@ -148,7 +166,7 @@ class KinematicsNode(Node):
 
     def _to_msg(self, traj: Trajectory) -> JointTrajectory:
         msg = JointTrajectory()
-        msg.joint_names = list(self.get_parameter("joint_names").value)
+        msg.joint_names = list(self.joint_names)
         for i, t in enumerate(traj.t):
             pt = JointTrajectoryPoint()
             pt.positions = traj.q[i].tolist()
@@ -204,8 +222,7 @@ class KinematicsNode(Node):
     # --- topic --------------------------------------------------------------------------
     def _on_joint_states(self, msg: JointState) -> None:
         try:
-            names = list(self.get_parameter("joint_names").value)
-            idx = [list(msg.name).index(n) for n in names]
+            idx = [list(msg.name).index(n) for n in self.joint_names]
             q = np.array([msg.position[i] for i in idx], dtype=float)
             qd = np.array([msg.velocity[i] if len(msg.velocity) > i else 0.0 for i in idx])
             if not _finite(q, qd):
@@ -242,7 +259,7 @@ def main(args: list[str] | None = None) -> int:
     with NodeRunner(argv) as runner:
         try:
             runner.add(KinematicsNode())
-        except ParamsError as exc:
+        except (ParamsError, ParameterError) as exc:
             print(f"kinematics_node: {exc}", file=sys.stderr)
             return 2
         # EventsExecutor (the runner's default): rclpy's default executor costs about 1 ms of

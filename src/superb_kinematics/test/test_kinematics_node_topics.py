@@ -79,3 +79,26 @@ def test_services_and_end_effector_state(ros_graph) -> None:
     np.testing.assert_allclose([states[-1].position.x, states[-1].position.y],
                                tip_position(params, theta), atol=1e-9)
     assert proc.alive(), "kinematics_node died on input"
+
+    # parameters: the model is read-only, joint_names are validated and take effect at once
+    from tests.harness.parameters import set_parameter
+
+    res = set_parameter(ros_graph, "kinematics_node", "params", "ds4")
+    assert not res.successful and "read-only" in res.reason
+    res = set_parameter(ros_graph, "kinematics_node", "joint_names", ["left"])
+    assert not res.successful and "two different, non-empty names" in res.reason
+    assert set_parameter(ros_graph, "kinematics_node", "joint_names", ["left", "right"]
+                         ).successful
+    plan = ros_graph.call(node.create_client(PlanProfile, "kinematics/plan_profile"),
+                          PlanProfile.Request(spec=spec))
+    assert plan.success and list(plan.trajectory.joint_names) == ["left", "right"]
+    theta2 = np.radians([50.0, 140.0])
+
+    def renamed_state_received() -> bool:
+        msg = JointState(name=["left", "right"], position=q_from_theta(params, theta2).tolist(),
+                         velocity=[0.0, 0.0])
+        msg.header.stamp = node.get_clock().now().to_msg()
+        pub.publish(msg)
+        return bool(states) and abs(states[-1].theta[0] - theta2[0]) < 1e-9
+
+    ros_graph.wait_until(renamed_state_received, 20, "end_effector_state from the new names")
