@@ -25,18 +25,13 @@ import os
 import re
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -53,7 +48,7 @@ from rosbags.interfaces import (
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML, YAMLError
 
-from superb_common import NodeRunner
+from superb_common import NodeParameters, NodeRunner, Param, ParameterError
 from superb_experiments.recording.drain import (
     STAMP_CLOCK_TOLERANCE_NS,
     StopDrain,
@@ -121,35 +116,46 @@ class Recording:
     waiters: list[Callable[[tuple[bool, str, str, int]], None]] = field(default_factory=list)
 
 
+def parameter_table(root: Path) -> dict[str, Param]:
+    """The recorder's parameters. Read-only: what its subscriptions and timers are made of at
+    start-up; the others are read where they are used (docs/recording.md)."""
+    return {
+        "topics": Param(DEFAULT_TOPICS, "topics to record: name or name:pkg/msg/Type",
+                        read_only=True),
+        "bags_root": Param(str(root / "bags"), "folder holding <campaign>/<run_id>/ (from the "
+                           "next run)"),
+        "storage": Param("mcap", "rosbag2 storage of the segments (from the next run)",
+                         choices=("mcap", "sqlite3")),
+        "segment_duration": Param(0.5, "s, length of a segment file = worst-case data lost on "
+                                  "SIGKILL", (0.05, 60.0), read_only=True),
+        "min_free_mb": Param(500.0, "MB; refuse to start below this free space, stop with "
+                             "'disk full' during", (0.0, 1e12)),
+        "queue_depth": Param(2000, "subscription history depth (messages) per topic",
+                             (1, 100000), read_only=True),
+        "progress_period": Param(5.0, "s between progress log lines (0 = off)", (0.0, 3600.0),
+                                 read_only=True),
+        "fsync": Param(True, "fsync each segment when it is closed (power-loss safety; from "
+                       "the next run)"),
+        "on_exists": Param("refuse", "when the run folder exists: refuse, or rename (append "
+                           "_2, _3, ...)", choices=("refuse", "rename")),
+        "stop_drain_timeout": Param(2.0, "s; at a stop, keep recording until every live topic "
+                                    "delivered a message stamped at or after the stop time, at "
+                                    "most this long (0 = close at once)", (0.0, 60.0)),
+        "stop_drain_exclude": Param(DEFAULT_DRAIN_EXCLUDE, "topics a stop does not wait for "
+                                    "(published on events or rarely)"),
+    }
+
+
 class Recorder(Node):
     """Subscribes raw to the configured topics and records runs on request."""
 
     def __init__(self) -> None:
         super().__init__("recorder")
         root = checkout_root()
-        self._declare("topics", DEFAULT_TOPICS, "topics to record: name or name:pkg/msg/Type")
-        self._declare("bags_root", str(root / "bags"), "folder holding <campaign>/<run_id>/")
-        self._declare("storage", "mcap", "rosbag2 storage of the segments: mcap or sqlite3")
-        self._declare("segment_duration", 0.5,
-                      "s, length of a segment file = worst-case data lost on SIGKILL",
-                      FloatingPointRange(from_value=0.05, to_value=60.0))
-        self._declare("min_free_mb", 500.0,
-                      "MB; refuse to start below this free space, stop with 'disk full' during",
-                      FloatingPointRange(from_value=0.0, to_value=1e12))
-        self._declare("queue_depth", 2000, "subscription history depth (messages) per topic",
-                      integer_range=IntegerRange(from_value=1, to_value=100000))
-        self._declare("progress_period", 5.0, "s between progress log lines (0 = off)",
-                      FloatingPointRange(from_value=0.0, to_value=3600.0))
-        self._declare("fsync", True, "fsync each segment when it is closed (power-loss safety)")
-        self._declare("on_exists", "refuse",
-                      "when the run folder exists: refuse, or rename (append _2, _3, ...)")
-        self._declare("stop_drain_timeout", 2.0,
-                      "s; at a stop, keep recording until every live topic delivered a message "
-                      "stamped at or after the stop time, at most this long (0 = close at once)",
-                      FloatingPointRange(from_value=0.0, to_value=60.0))
-        self._declare("stop_drain_exclude", DEFAULT_DRAIN_EXCLUDE,
-                      "topics a stop does not wait for (published on events or rarely)")
-        self.add_on_set_parameters_callback(self._check_params)
+        self.params = NodeParameters(self)
+        self.params.declare_all(parameter_table(root))
+        self.params.on_change(check=self._check_params)
+        self.add_post_set_parameters_callback(self._on_sim_time)
 
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.typestore.register(custom_types())
@@ -167,9 +173,7 @@ class Recorder(Node):
             if name != METADATA_TOPIC:  # our own output, written directly
                 self.pending[name] = msgtype
 
-        # receive stamps: wall time (cheap) unless the graph runs on sim time
-        sim = self.get_parameter("use_sim_time").value
-        self._now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
+        self._pick_clock()
         self._discover_ticks = 0
         self.meta_pub = self.create_publisher(RunMetadata, METADATA_TOPIC, METADATA_QOS)
         self._discover()
@@ -187,28 +191,32 @@ class Recorder(Node):
         )
 
     # --- parameters ------------------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, text: str,
-                 float_range: FloatingPointRange | None = None,
-                 integer_range: IntegerRange | None = None) -> None:
-        desc = ParameterDescriptor(description=text)
-        if float_range is not None:
-            desc.floating_point_range = [float_range]
-        if integer_range is not None:
-            desc.integer_range = [integer_range]
-        self.declare_parameter(name, default, desc)
+    @staticmethod
+    def _check_params(values: Mapping[str, Any], changed: Collection[str]) -> str | None:
+        """Every run-time parameter is read where it is used (the next run, the next stop, the
+        next disk check), so an accepted change needs nothing applied; only bad values are
+        refused here."""
+        if not str(values["bags_root"]).strip():
+            return "bags_root must name a folder"
+        for topic in values["stop_drain_exclude"]:
+            if not str(topic).strip():
+                return "stop_drain_exclude: empty topic name"
+        if "topics" in changed:  # (read-only: only the start-up value comes here)
+            try:
+                [parse_topic_entry(e) for e in values["topics"]]
+            except ValueError as exc:
+                return str(exc)
+        return None
 
-    def _check_params(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if p.name == "storage" and p.value not in ("mcap", "sqlite3"):
-                return SetParametersResult(successful=False, reason="storage: mcap or sqlite3")
-            if p.name == "on_exists" and p.value not in ("refuse", "rename"):
-                return SetParametersResult(successful=False, reason="on_exists: refuse|rename")
-            if p.name == "topics":
-                try:
-                    [parse_topic_entry(e) for e in p.value]
-                except ValueError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+    def _on_sim_time(self, params: list[Parameter]) -> None:
+        """use_sim_time (rclpy's own parameter) switches the receive clock at run time too."""
+        if any(p.name == "use_sim_time" for p in params):
+            self._pick_clock()
+
+    def _pick_clock(self) -> None:
+        # receive stamps: wall time (cheap) unless the graph runs on sim time
+        sim = self.get_parameter("use_sim_time").value
+        self._now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
 
     # --- subscriptions -----------------------------------------------------------------------
     def _publisher_qos(self, name: str) -> list[QoSProfile]:
@@ -610,7 +618,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ros_argv = argv + (["--ros-args", *overrides] if overrides else [])
     # the first signal drains and closes the bag; a second one closes it at once
     with NodeRunner(ros_argv, raise_on_second_sigint=False) as runner:
-        node = runner.add(Recorder())
+        try:
+            node = runner.add(Recorder())
+        except (ParameterError, ParameterException) as exc:
+            print(f"recorder: refused to start: {exc}", file=sys.stderr)
+            return 2
         services = RecorderServices(node, runner.executor.create_task)
         runner.at_stop(services.close)
         # (at_stop runs last-registered first: an open bag is closed before the services go)

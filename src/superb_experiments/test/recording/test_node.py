@@ -149,6 +149,36 @@ def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
     assert not (tmp_bags / "camp" / "refused").exists()
 
 
+def test_run_time_parameters_take_effect_at_the_next_run_read_only_ones_are_refused(
+        ros_graph, tmp_bags: Path) -> None:
+    from tests.harness.parameters import set_parameter
+
+    start_recorder(ros_graph, tmp_bags)
+    start, stop = recorder_clients(ros_graph.node)
+    assert ros_graph.call(start, start_req("camp", "r")).success
+    assert ros_graph.call(stop, stop_req("done")).success
+    res = ros_graph.call(start, start_req("camp", "r"))
+    assert not res.success and "exists" in res.message  # on_exists: refuse
+    # refused with the reason: a bad choice, out of range, read-only (topics were once
+    # accepted and never subscribed)
+    for name, value, why in (("storage", "zip", "mcap, sqlite3"),
+                             ("on_exists", "overwrite", "refuse, rename"),
+                             ("stop_drain_timeout", 100.0, "out of range"),
+                             ("topics", ["joint_states"], "read-only"),
+                             ("segment_duration", 5.0, "read-only")):
+        refused = set_parameter(ros_graph, "recorder", name, value)
+        assert not refused.successful and why in refused.reason, (name, refused.reason)
+    assert set_parameter(ros_graph, "recorder", "on_exists", "rename").successful
+    assert set_parameter(ros_graph, "recorder", "storage", "sqlite3").successful
+    res = ros_graph.call(start, start_req("camp", "r"))
+    assert res.success, res.message
+    assert Path(res.bag_path) == tmp_bags / "camp" / "r_2"
+    assert ros_graph.call(stop, stop_req("done")).success
+    meta = run_yaml(tmp_bags / "camp" / "r_2")
+    assert meta["storage"] == "sqlite3"
+    assert meta["recorder"]["on_exists"] == "rename"
+
+
 def test_cli_mode_records_for_a_duration_and_renames_on_request(ros_graph, tmp_bags: Path
                                                                 ) -> None:
     (tmp_bags / "cli" / "r").mkdir(parents=True)
