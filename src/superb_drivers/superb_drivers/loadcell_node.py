@@ -15,7 +15,7 @@ import array
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +24,10 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from superb_common import NodeRunner
+from superb_common import NodeParameters, NodeRunner, Param, ParameterError
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
@@ -53,18 +52,54 @@ def default_calibration_file() -> str:
     return str(Path(__file__).resolve().parents[1] / "config" / "loadcells.yaml")
 
 
-def _fdesc(text: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, floating_point_range=[
-        FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+#: read-only: the DAQ link, its sample layout, the calibration and the tare history (fixed when the
+#: pipeline is built); the others are applied at run time (docs/loadcells.md)
+PARAMETERS: dict[str, Param] = {
+    "interface": Param("socketcan", "python-can interface of the DAQ link (socketcan, pcan, "
+                       "kvaser, virtual, ...)", read_only=True),
+    "channel": Param("can0", "python-can channel of the DAQ link", read_only=True),
+    "fd": Param(True, "open the bus in CAN FD mode (required: 64-byte frames)", read_only=True),
+    "bitrate": Param(0, "nominal (arbitration) bit rate, bit/s; 0 = interface default",
+                     (0, 8_000_000), read_only=True),
+    "data_bitrate": Param(0, "CAN FD data-phase bit rate, bit/s; 0 = default",
+                          (0, 16_000_000), read_only=True),
+    "arbitration_id": Param(DEFAULT_ARBITRATION_ID, "11-bit CAN id of the DAQ's sample frames",
+                            (0, 0x7FF), read_only=True),
+    "sample_rate": Param(10000.0, "nominal DAQ sample rate, Hz", (1.0, 100000.0),
+                         read_only=True),
+    "block_size": Param(100, "samples per published block", (1, 10000), read_only=True),
+    "calibration_file": Param("", "YAML calibration file (sensitivity, offset, range, position "
+                              "per cell); empty = config/loadcells.yaml of the package",
+                              read_only=True),
+    "wrench_decimation": Param(100, "samples averaged per loadcell/wrench message",
+                               (1, 100000)),
+    "poll_period": Param(0.02, "how often received frames are processed, s", (0.001, 0.1)),
+    "link_timeout": Param(0.25, "no valid frame for this long = DAQ link down, s",
+                          (0.01, 10.0)),
+    "diagnostics_rate": Param(1.0, "diagnostics publish rate, Hz", (0.1, 10.0)),
+    "tare_duration": Param(0.5, "default tare averaging window, s (at most tare_history)",
+                           (0.001, 5.0)),
+    "tare_history": Param(5.0, "history kept for tare (max window), s", (0.1, 60.0),
+                          read_only=True),
+    "tare_max_std": Param(0.3, "tare refused if a cell's std over the window exceeds this, N",
+                          (0.0, 50.0)),
+    "tare_max_peak_to_peak": Param(2.5, "tare refused if a cell's peak-to-peak over the window "
+                                   "exceeds this, N", (0.0, 100.0)),
+    "motion_velocity_threshold": Param(0.01, "tare refused while any drive/state axis velocity "
+                                       "exceeds this, rad/s", (0.0, 100.0)),
+    "drive_state_timeout": Param(0.5, "tare refused when the newest drive/state is older than "
+                                 "this (or none came): the motion check cannot see the rig, s",
+                                 (0.01, 60.0)),
+    "frame_id": Param("loadcell_link", "frame of the blocks and the wrench", read_only=True),
+}
 
 
-def _idesc(text: str, lo: int, hi: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, integer_range=[
-        IntegerRange(from_value=lo, to_value=hi, step=1)])
-
-
-def _sdesc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+def check_parameters(values: Mapping[str, Any], _changed: Any = ()) -> str | None:
+    """The checks a range cannot express (start-up and every run-time change)."""
+    if values["tare_duration"] > values["tare_history"]:
+        return (f"tare_duration ({values['tare_duration']:g} s) must not exceed tare_history "
+                f"({values['tare_history']:g} s): the window is taken from that history")
+    return None
 
 
 def _stamp(t: float) -> Time:
@@ -82,23 +117,23 @@ class LoadCellNode(Node):
 
     def __init__(self, daq: Any = None, **node_kwargs: Any) -> None:
         super().__init__("loadcell_node", **node_kwargs)
-        p = self._declare_parameters()
+        self.params = NodeParameters(self)
+        p = self.params.declare_all(PARAMETERS)
+        p["calibration_file"] = p["calibration_file"] or default_calibration_file()
         try:
+            self.params.on_change(self._apply_parameters, check_parameters)
             self.calibration = load_calibration(p["calibration_file"])
-        except CalibrationError as exc:
+        except (CalibrationError, ParameterError) as exc:
             raise SystemExit(f"loadcell_node: {exc}") from exc
         self.sample_rate = float(p["sample_rate"])
         self.block_size = int(p["block_size"])
-        self.wrench_decimation = int(p["wrench_decimation"])
-        self.link_timeout = float(p["link_timeout"])
-        self.tare_duration = float(p["tare_duration"])
-        self.motion_velocity = float(p["motion_velocity_threshold"])
-        self.motion_timeout = float(p["drive_state_timeout"])
         self.frame_id = str(p["frame_id"])
         self.pipeline = LoadCellPipeline(
             self.calibration, self.block_size, self.sample_rate,
             tare_history_s=float(p["tare_history"]), tare_max_std_n=float(p["tare_max_std"]),
             tare_max_ptp_n=float(p["tare_max_peak_to_peak"]))
+        self._lock = threading.Lock()  # pipeline state: worker thread vs. service callback
+        self._apply_parameters(p, ())
         self.daq: DaqBackend = self._make_backend(daq, p)
         self._blocks_pub = self.create_publisher(LoadCellBlock, "loadcell/blocks", BLOCK_QOS)
         self._wrench_pub = self.create_publisher(WrenchStamped, "loadcell/wrench", 50)
@@ -117,9 +152,6 @@ class LoadCellNode(Node):
         self._start = time.monotonic()
         self._diag_prev = (time.monotonic(), 0, 0, 0, 0)  # t, samples, gaps, sat, rejected
         self._last_tare_message = "not tared"
-        self._poll_period = float(p["poll_period"])
-        self._diag_period = 1.0 / float(p["diagnostics_rate"])
-        self._lock = threading.Lock()  # pipeline state: worker thread vs. service callback
         self._stop = threading.Event()
         self.daq.start()
         self._worker = threading.Thread(target=self._run, name="loadcell-worker", daemon=True)
@@ -129,46 +161,19 @@ class LoadCellNode(Node):
             f"{self.block_size}, calibration {p['calibration_file']}")
 
     # --- set-up ----------------------------------------------------------------------------------
-    def _declare_parameters(self) -> dict[str, Any]:
-        decl: list[tuple[str, Any, ParameterDescriptor]] = [
-            ("interface", "socketcan", _sdesc("python-can interface of the DAQ link "
-                                              "(socketcan, pcan, kvaser, virtual, ...)")),
-            ("channel", "can0", _sdesc("python-can channel of the DAQ link")),
-            ("fd", True, _sdesc("open the bus in CAN FD mode (required: 64-byte frames)")),
-            ("bitrate", 0, _idesc("nominal (arbitration) bit rate, bit/s; 0 = interface default",
-                                  0, 8_000_000)),
-            ("data_bitrate", 0, _idesc("CAN FD data-phase bit rate, bit/s; 0 = default",
-                                       0, 16_000_000)),
-            ("arbitration_id", DEFAULT_ARBITRATION_ID,
-             _idesc("11-bit CAN id of the DAQ's sample frames", 0, 0x7FF)),
-            ("sample_rate", 10000.0, _fdesc("nominal DAQ sample rate, Hz", 1.0, 100000.0)),
-            ("block_size", 100, _idesc("samples per published block", 1, 10000)),
-            ("calibration_file", default_calibration_file(),
-             _sdesc("YAML calibration file (sensitivity, offset, range, position per cell)")),
-            ("wrench_decimation", 100, _idesc("samples averaged per loadcell/wrench message",
-                                              1, 100000)),
-            ("poll_period", 0.02, _fdesc("how often received frames are processed, s",
-                                         0.001, 0.1)),
-            ("link_timeout", 0.25, _fdesc("no valid frame for this long = DAQ link down, s",
-                                          0.01, 10.0)),
-            ("diagnostics_rate", 1.0, _fdesc("diagnostics publish rate, Hz", 0.1, 10.0)),
-            ("tare_duration", 0.5, _fdesc("default tare averaging window, s", 0.001, 5.0)),
-            ("tare_history", 5.0, _fdesc("history kept for tare (max window), s", 0.1, 60.0)),
-            ("tare_max_std", 0.3, _fdesc("tare refused if a cell's std over the window "
-                                         "exceeds this, N", 0.0, 50.0)),
-            ("tare_max_peak_to_peak", 2.5, _fdesc("tare refused if a cell's peak-to-peak over "
-                                                  "the window exceeds this, N", 0.0, 100.0)),
-            ("motion_velocity_threshold", 0.01,
-             _fdesc("tare refused while any drive/state axis velocity exceeds this, rad/s",
-                    0.0, 100.0)),
-            ("drive_state_timeout", 0.5, _fdesc("drive/state older than this is ignored "
-                                                "for the motion check, s", 0.0, 60.0)),
-            ("frame_id", "loadcell_link", _sdesc("frame of the blocks and the wrench")),
-        ]
-        out: dict[str, Any] = {}
-        for name, default, desc in decl:
-            out[name] = self.declare_parameter(name, default, desc).value
-        return out
+    def _apply_parameters(self, values: Mapping[str, Any], _changed: Any) -> None:
+        """The run-time parameters take effect: read by the worker at its next poll, by the
+        next tare, by the next wrench message."""
+        self.wrench_decimation = int(values["wrench_decimation"])
+        self.link_timeout = float(values["link_timeout"])
+        self.tare_duration = float(values["tare_duration"])
+        self.motion_velocity = float(values["motion_velocity_threshold"])
+        self.motion_timeout = float(values["drive_state_timeout"])
+        self._poll_period = float(values["poll_period"])
+        self._diag_period = 1.0 / float(values["diagnostics_rate"])
+        with self._lock:
+            self.pipeline.tare.max_std_n = float(values["tare_max_std"])
+            self.pipeline.tare.max_ptp_n = float(values["tare_max_peak_to_peak"])
 
     def _make_backend(self, daq: Any, p: dict[str, Any]) -> DaqBackend:
         if daq is not None and hasattr(daq, "read"):
@@ -292,29 +297,37 @@ class LoadCellNode(Node):
         v = max((abs(a.velocity) for a in msg.axes), default=0.0)
         self._last_motion = (time.monotonic(), v)
 
-    def _moving(self) -> tuple[bool, str]:
+    def _motion_refusal(self) -> tuple[str, str]:
+        """(why the motion check refuses a tare outright, why the rig counts as moving): the
+        first when drive/state is missing or older than drive_state_timeout (the check cannot
+        see the rig, which is not the same as "not moving"), the second when it shows motion."""
         if self._last_motion is None:
-            return False, ""
+            return ("refused: no drive/state received: the motion check cannot see whether the "
+                    "rig moves (is drive_node running?)", "")
         t, v = self._last_motion
-        if time.monotonic() - t > self.motion_timeout:
-            return False, ""
+        age = time.monotonic() - t
+        if age > self.motion_timeout:
+            return (f"refused: drive/state is stale ({age:.2f} s old, drive_state_timeout "
+                    f"{self.motion_timeout:g} s): the motion check cannot see whether the rig "
+                    "moves", "")
         if v > self.motion_velocity:
-            return True, f"joint velocity {v:.3f} rad/s > {self.motion_velocity} rad/s"
-        return False, ""
+            return "", f"joint velocity {v:.3f} rad/s > {self.motion_velocity} rad/s"
+        return "", ""
 
     def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
         duration = request.duration if request.duration > 0.0 else self.tare_duration
-        if not self._link_up:
-            result_msg = "refused: the DAQ link is down"
+        blind, why = self._motion_refusal()
+        refusal = "refused: the DAQ link is down" if not self._link_up else blind
+        if refusal:
             response.success = False
-            response.message = result_msg
+            response.message = refusal
             response.offsets = [float(v) for v in self.pipeline.tare.offsets]
             response.samples_used = 0
-            self.get_logger().warning(f"tare {result_msg}")
+            self._last_tare_message = refusal
+            self.get_logger().warning(f"tare {refusal}")
             return response
-        moving, why = self._moving()
         with self._lock:
-            r = self.pipeline.tare.tare(duration, moving=moving, why_moving=why)
+            r = self.pipeline.tare.tare(duration, moving=bool(why), why_moving=why)
         response.success = r.success
         response.message = r.message
         response.offsets = [float(v) for v in r.offsets]
@@ -356,6 +369,8 @@ class LoadCellNode(Node):
             summary = ("DAQ not answering" if self._last_frame is not None
                        else "no frames from the DAQ yet")
         age = "never" if self._last_frame is None else f"{now - self._last_frame:.3f}"
+        motion = self._last_motion
+        drive_age = "never" if motion is None else f"{now - motion[0]:.3f}"
         values = {
             "link": "up" if self._link_up else "down",
             "daq": self.daq.description,
@@ -377,6 +392,7 @@ class LoadCellNode(Node):
             "tared": str(self.pipeline.tare.tared).lower(),
             "tare_offsets_n": ", ".join(f"{v:+.4f}" for v in self.pipeline.tare.offsets),
             "tare_last": self._last_tare_message,
+            "drive_state_age_s": drive_age,
             "clock_drift_ppm": f"{self.pipeline.clock.drift_ppm():.2f}",
             "clock_steps": str(self.pipeline.clock.steps),
         }

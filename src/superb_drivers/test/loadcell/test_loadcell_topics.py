@@ -141,13 +141,72 @@ def test_tare_works_at_rest_and_is_refused_while_moving(ros_graph) -> None:
     np.testing.assert_allclose(res.offsets, [1.2, -0.8, 0.6], atol=0.1)  # kept
 
 
+class RestingDriveState:
+    """drive/state from the test node, every axis at rest, 20 Hz while the test spins (a
+    stand-in for drive_node that does not see the simulated DAQ's motion)."""
+
+    def __init__(self, node) -> None:
+        from superb_msgs.msg import DriveAxisState, DriveState
+
+        self.pub = node.create_publisher(DriveState, "drive/state", 10)
+        self.msg = DriveState(axes=[DriveAxisState(joint_name=n, velocity=0.0, heartbeat_ok=True)
+                                    for n in ("actuator_1", "actuator_2")])
+        self.timer = node.create_timer(0.05, lambda: self.pub.publish(self.msg))
+
+
+def drive_state_age(probe: Probe) -> float:
+    """The age of loadcell_node's newest drive/state, from its diagnostics (inf: none)."""
+    if not probe.diags:
+        return float("inf")
+    age = probe.diag_values().get("drive_state_age_s", "never")
+    return float("inf") if age == "never" else float(age)
+
+
 def test_tare_refused_from_the_signal_alone_when_the_unbalanced_rig_moves(ros_graph) -> None:
     ros_graph.start("superb_drivers", "sim_daq", "--build", "unbalanced", "--moving",
                     "--no-drive-state")
+    tare = ros_graph.node.create_client(Tare, "loadcell/tare")
+    probe = Probe(ros_graph)
+    RestingDriveState(ros_graph.node)  # drive/state says "at rest": only the signal can tell
+    ros_graph.wait_until(lambda: len(probe.blocks) >= 60, 30.0, "0.6 s of blocks")
+    ros_graph.wait_until(lambda: drive_state_age(probe) < 0.5, 10.0,
+                         "loadcell_node receiving drive/state")
+    req = Tare.Request()
+    req.duration = 0.5
+    res = ros_graph.call(tare, req)
+    assert not res.success and "signal moves" in res.message, res.message
+
+
+def test_tare_refused_while_drive_state_is_missing_or_stale(ros_graph) -> None:
+    """Without a fresh drive/state the motion check cannot see the rig: no tare. Also the
+    parameters: drive_state_timeout changed at run time takes effect, read-only ones and
+    values out of range are refused."""
+    from tests.harness.parameters import set_parameter
+
+    ros_graph.start("superb_drivers", "sim_daq", "--no-drive-state",
+                    ros_args=["-p", "drive_state_timeout:=2.0"])
     tare = ros_graph.node.create_client(Tare, "loadcell/tare")
     probe = Probe(ros_graph)
     ros_graph.wait_until(lambda: len(probe.blocks) >= 60, 30.0, "0.6 s of blocks")
     req = Tare.Request()
     req.duration = 0.5
     res = ros_graph.call(tare, req)
-    assert not res.success and "signal moves" in res.message, res.message
+    assert not res.success and "no drive/state received" in res.message, res.message
+    resting = RestingDriveState(ros_graph.node)
+    ros_graph.wait_until(lambda: drive_state_age(probe) < 0.5, 10.0,
+                         "loadcell_node receiving drive/state")
+    res = ros_graph.call(tare, req)
+    assert res.success, res.message
+    resting.timer.cancel()  # drive/state stops: it goes stale after drive_state_timeout
+    ros_graph.wait_until(lambda: 2.5 < drive_state_age(probe) < float("inf"), 15.0,
+                         "drive/state older than drive_state_timeout")
+    res = ros_graph.call(tare, req)
+    assert not res.success and "drive/state is stale" in res.message, res.message
+    # run-time parameters: refused when out of range, applied at once when valid
+    refused = set_parameter(ros_graph, "loadcell_node", "drive_state_timeout", 0.0)
+    assert not refused.successful and "out of range" in refused.reason
+    refused = set_parameter(ros_graph, "loadcell_node", "block_size", 50)
+    assert not refused.successful and "read-only" in refused.reason
+    assert set_parameter(ros_graph, "loadcell_node", "drive_state_timeout", 30.0).successful
+    res = ros_graph.call(tare, req)
+    assert res.success, res.message  # the same drive/state, now young enough
