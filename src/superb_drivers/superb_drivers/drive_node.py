@@ -24,24 +24,20 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Mapping
+from typing import Any
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-)
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
-from superb_common import NodeRunner
+from superb_common import NodeParameters, NodeRunner, Param, ParameterError
 from superb_drivers.drive.bus import make_bus
 from superb_drivers.drive.limits import (
     AxisLimits,
@@ -57,88 +53,119 @@ from superb_msgs.srv import DriveCommand, SetAxisLock
 NODE_NAME = "drive_node"
 
 
-def _float(desc: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=desc, type=ParameterType.PARAMETER_DOUBLE,
-        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
-
-
-def _int(desc: str, lo: int, hi: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=desc, type=ParameterType.PARAMETER_INTEGER,
-                               integer_range=[IntegerRange(from_value=lo, to_value=hi)])
-
-
-def _str(desc: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=desc, type=ParameterType.PARAMETER_STRING)
-
-
 MAX_JOINT_BURST = 64  # joint_states messages per publishing tick at most (after a stall)
-PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
-    "interface": ("virtual", _str("python-can interface (socketcan, pcan, ...), virtual (one "
-                                  "process) or unix (bridge to sim_drives)")),
-    "channel": ("superb_can", _str("python-can channel (can0, ...; socket path for unix)")),
-    "bitrate": (1_000_000, _int("CAN bitrate, bit/s", 10_000, 1_000_000)),
-    "node_ids": ([1, 2], ParameterDescriptor(
-        description="CANopen node ids of the drives, in joint order",
-        type=ParameterType.PARAMETER_INTEGER_ARRAY)),
-    "joint_names": (["actuator_1", "actuator_2"], ParameterDescriptor(
-        description="joint names of the drives (docs/graph.md)",
-        type=ParameterType.PARAMETER_STRING_ARRAY)),
-    "eds_path": ("", _str("EDS file of the drives; empty = the one installed with the package")),
-    "master_node_id": (127, _int("node id of this master's heartbeat", 1, 127)),
-    "sync_rate": (1000.0, _float("SYNC / setpoint rate, Hz", 10.0, 5000.0)),
-    "sync_catch_up": (0.0, _float("simulation only, 0 = off (real bus): s a SYNC cycle may be "
-                                  "late and still be sent (back to back, stamped with the "
-                                  "time it was due) instead of skipped; docs/drives.md", 0.0,
-                                  1.0)),
-    "sync_catch_up_in_profile": (0.0, _float("simulation only: sync_catch_up while a profile "
-                                             "runs (a slip mid-motion jolts the lock-stepped "
-                                             "plant)", 0.0, 2.0)),
-    "joint_state_rate": (250.0, _float("joint_states rate, Hz: the feedback of every "
-                                      "(sync_rate / joint_state_rate)-th SYNC", 1.0, 1000.0)),
-    "state_rate": (20.0, _float("drive/state publish rate, Hz", 0.5, 200.0)),
-    "params_set": ("superb", _str("model parameter set (name or path) for the actuator ranges")),
-    "range_margin": (0.0, _float("rad removed from both ends of each actuator range", 0.0, 0.5)),
-    "velocity_limit": (0.0, _float("rad/s; 0 = model actuator limit", 0.0, 1000.0)),
-    "acceleration_limit": (3000.0, _float("rad/s^2 actuator acceleration limit", 1.0, 1e6)),
-    "torque_limit": (0.0, _float("Nm feedforward / drive max torque; 0 = model limit", 0.0,
-                                 1000.0)),
-    "following_error_limit": (0.05, _float("rad; beyond it the drives are quick-stopped", 1e-5,
-                                           1.0)),
-    "drive_following_error_window": (0.2, _float("rad, 0x6065: the drive faults beyond it",
-                                                 1e-5, 3.0)),
-    "lock_tolerance": (0.002, _float("rad a locked axis may move before the run faults", 1e-5,
-                                     0.5)),
-    "start_tolerance": (0.01, _float("rad between the axis and the first trajectory point",
-                                     1e-5, 0.5)),
-    "drive_heartbeat_period": (0.02, _float("s, heartbeat producer time of the drives", 0.001,
-                                            1.0)),
-    "drive_heartbeat_timeout": (0.2, _float("s without a drive heartbeat before stopping",
-                                            0.005, 5.0)),
-    "master_heartbeat_period": (0.02, _float("s, this master's heartbeat period", 0.001, 1.0)),
-    "drive_consumer_timeout": (0.2, _float("s, the drives stop when our heartbeat is missing "
-                                           "this long (0x1016)", 0.005, 5.0)),
-    "feedback_timeout": (0.05, _float("s without a TPDO from an enabled axis before stopping "
-                                      "(its heartbeat alone does not show it follows)", 0.002,
-                                      5.0)),
-    "rpdo_deadline": (0.05, _float("s, RPDO deadline monitored by the drives (0x1400 sub 5)",
-                                   0.0, 1.0)),
-    "sdo_timeout": (0.5, _float("s to wait for an SDO response", 0.01, 10.0)),
-    "state_timeout": (1.0, _float("s for a drive to reach a requested CiA 402 state", 0.05,
-                                  30.0)),
-    "quick_stop_deceleration": (100.0, _float("rad/s^2, drive quick stop ramp (0x6085)", 1.0,
-                                              1e5)),
-    "cancel_deceleration": (200.0, _float("rad/s^2, controlled stop of a cancelled profile",
-                                          1.0, 1e5)),
-    "servo_gains": ([0.0], ParameterDescriptor(
-        description="[kp Nm/rad, kd Nm s/rad, ki Nm/(rad s)] written to 0x2000-0x2002; [0] = "
-                    "keep the drive's own", type=ParameterType.PARAMETER_DOUBLE_ARRAY)),
-    "auto_confirm_lock": (False, ParameterDescriptor(
-        description="treat every lock request as confirmed (simulation only)",
-        type=ParameterType.PARAMETER_BOOL)),
-    "setpoint_batch": (50, _int("SYNC cycles collected per drive/setpoints burst (each cycle "
-                                "is one JointState message)", 1, 1000)),
+#: the python-can interface of the simulated rig's bus (sim_rig composes drive_node on it)
+SIMULATED_BUS = "virtual"
+#: parameters that only make sense against the simulated drives: on any other interface they
+#: must keep their defaults (refused at start-up and at run time)
+SIMULATION_ONLY = ("sync_catch_up", "sync_catch_up_in_profile", "auto_confirm_lock")
+#: read-only: fixed at start-up (the bus, the drives' identity, what is written to the drives over
+#: SDO at configuration, the publishing schedule); the others are applied at run time (the
+#: master's next cycle, or its next profile for the trajectory limits), docs/drives.md
+PARAMETERS: dict[str, Param] = {
+    "interface": Param("virtual", "python-can interface (socketcan, pcan, ...), virtual (one "
+                       "process: the simulated rig) or unix (bridge to sim_drives)",
+                       read_only=True),
+    "channel": Param("superb_can", "python-can channel (can0, ...; socket path for unix)",
+                     read_only=True),
+    "bitrate": Param(1_000_000, "CAN bitrate, bit/s", (10_000, 1_000_000), read_only=True),
+    "node_ids": Param([1, 2], "CANopen node ids of the drives, in joint order", read_only=True),
+    "joint_names": Param(["actuator_1", "actuator_2"], "joint names of the drives "
+                         "(docs/graph.md)", read_only=True),
+    "eds_path": Param("", "EDS file of the drives; empty = the one installed with the package",
+                      read_only=True),
+    "master_node_id": Param(127, "node id of this master's heartbeat", (1, 127), read_only=True),
+    "sync_rate": Param(1000.0, "SYNC / setpoint rate, Hz (written to the drives, 0x1006)",
+                       (10.0, 5000.0), read_only=True),
+    "sync_catch_up": Param(0.0, "simulation only (interface virtual), 0 = off (real bus): s a "
+                           "SYNC cycle may be late and still be sent (back to back, stamped with "
+                           "the time it was due) instead of skipped; docs/drives.md", (0.0, 1.0),
+                           read_only=True),
+    "sync_catch_up_in_profile": Param(0.0, "simulation only (interface virtual): "
+                                      "sync_catch_up while a profile runs (a slip mid-motion "
+                                      "jolts the lock-stepped plant)", (0.0, 2.0)),
+    "joint_state_rate": Param(250.0, "joint_states rate, Hz: the feedback of every "
+                              "(sync_rate / joint_state_rate)-th SYNC", (1.0, 1000.0),
+                              read_only=True),
+    "state_rate": Param(20.0, "drive/state publish rate, Hz", (0.5, 200.0), read_only=True),
+    "params_set": Param("superb", "model parameter set (name or path) for the actuator ranges",
+                        read_only=True),
+    "range_margin": Param(0.0, "rad removed from both ends of each actuator range (the ranges "
+                          "are written to the drives, 0x607D)", (0.0, 0.5), read_only=True),
+    "velocity_limit": Param(0.0, "rad/s; 0 = model actuator limit (checked on the next "
+                            "profile)", (0.0, 1000.0)),
+    "acceleration_limit": Param(3000.0, "rad/s^2 actuator acceleration limit (checked on the "
+                                "next profile)", (1.0, 1e6)),
+    "torque_limit": Param(0.0, "Nm feedforward / drive max torque (written to the drives, "
+                          "0x6072); 0 = model limit", (0.0, 1000.0), read_only=True),
+    "following_error_limit": Param(0.05, "rad; beyond it the drives are quick-stopped (below "
+                                   "drive_following_error_window)", (1e-5, 1.0)),
+    "drive_following_error_window": Param(0.2, "rad, 0x6065: the drive faults beyond it",
+                                          (1e-5, 3.0), read_only=True),
+    "lock_tolerance": Param(0.002, "rad a locked axis may move before the run faults",
+                            (1e-5, 0.5)),
+    "start_tolerance": Param(0.01, "rad between the axis and the first trajectory point",
+                             (1e-5, 0.5)),
+    "drive_heartbeat_period": Param(0.02, "s, heartbeat producer time of the drives (0x1017)",
+                                    (0.001, 1.0), read_only=True),
+    "drive_heartbeat_timeout": Param(0.2, "s without a drive heartbeat before stopping (above "
+                                     "drive_heartbeat_period)", (0.005, 5.0)),
+    "master_heartbeat_period": Param(0.02, "s, this master's heartbeat period", (0.001, 1.0),
+                                     read_only=True),
+    "drive_consumer_timeout": Param(0.2, "s, the drives stop when our heartbeat is missing this "
+                                    "long (0x1016; above master_heartbeat_period)", (0.005, 5.0),
+                                    read_only=True),
+    "feedback_timeout": Param(0.05, "s without a TPDO from an enabled axis before stopping (its "
+                              "heartbeat alone does not show it follows; above one SYNC "
+                              "period)", (0.002, 5.0)),
+    "rpdo_deadline": Param(0.05, "s, RPDO deadline monitored by the drives (0x1400 sub 5)",
+                           (0.0, 1.0), read_only=True),
+    "sdo_timeout": Param(0.5, "s to wait for an SDO response", (0.01, 10.0)),
+    "state_timeout": Param(1.0, "s for a drive to reach a requested CiA 402 state",
+                           (0.05, 30.0)),
+    "quick_stop_deceleration": Param(100.0, "rad/s^2, drive quick stop ramp (0x6085)",
+                                     (1.0, 1e5), read_only=True),
+    "cancel_deceleration": Param(200.0, "rad/s^2, controlled stop of a cancelled profile",
+                                 (1.0, 1e5)),
+    "servo_gains": Param([0.0], "[kp Nm/rad, kd Nm s/rad, ki Nm/(rad s)] written to "
+                         "0x2000-0x2002; [0] = keep the drive's own", read_only=True),
+    "auto_confirm_lock": Param(False, "simulation only (interface virtual): treat every lock "
+                               "request as confirmed"),
+    "setpoint_batch": Param(50, "SYNC cycles collected per drive/setpoints burst (each cycle "
+                            "is one JointState message)", (1, 1000), read_only=True),
 }
+
+
+def check_parameters(values: Mapping[str, Any], _changed: Collection[str] = ()) -> str | None:
+    """Why a set of drive_node parameter values is refused (None: accepted); the checks a range
+    cannot express, at start-up and for every run-time change."""
+    interface = values["interface"]
+    if interface != SIMULATED_BUS:
+        for name in SIMULATION_ONLY:
+            default = PARAMETERS[name].default
+            if values[name] != default:
+                return (f"{name} is simulation only: on interface {interface!r} it must stay "
+                        f"{default!r} (only the simulated rig's bus, interface "
+                        f"{SIMULATED_BUS!r}, may change it; docs/drives.md)")
+    pairs = (("following_error_limit", "drive_following_error_window",
+              "the master must stop the drives before their own following error window faults "
+              "them"),
+             ("drive_heartbeat_period", "drive_heartbeat_timeout",
+              "a heartbeat timeout within one heartbeat period fires between two heartbeats"),
+             ("master_heartbeat_period", "drive_consumer_timeout",
+              "the drives would miss our heartbeat between two of them"))
+    for lower, upper, why in pairs:
+        if not values[lower] < values[upper]:
+            return f"{lower} ({values[lower]:g}) must be below {upper} ({values[upper]:g}): {why}"
+    if not values["feedback_timeout"] > 1.0 / values["sync_rate"]:
+        return (f"feedback_timeout ({values['feedback_timeout']:g} s) must exceed one SYNC "
+                f"period ({1.0 / values['sync_rate']:g} s)")
+    gains = list(values["servo_gains"])
+    if gains not in ([], [0.0]) and len(gains) != 3:
+        return "servo_gains must be [kp, kd, ki] or [0]"
+    if len(values["joint_names"]) > 2:
+        return "the Super-B has two actuators"
+    return None
 
 
 class DriveNode(Node):
@@ -149,43 +176,23 @@ class DriveNode(Node):
                  pace: Callable[[], object] | None = None,
                  name: str = NODE_NAME, **kwargs: object) -> None:
         super().__init__(name, **kwargs)
-        for pname, (default, desc) in PARAMETERS.items():
-            self.declare_parameter(pname, default, desc)
-        g = self.get_parameter
-        joint_names = tuple(g("joint_names").value)
-        node_ids = tuple(int(v) for v in g("node_ids").value)
-        self.period = 1.0 / float(g("sync_rate").value)
-        limits = self._limits(joint_names)
-        gains = [float(v) for v in g("servo_gains").value]
-        if gains not in ([], [0.0]) and len(gains) != 3:
-            raise ValueError("servo_gains must be [kp, kd, ki] or [0]")
-        torque = float(g("torque_limit").value) or min(lim.torque for lim in limits.values())
-        cfg = MasterConfig(
-            joint_names=joint_names, node_ids=node_ids, limits=limits,
-            eds=g("eds_path").value or None, sync_period=self.period,
-            sync_catch_up=float(g("sync_catch_up").value),
-            sync_catch_up_in_profile=float(g("sync_catch_up_in_profile").value),
-            master_node_id=int(g("master_node_id").value),
-            master_heartbeat_period=float(g("master_heartbeat_period").value),
-            drive_heartbeat_period=float(g("drive_heartbeat_period").value),
-            drive_heartbeat_timeout=float(g("drive_heartbeat_timeout").value),
-            drive_consumer_timeout=float(g("drive_consumer_timeout").value),
-            rpdo_deadline=float(g("rpdo_deadline").value),
-            feedback_timeout=float(g("feedback_timeout").value),
-            sdo_timeout=float(g("sdo_timeout").value),
-            state_timeout=float(g("state_timeout").value),
-            following_error_limit=float(g("following_error_limit").value),
-            drive_following_error_window=float(g("drive_following_error_window").value),
-            lock_tolerance=float(g("lock_tolerance").value),
-            start_tolerance=float(g("start_tolerance").value),
-            quick_stop_deceleration=float(g("quick_stop_deceleration").value),
-            cancel_deceleration=float(g("cancel_deceleration").value),
-            max_torque=torque,
-            servo_gains=tuple(gains) if len(gains) == 3 else None,  # type: ignore[arg-type]
-        )
-        self.auto_confirm = bool(g("auto_confirm_lock").value)
-        interface, channel = g("interface").value, g("channel").value
-        bus = (bus_factory or make_bus)(interface, channel, int(g("bitrate").value))
+        try:
+            self.params = NodeParameters(self)
+            p = self.params.declare_all(PARAMETERS)
+            from superb_kinematics.params import load_params
+
+            self._model = load_params(p["params_set"])
+            # refuses bad start-up values before the bus is opened (the node does not start)
+            self.params.on_change(self._apply_parameters, self._check_parameters)
+        except BaseException:
+            Node.destroy_node(self)
+            raise
+        node_ids = tuple(int(v) for v in p["node_ids"])
+        self.period = 1.0 / float(p["sync_rate"])
+        cfg = self._master_config(p)
+        self.auto_confirm = bool(p["auto_confirm_lock"])
+        interface, channel = p["interface"], p["channel"]
+        bus = (bus_factory or make_bus)(interface, channel, int(p["bitrate"]))
         self._setpoints: deque[tuple[float, list[float], list[float]]] = deque(maxlen=20_000)
         self._setpoints_dropped = 0
         self.master = DriveMaster(cfg, bus, lock_actuator=lock_actuator,  # type: ignore[arg-type]
@@ -196,7 +203,10 @@ class DriveNode(Node):
             f"drives {list(node_ids)} on {interface}:{channel} configured, SYNC "
             f"{1 / self.period:.0f} Hz; ranges "
             + ", ".join(f"{n} [{lim.position_min:.3f}, {lim.position_max:.3f}] rad"
-                        for n, lim in limits.items()))
+                        for n, lim in cfg.limits.items()))
+        if interface == SIMULATED_BUS:
+            self.get_logger().info("simulated bus: simulation-only parameters allowed ("
+                                   + ", ".join(f"{n}={p[n]!r}" for n in SIMULATION_ONLY) + ")")
         qos = QoSProfile(depth=100)
         self.pub_js = self.create_publisher(JointState, "joint_states", qos)
         self.pub_state = self.create_publisher(DriveState, "drive/state", 10)
@@ -211,30 +221,65 @@ class DriveNode(Node):
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
         self._last_lost = 0
         self._last_joint_sync = -1  # SYNC of the last joint_states message
-        self._joint_decimation = max(1, round(float(g("sync_rate").value)
-                                              / float(g("joint_state_rate").value)))
+        self._joint_decimation = max(1, round(float(p["sync_rate"])
+                                              / float(p["joint_state_rate"])))
         self._schedule: list[tuple[float, Callable[[], None]]] = [
-            (1.0 / float(g("joint_state_rate").value), self._publish_joint_states),
-            (1.0 / float(g("state_rate").value), self._publish_state),
+            (1.0 / float(p["joint_state_rate"]), self._publish_joint_states),
+            (1.0 / float(p["state_rate"]), self._publish_state),
             (1.0, self._publish_diagnostics),
-            (int(g("setpoint_batch").value) * self.period, self._publish_setpoints)]
+            (int(p["setpoint_batch"]) * self.period, self._publish_setpoints)]
         self._pub_stop = threading.Event()
         self._pub_thread = threading.Thread(target=self._publish_loop, name="drive-node-publish",
                                             daemon=True)
         self._pub_thread.start()
 
-    def _limits(self, joint_names: tuple[str, ...]) -> dict[str, AxisLimits]:
-        from superb_kinematics.params import load_params
+    # --- parameters ------------------------------------------------------------------------------
+    def _limits(self, values: Mapping[str, Any]) -> dict[str, AxisLimits]:
+        lims = model_axis_limits(self._model, velocity=float(values["velocity_limit"]) or None,
+                                 acceleration=float(values["acceleration_limit"]),
+                                 torque=float(values["torque_limit"]) or None,
+                                 margin=float(values["range_margin"]))
+        return dict(zip(tuple(values["joint_names"]), lims, strict=False))
 
-        g = self.get_parameter
-        params = load_params(g("params_set").value)
-        lims = model_axis_limits(params, velocity=float(g("velocity_limit").value) or None,
-                                 acceleration=float(g("acceleration_limit").value),
-                                 torque=float(g("torque_limit").value) or None,
-                                 margin=float(g("range_margin").value))
-        if len(joint_names) > 2:
-            raise ValueError("the Super-B has two actuators")
-        return dict(zip(joint_names, lims, strict=False))
+    def _master_config(self, values: Mapping[str, Any]) -> MasterConfig:
+        """The master's configuration from parameter values (raises ValueError when refused)."""
+        limits = self._limits(values)
+        gains = [float(v) for v in values["servo_gains"]]
+        f = {name: float(values[name]) for name in (
+            "sync_catch_up", "sync_catch_up_in_profile", "master_heartbeat_period",
+            "drive_heartbeat_period", "drive_heartbeat_timeout", "drive_consumer_timeout",
+            "rpdo_deadline", "feedback_timeout", "sdo_timeout", "state_timeout",
+            "following_error_limit", "drive_following_error_window", "lock_tolerance",
+            "start_tolerance", "quick_stop_deceleration", "cancel_deceleration")}
+        return MasterConfig(
+            joint_names=tuple(values["joint_names"]),
+            node_ids=tuple(int(v) for v in values["node_ids"]), limits=limits,
+            eds=values["eds_path"] or None, sync_period=1.0 / float(values["sync_rate"]),
+            master_node_id=int(values["master_node_id"]),
+            max_torque=float(values["torque_limit"]) or min(lim.torque
+                                                           for lim in limits.values()),
+            servo_gains=tuple(gains) if len(gains) == 3 else None,  # type: ignore[arg-type]
+            **f)
+
+    def _check_parameters(self, values: Mapping[str, Any], changed: Collection[str]
+                          ) -> str | None:
+        reason = check_parameters(values, changed)
+        if reason is None:
+            self._master_config(values)  # MasterConfig's own checks (ValueError: refused)
+        return reason
+
+    def _apply_parameters(self, values: Mapping[str, Any], changed: Collection[str]) -> None:
+        """A run-time change takes effect: the master reads ``self.master.config`` at every use
+        (each SYNC cycle: following error, lock, heartbeat and feedback checks, the catch-up
+        bound in a profile; each profile start: the trajectory limits and start tolerance; each
+        state change: state_timeout; a cancel: cancel_deceleration), so a new config object
+        replaces the old one; the SDO clients take the new timeout directly."""
+        cfg = self._master_config(values)
+        self.master.config = cfg
+        if "sdo_timeout" in changed:
+            for node in self.master.nodes:
+                node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
+        self.auto_confirm = bool(values["auto_confirm_lock"])
 
     # --- publishing ------------------------------------------------------------------------------
     def _publish_loop(self) -> None:
@@ -463,7 +508,11 @@ def main(args: list[str] | None = None) -> int:
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     # 4 threads: a profile action blocks one while services and the timers go on
     with NodeRunner(argv, executor="multi", num_threads=4) as runner:
-        node = runner.add(DriveNode())
+        try:
+            node = runner.add(DriveNode())
+        except (ParameterError, ParameterException) as exc:
+            print(f"drive_node: refused to start: {exc}", file=sys.stderr)
+            return 2
         runner.at_stop(node.stop)
         gc.freeze()  # start-up objects live on: keep full GC passes short (the SYNC loop)
         runner.spin()

@@ -25,23 +25,17 @@ import argparse
 import gc
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from superb_common import NodeRunner, StopSignal
+from superb_common import NodeParameters, NodeRunner, Param, StopSignal
 from superb_drivers.drive.bus import MASTER_RX_DEPTH, make_bus
 from superb_drivers.sim.drive import SimulatedDriveSet
 from superb_drivers.sim.plant import Plant, make_plant
@@ -65,8 +59,38 @@ RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
                     Parameter("state_timeout", value=5.0)]
 
 
-def _desc(text: str, ptype: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, type=ptype)
+BUILDS = ("balanced", "unbalanced")
+#: read-only: what the simulated rig is built from at start-up; ``build`` may change at run time
+#: (the counter-masses are swapped between runs, at rest)
+PARAMETERS: dict[str, Param] = {
+    "build": Param("balanced", "balanced (counter-masses fitted) or unbalanced; may change at "
+                   "run time while the mechanism is at rest", choices=BUILDS),
+    "params_set": Param("superb", "model parameter set or path", read_only=True),
+    "start_pose": Param("psi_2", "initial pose: psi_2 (theta 45, 150 deg), psi_1 (theta 30, "
+                        "135 deg) or 'theta1_deg,theta2_deg'", read_only=True),
+    "auto_confirm_lock": Param(True, "lock requests count as confirmed (no operator here); "
+                               "drive_node's auto_confirm_lock may change at run time",
+                               read_only=True),
+    "with_loadcells": Param(True, "add the simulated DAQ and loadcell_node if available",
+                            read_only=True),
+    "relaxed_timeouts": Param(True, "simulation on a shared machine: drive_node heartbeat "
+                              "timeouts 1 s, RPDO deadline and feedback timeout 0.5 s, SDO "
+                              "timeout 2 s, state timeout 5 s, loadcell_node link and "
+                              "drive_state timeouts 1 s instead of the hardware defaults (0.2 s, "
+                              "0.05 s, 0.5 s, 1 s, 0.25 s, 0.5 s)", read_only=True),
+    "sync_rate": Param(SIM_SYNC_RATE, "SYNC / setpoint rate of the simulated rig, Hz. The "
+                       "hardware default is 1000 Hz (drive_node sync_rate); plant, simulated "
+                       "drives and master in one Python process lose most 1 kHz cycles on a "
+                       "2-core machine next to the recorder and sequencer, so the simulation "
+                       "runs its bus at 500 Hz by default (the servo loops still run at 10 kHz "
+                       "inside the simulated drives)", (10.0, 5000.0), read_only=True),
+    "sync_catch_up": Param(SIM_SYNC_CATCH_UP, "s a SYNC cycle may be late and still be run "
+                           "(back to back, stamped with its due time) so that the lock-stepped "
+                           "plant, the setpoints, the joint states and the load cells share the "
+                           "nominal schedule; 0 = skip late cycles as on a real bus "
+                           "(docs/drives.md, Simulated time)", (0.0, 0.19), read_only=True),
+    "drive_node_ids": Param([1, 2], "node ids of the simulated drives", read_only=True),
+}
 
 
 class SimRigNode(Node):
@@ -74,66 +98,36 @@ class SimRigNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sim_rig", **kwargs)
-        S, B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL
-        self.declare_parameter("build", "balanced",
-                               _desc("balanced (counter-masses fitted) or unbalanced", S))
-        self.declare_parameter("params_set", "superb", _desc("model parameter set or path", S))
-        self.declare_parameter("start_pose", "psi_2", _desc(
-            "initial pose: psi_2 (theta 45, 150 deg), psi_1 (theta 30, 135 deg) or "
-            "'theta1_deg,theta2_deg'", S))
-        self.declare_parameter("auto_confirm_lock", True,
-                               _desc("lock requests count as confirmed (no operator here)", B))
-        self.declare_parameter("with_loadcells", True,
-                               _desc("add the simulated DAQ and loadcell_node if available", B))
-        self.declare_parameter("relaxed_timeouts", True, _desc(
-            "simulation on a shared machine: drive_node heartbeat timeouts 1 s, RPDO deadline "
-            "and feedback timeout 0.5 s, SDO timeout 2 s, state timeout 5 s instead of the "
-            "hardware defaults (0.2 s, 0.05 s, 0.5 s, 1 s)", B))
-        self.declare_parameter("sync_rate", SIM_SYNC_RATE, ParameterDescriptor(
-            description="SYNC / setpoint rate of the simulated rig, Hz. The hardware default is "
-            "1000 Hz (drive_node sync_rate); plant, simulated drives and master in one Python "
-            "process lose most 1 kHz cycles on a 2-core machine next to the recorder and "
-            "sequencer, so the simulation runs its bus at 500 Hz by default (the servo loops "
-            "still run at 10 kHz inside the simulated drives)",
-            type=ParameterType.PARAMETER_DOUBLE,
-            floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
-        self.declare_parameter("sync_catch_up", SIM_SYNC_CATCH_UP, ParameterDescriptor(
-            description="s a SYNC cycle may be late and still be run (back to back, stamped with "
-            "its due time) so that the lock-stepped plant, the setpoints, the joint states and "
-            "the load cells share the nominal schedule; 0 = skip late cycles as on a real bus "
-            "(docs/drives.md, Simulated time)",
-            type=ParameterType.PARAMETER_DOUBLE,
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.19)]))
-        self.declare_parameter("drive_node_ids", [1, 2], _desc(
-            "node ids of the simulated drives", ParameterType.PARAMETER_INTEGER_ARRAY))
+        self.params = NodeParameters(self)
+        self.params.declare_all(PARAMETERS)
         self.plant: Plant | None = None
         self.build_followers: list[Any] = []  # other simulated devices with set_build(build)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.params.on_change(self._apply_build, self._check_build)
         self.create_subscription(JointState, "sim/force_lock_slip", self._on_slip, 10)
 
     def value(self, name: str) -> Any:
         return self.get_parameter(name).value
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """``build`` may change at run time (the counter-masses are swapped between runs): the
-        plant and the simulated DAQ follow, but only while the mechanism is at rest."""
-        for param in params:
-            if param.name != "build" or self.plant is None:
-                continue
-            build = param.value
-            if build not in ("balanced", "unbalanced"):
-                return SetParametersResult(
-                    successful=False, reason=f"build must be balanced or unbalanced, not {build!r}")
-            qd = self.plant.state().qd
-            if float(np.max(np.abs(qd))) > BUILD_SWAP_MAX_SPEED:
-                return SetParametersResult(
-                    successful=False, reason="the counter-masses can only be swapped at rest "
-                    f"(actuator speed {float(np.max(np.abs(qd))):.3f} rad/s)")
-            self.plant.set_build(build)
-            for follower in self.build_followers:
-                follower.set_build(build)
-            self.get_logger().info(f"simulated rig rebuilt: {build}")
-        return SetParametersResult(successful=True)
+    def _check_build(self, values: Mapping[str, Any], changed: Collection[str]) -> str | None:
+        """``build`` may change at run time (the counter-masses are swapped between runs), but
+        only while the mechanism is at rest."""
+        if "build" not in changed or self.plant is None:
+            return None
+        speed = float(np.max(np.abs(self.plant.state().qd)))
+        if speed > BUILD_SWAP_MAX_SPEED:
+            return ("the counter-masses can only be swapped at rest (actuator speed "
+                    f"{speed:.3f} rad/s)")
+        return None
+
+    def _apply_build(self, values: Mapping[str, Any], changed: Collection[str]) -> None:
+        """The plant and the simulated DAQ follow a new ``build``."""
+        if "build" not in changed or self.plant is None:
+            return
+        build = values["build"]
+        self.plant.set_build(build)
+        for follower in self.build_followers:
+            follower.set_build(build)
+        self.get_logger().info(f"simulated rig rebuilt: {build}")
 
     def _on_slip(self, msg: JointState) -> None:
         if self.plant is None or len(msg.name) != len(msg.position):
@@ -215,8 +209,10 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
     overrides = []
     if control.value("relaxed_timeouts"):
         # the simulator thread shares the CPU with the plant: allow it a longer stall before
-        # the link is declared down (hardware default 0.25 s stays in loadcell_node)
-        overrides.append(Parameter("link_timeout", value=1.0))
+        # the link is declared down or drive/state counts as stale for a tare (hardware
+        # defaults 0.25 s and 0.5 s stay in loadcell_node)
+        overrides += [Parameter("link_timeout", value=1.0),
+                      Parameter("drive_state_timeout", value=1.0)]
     rig.nodes.append(LoadCellNode(daq=daq, parameter_overrides=overrides))
 
 

@@ -33,7 +33,9 @@ def trajectory(joint: str, q0: float, delta: float, duration: float, points: int
 class Client:
     """Subscriptions, service and action clients of one test."""
 
-    def __init__(self, graph) -> None:
+    def __init__(self, graph, setpoints: bool = True) -> None:
+        """``setpoints``: subscribe to drive/setpoints (500 Hz while an axis is enabled): a test
+        node that also calls services falls behind on them and answers arrive late."""
         from rclpy.action import ActionClient
         from sensor_msgs.msg import JointState
 
@@ -47,7 +49,8 @@ class Client:
         self.setpoints: list = []
         self.states: list = []
         node.create_subscription(JointState, "joint_states", self.joint_states.append, 100)
-        node.create_subscription(JointState, "drive/setpoints", self.setpoints.append, 2000)
+        if setpoints:
+            node.create_subscription(JointState, "drive/setpoints", self.setpoints.append, 2000)
         node.create_subscription(DriveState, "drive/state", self.states.append, 10)
         self.command = node.create_client(DriveCommand, "drive/command")
         self.lock = node.create_client(SetAxisLock, "drive/set_lock")
@@ -70,9 +73,9 @@ class Client:
         return goal, g.wait_future(goal.get_result_async(), timeout, "profile result").result
 
 
-def start_rig(ros_graph):
+def start_rig(ros_graph, setpoints: bool = True):
     ros_graph.start("superb_drivers", "sim_rig", ros_args=["-p", "with_loadcells:=false"])
-    client = Client(ros_graph)
+    client = Client(ros_graph, setpoints)
     ros_graph.wait_until(lambda: client.joint_states, 30.0, "joint_states")
     return client
 
@@ -139,7 +142,7 @@ def test_profile_past_a_limit_is_refused_before_motion(ros_graph):
 def test_locked_axis_holds_and_a_slip_faults_the_run(ros_graph):
     from sensor_msgs.msg import JointState
 
-    c = start_rig(ros_graph)
+    c = start_rig(ros_graph, setpoints=False)
     res = ros_graph.call(c.lock, c.SetAxisLock.Request(joint_name="actuator_1", lock=True,
                                                        confirmed=False))
     assert res.success and "locked" in res.message  # auto-confirmed in simulation
@@ -230,6 +233,72 @@ def test_build_parameter_swaps_the_simulated_build_at_rest(ros_graph):
     got = ros_graph.call(get_client, GetParameters.Request(names=["build"]))
     assert got.values[0].string_value == "unbalanced"
     refused = set_build("half-balanced")
-    assert not refused.successful and "balanced or unbalanced" in refused.reason
+    assert not refused.successful and "balanced, unbalanced" in refused.reason
     got = ros_graph.call(get_client, GetParameters.Request(names=["build"]))
     assert got.values[0].string_value == "unbalanced"
+    # every other sim_rig parameter is what the rig was built from: read-only
+    from tests.harness.parameters import set_parameter
+
+    res = set_parameter(ros_graph, "sim_rig", "sync_rate", 1000.0)
+    assert not res.successful and "read-only" in res.reason
+
+
+def test_following_error_limit_changed_at_run_time_is_used_by_the_next_profile(ros_graph):
+    from tests.harness.parameters import get_parameter, set_parameter
+
+    c = start_rig(ros_graph, setpoints=False)
+    assert c.send_command(1).success
+    q0 = c.position("actuator_2")
+    _goal, result = c.run(trajectory("actuator_2", q0, 0.3, 0.6))
+    assert result.success, result.message
+    error = result.max_tracking_error
+    # refused with the reason, nothing changed: out of range, at or above the drives' own
+    # window (the drive would fault first), read-only
+    refused = set_parameter(ros_graph, "drive_node", "following_error_limit", 5.0)
+    assert not refused.successful and "out of range" in refused.reason
+    refused = set_parameter(ros_graph, "drive_node", "following_error_limit", 0.5)
+    assert not refused.successful and "below drive_following_error_window" in refused.reason
+    for name, value in (("drive_following_error_window", 0.1), ("interface", "socketcan"),
+                        ("sync_rate", 1000.0)):
+        refused = set_parameter(ros_graph, "drive_node", name, value)
+        assert not refused.successful and "read-only" in refused.reason, name
+    assert get_parameter(ros_graph, "drive_node", "following_error_limit") == 0.05
+    # a limit below the error this profile makes: the next run of it is aborted by it
+    limit = round(error / 3, 6)
+    assert limit >= 1e-5
+    assert set_parameter(ros_graph, "drive_node", "following_error_limit", limit).successful
+    _goal, result = c.run(trajectory("actuator_2", c.position("actuator_2"), -0.3, 0.6))
+    assert not result.success
+    assert "following error" in result.message and f"beyond {limit} rad" in result.message
+    assert result.samples_sent > 0, result.message  # the profile started: aborted in motion
+
+
+def test_simulation_only_parameters_are_refused_off_the_simulated_bus(ros_graph, tmp_path):
+    """drive_node on the UNIX-socket bridge to sim_drives (interface unix, not virtual)."""
+    from tests.harness.parameters import set_parameter
+
+    sock = str(tmp_path / "can.sock")
+    ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
+    bus = ["-p", "interface:=unix", "-p", f"channel:={sock}",
+           # as sim_rig's relaxed_timeouts (shared, loaded CPU)
+           "-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
+           "-p", "rpdo_deadline:=0.5"]
+    refused = ros_graph.run("superb_drivers", "drive_node", "--ros-args", *bus,
+                            "-p", "sync_catch_up:=0.1", timeout=120)
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    assert "sync_catch_up is simulation only" in refused.stderr
+    ros_graph.start("superb_drivers", "drive_node", ros_args=bus)
+    c = Client(ros_graph, setpoints=False)
+    ros_graph.wait_until(lambda: c.joint_states and c.states, 30.0, "joint_states, drive/state")
+    for name, value in (("auto_confirm_lock", True), ("sync_catch_up_in_profile", 0.5)):
+        res = set_parameter(ros_graph, "drive_node", name, value)
+        assert not res.successful and f"{name} is simulation only" in res.reason, res.reason
+    res = set_parameter(ros_graph, "drive_node", "sync_catch_up", 0.1)
+    assert not res.successful and "read-only" in res.reason
+    # an unconfirmed lock stays unconfirmed: the operator has to confirm it
+    res = ros_graph.call(c.lock, c.SetAxisLock.Request(joint_name="actuator_1", lock=True,
+                                                       confirmed=False))
+    assert res.success, res.message
+    n = len(c.states)
+    ros_graph.wait_until(lambda: len(c.states) > n + 1, 10.0, "drive/state after the lock")
+    assert not c.states[-1].axes[0].locked
