@@ -17,13 +17,13 @@ import shutil
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 from builtin_interfaces.msg import Duration
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -32,7 +32,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from superb_common import NodeRunner, SpinThread, make_executor
+from superb_common import NodeParameters, NodeRunner, Param, SpinThread, make_executor
 from superb_experiments.sequencing.blockhdr import block_counters, block_end_stamp
 from superb_experiments.sequencing.core import (
     AxisSnapshot,
@@ -332,10 +332,63 @@ class RosRig:
         return RosProfile(self.profile_cli, motion, timeout=5.0)
 
 
-def _float(node: Node, name: str, default: float, text: str, lo: float, hi: float) -> float:
-    desc = ParameterDescriptor(description=text, floating_point_range=[
-        FloatingPointRange(from_value=lo, to_value=hi)])
-    return float(node.declare_parameter(name, default, desc).value)
+def parameter_table(bags_root: Path) -> dict[str, Param]:
+    """The sequencer's parameters: the model is read-only (the planner is built from it at
+    start-up); every other one is applied from the next experiment on (a running one keeps the
+    configuration it started with)."""
+    d, s = SequencerConfig(), SlowMoveLimits()
+    return {
+        "auto_confirm_locks": Param(False, "confirm mechanical locks automatically "
+                                    "(simulation); false = wait for the operator's "
+                                    "drive/set_lock confirmed=true"),
+        "model_params": Param("superb", "superb_kinematics parameter set (superb | ds4 | YAML "
+                              "path)", read_only=True),
+        "bags_root": Param(str(bags_root), "folder the recorder writes to (for the free-space "
+                           "check)"),
+        "lock_timeout": Param(d.lock_timeout, "s for an automatic lock to show", (0.1, 600.0)),
+        "operator_timeout": Param(d.operator_timeout, "s to wait for the operator to confirm "
+                                  "a lock", (1.0, 86400.0)),
+        "enable_timeout": Param(d.enable_timeout, "s for ENABLE to show", (0.1, 600.0)),
+        "drive_timeout": Param(d.drive_timeout, "s without drive/state = drive_node lost "
+                               "(abort)", (0.05, 60.0)),
+        "loadcell_timeout": Param(d.loadcell_timeout, "s without loadcell/blocks = DAQ "
+                                  "disconnected (abort)", (0.05, 60.0)),
+        "preflight_window": Param(d.preflight_window, "s of gap-free load-cell blocks required "
+                                  "in preflight", (0.0, 60.0)),
+        "min_free_mb": Param(d.min_free_mb, "MB free for bags required in preflight",
+                             (0.0, 1e12)),
+        "pre_roll": Param(d.pre_roll, "s recorded at rest before the motion", (0.0, 60.0)),
+        "flush_time": Param(d.flush_time, "s recorded beyond the settle time, for messages "
+                            "still in flight to the recorder", (0.0, 60.0)),
+        "enable_attempts": Param(d.enable_attempts, "ENABLE tries before a run is aborted "
+                                 "(transient SDO errors)", (1, 10)),
+        "position_tolerance": Param(d.position_tolerance, "rad allowed between the rig and "
+                                    "the start pose", (1e-5, 1.0)),
+        "motion_margin": Param(d.motion_margin, "s allowed beyond a motion's planned duration",
+                               (0.1, 600.0)),
+        "move_max_velocity": Param(s.max_velocity, "rad/s of the positioning moves",
+                                   (0.01, 10.0)),
+        "move_max_acceleration": Param(s.max_acceleration, "rad/s^2 of the positioning moves",
+                                       (0.01, 100.0)),
+        "move_max_jerk": Param(s.max_jerk, "rad/s^3 of the positioning moves", (0.1, 10000.0)),
+    }
+
+
+#: SequencerConfig fields set from the parameter of the same name
+CONFIG_PARAMETERS = ("auto_confirm_locks", "lock_timeout", "operator_timeout", "enable_timeout",
+                     "drive_timeout", "loadcell_timeout", "preflight_window", "min_free_mb",
+                     "pre_roll", "flush_time", "enable_attempts", "position_tolerance",
+                     "motion_margin")
+
+
+def sequencer_config(values: Mapping[str, Any]) -> SequencerConfig:
+    return replace(SequencerConfig(), **{name: values[name] for name in CONFIG_PARAMETERS})
+
+
+def slow_move_limits(values: Mapping[str, Any]) -> SlowMoveLimits:
+    return SlowMoveLimits(max_velocity=values["move_max_velocity"],
+                          max_acceleration=values["move_max_acceleration"],
+                          max_jerk=values["move_max_jerk"])
 
 
 class TopicMonitor:
@@ -364,55 +417,13 @@ class Sequencer(Node):
 
     def __init__(self, monitor: Node | None = None) -> None:
         super().__init__("sequencer")
-        d = SequencerConfig()
-        desc = ParameterDescriptor
-        auto = self.declare_parameter(
-            "auto_confirm_locks", False, desc(description=(
-                "confirm mechanical locks automatically (simulation); false = wait for the "
-                "operator's drive/set_lock confirmed=true"))).value
-        params = self.declare_parameter("model_params", "superb", desc(
-            description="superb_kinematics parameter set (superb | ds4 | YAML path)")).value
         root = Path(os.environ.get("SUPERB_ROOT") or os.getcwd()) / "bags"
-        bags_root = self.declare_parameter("bags_root", str(root), desc(
-            description="folder the recorder writes to (for the free-space check)")).value
-        f = lambda *a: _float(self, *a)  # noqa: E731
-        self.config = SequencerConfig(
-            auto_confirm_locks=bool(auto),
-            lock_timeout=f("lock_timeout", d.lock_timeout, "s for an automatic lock to show",
-                           0.1, 600.0),
-            operator_timeout=f("operator_timeout", d.operator_timeout,
-                               "s to wait for the operator to confirm a lock", 1.0, 86400.0),
-            enable_timeout=f("enable_timeout", d.enable_timeout, "s for ENABLE to show",
-                             0.1, 600.0),
-            drive_timeout=f("drive_timeout", d.drive_timeout,
-                            "s without drive/state = drive_node lost (abort)", 0.05, 60.0),
-            loadcell_timeout=f("loadcell_timeout", d.loadcell_timeout,
-                               "s without loadcell/blocks = DAQ disconnected (abort)", 0.05, 60.0),
-            preflight_window=f("preflight_window", d.preflight_window,
-                               "s of gap-free load-cell blocks required in preflight", 0.0, 60.0),
-            min_free_mb=f("min_free_mb", d.min_free_mb, "MB free for bags required in preflight",
-                          0.0, 1e12),
-            pre_roll=f("pre_roll", d.pre_roll, "s recorded at rest before the motion", 0.0, 60.0),
-            flush_time=f("flush_time", d.flush_time, "s recorded beyond the settle time, for "
-                         "messages still in flight to the recorder", 0.0, 60.0),
-            enable_attempts=int(self.declare_parameter(
-                "enable_attempts", d.enable_attempts, desc(
-                    description="ENABLE tries before a run is aborted (transient SDO errors)",
-                    integer_range=[IntegerRange(from_value=1, to_value=10)])).value),
-            position_tolerance=f("position_tolerance", d.position_tolerance,
-                                 "rad allowed between the rig and the start pose", 1e-5, 1.0),
-            motion_margin=f("motion_margin", d.motion_margin,
-                            "s allowed beyond a motion's planned duration", 0.1, 600.0),
-        )
-        s = SlowMoveLimits()
-        slow = SlowMoveLimits(
-            max_velocity=f("move_max_velocity", s.max_velocity,
-                           "rad/s of the positioning moves", 0.01, 10.0),
-            max_acceleration=f("move_max_acceleration", s.max_acceleration,
-                               "rad/s^2 of the positioning moves", 0.01, 100.0),
-            max_jerk=f("move_max_jerk", s.max_jerk, "rad/s^3 of the positioning moves",
-                       0.1, 10000.0))
-        self.planner = Planner(str(params), slow)
+        self.params = NodeParameters(self)
+        p = self.params.declare_all(parameter_table(root))
+        self.config = sequencer_config(p)
+        self.planner = Planner(str(p["model_params"]), slow_move_limits(p))
+        self.params.on_change(self._apply_parameters)
+        bags_root = p["bags_root"]
         self.group = ReentrantCallbackGroup()
         self.rig = RosRig(self, self.group, Path(str(bags_root)), monitor)
         self.status_pub = self.create_publisher(ExperimentStatus, "experiment/status", 10)
@@ -427,6 +438,13 @@ class Sequencer(Node):
         self.get_logger().info(
             f"sequencer ready (auto_confirm_locks={self.config.auto_confirm_locks}, "
             f"model {self.planner.params.name})")
+
+    def _apply_parameters(self, values: Mapping[str, Any], _changed: Any) -> None:
+        """From the next experiment on: each run takes ``self.config`` and ``self.planner`` when
+        it starts (a running one keeps its own)."""
+        self.config = sequencer_config(values)
+        self.planner = Planner(self.planner.params, slow_move_limits(values))
+        self.rig.bags_root = Path(str(values["bags_root"]))
 
     def busy(self) -> bool:
         return self._busy.locked()
