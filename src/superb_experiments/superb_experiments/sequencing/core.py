@@ -380,8 +380,9 @@ class ExperimentRunner:
         verb = "lock" if lock else "unlock"
         self._call(self.rig.set_lock(joint, lock, auto), f"{verb} {joint}")
 
-        def is_done(snap: DriveSnapshot) -> bool:
-            return snap.axes[joint].locked == lock
+        def is_done(snap: DriveSnapshot) -> bool:  # confirmed: nothing left pending
+            axis = snap.axes[joint]
+            return axis.locked == lock and not axis.lock_pending
 
         if auto:
             self._wait_for(is_done, self.cfg.lock_timeout,

@@ -106,7 +106,8 @@ class FakeRig:
         if not self.drive_alive:
             return DriveSnapshot(received=-100.0, armed=False, running_profile=False, axes={})
         axes = {j: AxisSnapshot(j, enabled=self.enabled[j], locked=self.locks[j].locked,
-                                fault=j in self.fault, last_emcy_code=self.fault.get(j, 0),
+                                lock_pending=bool(self.locks[j].pending), fault=j in self.fault,
+                                last_emcy_code=self.fault.get(j, 0),
                                 position=self.q[i]) for i, j in enumerate(JOINTS)}
         running = any(not p.done() for p in self.profiles)
         return DriveSnapshot(received=self.t, armed=True, running_profile=running, axes=axes)
