@@ -33,6 +33,8 @@ from superb_experiments.analysis.settling import (
 from superb_experiments.analysis.streams import BinnedSeries, JointStream, LoadCellStream
 from superb_experiments.analysis.window import analysis_window, motion_time, motion_window
 
+CHUNK = 16384  # joint states per model evaluation (bounds the temporaries of long runs)
+
 
 @dataclass
 class ReactionFigures:
@@ -172,8 +174,11 @@ def settling_figures(measured: dict[str, np.ndarray], tj: np.ndarray, qj: np.nda
                                       measured["mz"], motion, window, opts)
     try:
         p = model.params(opts.model_params)
-        rows = tj >= motion[0] if motion is not None else np.zeros(tj.size, bool)
-        tip = tip_settling(tj[rows], model.tip_position(p, qj[rows]), motion, opts)
+        rows = np.flatnonzero(tj >= motion[0]) if motion is not None else np.zeros(0, int)
+        xy = np.empty((rows.size, 2))
+        for a in range(0, rows.size, CHUNK):  # bounded temporaries, as for the model's reactions
+            xy[a: a + CHUNK] = model.tip_position(p, qj[rows[a: a + CHUNK]])
+        tip = tip_settling(tj[rows], xy, motion, opts)
     except model.ModelUnavailable as err:
         tip = Settling(None, f"model unavailable: {err}")
     out = {"force": force, "moment": moment, "tip": tip}
@@ -323,7 +328,7 @@ def _active(qd: np.ndarray, qdd: np.ndarray, margin: int) -> np.ndarray:
 
 
 def _chunked(fn: Any, active: np.ndarray, n_out: int,
-             chunk: int = 16384) -> tuple[np.ndarray, ...]:
+             chunk: int = CHUNK) -> tuple[np.ndarray, ...]:
     """Evaluate ``fn(index array) -> n_out arrays`` on the active rows in bounded chunks; 0 else."""
     out = tuple(np.zeros(active.size) for _ in range(n_out))
     idx = np.flatnonzero(active)

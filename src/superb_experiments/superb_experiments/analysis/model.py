@@ -35,12 +35,14 @@ def q_from_theta(p: Any, theta: np.ndarray) -> np.ndarray:
 
 
 def tip_position(p: Any, q: np.ndarray) -> np.ndarray:
-    """Tip position (..., 2) in m (base frame) from actuator positions q (..., 2)."""
+    """Tip position (..., 2) in m (base frame) from actuator positions q (..., 2): the position
+    part of the forward kinematics (no rates)."""
     try:
-        from superb_kinematics.kinematics import forward_kinematics
+        from superb_kinematics.kinematics import theta_from_q
+        from superb_kinematics.kinematics import tip_position as _tip
     except Exception as err:
         raise ModelUnavailable(f"superb_kinematics.kinematics: {err}") from err
-    return forward_kinematics(p, q).xy
+    return _tip(p, theta_from_q(p, q))
 
 
 def tip_acceleration(p: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
