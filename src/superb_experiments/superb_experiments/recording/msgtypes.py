@@ -64,11 +64,11 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
 
 def parse_topic_entry(entry: str) -> tuple[str, str | None]:
     """``name`` or ``name:pkg/msg/Type`` -> (relative name, type or None)."""
-    name, _, msgtype = entry.partition(":")
+    name, _, given = entry.partition(":")
     name = name.strip().lstrip("/")
     if not name:
         raise ValueError(f"empty topic name in {entry!r}")
-    msgtype = msgtype.strip() or KNOWN_TYPES.get(name)
+    msgtype = given.strip() or KNOWN_TYPES.get(name)
     if msgtype and msgtype.count("/") != 2:
         raise ValueError(f"type of {entry!r} must look like pkg/msg/Type")
     return name, msgtype

@@ -275,10 +275,10 @@ class Recorder(Node):
         )
         topic = self._fq(name)
         self.has_header[topic] = message_has_header(self.typestore, msgtype)
-        self.subs[name] = self.create_subscription(
-            msg_class, name, lambda data, t=topic, m=msgtype: self._on_message(t, m, data), qos,
-            raw=True,
-        )
+        def on_raw(data: bytes, t: str = topic, m: str = msgtype) -> None:
+            self._on_message(t, m, data)
+
+        self.subs[name] = self.create_subscription(msg_class, name, on_raw, qos, raw=True)
         self.sub_types[name] = msgtype
         self.sub_reliability[name] = reliability
 

@@ -28,7 +28,7 @@ import os
 from collections.abc import Generator, Iterable, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, Literal
 
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
@@ -206,9 +206,10 @@ class RunReader(AnyReader):
         exc_type: type[BaseException] | None,
         exc: BaseException | None,
         tb: TracebackType | None,
-    ) -> None:
+    ) -> Literal[False]:
         if self.stack is not None:
             self.close()
+        return False
 
 
 def open_run(path: str | os.PathLike[str], *, required_topics: Sequence[str] = ()) -> RunReader:

@@ -115,7 +115,7 @@ def recover(run_dir: Path, delete_partial: bool = False) -> Recovery:
 
     # a final metadata message carrying the stop reason, unless one with it is there already
     ts = run_typestore()
-    meta = ts.deserialize_cdr(last_meta, RUN_METADATA) if last_meta else None
+    meta: Any = ts.deserialize_cdr(last_meta, RUN_METADATA) if last_meta else None
     if infos and meta is not None and not meta.stop_reason:
         meta.stop_reason = reason
         index = max(segment_index(run_dir, i.name) or 0 for i in infos) + 1
