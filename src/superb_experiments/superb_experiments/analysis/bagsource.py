@@ -181,7 +181,7 @@ def open_run(path: str | Path) -> RunSource:
     try:
         meta = dict(reader.run_metadata or {})
         complete = bool(reader.complete)
-        bag_topics = {name: info.msgtype for name, info in reader.topics.items()}
+        bag_topics = {name: info.msgtype or "" for name, info in reader.topics.items()}
         counts = {name: info.msgcount for name, info in reader.topics.items()}
         src = _check(path, meta, complete, bag_topics, counts)
     except BaseException:

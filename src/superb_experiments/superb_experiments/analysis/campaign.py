@@ -31,11 +31,11 @@ from superb_experiments.analysis.run import analyze_run
 @dataclass
 class Reduction:
     dof: int
-    peak_tip_accel_g: float
+    peak_tip_accel_g: float | None
     balanced: list[str]
     unbalanced: list[str]
-    force_reduction: float
-    moment_reduction: float
+    force_reduction: float | None   # None: a maximum is missing in a run of the group
+    moment_reduction: float | None
     model_force_reduction: float | None
     model_moment_reduction: float | None
     measured_peak_tip_accel_g: float | None
@@ -114,9 +114,10 @@ def _ratio(b: float | None, u: float | None) -> float | None:
 def _pair_range(bal: list[RunResult], unb: list[RunResult],
                 attr: str) -> tuple[float, float] | None:
     vals = [_ratio(getattr(b, attr), getattr(u, attr)) for b in bal for u in unb]
-    if len(vals) < 2 or any(v is None for v in vals):
+    known = [v for v in vals if v is not None]
+    if len(vals) < 2 or len(known) < len(vals):
         return None
-    return float(min(vals)), float(max(vals))  # type: ignore[type-var]
+    return float(min(known)), float(max(known))
 
 
 def reductions(runs: Sequence[RunResult], baseline: Sequence[RunResult] = (),

@@ -202,7 +202,7 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
     metadata, flattened, with the stop reason)."""
     bag = src.bag_dir
     notes: list[str] = []
-    tj, qj, qdj, _ = js.arrays(lc.t0_ns)
+    tj, qj, qdj, _ = js.arrays(lc.origin_ns)
     if tj.size < 4:
         raise BagError(f"{bag}: joint_states holds {tj.size} messages, too few to analyse")
     dof = _meta_value(meta, "dof")
@@ -260,10 +260,11 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
         dof=dof, build=build, kind=kind, profile=dict(prof or {}),
         planned_peak_tip_accel_g=planned_g, peak_tip_accel_g=traj.peak_tip_accel_g,
         samples=lc.samples, sample_rate=fs_nominal, duration_s=t_last - t_first,
-        motion_window_s=mw, window_s=win, tare_n=tuple(float(x) for x in lc.tare),
-        max_force_n=float(react.max_force_filtered_n if use_f else react.max_force_raw_n),
-        max_moment_nm=float(react.max_moment_filtered_nm if use_f
-                            else react.max_moment_raw_nm),
+        motion_window_s=mw, window_s=win, tare_n=_triple(lc.tare, f"{bag}: no tare"),
+        max_force_n=_number(react.max_force_filtered_n if use_f else react.max_force_raw_n,
+                            f"{bag}: no force maximum"),
+        max_moment_nm=_number(react.max_moment_filtered_nm if use_f
+                              else react.max_moment_raw_nm, f"{bag}: no moment maximum"),
         max_force_raw_n=react.max_force_raw_n, max_moment_raw_nm=react.max_moment_raw_nm,
         max_force_filtered_n=react.max_force_filtered_n,
         max_moment_filtered_nm=react.max_moment_filtered_nm,
@@ -281,9 +282,21 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
     if kind == "sweep":
         from superb_experiments.analysis.sweep import analyze_sweep
 
-        ts, qs, _, _ = sp.arrays(lc.t0_ns)
+        ts, qs, _, _ = sp.arrays(lc.origin_ns)
         result.sweep = analyze_sweep(result, k, (tj, qj, qdj), (ts, qs), opts)
     return result
+
+
+def _number(value: float | None, missing: str) -> float:
+    if value is None:
+        raise BagError(missing)
+    return float(value)
+
+
+def _triple(values: np.ndarray | None, missing: str) -> tuple[float, float, float]:
+    if values is None:
+        raise BagError(missing)
+    return float(values[0]), float(values[1]), float(values[2])
 
 
 def _meta_value(meta: dict[str, Any], key: str) -> Any:

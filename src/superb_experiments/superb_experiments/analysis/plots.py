@@ -5,6 +5,7 @@ matplotlib with the Agg backend (no display needed); PNG at 200 dpi.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -110,6 +111,10 @@ def plot_bode(r: RunResult, out: Path) -> Path:
     return out
 
 
+def _percent(fraction: float | None) -> str:
+    return "n/a" if fraction is None else f"{100 * fraction:.1f} %"
+
+
 def plot_campaign(res: CampaignResult, folder: str | Path, lowpass_hz: float = 0.0) -> list[Path]:
     """All figures of a campaign into ``folder``; returns the files written."""
     folder = Path(folder)
@@ -120,9 +125,10 @@ def plot_campaign(res: CampaignResult, folder: str | Path, lowpass_hz: float = 0
     for x in res.reductions:
         runs = [by_id[x.unbalanced[0]], by_id[x.balanced[0]]]
         paired.update(r.id for r in runs)
-        name = f"reactions_dof{x.dof}_{x.peak_tip_accel_g:.2f}g.png".replace(".", "p", 1)
-        title = (f"DoF {x.dof}, {x.peak_tip_accel_g:.2f} g: force reduction "
-                 f"{100 * x.force_reduction:.1f} %, moment {100 * x.moment_reduction:.1f} %")
+        accel = x.peak_tip_accel_g if x.peak_tip_accel_g is not None else math.nan
+        name = f"reactions_dof{x.dof}_{accel:.2f}g.png".replace(".", "p", 1)
+        title = (f"DoF {x.dof}, {accel:.2f} g: force reduction {_percent(x.force_reduction)}, "
+                 f"moment {_percent(x.moment_reduction)}")
         written.append(plot_reactions(runs, folder / name, title, lowpass_hz))
     for r in res.runs:
         if r.kind == "sweep" and r.sweep:

@@ -44,7 +44,7 @@ def to_json(res: CampaignResult) -> dict[str, Any]:
     runs = []
     for r in res.runs:
         s = r.summary()
-        if s.get("sweep"):
+        if s.get("sweep") and r.sweep is not None:
             s["sweep"] = {k: v for k, v in s["sweep"].items() if k != "channels"} | {
                 "peaks_hz": {c: v["peaks_hz"] for c, v in r.sweep["channels"].items()}}
         s["aborted"] = r.status != STATUS_OK
@@ -144,9 +144,9 @@ def markdown(res: CampaignResult) -> str:
             out.append(f"| {s['id']} | {s['dof']} | {fr} | {s['source']} |")
     if res.errors:
         out += ["", "## Errors", ""] + [f"- {e}" for e in res.errors]
-    notes = [(r.id, n) for r in res.runs for n in r.notes]
-    if notes:
-        out += ["", "## Notes", ""] + [f"- {i}: {n}" for i, n in notes]
+    run_notes = [(r.id, n) for r in res.runs for n in r.notes]
+    if run_notes:
+        out += ["", "## Notes", ""] + [f"- {i}: {n}" for i, n in run_notes]
     return "\n".join(out) + "\n"
 
 

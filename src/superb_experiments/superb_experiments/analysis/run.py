@@ -70,7 +70,7 @@ def _analyze(src: RunSource, opts: AnalysisOptions) -> RunResult:
             lc.add(msg)
             if pending:
                 for ptopic, pmsg in pending:
-                    (js if ptopic == TOPIC_JOINTS else sp).add(pmsg, lc.t0_ns)
+                    (js if ptopic == TOPIC_JOINTS else sp).add(pmsg, lc.origin_ns)
                 pending.clear()
         elif topic == TOPIC_METADATA:
             try:

@@ -270,10 +270,24 @@ class LoadCellStream:
         self.last_t = float(t[-1])
         self._tared(t, x)
 
+    @property
+    def rate(self) -> float:
+        """The run's sample rate, Hz (that of its first block)."""
+        if self.fs is None:
+            raise BagError(f"{self.bag}: no load-cell block read yet")
+        return self.fs
+
+    @property
+    def origin_ns(self) -> int:
+        """The stamp of the first block, ns: the origin of the run's time axis."""
+        if self.t0_ns is None:
+            raise BagError(f"{self.bag}: no load-cell block read yet")
+        return self.t0_ns
+
     def _tared(self, t: np.ndarray, x: np.ndarray) -> None:
         """Hold samples until the tare window is complete, then reduce everything after it."""
         if self.tare is None:
-            need = max(1, round(self.opts.tare_s * self.fs)) if self.opts.tare_s > 0 else 0
+            need = max(1, round(self.opts.tare_s * self.rate)) if self.opts.tare_s > 0 else 0
             if need == 0:
                 self.tare = np.zeros(3)
             else:
@@ -289,7 +303,7 @@ class LoadCellStream:
         self._reduce(t, x)
         if self.opts.lowpass_hz > 0:
             if self.lp is None:
-                self.lp = SegmentedFiltFilt(self.opts.lowpass_hz, self.fs,
+                self.lp = SegmentedFiltFilt(self.opts.lowpass_hz, self.rate,
                                             order=self.opts.lowpass_order)
             for tt, y in self.lp.push(t, x):
                 self._reduce_filtered(tt, y)
@@ -322,7 +336,7 @@ class LoadCellStream:
             self.tare = x.mean(axis=0)
             self._reduce(t, x - self.tare)
             if self.opts.lowpass_hz > 0:
-                self.lp = SegmentedFiltFilt(self.opts.lowpass_hz, self.fs,
+                self.lp = SegmentedFiltFilt(self.opts.lowpass_hz, self.rate,
                                             order=self.opts.lowpass_order)
                 list(self.lp.push(t, x - self.tare))
         if self.lp is not None:
