@@ -26,7 +26,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import can
 import numpy as np
@@ -362,8 +362,8 @@ class SimulatedDaq:
     ) -> None:
         self.config = cfg = config or SimDaqConfig()
         self.motion: MotionSource = (
-            motion if hasattr(motion, "now") else CallableMotion(motion)  # type: ignore[arg-type]
-        )
+            cast(MotionSource, motion) if hasattr(motion, "now")
+            else CallableMotion(motion))
         self.channel = channel
         self.interface = interface
         self._reactions = reactions or ModelReactions(cfg.params, cfg.build)
@@ -400,6 +400,8 @@ class SimulatedDaq:
 
     def set_build(self, build: str) -> None:
         """Compute the reactions of another build from now on (the plant was rebuilt)."""
+        if not isinstance(self._reactions, ModelReactions):
+            raise TypeError("set_build needs the model's reactions (ModelReactions)")
         self._reactions = ModelReactions(self._reactions.params, build)
 
     @classmethod
@@ -415,8 +417,9 @@ class SimulatedDaq:
         cells = getattr(dyn.params, "load_cells", None)
         if cells is not None:
             daq.gains = daq.gains * np.asarray(cells.cell_gains, dtype=float)
-            daq.config = replace(daq.config, preload_n=tuple(float(a + b) for a, b in zip(
-                daq.config.preload_n, cells.cell_offsets, strict=True)))
+            p0, p1, p2 = (float(a + b) for a, b in zip(
+                daq.config.preload_n, cells.cell_offsets, strict=True))
+            daq.config = replace(daq.config, preload_n=(p0, p1, p2))
         return daq
 
     # --- hooks -----------------------------------------------------------------------------------

@@ -38,10 +38,14 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from superb_drivers.drive.units import COUNTS_PER_RAD
+
+if TYPE_CHECKING:
+    from superb_kinematics.params import ModelParams
 
 StepListener = Callable[[float, np.ndarray, np.ndarray, np.ndarray], None]
 ChunkListener = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
@@ -64,7 +68,7 @@ class PlantState:
 class ModelDynamics:
     """M(q), h(q, qd) and friction from ``superb_kinematics`` (one place that knows its API)."""
 
-    def __init__(self, params: object, build: str, friction: bool = True) -> None:
+    def __init__(self, params: ModelParams, build: str, friction: bool = True) -> None:
         from superb_kinematics import dynamics
 
         if build not in BUILDS:
@@ -73,7 +77,7 @@ class ModelDynamics:
         self.params = params
         self.build = build
         self.friction_on = friction
-        f = params.friction  # type: ignore[attr-defined]
+        f = params.friction
         self._viscous, self._coulomb, self._smooth = f.viscous, f.coulomb, f.smoothing
 
     def mass_and_bias(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -375,7 +379,7 @@ class Plant:
         return q, qd, qdd
 
 
-def make_plant(params: str | object = "superb", build: str = "balanced",
+def make_plant(params: str | ModelParams = "superb", build: str = "balanced",
                q0: tuple[float, float] | None = None, friction: bool = True,
                substep: float = 1e-4, model_grid: float | None = 5e-3) -> Plant:
     """A plant for a parameter set name/path (or a ModelParams), at ``q0`` (default: the thesis
