@@ -42,9 +42,13 @@ STATS_DEPTH = 200_000  # cycles of SYNC period and lateness statistics kept
 
 
 def _tail(values: deque[float], last: int | None) -> np.ndarray:
-    if last is None or last >= len(values):
-        return np.array(values)
-    return np.fromiter(itertools.islice(reversed(values), last), float, last)[::-1]
+    """The last ``last`` values (all if None). The SYNC thread appends while a node thread
+    reads: iterate over a copy (``deque.copy`` is one C call under the GIL), never the deque
+    itself, which raised "deque mutated during iteration" in drive_node's diagnostics."""
+    snapshot = values.copy()
+    if last is None or last >= len(snapshot):
+        return np.array(snapshot)
+    return np.fromiter(itertools.islice(reversed(snapshot), last), float, last)[::-1]
 
 
 class SyncLoop:

@@ -69,3 +69,31 @@ def test_feedback_of_a_sync_is_complete_once_every_axis_answered():
     assert h.feedback_of(4, [0, 1])[0, 0] == 1.0
     h.store_feedback(4 + HIST, 0, 9.0, 9.0, 9.0)  # the same slot, a later SYNC
     assert h.feedback_of(4, [0]) is None
+
+
+def test_sync_statistics_read_while_the_sync_thread_appends() -> None:
+    """drive_node reads the SYNC period/lateness tails while the SYNC thread appends to them:
+    the read must never fail ("deque mutated during iteration")."""
+    import collections
+    import threading
+
+    from superb_drivers.drive.cycle import _tail
+
+    values: collections.deque[float] = collections.deque(maxlen=20_000)
+    stop = threading.Event()
+
+    def append() -> None:
+        i = 0
+        while not stop.is_set():
+            values.append(float(i))
+            i += 1
+
+    writer = threading.Thread(target=append)
+    writer.start()
+    try:
+        for _ in range(2000):  # the old read failed a few times in 2000
+            assert _tail(values, 1000).size <= 1000
+            _tail(values, None)
+    finally:
+        stop.set()
+        writer.join()
