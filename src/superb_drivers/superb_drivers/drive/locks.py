@@ -109,12 +109,15 @@ class AxisLocks:
         if change.disable and (axis.enabled or axis.state == State.QUICK_STOP_ACTIVE):
             self.commands.drive_to(k, State.SWITCH_ON_DISABLED)
         with state.lock:
+            if change.actuate is True:
+                # the reference before the flag: the SYNC thread checks a locked axis against it
+                # (set after, a cycle in between saw the axis "move" from the old reference)
+                axis.lock_reference = axis.position
             rule.locked, rule.pending = trial.locked, trial.pending
             axis.locked, axis.lock_pending = rule.locked, bool(rule.pending)
+            reference = axis.lock_reference
         if change.actuate is not None and self.lock_actuator is not None:
             self.lock_actuator(k, change.actuate)
         if change.actuate is True:
-            with state.lock:
-                axis.lock_reference = axis.position
-            return f"{change.message} at {axis.position:.4f} rad"
+            return f"{change.message} at {reference:.4f} rad"
         return change.message

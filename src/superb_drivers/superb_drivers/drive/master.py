@@ -111,6 +111,19 @@ class DriveMaster:
         self._closed = False
 
     @property
+    def config(self) -> MasterConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: MasterConfig) -> None:
+        """A new configuration (run-time parameter changes, drive_node): every part holding the
+        configuration gets it, and reads it from its next use (cycle, profile, state change)."""
+        self._config = config
+        for part in ("configurator", "supervisor", "commands", "profiles", "loop"):
+            if hasattr(self, part):
+                getattr(self, part).config = config
+
+    @property
     def axes(self) -> list[AxisStatus]:
         """The live axes (read them under ``state.lock``, or take a :meth:`snapshot`)."""
         return self.state.axes
