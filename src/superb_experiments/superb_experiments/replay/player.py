@@ -95,13 +95,17 @@ class Replayer(Node):
         number of messages published."""
         t_first = run.start_time
         duration = max(0, run.end_time - run.start_time) / 1e9
-        wall0 = time.monotonic()
+        wall0: float | None = None
         count = 0
-        next_report = wall0 + 1.0
+        next_report = 0.0
         last_clock = -1.0
         for conn, t_ns, raw in run.messages(self.connections):
             if stop():
                 break
+            if wall0 is None:  # the clock starts with the first message in hand, not before
+                # opening the bag's segments: a slow open had compressed the first part
+                wall0 = time.monotonic() - (t_ns - t_first) / 1e9 / rate
+                next_report = wall0 + 1.0
             target = wall0 + (t_ns - t_first) / 1e9 / rate
             while (now := time.monotonic()) < target and not stop():
                 if self.clock_pub is not None:
