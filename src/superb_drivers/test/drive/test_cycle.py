@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+# The catch-up tests run at a 4 ms SYNC period. After a stall the late cycles run back to back
+# and the schedule gains (period - cost of a cycle) per cycle: a simulated cycle (drives and
+# plant, pumped in the SYNC thread) costs ~0.45 ms at 1 ms here, ~0.9 ms at 4 ms. At 1 ms a
+# 2-core CI machine, or this one with a core shared, never caught up (cycles lost, the test
+# failed); at 4 ms a machine 3x slower still does. The bounds are far above the stalls too.
+CATCH_UP_PERIOD = 0.004
+
 
 def test_catch_up_runs_late_cycles_on_the_nominal_schedule(rig_factory, wait):
-    rig = rig_factory(pumped=True, sync_catch_up=0.1)
+    rig = rig_factory(pumped=True, sync_catch_up=1.0, sync_period=CATCH_UP_PERIOD)
     m = rig.master
     assert "enabled" in m.command(1)  # setpoints are reported while an axis is enabled
     wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
@@ -44,24 +51,27 @@ def test_without_catch_up_late_cycles_are_skipped_and_counted(rig_factory, wait)
 
 
 def test_catch_up_is_bounded_at_rest_and_longer_while_a_profile_runs(rig_factory, wait):
-    rig = rig_factory(pumped=True, sync_catch_up=0.02, sync_catch_up_in_profile=0.2)
+    rig = rig_factory(pumped=True, sync_catch_up=0.02, sync_catch_up_in_profile=1.0,
+                      sync_period=CATCH_UP_PERIOD)
     m = rig.master
     assert "enabled" in m.command(1)
     wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
     rig.stall(0.06)  # at rest: beyond the bound, the schedule slips
     assert m.wait_cycles(20)
     lost_at_rest = m.lost_sync_cycles
-    assert lost_at_rest >= 30
+    assert lost_at_rest >= 10  # 0.06 s is 15 cycles
     q0 = rig.axis("actuator_2").position_setpoint
-    run = m.start_profile(rig.cosine_move("actuator_2", q0, 0.2, 0.4))
+    # a long profile with the stall early in it: the loop must have caught up before the
+    # profile ends, or the cycles still late at rest are skipped (the at-rest bound)
+    run = m.start_profile(rig.cosine_move("actuator_2", q0, 0.2, 1.5, CATCH_UP_PERIOD))
     first = len(rig.setpoints)
-    wait(lambda: run.index > 150, 3.0, "profile under way")
+    wait(lambda: run.index > 25, 3.0, "profile under way")
     rig.stall(0.06)  # mid-motion: within the profile's bound, every cycle is run
     assert run.done.wait(5.0)
     last, lost_after = len(rig.setpoints), m.lost_sync_cycles  # at rest again from here on
     assert run.success, run.message
     assert lost_after == lost_at_rest
-    assert run.samples_sent == 401 and run.max_tracking_error < 5e-3
+    assert run.samples_sent == 376 and run.max_tracking_error < 5e-3
     during = np.diff(np.array([st for st, _q in rig.setpoints[first:last]]))
-    assert during.size > 390
+    assert during.size > 370
     assert np.abs(during - m.config.sync_period).max() < 1e-6
