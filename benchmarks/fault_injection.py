@@ -4,17 +4,22 @@
     source scripts/env.sh && python benchmarks/fault_injection.py [--json] [--only NAME ...]
 
 Prints {"scenarios": [{"name", "passed", "detail"}]} with --json. Scenarios (docs/experiments.md):
-recorder_sigkill, drive_node_sigkill, daq_disconnect, sample_gap, malformed_can_frames,
-disk_full, limit_violation, operator_abort, truncated_bag.
+limit_violation, operator_abort, sample_gap, daq_disconnect, malformed_can_frames, disk_full,
+recorder_sigkill, truncated_bag, cancel_near_limit, drive_reboot_mid_run,
+operator_lock_workflow, feedback_never_starts, drive_node_sigkill.
 
 The rig is sim_rig's own composition (``superb_drivers.sim_rig.build_sim_rig``) hosted by this
 script in a child process (``--host-rig``), which adds fault services on top of it:
 ``fault/daq_gap`` and ``fault/daq_malformed`` (std_srvs/Trigger), ``fault/daq_connected``
 (std_srvs/SetBool) on the simulated DAQ, and ``fault/can_malformed`` (Trigger: bad frames on the
-drives' virtual CAN bus). drive_node_sigkill runs drive_node in its own process against
-``sim_drives`` (UNIX-socket CAN bridge) with ``sim_daq`` load cells, so drive_node can be killed
-alone. disk_full uses the recorder's free-space threshold (``min_free_mb`` raised to just below
-the free space): no small file system can be mounted here.
+drives' virtual CAN bus), ``fault/drive_reboot`` (Trigger: drive 2 resets). drive_node_sigkill
+runs drive_node in its own process against ``sim_drives`` (UNIX-socket CAN bridge) with
+``sim_daq`` load cells, so drive_node can be killed alone; feedback_never_starts does the same
+against this script's ``--host-drives`` (sim_drives with drive 2's TPDOs muted from power-on).
+operator_lock_workflow runs the rig with the real rig's lock defaults (nothing auto-confirmed)
+and ``run_experiment`` answered by a scripted operator on its standard input. disk_full uses
+the recorder's free-space threshold (``min_free_mb`` raised to just below the free space): no
+small file system can be mounted here.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -40,9 +47,13 @@ from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402  (after s
 
 SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect",
              "malformed_can_frames", "disk_full", "recorder_sigkill", "truncated_bag",
+             "cancel_near_limit",
              # leaves drive 2 rebooted (drive_node must restart): the last one on this graph
              "drive_reboot_mid_run",
-             "drive_node_sigkill")
+             # each on a graph of its own
+             "operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill")
+#: the scenarios that do not use the shared rig graph (each opens its own)
+OWN_GRAPH = ("operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill")
 
 
 # =============================================================================== rig host mode
@@ -108,6 +119,38 @@ def host_rig(argv: list[str]) -> int:
     return serve_rig(argv, num_threads=4, extend=fault_services)
 
 
+def host_drives(argv: list[str]) -> int:
+    """sim_drives with drive 2 (node 2) mute on PDO from power-on: NMT, SDO and heartbeat work,
+    no TPDO is ever sent (a drive whose PDO configuration silently failed)."""
+    from superb_drivers.drive.bus import BusBridge, make_bus
+    from superb_drivers.sim.drive import SimulatedDriveSet
+    from superb_drivers.sim.plant import make_plant
+    from superb_drivers.sim_rig import start_q0
+    from superb_kinematics.params import load_params
+
+    from superb_common import StopSignal
+
+    ap = argparse.ArgumentParser(prog="fault_injection.py --host-drives")
+    ap.add_argument("--socket", required=True)
+    ns = ap.parse_args(argv)
+    params = load_params("superb")
+    plant = make_plant(params, "balanced", start_q0(params, "psi_2"))
+    channel = f"superb_fault_drives_{os.getpid()}"
+    drives = SimulatedDriveSet(plant, make_bus("virtual", channel), (1, 2))
+    drives.drives[1].tpdos_muted = True
+    drives.start()
+    bridge = BusBridge(ns.socket, make_bus("virtual", channel))
+    print(f"drives on {ns.socket}; node 2 sends no TPDO", flush=True)
+    try:
+        with StopSignal() as stop:
+            while not stop.event.wait(0.5):
+                pass
+    finally:
+        bridge.close()
+        drives.stop()
+    return 0
+
+
 # =============================================================================== the scenarios
 class Bench:
     """One private graph at a time; helpers to talk to it."""
@@ -156,21 +199,28 @@ class Bench:
         self.procs[label] = proc
         return proc
 
-    def start(self, label: str, pkg: str, exe: str, *args: str, ros_args: list[str] | None = None
-              ) -> Any:
-        proc = self.graph.start(pkg, exe, *args, ros_args=ros_args, name=label)
+    def start(self, label: str, pkg: str, exe: str, *args: str, ros_args: list[str] | None = None,
+              stdin_pipe: bool = False) -> Any:
+        proc = self.graph.start(pkg, exe, *args, ros_args=ros_args, name=label,
+                                stdin_pipe=stdin_pipe)
         self.procs[label] = proc
         return proc
 
-    def rig_graph(self, name: str, recorder_params: list[str] | None = None) -> None:
+    def rig_graph(self, name: str, recorder_params: list[str] | None = None,
+                  operator_timeout: float | None = None) -> None:
+        """The simulated rig graph; with ``operator_timeout`` the real rig's lock defaults
+        (neither drive_node nor the sequencer confirms a lock: an operator must, in time)."""
         self.open_graph(name)
+        operator = operator_timeout is not None
         self.start_cmd("rig", [sys.executable, str(Path(__file__).resolve()), "--host-rig",
-                               "--ros-args", *SIM_SLACK])
+                               "--ros-args", *SIM_SLACK, "-p",
+                               f"auto_confirm_lock:={'false' if operator else 'true'}"])
         self.start("kinematics", "superb_kinematics", "kinematics_node")
         self.start_recorder(recorder_params)
+        locks = (["-p", "auto_confirm_locks:=false", "-p", f"operator_timeout:={operator_timeout}"]
+                 if operator else ["-p", "auto_confirm_locks:=true"])
         self.start("sequencer", "superb_experiments", "sequencer",
-                   ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={self.bags}",
-                             *SEQ_SLACK])
+                   ros_args=[*locks, "-p", f"bags_root:={self.bags}", *SEQ_SLACK])
         self.setup_clients()
 
     def start_recorder(self, params: list[str] | None = None) -> None:
@@ -207,6 +257,27 @@ class Bench:
     def trigger(self, name: str, srv_type: Any, req: Any) -> Any:
         cli = self.graph.node.create_client(srv_type, name)
         return self.graph.call(cli, req, timeout=20)
+
+    def drive_command(self, command: int) -> Any:
+        from superb_msgs.srv import DriveCommand
+
+        return self.trigger("drive/command", DriveCommand, DriveCommand.Request(command=command))
+
+    def set_parameter(self, node: str, name: str, value: float) -> Any:
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        req = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
+        res = self.trigger(f"/{node}/set_parameters", SetParameters, req)
+        if not res.results[0].successful:
+            raise AssertionError(f"{node} {name}:={value} refused: {res.results[0].reason}")
+        return res
+
+    def fresh_drive_state(self) -> Any:
+        n = self.drive_count
+        self.graph.wait_until(lambda: self.drive_count >= n + 2, 10, "fresh drive/state")
+        return self.drive[-1]
 
     # --- experiments -----------------------------------------------------------------------------
     def experiment(self, run_id: str, kind: str = "profile", dof: int = 2, g: float = 1.6,
@@ -414,6 +485,7 @@ def sc_recorder_sigkill(b: Bench) -> tuple[bool, str]:
         return False, f"recorder/start: {res.message}"
     b.graph.spin_for(3.0)
     rec = b.procs["recorder"]
+    rec.expected_exit = True  # the later scenarios' waits must not fail on it
     rec.send_signal(signal.SIGKILL)
     kill_ns = time.time_ns()
     rec.wait(10)
@@ -505,12 +577,206 @@ def sc_drive_node_sigkill(b: Bench) -> tuple[bool, str]:
     return ok and ok_rest, f"{detail}; drives after the kill: {rest} ({states})"
 
 
+def _trapezoid(q0: float, goal: float, speed: float, accel: float, period: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Rest at q0 to rest at goal: ramp at ``accel``, cruise at ``speed`` (times, positions)."""
+    ramp = speed / accel
+    cruise = abs(goal - q0) / speed - ramp
+    t = np.arange(0.0, 2 * ramp + cruise + 1e-12, period)
+    v = np.minimum.reduce([accel * t, np.full_like(t, speed), accel * (t[-1] - t)])
+    s = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1])) * period))
+    q = q0 + np.sign(goal - q0) * s
+    q[-1] = goal
+    return t, q
+
+
+def sc_cancel_near_limit(b: Bench) -> tuple[bool, str]:
+    """actuator_2 cruises at 1 rad/s towards the end of its range and is cancelled 0.1-0.2 rad
+    before it, with ``cancel_deceleration`` 2 rad/s^2 (a 0.25 rad stop): the master plans a
+    harder ramp (or quick-stops at once and says so); every setpoint sent stays in the range.
+
+    The setpoints are read from a recording of the recorder (drive/setpoints, every SYNC):
+    this process could not take 500 JointState messages a second itself (its own callbacks fell
+    seconds behind). The cancel is sent on the action feedback (20 Hz) that says the profile has
+    passed the point 0.2 rad before the end."""
+    from builtin_interfaces.msg import Duration
+    from rclpy.action import ActionClient
+    from superb_drivers.drive.limits import model_axis_limits
+    from superb_experiments.recording.reader import open_run
+    from superb_kinematics.params import load_params
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from superb_msgs.action import RunProfile
+    from superb_msgs.srv import DriveCommand, StartRecording, StopRecording
+
+    speed, decel, trigger, period = 1.0, 2.0, 0.2, 1e-3
+    g = b.graph
+    _lim1, lim = model_axis_limits(load_params("superb"))  # drive_node's (range_margin 0)
+    rec = b.trigger("recorder/start", StartRecording, StartRecording.Request(
+        campaign="faults", run_id="cancel-near-limit", metadata_yaml="scenario: cancel"))
+    if not rec.success:
+        return False, f"recorder/start: {rec.message}"
+    b.set_parameter("drive_node", "cancel_deceleration", decel)
+    try:
+        res = b.drive_command(DriveCommand.Request.ENABLE)
+        if not res.success:
+            return False, f"enable refused: {res.message}"
+        q0 = next(a for a in b.fresh_drive_state().axes
+                  if a.joint_name == "actuator_2").position_setpoint
+        up = lim.position_max - q0 >= q0 - lim.position_min
+        end = lim.position_max if up else lim.position_min
+        goal = end - 0.005 if up else end + 0.005
+        if abs(goal - q0) < trigger + 0.1:
+            return False, f"actuator_2 at {q0:.3f} rad: too close to its range's end {end:.3f}"
+        t, q = _trapezoid(q0, goal, speed, 1000.0, period)
+        traj = JointTrajectory(joint_names=["actuator_2"])
+        for ti, qi in zip(t, q, strict=True):
+            sec = int(ti)
+            stamp = Duration(sec=sec, nanosec=round((ti - sec) * 1e9))
+            traj.points.append(JointTrajectoryPoint(positions=[float(qi)],
+                                                    time_from_start=stamp))
+        # the progress (samples sent / samples) past which the profile is `trigger` from the end
+        cancel_at = float(np.argmax(np.abs(end - q) < trigger)) / q.size
+        box: dict[str, Any] = {}
+
+        def on_feedback(fb: Any) -> None:
+            handle = box.get("handle")
+            if handle is not None and "cancel" not in box and fb.feedback.progress >= cancel_at:
+                box["cancel"] = handle.cancel_goal_async()
+
+        client = ActionClient(g.node, RunProfile, "drive/run_profile")
+        g.wait_for_action_server(client, timeout=20)
+        handle = g.wait_future(client.send_goal_async(RunProfile.Goal(trajectory=traj),
+                                                      feedback_callback=on_feedback), 20,
+                               "profile goal")
+        if not handle.accepted:
+            return False, "profile goal rejected"
+        box["handle"] = handle
+        result = g.wait_future(handle.get_result_async(), 30, "profile result").result
+        final = next(a for a in b.fresh_drive_state().axes if a.joint_name == "actuator_2")
+    finally:
+        b.set_parameter("drive_node", "cancel_deceleration", 200.0)
+        b.drive_command(DriveCommand.Request.DISABLE)
+        b.graph.spin_for(0.5)  # the last drive/setpoints burst (50 cycles) reaches the recorder
+        stop = b.trigger("recorder/stop", StopRecording, StopRecording.Request(reason="completed"))
+    with open_run(Path(stop.bag_path)) as reader:
+        sent = [(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                 m.position[list(m.name).index("actuator_2")])
+                for _t, m in reader.read("/drive/setpoints") if "actuator_2" in m.name]
+    stamps, qs = (np.array(c) for c in zip(*sent, strict=True)) if sent else (np.zeros(0),) * 2
+    # velocity per SYNC cycle (the sim's SYNC period, from the setpoints' stamps)
+    v = np.abs(np.diff(qs)) / np.maximum(np.diff(stamps), 1e-6)
+    cruising = np.flatnonzero(v >= 0.99 * speed)
+    if result.success or cruising.size == 0:
+        return False, f"the cancel came too late: {result.message} ({qs.size} setpoints)"
+    q_cancel = float(qs[cruising[-1] + 1])  # the last setpoint at cruise speed
+    gentle_end = q_cancel + (1 if up else -1) * speed ** 2 / (2 * decel)
+    past = (gentle_end - end) if up else (end - gentle_end)
+    inside = bool(np.all((qs >= lim.position_min) & (qs <= lim.position_max)))
+    final_in = lim.position_min <= final.position <= lim.position_max
+    said = ("controlled stop done" in result.message or "quick stop" in result.message)
+    furthest = abs(end - (qs.max() if up else qs.min()))
+    return (inside and final_in and said and past > 0,
+            f"{result.message}; cancelled {abs(end - q_cancel):.3f} rad before the end "
+            f"({end:.3f} rad) at {speed} rad/s: at cancel_deceleration {decel} rad/s^2 the stop "
+            f"would have ended {past:.3f} rad past it; {qs.size} setpoints recorded, all inside "
+            f"the range: {inside}; the furthest {furthest:.4f} rad before the end; at rest "
+            f"{abs(end - final.position):.4f} rad before it")
+
+
+FIT = "Fit the mechanical lock on actuator_2"
+REMOVE = "Remove the mechanical lock on actuator_2"
+
+
+def sc_operator_lock_workflow(b: Bench) -> tuple[bool, str]:
+    """The real rig's lock defaults (nothing auto-confirmed): run_experiment prompts, a scripted
+    operator confirms the fit and the removal of the lock on its standard input; the axis is
+    held disabled while the lock is pending and locked until its removal is confirmed."""
+    b.rig_graph("operator", operator_timeout=60.0)
+    proc = b.start("run_experiment", "superb_experiments", "run_experiment", "--dof", "1",
+                   "--accel-g", "1.6", "--build", "balanced", "--campaign", "faults",
+                   "--run-id", "operator", "--settle", "0.3", "--wait-sequencer", "60",
+                   stdin_pipe=True)
+    proc.expected_exit = True
+    g = b.graph
+
+    def axis2() -> Any:
+        return next(a for a in b.drive[-1].axes if a.joint_name == "actuator_2")
+
+    g.wait_until(lambda: FIT in proc.log_text(), 90, "the prompt to fit the lock")
+    b.fresh_drive_state()
+    waiting = axis2()
+    ok_wait = waiting.lock_pending and not waiting.locked and not waiting.enabled
+    proc.write_stdin("\n")
+    g.wait_until(lambda: REMOVE in proc.log_text(), 90, "the prompt to remove the lock")
+    b.fresh_drive_state()
+    ok_locked = axis2().locked
+    proc.write_stdin("\n")
+    g.wait_until(lambda: not proc.alive(), 60, "run_experiment to exit")
+    rc = proc.popen.returncode
+    g.wait_until(lambda: not axis2().locked, 10, "actuator_2 unlocked")
+    bag = b.bags / "faults" / "operator"
+    reason = b.run_yaml(str(bag)).get("stop_reason") if bag.exists() else None
+    return (ok_wait and ok_locked and rc == 0 and reason == "completed",
+            f"asked to fit the lock: actuator_2 disabled, lock pending {waiting.lock_pending}; "
+            f"confirmed: locked {ok_locked}; asked to remove it, confirmed: unlocked; "
+            f"run_experiment exit {rc}; bag stop_reason {reason!r}")
+
+
+def sc_feedback_never_starts(b: Bench) -> tuple[bool, str]:
+    """Drive 2 answers NMT, SDO and heartbeat but never sends a TPDO: ENABLE is refused naming
+    it, a profile is refused (not armed), an experiment ends without motion."""
+    from builtin_interfaces.msg import Duration
+    from rclpy.action import ActionClient
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from superb_msgs.action import RunProfile
+    from superb_msgs.srv import DriveCommand
+
+    b.open_graph("feedback_never_starts")
+    sock = str(b.workdir / "mute.sock")
+    b.start_cmd("drives", [sys.executable, str(Path(__file__).resolve()), "--host-drives",
+                           "--socket", sock])
+    b.graph.wait_until(lambda: Path(sock).exists(), 30, "the drives' socket")
+    b.start("drive_node", "superb_drivers", "drive_node",
+            ros_args=["-p", "interface:=unix", "-p", f"channel:={sock}", *SIM_SLACK])
+    b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
+    b.start_recorder()
+    b.start("sequencer", "superb_experiments", "sequencer",
+            ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={b.bags}",
+                      *SEQ_SLACK])
+    b.setup_clients()
+    before = b.fresh_drive_state()
+    enable = b.drive_command(DriveCommand.Request.ENABLE)
+    ok_enable = not enable.success and "no feedback (TPDO) from actuator_2" in enable.message
+    client = ActionClient(b.graph.node, RunProfile, "drive/run_profile")
+    b.graph.wait_for_action_server(client, timeout=20)
+    q1 = before.axes[0].position
+    traj = JointTrajectory(joint_names=["actuator_1"], points=[
+        JointTrajectoryPoint(positions=[q1], time_from_start=Duration(sec=0)),
+        JointTrajectoryPoint(positions=[q1 + 0.01], time_from_start=Duration(sec=1))])
+    handle = b.graph.wait_future(client.send_goal_async(RunProfile.Goal(trajectory=traj)), 20,
+                                 "profile goal")
+    prof = b.graph.wait_future(handle.get_result_async(), 20, "profile result").result
+    ok_profile = not prof.success and "refused" in prof.message
+    res = b.run(b.experiment("mute-drive", dof=1))
+    ok_run = not res.success and "no feedback" in res.message
+    ok_rest, rest = b.still_at_rest(1.0)
+    after = b.drive[-1]
+    disabled = not any(a.enabled for a in after.axes)
+    return (ok_enable and ok_profile and ok_run and ok_rest and disabled,
+            f"enable: {enable.message}; profile: {prof.message}; experiment: {res.message}; "
+            f"afterwards {rest}, both disabled: {disabled}")
+
+
 FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "limit_violation": sc_limit_violation, "operator_abort": sc_operator_abort,
     "sample_gap": sc_sample_gap, "daq_disconnect": sc_daq_disconnect,
     "malformed_can_frames": sc_malformed_can_frames, "disk_full": sc_disk_full,
     "recorder_sigkill": sc_recorder_sigkill, "truncated_bag": sc_truncated_bag,
     "drive_reboot_mid_run": sc_drive_reboot_mid_run, "drive_node_sigkill": sc_drive_node_sigkill,
+    "cancel_near_limit": sc_cancel_near_limit, "operator_lock_workflow": sc_operator_lock_workflow,
+    "feedback_never_starts": sc_feedback_never_starts,
 }
 
 
@@ -518,6 +784,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--host-rig" in argv:
         return host_rig([sys.argv[0], *[a for a in argv if a != "--host-rig"]])
+    if "--host-drives" in argv:
+        return host_drives([a for a in argv if a != "--host-drives"])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--only", nargs="+", choices=SCENARIOS, help="run only these scenarios")
@@ -525,11 +793,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     wanted = [s for s in SCENARIOS if not args.only or s in args.only]
-    workdir = Path(tempfile.mkdtemp(prefix="superb_faults_"))
+    (ROOT / "log").mkdir(exist_ok=True)
+    workdir = Path(tempfile.mkdtemp(prefix="superb_faults_", dir=ROOT / "log"))
     bench = Bench(workdir, args.verbose)
     results: list[dict[str, Any]] = []
     try:
-        rig_needed = [s for s in wanted if s != "drive_node_sigkill"]
+        rig_needed = [s for s in wanted if s not in OWN_GRAPH]
         if rig_needed:
             bench.rig_graph("rig")
         for name in wanted:

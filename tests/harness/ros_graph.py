@@ -71,6 +71,8 @@ class ManagedProcess:
     name: str
     popen: subprocess.Popen
     log_path: Path
+    #: stopped or killed on purpose: its exit does not fail the graph's waits
+    expected_exit: bool = False
 
     def alive(self) -> bool:
         return self.popen.poll() is None
@@ -186,7 +188,8 @@ class RosGraph:
         """Spin the test node until ``condition()`` is truthy; also fail early if a child died."""
 
         def check() -> Any:
-            dead = [p for p in self.processes if not p.alive() and p.popen.returncode not in (0,)]
+            dead = [p for p in self.processes if not p.alive() and not p.expected_exit
+                    and p.popen.returncode not in (0,)]
             if dead and not getattr(self, "_expect_exit", False):
                 p = dead[0]
                 raise AssertionError(

@@ -372,6 +372,7 @@ class DriveNode(Node):
             s.locked = a.locked
             s.lock_pending = a.lock_pending
             s.fault = a.fault
+            s.fault_reason = a.nmt_fault
             s.last_emcy_code = int(a.last_emcy_code)
             s.position = float(a.position)
             s.velocity = float(a.velocity)

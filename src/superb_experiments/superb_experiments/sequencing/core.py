@@ -50,6 +50,7 @@ class AxisSnapshot:
     locked: bool = False
     lock_pending: bool = False  # asked of the operator, not confirmed (the axis is held)
     fault: bool = False
+    fault_reason: str = ""  # the master's reason beyond the CiA 402 state (a reboot)
     last_emcy_code: int = 0
     position: float = 0.0
     heartbeat_ok: bool = True
@@ -234,7 +235,9 @@ class ExperimentRunner:
             if ax is None:
                 raise Aborted(f"drive/state has no axis {name}")
             if ax.fault:
-                raise Aborted(f"drive fault on {name} ({ax.state}, EMCY 0x{ax.last_emcy_code:04X})")
+                why = f": {ax.fault_reason}" if ax.fault_reason else ""
+                raise Aborted(f"drive fault on {name} ({ax.state}, EMCY "
+                              f"0x{ax.last_emcy_code:04X}){why}")
             if not ax.heartbeat_ok:
                 raise Aborted(f"heartbeat of {name} lost")
         return snap

@@ -222,7 +222,7 @@ class RosRig:
     def _on_drive(self, msg: DriveState) -> None:
         axes = {a.joint_name: AxisSnapshot(
             name=a.joint_name, state=a.state, enabled=a.enabled, locked=a.locked,
-            lock_pending=a.lock_pending, fault=a.fault,
+            lock_pending=a.lock_pending, fault=a.fault, fault_reason=a.fault_reason,
             last_emcy_code=a.last_emcy_code, position=a.position, heartbeat_ok=a.heartbeat_ok,
             velocity=a.velocity)
             for a in msg.axes}

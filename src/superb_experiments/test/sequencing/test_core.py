@@ -65,6 +65,7 @@ class FakeRig:
         # the drive master's own lock rules (drive/locks.py): refused and accepted alike
         self.locks = {j: AxisLock(j) for j in JOINTS}
         self.fault: dict[str, int] = {}
+        self.fault_reasons: dict[str, str] = {}  # the master's reason beyond the CiA 402 state
         self.drive_alive = True
         self.daq_alive = True
         self.gaps = 0
@@ -106,7 +107,9 @@ class FakeRig:
         if not self.drive_alive:
             return DriveSnapshot(received=-100.0, armed=False, running_profile=False, axes={})
         axes = {j: AxisSnapshot(j, enabled=self.enabled[j], locked=self.locks[j].locked,
-                                lock_pending=bool(self.locks[j].pending), fault=j in self.fault,
+                                lock_pending=bool(self.locks[j].pending),
+                                fault=j in self.fault or j in self.fault_reasons,
+                                fault_reason=self.fault_reasons.get(j, ""),
                                 last_emcy_code=self.fault.get(j, 0),
                                 position=self.q[i]) for i, j in enumerate(JOINTS)}
         running = any(not p.done() for p in self.profiles)
@@ -345,6 +348,9 @@ def fault_during_run(planner: Planner, inject: Callable[[FakeRig], None]):
 
 @pytest.mark.parametrize("inject,needle", [
     (lambda r: r.fault.__setitem__("actuator_2", 0x8611), "drive fault on actuator_2"),
+    # a reboot: the drive reports OPERATION_ENABLED (its last TPDO) but the master distrusts it
+    (lambda r: r.fault_reasons.__setitem__("actuator_2", "drive rebooted: node 2 sent a boot-up"),
+     "drive fault on actuator_2 (OPERATION_ENABLED, EMCY 0x0000): drive rebooted"),
     (lambda r: setattr(r, "drive_alive", False), "drive_node lost"),
     (lambda r: setattr(r, "daq_alive", False), "load cells silent"),
     (lambda r: setattr(r, "gaps", 12), "load-cell gap: 12 samples"),
