@@ -101,20 +101,26 @@ def test_enable_run_profile_joint_states_follow(ros_graph):
     assert 0 < result.max_tracking_error < 5e-3
     ros_graph.wait_until(lambda: abs(c.position("actuator_2") - (q0 + 0.3)) < 1e-3, 5.0,
                          "joint_states at the goal")
-    # joint_states follow the per-cycle setpoints (compared at equal stamps)
-    ros_graph.wait_until(lambda: len(c.setpoints) > samples, 10.0,
-                         "the setpoints of every cycle")
-    sp = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.position[1])
-          for m in c.setpoints]
+    # joint_states follow the per-cycle setpoints (compared at equal stamps). The setpoints
+    # come in bursts of 50 cycles, the joint states one by one: wait for the setpoints of the
+    # last joint state's whole window (counting messages was a race: the at-rest cycles before
+    # the goal started filled the count while the end of the motion was still in flight)
+    stamp_of = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
+    last_js = stamp_of(c.joint_states[-1])
+    ros_graph.wait_until(lambda: c.setpoints and stamp_of(c.setpoints[-1]) >= last_js + 0.02,
+                         10.0, "the setpoints of every cycle up to the last joint state")
+    sp = [(stamp_of(m), m.position[1]) for m in c.setpoints]
+    first_sp = sp[0][0]
     compared = 0
     for js in c.joint_states:
-        t = js.header.stamp.sec + js.header.stamp.nanosec * 1e-9
+        t = stamp_of(js)
+        if t - 0.02 < first_sp or t > last_js:
+            continue  # its window is not wholly among the setpoints received
         # the position fed back at t is a setpoint sent up to a few cycles before t (CSP
         # latency, plus scheduling latency of two processes on a loaded machine: +-20 ms)
         window = [s[1] for s in sp if abs(s[0] - t) <= 0.02]
-        if window:
-            assert min(abs(js.position[1] - v) for v in window) < 5e-3
-            compared += 1
+        assert min(abs(js.position[1] - v) for v in window) < 5e-3, (t, js.position[1])
+        compared += 1
     assert compared > 50
     # one joint state per 2nd SYNC (250 of 500 Hz), each stamped with its SYNC's due time: a
     # regular series (a slip of the schedule, counted in lost_sync_cycles, would widen one gap)

@@ -56,22 +56,28 @@ def test_catch_up_is_bounded_at_rest_and_longer_while_a_profile_runs(rig_factory
     m = rig.master
     assert "enabled" in m.command(1)
     wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
+    lost_before = m.lost_sync_cycles
     rig.stall(0.06)  # at rest: beyond the bound, the schedule slips
     assert m.wait_cycles(20)
-    lost_at_rest = m.lost_sync_cycles
-    assert lost_at_rest >= 10  # 0.06 s is 15 cycles
+    assert m.lost_sync_cycles - lost_before >= 10  # 0.06 s is 15 cycles
     q0 = rig.axis("actuator_2").position_setpoint
     # a long profile with the stall early in it: the loop must have caught up before the
     # profile ends, or the cycles still late at rest are skipped (the at-rest bound)
+    cycles_before = m.snapshot().cycles
     run = m.start_profile(rig.cosine_move("actuator_2", q0, 0.2, 1.5, CATCH_UP_PERIOD))
     first = len(rig.setpoints)
     wait(lambda: run.index > 25, 3.0, "profile under way")
     rig.stall(0.06)  # mid-motion: within the profile's bound, every cycle is run
     assert run.done.wait(5.0)
-    last, lost_after = len(rig.setpoints), m.lost_sync_cycles  # at rest again from here on
+    last = len(rig.setpoints)
+    cycles = m.snapshot().cycles - cycles_before
     assert run.success, run.message
-    assert lost_after == lost_at_rest
     assert run.samples_sent == 376 and run.max_tracking_error < 5e-3
+    # every cycle of the run on the nominal schedule: no stamp gap, so no cycle skipped. (Not
+    # read from lost_sync_cycles: that also counts any pause of this process longer than the
+    # 20 ms at-rest bound before or after the run, e.g. a garbage collection on CI.)
     during = np.diff(np.array([st for st, _q in rig.setpoints[first:last]]))
     assert during.size > 370
     assert np.abs(during - m.config.sync_period).max() < 1e-6
+    # and the mid-motion stall did make cycles late: they were caught up, not absent
+    assert m.sync_lateness(cycles).max() > 0.05
