@@ -1,18 +1,27 @@
 """drive_node: the ROS 2 face of the CiA 402 drive master (superb_drivers.drive.master).
 
-Publishes ``joint_states`` (250 Hz), ``drive/state`` (20 Hz), ``drive/setpoints`` (every SYNC
-cycle while an axis is enabled, published in batches) and ``diagnostics`` (1 Hz); serves
-``drive/command``, ``drive/set_lock`` and the ``drive/run_profile`` action. All safety logic
-lives in the master; this node converts messages and parameters.
+A lifecycle (managed) node (superb_drivers.managed; docs/drives.md, "Life cycle"):
 
-The periodic topics are published by one thread of the node (not executor timers): a timer
-callback costs the Python executor ~0.5 ms of wait-set bookkeeping, which at 290 callbacks/s was
-the largest CPU cost of the simulated rig, and the publishing does not depend on the executor the
-node is composed into. :meth:`DriveNode.stop` ends the thread and the master (SYNC) before the
-node is destroyed.
+- configure: open the bus, reset and configure the drives (SDO, PDO mapping) - a new
+  :class:`DriveMaster` each time; fails with the reason (bus or drive absent), nothing left open;
+- activate: NMT start, SYNC on, publishing on (the axes stay disabled);
+- deactivate: a running profile aborted, the axes disabled, SYNC off, publishing off;
+- cleanup / shutdown: the bus released.
 
-Runs against real hardware (``interface:=socketcan channel:=can0``), against ``sim_drives`` in
-another process (``interface:=unix channel:=/tmp/superb_can.sock``), or composed in ``sim_rig``.
+While active it publishes ``joint_states`` (250 Hz), ``drive/state`` (20 Hz),
+``drive/setpoints`` (every SYNC cycle while an axis is enabled, in batches) and ``diagnostics``
+(1 Hz) from one thread (superb_drivers.drive_topics); it serves ``drive/command``,
+``drive/set_lock`` and the ``drive/run_profile`` action in every state, refusing them with the
+reason unless active. A drive that rebooted (its boot-up) or went silent (an E-stop) stops
+everything; the node recovers by the transitions deactivate, cleanup, configure, activate, on
+command or on its own when ``auto_recover`` is set; the axes come back disabled. All safety
+logic lives in the master; this node converts messages and parameters.
+
+``main``: the node brings itself up (configure, retried every ``configure_retry_period`` while
+the drives do not answer, then activate) unless ``--managed``, where it waits for its manager
+(``bringup``) to send the transitions. Runs against real hardware (``interface:=socketcan
+channel:=can0``), against ``sim_drives`` in another process (``interface:=unix
+channel:=/tmp/superb_can.sock``), or composed in ``sim_rig``.
 """
 
 from __future__ import annotations
@@ -22,14 +31,13 @@ import gc
 import math
 import sys
 import threading
-import time
-from collections import deque
 from collections.abc import Callable, Collection, Mapping
 from typing import Any
 
+import can
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
@@ -45,9 +53,11 @@ from superb_drivers.drive.limits import (
     model_axis_limits,
     resample,
 )
-from superb_drivers.drive.master import HIST, DriveError, DriveMaster, MasterConfig
+from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
+from superb_drivers.drive_topics import DriveTopics
+from superb_drivers.managed import ManagedDriver
 from superb_msgs.action import RunProfile
-from superb_msgs.msg import DriveAxisState, DriveState
+from superb_msgs.msg import DriveState
 from superb_msgs.srv import DriveCommand, SetAxisLock
 
 NODE_NAME = "drive_node"
@@ -60,7 +70,7 @@ NODE_NAME = "drive_node"
 #: a full history makes Fast DDS repair a reader at once, a deeper one waits for the next
 #: heartbeat, and the sequencer's watchdog needs it back soonest (docs/lab-network.md)
 OUTAGE_HISTORY_S = 2.0
-MAX_JOINT_BURST = 64  # joint_states messages per publishing tick at most (after a stall)
+BUS_CONNECT_TIMEOUT_S = 1.0  # a configure attempt waits this long for a bridge (interface unix)
 #: the python-can interface of the simulated rig's bus (sim_rig composes drive_node on it)
 SIMULATED_BUS = "virtual"
 #: parameters that only make sense against the simulated drives: on any other interface they
@@ -138,6 +148,13 @@ PARAMETERS: dict[str, Param] = {
                          "0x2000-0x2002; [0] = keep the drive's own", read_only=True),
     "auto_confirm_lock": Param(False, "simulation only (interface virtual): treat every lock "
                                "request as confirmed"),
+    "auto_recover": Param(False, "after a drive reboot or a lost heartbeat (E-stop), recover "
+                          "on our own: deactivate, cleanup, configure (retried), activate; the "
+                          "axes come back disabled (false on the real rig: the operator "
+                          "recovers)"),
+    "configure_retry_period": Param(2.0, "s between two configure attempts while the drives "
+                                    "do not answer (the node's own bring-up and recovery)",
+                                    (0.1, 60.0)),
     "setpoint_batch": Param(50, "SYNC cycles collected per drive/setpoints burst (each cycle "
                             "is one JointState message)", (1, 1000), read_only=True),
 }
@@ -175,13 +192,13 @@ def check_parameters(values: Mapping[str, Any], _changed: Collection[str] = ()) 
     return None
 
 
-class DriveNode(Node):
-    """ROS interface of :class:`DriveMaster`."""
+class DriveNode(ManagedDriver):
+    """ROS interface of :class:`DriveMaster`, a lifecycle node (module docstring)."""
 
     def __init__(self, bus_factory: Callable[[str, str, int], object] | None = None,
                  lock_actuator: Callable[[int, bool], None] | None = None,
                  pace: Callable[[], object] | None = None,
-                 name: str = NODE_NAME, **kwargs: object) -> None:
+                 name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         try:
             self.params = NodeParameters(self)
@@ -194,24 +211,17 @@ class DriveNode(Node):
         except BaseException:
             Node.destroy_node(self)
             raise
-        node_ids = tuple(int(v) for v in p["node_ids"])
         self.period = 1.0 / float(p["sync_rate"])
-        cfg = self._master_config(p)
         self.auto_confirm = bool(p["auto_confirm_lock"])
-        interface, channel = p["interface"], p["channel"]
-        bus = (bus_factory or make_bus)(interface, channel, int(p["bitrate"]))
-        self._setpoints: deque[tuple[float, list[float], list[float]]] = deque(maxlen=20_000)
-        self._setpoints_dropped = 0
-        self.master = DriveMaster(cfg, bus, lock_actuator=lock_actuator,  # type: ignore[arg-type]
-                                  on_event=lambda m: self.get_logger().warning(m), pace=pace)
-        self.master.on_setpoints = self._on_setpoints
-        self.master.start()
-        self.get_logger().info(
-            f"drives {list(node_ids)} on {interface}:{channel} configured, SYNC "
-            f"{1 / self.period:.0f} Hz; ranges "
-            + ", ".join(f"{n} [{lim.position_min:.3f}, {lim.position_max:.3f}] rad"
-                        for n, lim in cfg.limits.items()))
-        if interface == SIMULATED_BUS:
+        self.auto_recover = bool(p["auto_recover"])
+        self._bus_factory = bus_factory or (lambda i, c, b: make_bus(
+            i, c, b, connect_timeout=BUS_CONNECT_TIMEOUT_S))
+        self._lock_actuator = lock_actuator
+        self._pace = pace
+        self.master: DriveMaster | None = None  # one per configuration
+        self._topics: DriveTopics | None = None  # one per activation
+        self._recovering = threading.Event()  # auto-recovery requested for this master
+        if p["interface"] == SIMULATED_BUS:
             self.get_logger().info("simulated bus: simulation-only parameters allowed ("
                                    + ", ".join(f"{n}={p[n]!r}" for n in SIMULATION_ONLY) + ")")
         js_depth = max(100, math.ceil(OUTAGE_HISTORY_S * float(p["joint_state_rate"])))
@@ -226,19 +236,96 @@ class DriveNode(Node):
             self, RunProfile, "drive/run_profile", execute_callback=self._execute,
             goal_callback=lambda _g: GoalResponse.ACCEPT,
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
-        self._last_lost = 0
-        self._last_joint_sync = -1  # SYNC of the last joint_states message
-        self._joint_decimation = max(1, round(float(p["sync_rate"])
-                                              / float(p["joint_state_rate"])))
-        self._schedule: list[tuple[float, Callable[[], None]]] = [
-            (1.0 / float(p["joint_state_rate"]), self._publish_joint_states),
-            (1.0 / float(p["state_rate"]), self._publish_state),
-            (1.0, self._publish_diagnostics),
-            (int(p["setpoint_batch"]) * self.period, self._publish_setpoints)]
-        self._pub_stop = threading.Event()
-        self._pub_thread = threading.Thread(target=self._publish_loop, name="drive-node-publish",
-                                            daemon=True)
-        self._pub_thread.start()
+
+    # --- lifecycle transitions (superb_drivers.managed) ------------------------------------------
+    def _values(self) -> dict[str, Any]:
+        return {name: self.get_parameter(name).value for name in PARAMETERS}
+
+    def configure_hardware(self) -> str | None:
+        """Open the bus, reset and configure every drive (SDO, PDO mapping): a new master."""
+        p = self._values()
+        interface, channel = p["interface"], p["channel"]
+        cfg = self._master_config(p)
+        try:
+            bus = self._bus_factory(interface, channel, int(p["bitrate"]))
+        except (can.CanError, OSError, ValueError) as exc:
+            return f"CAN bus {interface}:{channel} not available ({exc})"
+        master = DriveMaster(cfg, bus, lock_actuator=self._lock_actuator,  # type: ignore[arg-type]
+                             on_event=self._on_master_event, pace=self._pace)
+        self.master = master
+        try:
+            master.configure()
+        except (DriveError, can.CanError, OSError) as exc:
+            return f"drives {list(cfg.node_ids)} on {interface}:{channel}: {exc}"
+        self._recovering.clear()
+        self.get_logger().info(
+            f"drives {list(cfg.node_ids)} on {interface}:{channel} configured, SYNC "
+            f"{1 / self.period:.0f} Hz; ranges "
+            + ", ".join(f"{n} [{lim.position_min:.3f}, {lim.position_max:.3f}] rad"
+                        for n, lim in cfg.limits.items()))
+        return None
+
+    def activate_hardware(self) -> str | None:
+        """NMT start, SYNC on, publishing on (the axes stay disabled: ENABLE is the client's)."""
+        master = self.master
+        if master is None:
+            return "not configured"
+        try:
+            master.activate()
+        except DriveError as exc:
+            return f"{exc} (configure again: deactivate, cleanup, configure)"
+        self._topics = DriveTopics(self, master, self._values()).start()
+        return None
+
+    def deactivate_hardware(self) -> None:
+        """Stop motion and disable, SYNC off, publishing off."""
+        if self.master is not None:
+            self.master.deactivate()
+        if self._topics is not None:
+            self._topics.stop()
+            self._topics = None
+
+    def release_hardware(self) -> None:
+        """The bus released (the drives left quick-stopped if enabled, best effort)."""
+        if self._topics is not None:
+            self._topics.stop()
+            self._topics = None
+        if self.master is not None:
+            self.master.close()
+            self.master = None
+
+    def _on_master_event(self, message: str) -> None:
+        """A safety stop of the master (from its threads): logged; a rebooted drive or a lost
+        heartbeat (an E-stop cut the drives' power) starts a recovery when auto_recover allows
+        it, else says how to recover."""
+        self.get_logger().warning(message)
+        master = self.master
+        if master is None or self.lifecycle_state != "active":
+            return
+        snap = master.snapshot()
+        lost = [a for a in snap.axes if a.nmt_fault or not a.heartbeat_ok]
+        if not lost or self._recovering.is_set():
+            return
+        if self.auto_recover:
+            self._recovering.set()
+            self.recover(float(self.get_parameter("configure_retry_period").value))
+        else:
+            self.get_logger().error(
+                f"{', '.join(a.joint_name for a in lost)} must be configured again: deactivate, "
+                "cleanup, configure, activate (ros2 run superb_experiments bringup recover "
+                "drive_node), or set auto_recover")
+
+    def stop(self) -> None:
+        """Stop publishing and release the bus (SYNC, heartbeat; enabled drives quick-stopped);
+        a running profile ends as aborted. Idempotent; the node stays valid until destroyed
+        (process exit: the runner's stop callbacks)."""
+        self.stop_bring_up()
+        with self._transition_lock:
+            self.release_hardware()
+
+    def destroy_node(self) -> None:
+        self.stop()
+        super().destroy_node()
 
     # --- parameters ------------------------------------------------------------------------------
     def _limits(self, values: Mapping[str, Any]) -> dict[str, AxisLimits]:
@@ -282,153 +369,33 @@ class DriveNode(Node):
         state change: state_timeout; a cancel: cancel_deceleration), so a new config object
         replaces the old one; the SDO clients take the new timeout directly."""
         cfg = self._master_config(values)
-        self.master.config = cfg
-        if "sdo_timeout" in changed:
-            for node in self.master.nodes:
-                node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
+        master = self.master
+        if master is not None:  # else the next configuration reads the new values
+            master.config = cfg
+            if "sdo_timeout" in changed:
+                for node in master.nodes:
+                    node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
         self.auto_confirm = bool(values["auto_confirm_lock"])
-
-    # --- publishing ------------------------------------------------------------------------------
-    def _publish_loop(self) -> None:
-        """Every publisher at its own period, on a fixed phase like a ROS timer (a late tick is
-        not repeated: the next one is the next multiple of the period)."""
-        start = time.monotonic()
-        due = [start + period for period, _fn in self._schedule]
-        while True:
-            if self._pub_stop.wait(max(0.0, min(due) - time.monotonic())):
-                return
-            now = time.monotonic()
-            for k, (period, fn) in enumerate(self._schedule):
-                if now < due[k]:
-                    continue
-                due[k] += period * max(1, math.ceil((now - due[k]) / period))
-                try:
-                    fn()
-                except Exception as exc:  # never die silently: log and go on
-                    if self._pub_stop.is_set() or not self.context.ok():
-                        return
-                    self.get_logger().error(f"publishing failed: {exc!r}")
-
-    def _on_setpoints(self, stamp: float, positions: list[float], torques: list[float]) -> None:
-        if len(self._setpoints) == self._setpoints.maxlen:
-            self._setpoints_dropped += 1  # reported in diagnostics, never silent
-        self._setpoints.append((stamp, positions, torques))
-
-    def _publish_joint_states(self) -> None:
-        """The drives' feedback of every ``joint_decimation``-th SYNC (sync_rate /
-        joint_state_rate), each stamped with its SYNC: a regular series even when the SYNC loop
-        ran late cycles back to back, never a repeated or an older state. Samples no longer in
-        the master's history (a stall of this thread over ~HIST cycles) are skipped."""
-        newest = self.master.feedback_sample()
-        if newest is None or newest.sync <= self._last_joint_sync:
-            return
-        k = self._joint_decimation
-        start = self._last_joint_sync + k if self._last_joint_sync >= 0 else newest.sync
-        start = max(start, newest.sync - HIST // 2)
-        start = -(-start // k) * k  # on the grid of multiples of k
-        for n in range(start, newest.sync + 1, k)[:MAX_JOINT_BURST]:
-            sample = newest if n == newest.sync else self.master.feedback_sample(at=n)
-            if sample is None:
-                continue
-            self._last_joint_sync = n
-            msg = JointState()
-            sec = int(sample.stamp)
-            msg.header.stamp.sec = sec
-            msg.header.stamp.nanosec = int((sample.stamp - sec) * 1e9)
-            msg.name = list(self.master.config.joint_names)
-            msg.position = sample.positions
-            msg.velocity = sample.velocities
-            msg.effort = sample.efforts
-            self.pub_js.publish(msg)
-
-    def _publish_setpoints(self) -> None:
-        names = list(self.master.config.joint_names)
-        sent = 0
-        while self._setpoints and sent < self._setpoints.maxlen:
-            stamp, pos, tq = self._setpoints.popleft()
-            msg = JointState()
-            sec = int(stamp)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, int((stamp - sec) * 1e9)
-            msg.name = names
-            msg.position = pos
-            msg.effort = tq
-            self.pub_sp.publish(msg)
-            sent += 1
-
-    def _publish_state(self) -> None:
-        snap = self.master.snapshot()
-        msg = DriveState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.armed = snap.armed
-        msg.running_profile = snap.running_profile
-        for a in snap.axes:
-            s = DriveAxisState()
-            s.joint_name = a.joint_name
-            s.node_id = a.node_id
-            s.statusword = int(a.statusword)
-            s.state = a.state.value
-            s.mode_of_operation = int(a.mode) if a.mode else 8
-            s.enabled = a.enabled
-            s.locked = a.locked
-            s.lock_pending = a.lock_pending
-            s.fault = a.fault
-            s.last_emcy_code = int(a.last_emcy_code)
-            s.position = float(a.position)
-            s.velocity = float(a.velocity)
-            s.effort = float(a.effort)
-            s.position_setpoint = float(a.position_setpoint)
-            s.following_error = float(a.following_error)
-            s.heartbeat_ok = a.heartbeat_ok
-            msg.axes.append(s)
-        msg.malformed_frames = snap.malformed_frames
-        msg.unexpected_frames = snap.unexpected_frames
-        msg.lost_sync_cycles = snap.lost_sync_cycles
-        msg.sync_period = snap.sync_period
-        self.pub_state.publish(msg)
-
-    def _publish_diagnostics(self) -> None:
-        snap = self.master.snapshot()
-        periods = self.master.sync_periods(last=1000)
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        bus = DiagnosticStatus(name=f"{self.get_name()}: CAN bus", hardware_id="drive_bus")
-        lost_now = snap.lost_sync_cycles - self._last_lost
-        self._last_lost = snap.lost_sync_cycles
-        bus.level = DiagnosticStatus.OK if lost_now == 0 else DiagnosticStatus.WARN
-        bus.message = "ok" if lost_now == 0 else f"{lost_now} SYNC cycles lost in the last second"
-        p50, p99 = (np.percentile(periods, [50, 99]) if periods.size else (0.0, 0.0))
-        late = self.master.sync_lateness(last=1000)
-        late_p99, late_max = (np.percentile(late, 99), late.max()) if late.size else (0.0, 0.0)
-        bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ("malformed_frames", snap.malformed_frames),
-            ("unexpected_frames", snap.unexpected_frames),
-            ("rx_fifo_overruns", snap.rx_overruns),
-            ("lost_sync_cycles", snap.lost_sync_cycles),
-            ("sync_period_nominal_s", snap.sync_period),
-            ("sync_period_p50_s", f"{p50:.6f}"), ("sync_period_p99_s", f"{p99:.6f}"),
-            ("sync_late_p99_s", f"{late_p99:.6f}"), ("sync_late_max_s", f"{late_max:.6f}"),
-            ("cycles", snap.cycles), ("setpoint_messages_dropped", self._setpoints_dropped),
-            ("last_safety_stop", snap.safety_message))]
-        arr.status.append(bus)
-        for a in snap.axes:
-            st = DiagnosticStatus(name=f"{self.get_name()}: {a.joint_name}",
-                                  hardware_id=f"canopen node {a.node_id}")
-            if a.fault or not a.heartbeat_ok:
-                st.level = DiagnosticStatus.ERROR
-            else:
-                st.level = DiagnosticStatus.OK
-            st.message = a.state.value + ("" if a.heartbeat_ok else " (no heartbeat)")
-            st.values = [KeyValue(key=k, value=str(v)) for k, v in (
-                ("statusword", f"0x{a.statusword:04X}"), ("last_emcy", f"0x{a.last_emcy_code:04X}"),
-                ("locked", a.locked), ("following_error_rad", f"{a.following_error:.6f}"))]
-            arr.status.append(st)
-        self.pub_diag.publish(arr)
+        self.auto_recover = bool(values["auto_recover"])
 
     # --- services and action ---------------------------------------------------------------------
+    def _active_master(self) -> tuple[DriveMaster | None, str]:
+        """The master while active, else None and why the request is refused."""
+        refusal = self.refusal()
+        master = self.master
+        if refusal is None and master is not None:
+            return master, ""
+        return None, refusal or f"refused: {self.get_name()} has no configured drives"
+
     def _on_command(self, req: DriveCommand.Request, res: DriveCommand.Response
                     ) -> DriveCommand.Response:
+        master, refusal = self._active_master()
+        if master is None:
+            res.success, res.message = False, refusal
+            self.get_logger().warning(f"drive/command {req.command} {refusal}")
+            return res
         try:
-            res.message = self.master.command(int(req.command), list(req.joint_names))
+            res.message = master.command(int(req.command), list(req.joint_names))
             res.success = True
         except DriveError as exc:
             res.success, res.message = False, str(exc)
@@ -437,8 +404,13 @@ class DriveNode(Node):
 
     def _on_lock(self, req: SetAxisLock.Request, res: SetAxisLock.Response
                  ) -> SetAxisLock.Response:
+        master, refusal = self._active_master()
+        if master is None:
+            res.success, res.message = False, refusal
+            self.get_logger().warning(f"drive/set_lock {req.joint_name} {refusal}")
+            return res
         try:
-            res.message = self.master.set_lock(req.joint_name, bool(req.lock),
+            res.message = master.set_lock(req.joint_name, bool(req.lock),
                                                bool(req.confirmed) or self.auto_confirm)
             res.success = True
         except DriveError as exc:
@@ -449,6 +421,12 @@ class DriveNode(Node):
     def _execute(self, goal_handle) -> RunProfile.Result:
         traj_msg = goal_handle.request.trajectory
         result = RunProfile.Result()
+        master, refusal = self._active_master()
+        if master is None:
+            self.get_logger().warning(f"profile {refusal}")
+            goal_handle.abort()
+            result.success, result.message = False, refusal
+            return result
         try:
             names = list(traj_msg.joint_names)
             pts = traj_msg.points
@@ -462,7 +440,7 @@ class DriveNode(Node):
                                          "point")
             traj = resample(names, times, np.array([list(p.positions) for p in pts]),
                             np.array(efforts) if has_ff else None, self.period)
-            run = self.master.start_profile(traj)
+            run = master.start_profile(traj)
         except (TrajectoryRejected, ValueError) as exc:
             self.get_logger().warning(f"profile refused: {exc}")
             goal_handle.abort()
@@ -472,7 +450,7 @@ class DriveNode(Node):
         feedback = RunProfile.Feedback()
         while not run.done.wait(0.05):
             if goal_handle.is_cancel_requested:
-                self.master.cancel_profile(run)
+                master.cancel_profile(run)
             feedback.progress = float(run.progress)
             feedback.tracking_error = float(run.tracking_error)
             feedback.samples_sent = int(run.samples_sent)
@@ -491,30 +469,24 @@ class DriveNode(Node):
                                f"{run.max_tracking_error:.2e} rad)")
         return result
 
-    def stop(self) -> None:
-        """Stop publishing and the master (SYNC, heartbeat; enabled drives quick-stopped); a
-        running profile ends as aborted. Idempotent; the node stays valid until destroyed."""
-        self._pub_stop.set()
-        if self._pub_thread.is_alive() and self._pub_thread is not threading.current_thread():
-            self._pub_thread.join(timeout=2.0)
-        self.master.close()
-
-    def destroy_node(self) -> None:
-        self.stop()
-        super().destroy_node()
-
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="drive_node", description="CiA 402 drive node of the Super-B (CANopen over "
-        "python-can). Parameters (--ros-args -p name:=value): " + ", ".join(PARAMETERS))
+        "python-can), a lifecycle node. By default it brings itself up: configure (retried "
+        "every configure_retry_period s while the drives do not answer), then activate. "
+        "Parameters (--ros-args -p name:=value or --params-file config/drive_node.yaml): "
+        + ", ".join(PARAMETERS))
+    parser.add_argument("--managed", action="store_true",
+                        help="stay unconfigured and wait for the lifecycle transitions "
+                        "(change_state service; the bringup command sends them)")
     return parser.parse_args(argv)
 
 
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
-    parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # 4 threads: a profile action blocks one while services and the timers go on
+    ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    # 4 threads: a profile action blocks one while services and the lifecycle services go on
     with NodeRunner(argv, executor="multi", num_threads=4) as runner:
         try:
             node = runner.add(DriveNode())
@@ -523,10 +495,11 @@ def main(args: list[str] | None = None) -> int:
             return 2
         runner.at_stop(node.stop)
         gc.freeze()  # start-up objects live on: keep full GC passes short (the SYNC loop)
+        if not ns.managed:
+            node.bring_up(float(node.get_parameter("configure_retry_period").value))
         runner.spin()
     return 0
 
 
 if __name__ == "__main__":
     sys.exit(main())
-

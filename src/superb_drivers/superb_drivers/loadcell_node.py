@@ -19,12 +19,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from superb_common import NodeParameters, NodeRunner, Param, ParameterError
@@ -32,6 +32,7 @@ from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
 from superb_drivers.loadcell.pipeline import Block, LoadCellPipeline
+from superb_drivers.managed import ManagedDriver
 from superb_msgs.msg import DriveState, LoadCellBlock
 from superb_msgs.srv import Tare
 
@@ -90,6 +91,10 @@ PARAMETERS: dict[str, Param] = {
     "drive_state_timeout": Param(0.5, "tare refused when the newest drive/state is older than "
                                  "this (or none came): the motion check cannot see the rig, s",
                                  (0.01, 60.0)),
+    "configure_timeout": Param(1.0, "s configure waits for the DAQ's first valid frame "
+                               "before it fails (DAQ off or not connected)", (0.05, 30.0)),
+    "configure_retry_period": Param(2.0, "s between two configure attempts while the DAQ is "
+                                    "absent (the node's own bring-up)", (0.1, 60.0)),
     "frame_id": Param("loadcell_link", "frame of the blocks and the wrench", read_only=True),
 }
 
@@ -107,8 +112,14 @@ def _stamp(t: float) -> Time:
     return Time(sec=sec, nanosec=min(999_999_999, round((t - sec) * 1e9)))
 
 
-class LoadCellNode(Node):
-    """The load-cell driver node; `daq` is any DaqBackend (default: CanFdDaq from parameters).
+class LoadCellNode(ManagedDriver):
+    """The load-cell driver node, a lifecycle node; `daq` is any DaqBackend (default: CanFdDaq
+    from parameters, made at each configuration).
+
+    - configure: load the calibration, open the DAQ link and wait up to ``configure_timeout``
+      for its first valid frame (fails with the reason: no calibration, no bus, a silent DAQ);
+    - activate: the worker thread processes frames and publishes; deactivate: it stops;
+    - cleanup / shutdown: the DAQ link closed.
 
     A `superb_drivers.sim.daq.SimulatedDaq` may be passed as well: the node then reads its frames
     through a CanFdDaq on the simulator's virtual channel (the production CAN FD path). The node
@@ -122,19 +133,17 @@ class LoadCellNode(Node):
         p["calibration_file"] = p["calibration_file"] or default_calibration_file()
         try:
             self.params.on_change(self._apply_parameters, check_parameters)
-            self.calibration = load_calibration(p["calibration_file"])
-        except (CalibrationError, ParameterError) as exc:
+        except ParameterError as exc:
             raise SystemExit(f"loadcell_node: {exc}") from exc
+        self.calibration_file = str(p["calibration_file"])
         self.sample_rate = float(p["sample_rate"])
         self.block_size = int(p["block_size"])
         self.frame_id = str(p["frame_id"])
-        self.pipeline = LoadCellPipeline(
-            self.calibration, self.block_size, self.sample_rate,
-            tare_history_s=float(p["tare_history"]), tare_max_std_n=float(p["tare_max_std"]),
-            tare_max_ptp_n=float(p["tare_max_peak_to_peak"]))
         self._lock = threading.Lock()  # pipeline state: worker thread vs. service callback
+        self.pipeline: LoadCellPipeline | None = None  # one per configuration
+        self._daq_arg = daq
+        self.daq: DaqBackend | None = None
         self._apply_parameters(p, ())
-        self.daq: DaqBackend = self._make_backend(daq, p)
         self._blocks_pub = self.create_publisher(LoadCellBlock, "loadcell/blocks", BLOCK_QOS)
         self._wrench_pub = self.create_publisher(WrenchStamped, "loadcell/wrench", 50)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
@@ -142,40 +151,30 @@ class LoadCellNode(Node):
         # motion check from drive/state (20 Hz), not joint_states (250 Hz): a subscription costs
         # about 1 ms of executor time per message in rclpy, and the check needs no more
         self.create_subscription(DriveState, "drive/state", self._on_drive_state, 10)
-        self._wrench_acc: list[np.ndarray] = []
-        self._wrench_acc_n = 0
-        self._wrench_first: int | None = None
         self._last_motion: tuple[float, float] | None = None  # (monotonic, max |velocity|)
-        self._last_frame = None  # monotonic time of the last valid frame
-        self._link_up = False
-        self._link_losses = 0
-        self._start = time.monotonic()
-        self._diag_prev = (time.monotonic(), 0, 0, 0, 0)  # t, samples, gaps, sat, rejected
         self._last_tare_message = "not tared"
         self._stop = threading.Event()
-        self.daq.start()
-        self._worker = threading.Thread(target=self._run, name="loadcell-worker", daemon=True)
-        self._worker.start()
-        self.get_logger().info(
-            f"reading {self.daq.description}: {self.sample_rate:.0f} Hz, blocks of "
-            f"{self.block_size}, calibration {p['calibration_file']}")
+        self._worker: threading.Thread | None = None
 
     # --- set-up ----------------------------------------------------------------------------------
     def _apply_parameters(self, values: Mapping[str, Any], _changed: Any) -> None:
         """The run-time parameters take effect: read by the worker at its next poll, by the
-        next tare, by the next wrench message."""
+        next tare, by the next wrench message, by the next configuration."""
         self.wrench_decimation = int(values["wrench_decimation"])
         self.link_timeout = float(values["link_timeout"])
         self.tare_duration = float(values["tare_duration"])
         self.motion_velocity = float(values["motion_velocity_threshold"])
         self.motion_timeout = float(values["drive_state_timeout"])
+        self.configure_timeout = float(values["configure_timeout"])
+        self.retry_period = float(values["configure_retry_period"])
         self._poll_period = float(values["poll_period"])
         self._diag_period = 1.0 / float(values["diagnostics_rate"])
+        self._tare_limits = (float(values["tare_max_std"]), float(values["tare_max_peak_to_peak"]))
         with self._lock:
-            self.pipeline.tare.max_std_n = float(values["tare_max_std"])
-            self.pipeline.tare.max_ptp_n = float(values["tare_max_peak_to_peak"])
+            if self.pipeline is not None:
+                self.pipeline.tare.max_std_n, self.pipeline.tare.max_ptp_n = self._tare_limits
 
-    def _make_backend(self, daq: Any, p: dict[str, Any]) -> DaqBackend:
+    def _make_backend(self, daq: Any) -> DaqBackend:
         if daq is not None and hasattr(daq, "read"):
             return daq
         if daq is not None and hasattr(daq, "channel") and hasattr(daq, "inject_gap"):
@@ -183,6 +182,7 @@ class LoadCellNode(Node):
                             arbitration_id=daq.config.arbitration_id)
         if daq is not None:
             raise TypeError(f"not a DAQ backend: {daq!r}")
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
         kwargs: dict[str, Any] = {}
         if int(p["bitrate"]) > 0:
             kwargs["bitrate"] = int(p["bitrate"])
@@ -192,20 +192,90 @@ class LoadCellNode(Node):
                         fd=bool(p["fd"]), arbitration_id=int(p["arbitration_id"]),
                         bus_kwargs=kwargs)
 
+    # --- lifecycle transitions (superb_drivers.managed) ------------------------------------------
+    def configure_hardware(self) -> str | None:
+        """Load the calibration, open the DAQ link, wait for its first valid frame."""
+        try:
+            calibration = load_calibration(self.calibration_file)
+        except CalibrationError as exc:
+            return f"calibration {self.calibration_file}: {exc}"
+        daq = self._make_backend(self._daq_arg)
+        self.daq = daq
+        try:
+            daq.start()
+        except (can.CanError, OSError, ValueError) as exc:
+            return f"DAQ link {daq.description} not available ({exc})"
+        deadline = time.monotonic() + self.configure_timeout
+        while True:  # (the frames read here are dropped: activation starts a fresh stream)
+            batch = daq.read(min(0.05, max(0.0, deadline - time.monotonic())))
+            if len(batch.frames):
+                break
+            if time.monotonic() >= deadline:
+                return (f"no frame from the DAQ on {daq.description} in "
+                        f"{self.configure_timeout:g} s (DAQ off or not connected?)")
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        pipeline = LoadCellPipeline(
+            calibration, self.block_size, self.sample_rate,
+            tare_history_s=float(p["tare_history"]), tare_max_std_n=self._tare_limits[0],
+            tare_max_ptp_n=self._tare_limits[1])
+        with self._lock:
+            self.calibration = calibration
+            self.pipeline = pipeline
+            self._reset_stream()
+        self.get_logger().info(
+            f"reading {daq.description}: {self.sample_rate:.0f} Hz, blocks of "
+            f"{self.block_size}, calibration {self.calibration_file}")
+        return None
+
+    def _reset_stream(self) -> None:
+        """Link and wrench state of a new configuration (under the lock)."""
+        self._wrench_acc: list[np.ndarray] = []
+        self._wrench_acc_n = 0
+        self._wrench_first: int | None = None
+        self._last_frame: float | None = time.monotonic()  # the frame configure saw
+        self._link_up = False
+        self._link_losses = 0
+        self._diag_prev = (time.monotonic(), 0, 0, 0, 0)  # t, samples, gaps, sat, rejected
+
+    def activate_hardware(self) -> str | None:
+        """Stream: the worker thread processes frames and publishes."""
+        if self.daq is None or self.pipeline is None:
+            return "not configured"
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._run, args=(self._stop,),
+                                        name="loadcell-worker", daemon=True)
+        self._worker.start()
+        return None
+
+    def deactivate_hardware(self) -> None:
+        """Stop publishing (frames received meanwhile are dropped at the next activation)."""
+        self._stop.set()
+        worker = self._worker
+        if worker is not None and worker.is_alive() and worker is not threading.current_thread():
+            worker.join(timeout=2.0)
+        self._worker = None
+
+    def release_hardware(self) -> None:
+        self.deactivate_hardware()
+        if self.daq is not None:
+            self.daq.stop()
+            self.daq = None
+        with self._lock:
+            self.pipeline = None
+
     def stop(self) -> None:
         """Stop the worker thread (no more publishing) and the backend reader. Idempotent; the
         node stays valid until destroyed."""
-        self._stop.set()
-        if self._worker.is_alive() and self._worker is not threading.current_thread():
-            self._worker.join(timeout=2.0)
-        self.daq.stop()
+        self.stop_bring_up()
+        with self._transition_lock:
+            self.release_hardware()
 
     def destroy_node(self) -> None:
         self.stop()
         super().destroy_node()
 
     # --- data path -------------------------------------------------------------------------------
-    def _run(self) -> None:
+    def _run(self, stop: threading.Event) -> None:
         """Worker thread: process frames every poll_period, diagnostics every 1/diagnostics_rate.
 
         A thread of its own, so the data path does not depend on the executor the node is
@@ -213,7 +283,10 @@ class LoadCellNode(Node):
         """
         name_os_thread("lc-worker")
         next_diag = time.monotonic() + self._diag_period
-        while not self._stop.wait(self._poll_period):
+        with self._lock:  # frames that arrived while inactive are not this activation's
+            if self.daq is not None:
+                self.daq.read(0.0)
+        while not stop.wait(self._poll_period):
             try:
                 with self._lock:
                     self._poll()
@@ -221,30 +294,34 @@ class LoadCellNode(Node):
                         next_diag += self._diag_period
                         self._publish_diagnostics()
             except Exception as exc:  # never die silently: log and go on
-                if self._stop.is_set() or not self.context.ok():
+                if stop.is_set() or not self.context.ok():
                     return  # shutting down
                 self.get_logger().error(f"load-cell worker: {exc!r}")
 
     def _poll(self) -> None:
-        batch = self.daq.read(0.0)
+        pipeline, daq = self.pipeline, self.daq
+        if pipeline is None or daq is None:
+            return
+        batch = daq.read(0.0)
         now = time.monotonic()
         if len(batch.frames):
             self._last_frame = now
             if not self._link_up:
                 self._link_up = True
                 self.get_logger().info("DAQ link up")
-        blocks = self.pipeline.process(batch)
+        blocks = pipeline.process(batch)
         if self._link_up and (self._last_frame is None or now - self._last_frame
                               > self.link_timeout):
             self._link_up = False
             self._link_losses += 1
             self.get_logger().error(
                 f"DAQ stopped answering (no valid frame for {self.link_timeout:.2f} s)")
-            blocks.extend(self.pipeline.flush())
+            blocks.extend(pipeline.flush())
         for b in blocks:
             self._publish_block(b)
 
     def _publish_block(self, b: Block) -> None:
+        assert self.pipeline is not None  # (the worker runs while configured)
         msg = LoadCellBlock()
         msg.header.stamp = _stamp(b.stamp)
         msg.header.frame_id = self.frame_id
@@ -276,6 +353,7 @@ class LoadCellNode(Node):
         allw = np.concatenate(self._wrench_acc) if len(self._wrench_acc) > 1 else b.wrench
         m = allw.shape[0] // d
         means = allw[: m * d].reshape(m, d, 3).mean(axis=1)
+        assert self.pipeline is not None
         for j in range(m):
             centre = self._wrench_first + j * d + (d - 1) / 2.0
             clock = self.pipeline.clock
@@ -316,18 +394,22 @@ class LoadCellNode(Node):
 
     def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
         duration = request.duration if request.duration > 0.0 else self.tare_duration
+        pipeline = self.pipeline
         blind, why = self._motion_refusal()
-        refusal = "refused: the DAQ link is down" if not self._link_up else blind
-        if refusal:
+        refusal = ("refused: the DAQ link is down" if not self._link_up else blind)
+        refusal = self.refusal() or refusal
+        if refusal or pipeline is None:
+            refusal = refusal or "refused: not configured"
             response.success = False
             response.message = refusal
-            response.offsets = [float(v) for v in self.pipeline.tare.offsets]
+            response.offsets = ([float(v) for v in pipeline.tare.offsets]
+                                if pipeline is not None else [])
             response.samples_used = 0
             self._last_tare_message = refusal
             self.get_logger().warning(f"tare {refusal}")
             return response
         with self._lock:
-            r = self.pipeline.tare.tare(duration, moving=bool(why), why_moving=why)
+            r = pipeline.tare.tare(duration, moving=bool(why), why_moving=why)
         response.success = r.success
         response.message = r.message
         response.offsets = [float(v) for v in r.offsets]
@@ -341,15 +423,18 @@ class LoadCellNode(Node):
 
     # --- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        st = self.pipeline.stats
-        cs = self.pipeline.counter.stats
+        pipeline, daq = self.pipeline, self.daq
+        if pipeline is None or daq is None:
+            return
+        st = pipeline.stats
+        cs = pipeline.counter.stats
         now = time.monotonic()
         rejected = sum(st.rejected.values())
         t0, s0, g0, sat0, rej0 = self._diag_prev
         dt = max(now - t0, 1e-9)
         rate = (st.samples - s0) / dt
         self._diag_prev = (now, st.samples, cs.gaps, st.saturated_samples, rejected)
-        err = self.daq.error
+        err = daq.error
         level, summary = DiagnosticStatus.OK, "streaming"
         problems = []
         if cs.gaps > g0:
@@ -373,7 +458,7 @@ class LoadCellNode(Node):
         drive_age = "never" if motion is None else f"{now - motion[0]:.3f}"
         values = {
             "link": "up" if self._link_up else "down",
-            "daq": self.daq.description,
+            "daq": daq.description,
             "last_frame_age_s": age,
             "link_losses": str(self._link_losses),
             "sample_rate_hz": f"{rate:.1f}",
@@ -389,17 +474,17 @@ class LoadCellNode(Node):
             "foreign_frames": str(st.foreign_frames),
             "saturated_samples": str(st.saturated_samples),
             "daq_status_flags": ", ".join(f"{k}={v}" for k, v in sorted(st.status_flags.items())),
-            "tared": str(self.pipeline.tare.tared).lower(),
-            "tare_offsets_n": ", ".join(f"{v:+.4f}" for v in self.pipeline.tare.offsets),
+            "tared": str(pipeline.tare.tared).lower(),
+            "tare_offsets_n": ", ".join(f"{v:+.4f}" for v in pipeline.tare.offsets),
             "tare_last": self._last_tare_message,
             "drive_state_age_s": drive_age,
-            "clock_drift_ppm": f"{self.pipeline.clock.drift_ppm():.2f}",
-            "clock_steps": str(self.pipeline.clock.steps),
+            "clock_drift_ppm": f"{pipeline.clock.drift_ppm():.2f}",
+            "clock_steps": str(pipeline.clock.steps),
         }
-        overflow = getattr(self.daq, "overflowed_frames", 0)
+        overflow = getattr(daq, "overflowed_frames", 0)
         values["rx_queue_overflows"] = str(overflow)
         status = DiagnosticStatus(level=level, name="loadcell_node: daq", message=summary,
-                                  hardware_id=self.daq.description,
+                                  hardware_id=daq.description,
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -409,19 +494,28 @@ class LoadCellNode(Node):
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="loadcell_node",
-        description="Load-cell DAQ driver: CAN FD frames -> superb_msgs/LoadCellBlock "
-                    "(loadcell/blocks), loadcell/wrench, diagnostics, loadcell/tare. Settings are "
-                    "ROS parameters: --ros-args -p interface:=socketcan -p channel:=can0 ...",
+        description="Load-cell DAQ driver, a lifecycle node: CAN FD frames -> "
+                    "superb_msgs/LoadCellBlock (loadcell/blocks), loadcell/wrench, diagnostics, "
+                    "loadcell/tare. By default it brings itself up: configure (calibration, DAQ "
+                    "link, first frame; retried every configure_retry_period s while the DAQ is "
+                    "absent), then activate. Settings are ROS parameters: --ros-args -p "
+                    "interface:=socketcan -p channel:=can0 ... or --params-file "
+                    "config/loadcell_node.yaml",
     )
+    parser.add_argument("--managed", action="store_true",
+                        help="stay unconfigured and wait for the lifecycle transitions "
+                        "(change_state service; the bringup command sends them)")
     return parser.parse_args(argv)
 
 
 def main(args: Sequence[str] | None = None) -> None:
     argv = list(sys.argv if args is None else args)
-    parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     with NodeRunner(argv) as runner:
         node = runner.add(LoadCellNode())
         runner.at_stop(node.stop)
+        if not ns.managed:
+            node.bring_up(node.retry_period)
         runner.spin()
 
 

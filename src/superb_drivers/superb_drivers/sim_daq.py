@@ -9,6 +9,8 @@ Test hooks (services of the `sim_daq` node):
   sim_daq/inject_malformed (std_srvs/Trigger)  one malformed frame of each kind
   sim_daq/set_connected (std_srvs/SetBool)     false = the DAQ stops answering
   sim_daq/set_moving (std_srvs/SetBool)        switch the sine motion on/off
+loadcell_node is a lifecycle node: it brings itself up (configure retried while the DAQ is
+silent, activate) unless --managed; --daq-delay S starts the DAQ S s late (late hardware).
 Standing in for the drive node, it also publishes the synthetic motion's axis velocities on
 `drive/state` (50 Hz; --no-drive-state to disable), which loadcell_node's tare uses to refuse
 while the rig moves.
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -116,6 +119,11 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-drive-state", action="store_true",
                     help="do not publish the synthetic motion on drive/state")
+    ap.add_argument("--daq-delay", type=float, default=0.0, metavar="S",
+                    help="the DAQ starts sending S s after loadcell_node (late hardware)")
+    ap.add_argument("--managed", action="store_true",
+                    help="loadcell_node waits for its lifecycle transitions (change_state) "
+                    "instead of bringing itself up")
     return ap.parse_args(argv)
 
 
@@ -140,9 +148,18 @@ def main(args: Sequence[str] | None = None) -> None:
     daq, motion = build_daq(ns)
     with NodeRunner(argv) as runner:
         runner.at_stop(daq.stop)
-        runner.add(LoadCellNode(daq))
+        node = runner.add(LoadCellNode(daq))
+        runner.at_stop(node.stop)
         runner.add(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_drive_state))
-        daq.start()
+        if not ns.managed:
+            node.bring_up(node.retry_period)
+        if ns.daq_delay > 0:
+            timer = threading.Timer(ns.daq_delay, daq.start)
+            timer.daemon = True
+            runner.at_stop(timer.cancel)
+            timer.start()
+        else:
+            daq.start()
         runner.spin()
 
 

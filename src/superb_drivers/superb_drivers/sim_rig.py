@@ -2,9 +2,13 @@
 
 Hosts the plant, the simulated CiA 402 drives, the production ``drive_node`` against them, and -
 when their modules exist - the simulated load-cell DAQ and the production ``loadcell_node``, all
-on one executor. ``sim_rig`` is a node too: it declares the simulation parameters and serves the
-test hook topic ``sim/force_lock_slip`` (sensor_msgs/JointState: ``name`` = [joint], ``position``
-= [delta rad]; moves a locked axis as if its lock slipped).
+on one executor. drive_node and loadcell_node are lifecycle nodes: sim_rig configures and
+activates them before it spins (:func:`bring_up_now`), so the rig is up as before; their
+``change_state``/``get_state`` services are served as in a process of their own.
+
+``sim_rig`` is a node too: it declares the simulation parameters and serves the test hook topic
+``sim/force_lock_slip`` (sensor_msgs/JointState: ``name`` = [joint], ``position`` = [delta rad];
+moves a locked axis as if its lock slipped).
 
 Composition: :func:`build_sim_rig` returns a :class:`SimRig` holding the plant, the simulated
 drives, ``components`` (extra simulated devices with ``start()``/``stop()``) and ``nodes``.
@@ -214,7 +218,17 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
         # defaults 0.25 s and 0.5 s stay in loadcell_node)
         overrides += [Parameter("link_timeout", value=1.0),
                       Parameter("drive_state_timeout", value=1.0)]
-    rig.nodes.append(LoadCellNode(daq=daq, parameter_overrides=overrides))
+    node = LoadCellNode(daq=daq, parameter_overrides=overrides)
+    rig.nodes.append(node)
+    bring_up_now(node)
+
+
+def bring_up_now(node: Any) -> None:
+    """Configure and activate a lifecycle driver node of the rig before spinning (its simulated
+    devices are already up); RuntimeError when it does not come up."""
+    for label in ("configure", "activate"):
+        if not node.transition(label):
+            raise RuntimeError(f"{node.get_name()}: {label} failed (see its log)")
 
 
 def build_sim_rig(control: SimRigNode) -> SimRig:
@@ -269,6 +283,7 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
             *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
         ])
     rig.nodes.append(drive)
+    bring_up_now(drive)
     if control.value("with_loadcells"):
         add_loadcells(rig, control)
     control.get_logger().info(

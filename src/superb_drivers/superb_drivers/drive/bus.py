@@ -285,11 +285,12 @@ class CheapCopyVirtualBus(VirtualBus):
 
 
 def make_bus(interface: str, channel: str, bitrate: int = 1_000_000,
-             rx_depth: int | None = None) -> can.BusABC:
-    """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``;
-    ``rx_depth`` bounds the receive FIFO of a virtual bus (see :class:`CheapCopyVirtualBus`)."""
+             rx_depth: int | None = None, connect_timeout: float = 5.0) -> can.BusABC:
+    """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``
+    (waiting up to ``connect_timeout`` s for it); ``rx_depth`` bounds the receive FIFO of a
+    virtual bus (see :class:`CheapCopyVirtualBus`)."""
     if interface == "unix":
-        return UnixSocketBus(channel)
+        return UnixSocketBus(channel, connect_timeout=connect_timeout)
     if interface == "virtual":
         bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth)
         missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",

@@ -79,6 +79,8 @@ class SyncLoop:
         self._sent: list[tuple[float, float] | None] = [None] * len(state.axes)
 
     def start(self) -> None:
+        """Start the loop (again after :meth:`stop`: a deactivated master activated again)."""
+        self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="drive-master-sync", daemon=True)
         self._thread.start()
 

@@ -15,10 +15,13 @@ service, each in its own module:
 - :mod:`.profile`: profile runs;
 - :mod:`.state`: the state they share (axes, arming, the running profile).
 
-Start-up (:meth:`DriveMaster.start`): every drive configured (:mod:`.configure`), master
-heartbeat started, NMT start. Then one setpoint thread runs the cycle at the SYNC period:
+Life cycle (drive_node's lifecycle transitions call these): :meth:`DriveMaster.configure`
+(every drive reset and configured, :mod:`.configure`; master heartbeat started),
+:meth:`DriveMaster.activate` (NMT start; one setpoint thread runs the cycle at the SYNC period:
 feedback checks, RPDO setpoints (target position + torque offset) for every enabled, unlocked
-axis, SYNC.
+axis, SYNC), :meth:`DriveMaster.deactivate` (motion stopped, axes disabled, SYNC off, drives
+PRE-OPERATIONAL), :meth:`DriveMaster.close` (the bus released). A master is configured once: a
+drive that rebooted lost its configuration, and recovery makes a new master.
 
 Safety, enforced here whatever the client asks:
 - no motion unless armed by an explicit ENABLE; locked axes are never enabled nor sent setpoints;
@@ -107,6 +110,7 @@ class DriveMaster:
         self.loop = SyncLoop(config, self.network, self.state, self.history, self.supervisor,
                              self.profiles, self.nodes, pace)
         self._hb_task: canopen.network.PeriodicMessageTask | None = None
+        self._configured = False
         self._started = False
         self._closed = False
 
@@ -146,9 +150,13 @@ class DriveMaster:
     def record(self, log: list[tuple[float, ...]] | None) -> None:
         self.loop.record = log
 
-    # --- start-up --------------------------------------------------------------------------------
-    def start(self) -> DriveMaster:
-        """Connect, configure every drive over SDO, start heartbeat, NMT start, setpoint loop."""
+    # --- start-up: configure, activate, deactivate ----------------------------------------------
+    def configure(self) -> DriveMaster:
+        """Connect, reset and configure every drive over SDO (PDO mapping), start this master's
+        heartbeat. The drives stay PRE-OPERATIONAL, no SYNC. Raises DriveError naming the drive
+        that did not answer (the caller closes this master: a new one is made for a retry)."""
+        if self._configured:
+            return self
         eds = self.config.eds
         if eds is None:
             eds = str(default_eds_path())
@@ -172,12 +180,66 @@ class DriveMaster:
         mid = self.config.master_node_id
         self._hb_task = self.network.send_periodic(0x700 + mid, bytes([5]),
                                                    self.config.master_heartbeat_period)
+        self.supervisor.watch_nmt()  # from now on a boot-up means the drive lost all this
+        self._configured = True
+        return self
+
+    def activate(self) -> DriveMaster:
+        """NMT start, supervision and the SYNC loop on. Raises DriveError (nothing started) when
+        a drive rebooted or stopped since :meth:`configure`: it must be configured again."""
+        if not self._configured:
+            raise DriveError("not configured")
+        if self._started:
+            return self
+        with self.state.lock:
+            faults = [a.nmt_fault for a in self.state.axes if a.nmt_fault]
+        if faults:
+            raise DriveError(faults[0])
         for node in self.nodes:
             node.nmt.state = "OPERATIONAL"
         self.supervisor.start()
         self.loop.start()
         self._started = True
         return self
+
+    def deactivate(self) -> None:
+        """Stop motion and disable: a running profile ends as aborted, enabled axes are
+        disabled (quick-stopped when that fails), the SYNC loop stops, the drives go
+        PRE-OPERATIONAL. The configuration stays: :meth:`activate` starts again."""
+        if not self._started:
+            return
+        state = self.state
+        with state.lock:
+            run = state.active_run()
+            if run is not None:
+                state.finish_run(run, False, "aborted: drive_node deactivated")
+            enabled = [a.joint_name for a in state.axes if a.enabled and not a.fault]
+        if enabled:
+            try:
+                self.commands.command(2, enabled)  # DISABLE
+            except DriveError as exc:
+                LOG.error("disable at deactivation failed (%s): quick stop", exc)
+                self.supervisor.safety_stop(f"deactivated: {exc}", quick_stop=True)
+        with state.lock:
+            state.armed = False
+        self.supervisor.stop_watching_operational()
+        self.loop.stop()
+        for node in self.nodes:
+            with contextlib.suppress(Exception):
+                node.nmt.state = "PRE-OPERATIONAL"
+        self._started = False
+
+    def start(self) -> DriveMaster:
+        """:meth:`configure` then :meth:`activate` (scripts, benchmarks, tests)."""
+        return self.configure().activate()
+
+    @property
+    def configured(self) -> bool:
+        return self._configured
+
+    @property
+    def active(self) -> bool:
+        return self._started
 
     # --- commands, locks, profiles ---------------------------------------------------------------
     def command(self, command: int, names: list[str] | tuple[str, ...] = ()) -> str:
@@ -230,8 +292,9 @@ class DriveMaster:
         return self.loop.wait_cycles(n, timeout)
 
     def close(self) -> None:
-        """Stop the loop and the heartbeat, leave the drives quick-stopped (best effort); a
-        running profile ends as aborted. Idempotent."""
+        """Release the bus: stop the loop and the heartbeat, leave enabled drives quick-stopped
+        (best effort); a running profile ends as aborted. Idempotent; the master is not used
+        again (configure a new one)."""
         if self._closed:
             return
         self._closed = True
@@ -241,7 +304,7 @@ class DriveMaster:
             run = state.active_run()
             if run is not None:
                 state.finish_run(run, False, "aborted: drive master closed")
-        if self._started:
+        if self._configured:
             for k, axis in enumerate(state.axes):
                 if axis.enabled:
                     with contextlib.suppress(DriveError):

@@ -15,7 +15,9 @@ starts only when none is stale (:meth:`Supervisor.stale`).
 Heartbeats are decoded (CiA 301 NMT states): a boot-up (0x00) after start-up means the drive
 rebooted and lost its configuration (PDO mapping, limits, heartbeats); a "stopped" (0x04) or
 pre-operational (0x7F) state after operational means its PDOs stopped. Either faults the axis
-(:attr:`.state.AxisStatus.nmt_fault`, until the master is restarted) and stops everything.
+(:attr:`.state.AxisStatus.nmt_fault`, for the life of this master: recovery configures a new
+one) and stops everything. Boot-ups are decoded from the end of the configuration on, so a drive
+that reboots while drive_node is inactive is seen too (activation then refuses).
 """
 
 from __future__ import annotations
@@ -65,12 +67,25 @@ class Supervisor:
         self._worker = threading.Thread(target=self._work, name="drive-master-worker",
                                         daemon=True)
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
-        self._since: float | None = None  # monotonic time supervision started (after start-up)
+        self._since: float | None = None  # monotonic time supervision started (activation)
+        self._watch_nmt = False  # heartbeats decoded (after configuration)
+        self._operational = False  # the drives are meant to be OPERATIONAL (active)
+
+    def watch_nmt(self) -> None:
+        """Every drive is configured: a boot-up from now on means it rebooted."""
+        self._watch_nmt = True
 
     def start(self) -> None:
-        """Start supervising (after every drive is configured and started)."""
+        """Start supervising (after every drive is configured and started; again after a
+        deactivation)."""
         self._since = time.monotonic()
-        self._worker.start()
+        self._operational = True
+        if self._worker.ident is None:
+            self._worker.start()
+
+    def stop_watching_operational(self) -> None:
+        """Deactivation: the master itself sends the drives PRE-OPERATIONAL next."""
+        self._operational = False
 
     def close(self) -> None:
         self._jobs.put(None)
@@ -85,13 +100,15 @@ class Supervisor:
             nmt = data[0] & 0x7F
             axis.heartbeat_time = time.monotonic()
             previous, axis.nmt_state = axis.nmt_state, nmt
-            if self._since is None:
-                return  # start-up: the master resets and starts the drives itself
+            if not self._watch_nmt:
+                return  # configuration: the master resets and starts the drives itself
             where = f"{axis.joint_name} (node {axis.node_id})"
             if nmt == NMT_BOOT_UP:
                 self._nmt_fault(axis, f"drive rebooted: {where} sent a boot-up and lost its "
-                                      "configuration (restart drive_node)")
-            elif nmt in (NMT_STOPPED, NMT_PRE_OPERATIONAL) and previous == NMT_OPERATIONAL:
+                                      "configuration (recover drive_node: deactivate, cleanup, "
+                                      "configure, activate)")
+            elif (nmt in (NMT_STOPPED, NMT_PRE_OPERATIONAL) and previous == NMT_OPERATIONAL
+                  and self._operational):
                 self._nmt_fault(axis, f"{where} left OPERATIONAL: its heartbeat says "
                                       f"{NMT_NAMES[nmt]} (its PDOs stopped)")
         return cb
