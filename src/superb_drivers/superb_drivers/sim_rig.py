@@ -8,7 +8,9 @@ activates them before it spins (:func:`bring_up_now`), so the rig is up as befor
 
 ``sim_rig`` is a node too: it declares the simulation parameters and serves the test hook topic
 ``sim/force_lock_slip`` (sensor_msgs/JointState: ``name`` = [joint], ``position`` = [delta rad];
-moves a locked axis as if its lock slipped).
+moves a locked axis as if its lock slipped) and ``sim/power_cycle_drive`` (JointState: ``name``
+= [joint], ``position`` = [off time s]; that joint's drive loses its power, then boots with its
+power-on configuration).
 
 Composition: :func:`build_sim_rig` returns a :class:`SimRig` holding the plant, the simulated
 drives, ``components`` (extra simulated devices with ``start()``/``stop()``) and ``nodes``.
@@ -28,6 +30,7 @@ from __future__ import annotations
 import argparse
 import gc
 import os
+import signal
 import sys
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -108,7 +111,9 @@ class SimRigNode(Node):
         self.plant: Plant | None = None
         self.build_followers: list[Any] = []  # other simulated devices with set_build(build)
         self.params.on_change(self._apply_build, self._check_build)
+        self.drives: SimulatedDriveSet | None = None
         self.create_subscription(JointState, "sim/force_lock_slip", self._on_slip, 10)
+        self.create_subscription(JointState, "sim/power_cycle_drive", self._on_power_cycle, 10)
 
     def value(self, name: str) -> Any:
         return self.get_parameter(name).value
@@ -133,6 +138,21 @@ class SimRigNode(Node):
         for follower in self.build_followers:
             follower.set_build(build)
         self.get_logger().info(f"simulated rig rebuilt: {build}")
+
+    def _on_power_cycle(self, msg: JointState) -> None:
+        """Test hook: the drives of ``name`` lose their power for ``position`` s each, then boot
+        with their power-on configuration (a drive power cycle, an E-stop)."""
+        if self.drives is None or len(msg.name) != len(msg.position):
+            self.get_logger().warning("sim/power_cycle_drive: need one off time per name")
+            return
+        joints = ["actuator_1", "actuator_2"]
+        for name, off in zip(msg.name, msg.position, strict=True):
+            if name not in joints or joints.index(name) >= len(self.drives.drives):
+                self.get_logger().warning(f"sim/power_cycle_drive: unknown joint {name}")
+                continue
+            self.get_logger().warning(f"simulated power cycle of {name}'s drive: off "
+                                      f"{float(off):.2f} s")
+            self.drives.power_cycle(joints.index(name), max(0.0, float(off)))
 
     def _on_slip(self, msg: JointState) -> None:
         if self.plant is None or len(msg.name) != len(msg.position):
@@ -267,6 +287,7 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     ids = tuple(int(v) for v in control.value("drive_node_ids"))
     drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids, pumped=True).start()
     rig = SimRig(plant, drives, channel)
+    control.drives = drives
     rig.nodes.append(control)
     drive = DriveNode(
         bus_factory=lambda _i, _c, _b: make_bus("virtual", channel, rx_depth=MASTER_RX_DEPTH),
@@ -352,6 +373,9 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     parser.add_argument("--params-set", default="superb", help="model parameter set or path")
     parser.add_argument("--start-pose", default="psi_2", help="psi_1, psi_2 or 'th1,th2' deg")
     parser.add_argument("--node-ids", default="1,2", help="comma-separated node ids")
+    parser.add_argument("--power-off-time", type=float, default=0.5, metavar="S",
+                        help="SIGUSR1 power-cycles the last drive: off for S s, then it boots "
+                        "with its power-on configuration (SIGUSR2: it reboots at once)")
     ns = parser.parse_args(sys.argv[1:] if args is None else args)
     sys.setswitchinterval(5e-4)
     params = load_params(ns.params_set)
@@ -360,6 +384,9 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     ids = tuple(int(v) for v in ns.node_ids.split(","))
     drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
     bridge = BusBridge(ns.socket, make_bus("virtual", channel))
+    last = len(drives.drives) - 1
+    signal.signal(signal.SIGUSR1, lambda *_: drives.power_cycle(last, ns.power_off_time))
+    signal.signal(signal.SIGUSR2, lambda *_: drives.drives[last].reboot())
     print(f"sim_drives: nodes {list(ids)} on {ns.socket} (build {ns.build})", flush=True)
     try:
         with StopSignal() as stop:

@@ -106,6 +106,16 @@ class SimulatedDriveSet:
             d.node.nmt.stop_heartbeat()
         self.network.disconnect()
 
+    def power_cycle(self, k: int, off_time: float = 0.5) -> None:
+        """Drive ``k`` (0-based) loses its power for ``off_time`` s, then boots with its
+        power-on configuration (see :meth:`SimulatedDrive.power_off`); returns at once."""
+        drive = self.drives[k]
+        drive.power_off()
+        LOG.warning("simulated drive %d powered off for %.2f s", drive.id, off_time)
+        timer = threading.Timer(off_time, drive.power_on)
+        timer.daemon = True
+        timer.start()
+
     def add_cycle_hook(self, fn: Callable[[], None]) -> None:
         """Call ``fn()`` after every plant cycle (SYNC-driven or free-running)."""
         self._hooks.append(fn)
@@ -116,7 +126,7 @@ class SimulatedDriveSet:
             return
         cmd, target = data[0], data[1]
         for d in self.drives:
-            if target in (0, d.id):
+            if target in (0, d.id) and d.powered:
                 d.on_nmt_command(cmd)
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -159,7 +169,7 @@ class SimulatedDriveSet:
 
     def _handle_sync(self, timestamp: float) -> None:
         now = time.monotonic()
-        active = [d for d in self.drives if d.node.nmt.state == "OPERATIONAL"]
+        active = [d for d in self.drives if d.powered and d.node.nmt.state == "OPERATIONAL"]
         if not active:
             return
         period = next((d.cycle_period() for d in active if d.cycle_period() > 0), 1e-3)
@@ -179,7 +189,7 @@ class SimulatedDriveSet:
         frames: list[tuple[int, bytes]] = []
         for d in drives:
             with d.lock:
-                if send_tpdos and d.node.nmt.state == "OPERATIONAL":
+                if send_tpdos and d.powered and d.node.nmt.state == "OPERATIONAL":
                     # synchronous TPDOs sample the state at the SYNC
                     d.begin_cycle(period, new_setpoint)
                     frames.extend(d.tpdo_frames())

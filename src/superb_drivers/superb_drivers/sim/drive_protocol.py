@@ -26,6 +26,7 @@ import struct
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import canopen
 from canopen import objectdictionary
@@ -86,6 +87,8 @@ class SimulatedDrive:
         # fault injection (tests): the drive never sends its TPDOs, as one whose PDO
         # configuration silently failed while NMT, SDO and heartbeat work
         self.tpdos_muted = False
+        self.powered = True  # False between power_off and power_on: silent on the bus
+        self._network: Any = None  # the bus network while powered off
         if rated_torque_nm is not None:
             self.node.data_store.setdefault(c.RATED_TORQUE, {})[0] = struct.pack(
                 "<I", int(rated_torque_nm * 1000))
@@ -283,7 +286,7 @@ class SimulatedDrive:
 
     def begin_cycle(self, period: float, new_setpoint: bool) -> None:
         """At SYNC (new_setpoint) or a free-running cycle: latch the target for this cycle."""
-        if self.pdos.dirty:
+        if self.pdos.dirty and self.powered:  # (powered off: no network to subscribe on)
             self.pdos.parse()
         cfg = self._config()
         if new_setpoint:
@@ -299,6 +302,8 @@ class SimulatedDrive:
 
     def torque(self, t: float, dt: float) -> float:
         """Servo loop, one plant sub-step: returns the motor torque (Nm)."""
+        if not self.powered:
+            return 0.0
         cfg = self._cfg or self._config()
         state = self.state
         servo = self.servo
@@ -336,6 +341,8 @@ class SimulatedDrive:
         An expiry must be seen on two consecutive watchdog ticks: frames that are queued but not
         yet processed (this process was descheduled) get one tick to arrive.
         """
+        if not self.powered:
+            return
         hb = int(self._config()["hb_consumer"])
         hb_time = (hb & 0xFFFF) / 1000.0
         hb_late = (hb_time > 0 and self._hb_last is not None and not self._hb_lost
@@ -388,6 +395,34 @@ class SimulatedDrive:
         node: boot-up message, power-on defaults (its configuration is lost), PRE-OPERATIONAL."""
         self.node.nmt.send_command(NMT_RESET_NODE)  # canopen's slave: state 0, boot-up sent
         self.on_nmt_command(NMT_RESET_NODE)
+
+    def power_off(self) -> None:
+        """The drive loses its power (an E-stop's contactor, its supply switched off): no
+        heartbeat, no SDO or NMT answers, no TPDOs, no torque, until :meth:`power_on`."""
+        with self.lock:
+            self.powered = False
+            self.node.nmt.stop_heartbeat()
+            self._network = self.node.network
+            self.node.remove_network()
+            self.servo.ramp = None
+            self.state = State.NOT_READY_TO_SWITCH_ON
+
+    def power_on(self) -> None:
+        """Power back: the power-on configuration (the object dictionary's defaults: PDO
+        mapping, heartbeats, limits all lost), boot-up message, PRE-OPERATIONAL."""
+        with self.lock:
+            self.node.data_store.clear()
+            self._invalidate_config()
+            self._error_code = 0
+            self._fe_since, self._fe_flag = None, False
+            self.pdos.dirty = True
+            self._hb_last = None
+            self._hb_lost = False
+            self.node.associate_network(self._network)
+            self.powered = True
+            self.node.nmt.send_command(NMT_RESET_NODE)  # INITIALISING: one boot-up message
+            self.node.nmt.state = "PRE-OPERATIONAL"
+            self.state = State.SWITCH_ON_DISABLED
 
     def boot(self) -> None:
         """Power-on: boot-up message, PRE-OPERATIONAL, CiA 402 -> SWITCH_ON_DISABLED."""
