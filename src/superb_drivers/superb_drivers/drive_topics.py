@@ -61,9 +61,13 @@ class DriveTopics:
     def stop(self) -> None:
         """End the thread (a last drive/state shows the final state). Idempotent."""
         self.master.on_setpoints = None
+        if self._pub_stop.is_set():
+            return
         self._pub_stop.set()
         if self._pub_thread.is_alive() and self._pub_thread is not threading.current_thread():
             self._pub_thread.join(timeout=2.0)
+        if self.node.context.ok():
+            self._publish_state()  # subscribers see the axes disabled, not the last active state
 
     # --- publishing ------------------------------------------------------------------------------
     def _publish_loop(self) -> None:

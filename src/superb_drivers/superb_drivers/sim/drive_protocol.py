@@ -26,7 +26,6 @@ import struct
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import canopen
 from canopen import objectdictionary
@@ -88,7 +87,6 @@ class SimulatedDrive:
         # configuration silently failed while NMT, SDO and heartbeat work
         self.tpdos_muted = False
         self.powered = True  # False between power_off and power_on: silent on the bus
-        self._network: Any = None  # the bus network while powered off
         if rated_torque_nm is not None:
             self.node.data_store.setdefault(c.RATED_TORQUE, {})[0] = struct.pack(
                 "<I", int(rated_torque_nm * 1000))
@@ -402,8 +400,8 @@ class SimulatedDrive:
         with self.lock:
             self.powered = False
             self.node.nmt.stop_heartbeat()
-            self._network = self.node.network
-            self.node.remove_network()
+            net = self.node.network
+            net.unsubscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)  # SDO unanswered
             self.servo.ramp = None
             self.state = State.NOT_READY_TO_SWITCH_ON
 
@@ -418,7 +416,7 @@ class SimulatedDrive:
             self.pdos.dirty = True
             self._hb_last = None
             self._hb_lost = False
-            self.node.associate_network(self._network)
+            self.node.network.subscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
             self.powered = True
             self.node.nmt.send_command(NMT_RESET_NODE)  # INITIALISING: one boot-up message
             self.node.nmt.state = "PRE-OPERATIONAL"
