@@ -152,6 +152,7 @@ class LoadCellNode(ManagedDriver):
         # about 1 ms of executor time per message in rclpy, and the check needs no more
         self.create_subscription(DriveState, "drive/state", self._on_drive_state, 10)
         self._last_motion: tuple[float, float] | None = None  # (monotonic, max |velocity|)
+        self._reset_stream(frame_seen=False)
         self._last_tare_message = "not tared"
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
@@ -221,18 +222,19 @@ class LoadCellNode(ManagedDriver):
         with self._lock:
             self.calibration = calibration
             self.pipeline = pipeline
-            self._reset_stream()
+            self._reset_stream(frame_seen=True)
         self.get_logger().info(
             f"reading {daq.description}: {self.sample_rate:.0f} Hz, blocks of "
             f"{self.block_size}, calibration {self.calibration_file}")
         return None
 
-    def _reset_stream(self) -> None:
-        """Link and wrench state of a new configuration (under the lock)."""
+    def _reset_stream(self, frame_seen: bool) -> None:
+        """Link and wrench state of a new configuration (under the lock); ``frame_seen``: the
+        configuration saw a frame now."""
         self._wrench_acc: list[np.ndarray] = []
         self._wrench_acc_n = 0
         self._wrench_first: int | None = None
-        self._last_frame: float | None = time.monotonic()  # the frame configure saw
+        self._last_frame: float | None = time.monotonic() if frame_seen else None
         self._link_up = False
         self._link_losses = 0
         self._diag_prev = (time.monotonic(), 0, 0, 0, 0)  # t, samples, gaps, sat, rejected
