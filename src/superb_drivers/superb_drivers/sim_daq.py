@@ -11,6 +11,9 @@ Test hooks (services of the `sim_daq` node):
   sim_daq/set_moving (std_srvs/SetBool)        switch the sine motion on/off
 loadcell_node is a lifecycle node: it brings itself up (configure retried while the DAQ is
 silent, activate) unless --managed; --daq-delay S starts the DAQ S s late (late hardware).
+With --bridge SOCKET the process hosts the DAQ alone and serves its CAN FD bus on a UNIX socket
+(superb_drivers.drive.bus.BusBridge) for a loadcell_node of its own (interface:=unix
+channel:=SOCKET), as the rig's bring-up runs it.
 Standing in for the drive node, it also publishes the synthetic motion's axis velocities on
 `drive/state` (50 Hz; --no-drive-state to disable), which loadcell_node's tare uses to refuse
 while the rig moves.
@@ -99,7 +102,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         prog="sim_daq",
         description="Simulated 10 kHz load-cell DAQ (CAN FD on a python-can virtual bus) plus "
-                    "loadcell_node in one process. loadcell_node parameters go after --ros-args "
+                    "loadcell_node in one process (or, with --bridge, the DAQ alone behind a "
+                    "UNIX-socket CAN bridge). loadcell_node parameters go after --ros-args "
                     "(e.g. -p block_size:=100).")
     ap.add_argument("--channel", default="loadcell", help="virtual CAN channel name")
     ap.add_argument("--params", default="superb", help="superb_kinematics parameter set")
@@ -121,6 +125,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                     help="do not publish the synthetic motion on drive/state")
     ap.add_argument("--daq-delay", type=float, default=0.0, metavar="S",
                     help="the DAQ starts sending S s after loadcell_node (late hardware)")
+    ap.add_argument("--bridge", metavar="SOCKET", default="",
+                    help="the DAQ alone (no loadcell_node in this process): its CAN FD bus is "
+                    "served on this UNIX socket for a loadcell_node in another process "
+                    "(interface:=unix channel:=SOCKET)")
     ap.add_argument("--managed", action="store_true",
                     help="loadcell_node waits for its lifecycle transitions (change_state) "
                     "instead of bringing itself up")
@@ -148,11 +156,20 @@ def main(args: Sequence[str] | None = None) -> None:
     daq, motion = build_daq(ns)
     with NodeRunner(argv) as runner:
         runner.at_stop(daq.stop)
-        node = runner.add(LoadCellNode(daq))
-        runner.at_stop(node.stop)
+        if ns.bridge:
+            import can
+
+            from superb_drivers.drive.bus import BusBridge
+
+            bridge = BusBridge(ns.bridge, can.Bus(interface="virtual", channel=ns.channel,
+                                                  fd=True))
+            runner.at_exit(bridge.close)
+        else:
+            node = runner.add(LoadCellNode(daq))
+            runner.at_stop(node.stop)
+            if not ns.managed:
+                node.bring_up(node.retry_period)
         runner.add(SimDaqHooks(daq, motion, ns.gap_samples, not ns.no_drive_state))
-        if not ns.managed:
-            node.bring_up(node.retry_period)
         if ns.daq_delay > 0:
             timer = threading.Timer(ns.daq_delay, daq.start)
             timer.daemon = True

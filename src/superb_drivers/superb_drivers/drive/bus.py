@@ -8,8 +8,11 @@ one process (e.g. ``sim_drives`` hosting the simulated drives) with clients in o
 (e.g. ``drive_node``), so that killing a client really cuts its CAN traffic. It is a plain byte
 relay of whole CAN frames, no protocol logic, loopback only (a filesystem socket).
 
-Wire format: 16 bytes per frame, ``<IIB3x`` (arbitration id, flags, dlc) + 8 data bytes... packed
-as ``FRAME`` below.
+Wire format: 72 bytes per frame, ``FRAME`` below: arbitration id, flags (extended, remote, error,
+CAN FD, bit rate switch), data length and up to 64 data bytes; the receiver stamps each frame
+when it reads it, as a CAN adapter does (the drive master attributes TPDOs to SYNCs by these
+host times), so that CAN FD frames (the load-cell DAQ's: ``sim_daq --bridge``, the
+load-cell backend's ``interface="unix"``) cross it as well as classic ones.
 """
 
 from __future__ import annotations
@@ -30,23 +33,27 @@ from can.interfaces.virtual import VirtualBus
 
 LOG = logging.getLogger(__name__)
 
-FRAME = struct.Struct("<IBB2x8s")  # id, flags, dlc, data -> 16 bytes
-F_EXTENDED, F_REMOTE, F_ERROR = 1, 2, 4
+FRAME = struct.Struct("<IBB2x64s")  # id, flags, length, data -> 72 bytes
+F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS = 1, 2, 4, 8, 16
 
 
 def pack_frame(msg: can.Message) -> bytes:
     flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
-             | (F_ERROR if msg.is_error_frame else 0))
-    data = bytes(msg.data)[:8]
-    return FRAME.pack(msg.arbitration_id, flags, min(msg.dlc, 8), data.ljust(8, b"\0"))
+             | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
+             | (F_BRS if msg.bitrate_switch else 0))
+    data = bytes(msg.data or b"")[:64]
+    length = min(msg.dlc, 64) if msg.is_fd else min(msg.dlc, 8)
+    return FRAME.pack(msg.arbitration_id, flags, length, data.ljust(64, b"\0"))
 
 
 def unpack_frame(raw: bytes) -> can.Message:
-    arb, flags, dlc, data = FRAME.unpack(raw)
+    arb, flags, length, data = FRAME.unpack(raw)
+    fd = bool(flags & F_FD)
     return can.Message(arbitration_id=arb, is_extended_id=bool(flags & F_EXTENDED),
                        is_remote_frame=bool(flags & F_REMOTE),
-                       is_error_frame=bool(flags & F_ERROR), dlc=dlc,
-                       data=data[:dlc] if not flags & F_REMOTE else None,
+                       is_error_frame=bool(flags & F_ERROR), is_fd=fd,
+                       bitrate_switch=bool(flags & F_BRS), dlc=length,
+                       data=data[:length] if not flags & F_REMOTE else None,
                        timestamp=time.time())
 
 

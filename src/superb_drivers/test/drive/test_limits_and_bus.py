@@ -71,6 +71,18 @@ def test_bridge_relays_frames_between_processes_clients(tmp_path):
         for bus in (a, b):
             m = bus.recv(2.0)
             assert m.is_extended_id and m.arbitration_id == 0x12345
+        # a CAN FD frame (the load-cell DAQ's 64 bytes) crosses whole
+        payload = bytes(range(64))
+        local.send(can.Message(arbitration_id=0x0A0, data=payload, is_extended_id=False,
+                               is_fd=True, bitrate_switch=True, timestamp=1234.5))
+        for bus in (a, b):
+            m = bus.recv(2.0)
+            assert m.is_fd and m.bitrate_switch and bytes(m.data) == payload
+            assert m.dlc == 64
+        a.send(can.Message(arbitration_id=0x0A1, data=payload[:12], is_fd=True,
+                           is_extended_id=False, timestamp=99.25))
+        got = local.recv(2.0)
+        assert got.is_fd and bytes(got.data) == payload[:12]
     finally:
         a.shutdown()
         b.shutdown()
