@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/plans", glob("plans/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -33,6 +34,7 @@ setup(
             "campaign = superb_experiments.sequencing.run_campaign:main",
             "identify = superb_experiments.identification.cli:main",
             "export = superb_experiments.export.cli:main",
+            "bringup = superb_experiments.bringup.cli:main",
         ],
     },
 )

@@ -1,4 +1,5 @@
-# drive_node parameters for the real rig (two ETEL RTMBi140-100 on one CAN bus).
+# drive_node parameters for the real rig (two ETEL RTMBi140-100 on one CAN bus): the file the
+# rig bring-up (ros2 run superb_experiments bringup rig) and the commissioning check use.
 # Same file works in simulation: sim_rig overrides interface/channel/node_ids itself.
 drive_node:
   ros__parameters:
@@ -31,3 +32,5 @@ drive_node:
     servo_gains: [0.0]            # [0] = keep the drive's own PID gains
     auto_confirm_lock: false      # real hardware: the operator confirms the lock
     setpoint_batch: 50            # cycles per drive/setpoints burst
+    auto_recover: false           # real hardware: the operator recovers after a drive reboot
+    configure_retry_period: 2.0   # s between configure attempts while the drives are off

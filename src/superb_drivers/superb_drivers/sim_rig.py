@@ -98,6 +98,9 @@ PARAMETERS: dict[str, Param] = {
                            "nominal schedule; 0 = skip late cycles as on a real bus "
                            "(docs/drives.md, Simulated time)", (0.0, 0.19), read_only=True),
     "drive_node_ids": Param([1, 2], "node ids of the simulated drives", read_only=True),
+    "bring_up": Param(True, "configure and activate drive_node and loadcell_node at start-up; "
+                      "false: they wait for their lifecycle transitions (bringup sim sends "
+                      "them)", read_only=True),
 }
 
 
@@ -240,7 +243,8 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
                       Parameter("drive_state_timeout", value=1.0)]
     node = LoadCellNode(daq=daq, parameter_overrides=overrides)
     rig.nodes.append(node)
-    bring_up_now(node)
+    if control.value("bring_up"):
+        bring_up_now(node)
 
 
 def bring_up_now(node: Any) -> None:
@@ -304,7 +308,8 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
             *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
         ])
     rig.nodes.append(drive)
-    bring_up_now(drive)
+    if control.value("bring_up"):
+        bring_up_now(drive)
     if control.value("with_loadcells"):
         add_loadcells(rig, control)
     control.get_logger().info(

@@ -1,0 +1,78 @@
+"""The processes of the rig's graph and of the simulated one, in start order.
+
+rig: drive_node and loadcell_node (``--managed``: they wait for the bring-up's transitions),
+kinematics_node, recorder, sequencer, each with its file of :mod:`.config` (then the extra files
+given, which override it). sim: sim_rig (its drive_node and loadcell_node left unconfigured with
+``bring_up:=false``, the bring-up sends their transitions as on the rig), kinematics_node,
+recorder and a sequencer with the simulation's conveniences (locks confirmed automatically, the
+drive and load-cell watchdogs relaxed for a loaded 2-core machine), as ``make demo`` runs them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from superb_experiments.bringup.config import RIG_FILES, rig_params_file
+
+#: the sequencer's parameters in the simulation (make demo): no operator confirms the locks;
+#: the watchdogs allow the stalls of a loaded 2-core machine (docs/experiments.md)
+SIM_SEQUENCER = ("-p", "auto_confirm_locks:=true", "-p", "drive_timeout:=1.5",
+                 "-p", "loadcell_timeout:=1.5", "-p", "motion_margin:=20.0")
+
+
+@dataclass(frozen=True)
+class Proc:
+    """One process of the graph; ``lifecycle``: the lifecycle nodes it hosts (in bring-up
+    order), whose transitions the bring-up sends."""
+
+    name: str
+    package: str
+    executable: str
+    args: tuple[str, ...] = ()
+    ros_args: tuple[str, ...] = ()
+    lifecycle: tuple[str, ...] = ()
+
+
+def _files(node: str, own: Mapping[str, Path], extra: Sequence[Path]) -> tuple[str, ...]:
+    files = [own.get(node) or rig_params_file(node)] if node in RIG_FILES else []
+    files += list(extra)
+    return tuple(a for f in files for a in ("--params-file", str(f)))
+
+
+def rig_graph(bags: Path, own: Mapping[str, Path] | None = None,
+              extra: Sequence[Path] = ()) -> list[Proc]:
+    """The real rig: ``own`` replaces a node's file of :mod:`.config`; ``extra`` files go to
+    every process after it (a node picks its own section)."""
+    own = own or {}
+    bags_root = ("-p", f"bags_root:={bags}")
+    return [
+        Proc("drive_node", "superb_drivers", "drive_node", ("--managed",),
+             _files("drive_node", own, extra), ("drive_node",)),
+        Proc("loadcell_node", "superb_drivers", "loadcell_node", ("--managed",),
+             _files("loadcell_node", own, extra), ("loadcell_node",)),
+        Proc("kinematics_node", "superb_kinematics", "kinematics_node", (),
+             _files("kinematics_node", own, extra)),
+        Proc("recorder", "superb_experiments", "recorder", (),
+             (*_files("recorder", own, extra), *bags_root)),
+        Proc("sequencer", "superb_experiments", "sequencer", (),
+             (*_files("sequencer", own, extra), *bags_root)),
+    ]
+
+
+def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
+              extra: Sequence[Path] = ()) -> list[Proc]:
+    """The simulated rig: sim_rig (plant, simulated devices, drive_node and loadcell_node) and
+    the lab side with the simulation's conveniences; ``extra`` files go to every process."""
+    files = tuple(a for f in extra for a in ("--params-file", str(f)))
+    bags_root = ("-p", f"bags_root:={bags}")
+    return [
+        Proc("sim_rig", "superb_drivers", "sim_rig", (),
+             (*files, "-p", "bring_up:=false", "-p", f"build:={build}",
+              "-p", f"as_built:={as_built}"), ("drive_node", "loadcell_node")),
+        Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
+        Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
+        Proc("sequencer", "superb_experiments", "sequencer", (),
+             (*files, *bags_root, *SIM_SEQUENCER)),
+    ]
