@@ -1,0 +1,92 @@
+"""Topic-level tests of ``bringup``: the rig bring-up against the simulated devices on their
+own buses (sim_drives and sim_daq --bridge in processes of their own, started after the
+bring-up: late hardware), and the sim bring-up starting and stopping cleanly, every lifecycle
+node's state reported."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import pytest
+
+from tests.harness.lifecycle import state
+
+pytestmark = pytest.mark.topic
+
+
+def rig_overrides(tmp_path: Path, drive_sock: str, daq_sock: str) -> Path:
+    """The rig's files with the buses pointed at the simulated devices' bridges, and the
+    timeouts of sim_rig's relaxed_timeouts (a shared, loaded CPU)."""
+    path = tmp_path / "sim_buses.yaml"
+    path.write_text(f"""\
+drive_node:
+  ros__parameters:
+    interface: unix
+    channel: {drive_sock}
+    drive_heartbeat_timeout: 1.0
+    drive_consumer_timeout: 1.0
+    rpdo_deadline: 0.5
+    feedback_timeout: 0.5
+    sdo_timeout: 1.0
+    state_timeout: 5.0
+loadcell_node:
+  ros__parameters:
+    interface: unix
+    channel: {daq_sock}
+    link_timeout: 1.0
+    drive_state_timeout: 1.0
+""")
+    return path
+
+
+def test_rig_bringup_waits_for_late_devices_then_runs_and_stops_cleanly(ros_graph, tmp_path):
+    from superb_msgs.msg import DriveState, LoadCellBlock
+
+    drive_sock, daq_sock = str(tmp_path / "drives.sock"), str(tmp_path / "daq.sock")
+    up = ros_graph.start("superb_experiments", "bringup", "rig", "--params-file",
+                         str(rig_overrides(tmp_path, drive_sock, daq_sock)),
+                         "--bags", str(tmp_path / "bags"), "--retry-period", "0.5",
+                         "--log-dir", str(tmp_path / "logs"))
+    ros_graph.wait_until(lambda: up.log_text().count("waiting for its hardware") >= 2, 120.0,
+                         "the bring-up waiting for the absent devices")
+    assert "drive_node: waiting for its hardware" in up.log_text()
+    assert state(ros_graph, "drive_node") == "unconfigured"
+    ros_graph.start("superb_drivers", "sim_drives", "--socket", drive_sock)
+    ros_graph.start("superb_drivers", "sim_daq", "--bridge", daq_sock, "--no-drive-state")
+    ros_graph.wait_until(lambda: "graph up:" in up.log_text(), 120.0, "the graph up")
+    assert "graph up: drive_node active, loadcell_node active" in up.log_text()
+    states: list = []
+    blocks: list = []
+    ros_graph.node.create_subscription(DriveState, "drive/state", states.append, 10)
+    ros_graph.node.create_subscription(LoadCellBlock, "loadcell/blocks", blocks.append, 100)
+    ros_graph.wait_until(lambda: states and len(blocks) > 20, 30.0,
+                         "drive/state and load-cell blocks through the bridges")
+    assert not states[-1].armed  # nothing enabled by the bring-up
+    up.send_signal(signal.SIGINT)
+    assert up.wait(60.0) == 0, up.log_text()[-3000:]
+    log = up.log_text()
+    for name in ("drive_node", "loadcell_node"):
+        assert f"{name}: finalized" in log
+    for name in ("sequencer", "recorder", "kinematics_node", "loadcell_node", "drive_node"):
+        assert f"{name} stopped (exit 0)" in log, log[-3000:]
+
+
+def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_graph, tmp_path):
+    res = ros_graph.run("superb_experiments", "bringup", "sim", "--bags", str(tmp_path / "b"),
+                        "--log-dir", str(tmp_path / "logs"), "--",
+                        "ros2", "run", "superb_experiments", "bringup", "state", timeout=300)
+    out = res.stdout
+    assert res.returncode == 0, out + res.stderr
+    assert "graph up: drive_node active, loadcell_node active; running: kinematics_node, " \
+           "recorder, sequencer" in out
+    assert "drive_node: active\nloadcell_node: active" in out  # the command's own report
+    for name in ("drive_node", "loadcell_node"):
+        assert f"bringup: {name}: finalized" in out
+    for name in ("sequencer", "recorder", "kinematics_node", "sim_rig"):
+        assert f"{name} stopped (exit 0)" in out
+    failing = ros_graph.run("superb_experiments", "bringup", "sim", "--bags",
+                            str(tmp_path / "b"), "--log-dir", str(tmp_path / "logs2"), "--",
+                            "false", timeout=300)
+    assert failing.returncode == 1, failing.stdout  # the command's exit code
+    assert "sim_rig stopped (exit 0)" in failing.stdout
