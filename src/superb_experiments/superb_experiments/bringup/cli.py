@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -202,12 +203,13 @@ class BringUp:
         proc = subprocess.Popen(command)
         while proc.poll() is None:
             if self.stopped():
-                proc.send_signal(2)  # SIGINT: the command stops its way
+                proc.send_signal(signal.SIGINT)  # the command stops its own way
                 try:
-                    return proc.wait(30.0)
+                    proc.wait(30.0)
                 except subprocess.TimeoutExpired:
                     proc.kill()
-                    return proc.wait()
+                    proc.wait()
+                return 130
             if self.dead():
                 self.report_dead()
             self.wait(0.5)
