@@ -117,6 +117,9 @@ class Supervisor:
         with self.state.lock:
             if not axis.nmt_fault:
                 axis.nmt_fault = reason
+            later = bool(self.state.safety_message) and not self.state.armed
+        if later:  # (a boot-up after the lost heartbeat of a power cut): worth a warning too
+            LOG.warning("%s", reason)
         self.safety_stop(reason, quick_stop=True)
 
     # --- fresh feedback (any thread) -------------------------------------------------------------
