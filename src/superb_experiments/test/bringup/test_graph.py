@@ -1,0 +1,43 @@
+"""bringup.graph: which processes the rig and the simulated graph have, with which files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from superb_experiments.bringup.config import rig_params_file
+from superb_experiments.bringup.graph import SIM_SEQUENCER, rig_graph, sim_graph
+
+
+def files_of(ros_args: tuple[str, ...]) -> list[str]:
+    return [ros_args[k + 1] for k, a in enumerate(ros_args) if a == "--params-file"]
+
+
+def test_rig_graph_runs_the_driver_nodes_managed_each_node_with_its_file(tmp_path: Path) -> None:
+    graph = rig_graph(tmp_path / "bags")
+    assert [p.name for p in graph] == ["drive_node", "loadcell_node", "kinematics_node",
+                                       "recorder", "sequencer"]
+    by_name = {p.name: p for p in graph}
+    for name in ("drive_node", "loadcell_node"):
+        assert by_name[name].args == ("--managed",) and by_name[name].lifecycle == (name,)
+    for p in graph:
+        assert files_of(p.ros_args) == [str(rig_params_file(p.name))]
+    for name in ("recorder", "sequencer"):
+        assert f"bags_root:={tmp_path / 'bags'}" in by_name[name].ros_args
+    assert "auto_confirm_locks:=true" not in by_name["sequencer"].ros_args  # the operator's
+
+
+def test_rig_graph_own_file_replaces_and_extra_files_follow(tmp_path: Path) -> None:
+    own, extra = tmp_path / "mine.yaml", tmp_path / "lab.yaml"
+    graph = {p.name: p for p in rig_graph(tmp_path, {"drive_node": own}, [extra])}
+    assert files_of(graph["drive_node"].ros_args) == [str(own), str(extra)]
+    assert files_of(graph["recorder"].ros_args) == [str(rig_params_file("recorder")),
+                                                    str(extra)]
+
+
+def test_sim_graph_hands_the_driver_nodes_of_sim_rig_to_the_bring_up(tmp_path: Path) -> None:
+    graph = sim_graph(tmp_path, "unbalanced", "nominal")
+    assert [p.name for p in graph] == ["sim_rig", "kinematics_node", "recorder", "sequencer"]
+    rig = graph[0]
+    assert rig.lifecycle == ("drive_node", "loadcell_node")
+    assert {"bring_up:=false", "build:=unbalanced", "as_built:=nominal"} <= set(rig.ros_args)
+    assert set(SIM_SEQUENCER) <= set(graph[-1].ros_args)
