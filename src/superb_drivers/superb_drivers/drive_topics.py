@@ -125,7 +125,7 @@ class DriveTopics:
     def _publish_setpoints(self) -> None:
         names = list(self.master.config.joint_names)
         sent = 0
-        while self._setpoints and sent < self._setpoints.maxlen:
+        while self._setpoints and sent < SETPOINT_QUEUE:
             stamp, pos, tq = self._setpoints.popleft()
             msg = JointState()
             sec = int(stamp)

@@ -305,6 +305,7 @@ def run_tool(ns: argparse.Namespace) -> int:
         ok = client.state() == "inactive" and client.change("activate")
         say(f"{name}: {client.state()}" + ("" if ok else " (not recovered)"))
         return 0 if ok else 1
+    return 130  # a second Ctrl-C: the runner ended the block
 
 
 def main(argv: list[str] | None = None) -> int:
