@@ -161,3 +161,26 @@ def test_a_drive_rebooted_mid_profile_stops_the_run_and_is_recoverable(ros_graph
         assert transition(ros_graph, "drive_node", label), label
     result = run_small_profile(ros_graph, c)
     assert result.success, result.message
+
+
+def test_sim_rig_hosts_the_lifecycle_nodes_and_a_power_cycled_drive_is_recovered(ros_graph):
+    """The composed drive_node of sim_rig: the same lifecycle services; sim/power_cycle_drive."""
+    from sensor_msgs.msg import JointState
+
+    ros_graph.start("superb_drivers", "sim_rig", ros_args=["-p", "with_loadcells:=false"])
+    wait_for_state(ros_graph, "drive_node", "active", 60.0)  # sim_rig brought it up
+    c = Client(ros_graph, setpoints=False)
+    ros_graph.wait_until(lambda: c.states, 20.0, "drive/state")
+    pub = ros_graph.node.create_publisher(JointState, "sim/power_cycle_drive", 10)
+    ros_graph.wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "the sim hook")
+    pub.publish(JointState(name=["actuator_2"], position=[0.5]))
+    ros_graph.wait_until(lambda: any(not a.heartbeat_ok or a.fault for a in c.states[-1].axes),
+                         20.0, "the lost drive in drive/state")
+    assert not c.send_command(1).success
+    for label in ("deactivate", "cleanup"):
+        assert transition(ros_graph, "drive_node", label), label
+    ros_graph.wait_until(lambda: transition(ros_graph, "drive_node", "configure"), 30.0,
+                         "configured once the drive is back")
+    assert transition(ros_graph, "drive_node", "activate")
+    result = run_small_profile(ros_graph, c)
+    assert result.success, result.message
