@@ -247,12 +247,18 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
         bring_up_now(node)
 
 
+BRING_UP_ATTEMPTS = 3  # configure attempts of a composed node (a loaded machine's first frames)
+
+
 def bring_up_now(node: Any) -> None:
-    """Configure and activate a lifecycle driver node of the rig before spinning (its simulated
-    devices are already up); RuntimeError when it does not come up."""
-    for label in ("configure", "activate"):
-        if not node.transition(label):
-            raise RuntimeError(f"{node.get_name()}: {label} failed (see its log)")
+    """Configure (up to BRING_UP_ATTEMPTS attempts) and activate a lifecycle driver node of the
+    rig before spinning (its simulated devices are already up); RuntimeError when it does not
+    come up."""
+    if not any(node.transition("configure") for _ in range(BRING_UP_ATTEMPTS)):
+        raise RuntimeError(f"{node.get_name()}: configure failed {BRING_UP_ATTEMPTS} times "
+                           "(see its log)")
+    if not node.transition("activate"):
+        raise RuntimeError(f"{node.get_name()}: activate failed (see its log)")
 
 
 def build_sim_rig(control: SimRigNode) -> SimRig:
