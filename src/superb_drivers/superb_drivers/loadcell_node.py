@@ -16,95 +16,35 @@ import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import can
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from superb_common import NodeParameters, NodeRunner, Param, ParameterError
+from superb_common import NodeParameters, NodeRunner, ParameterError
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
-from superb_drivers.loadcell.frames import DEFAULT_ARBITRATION_ID
 from superb_drivers.loadcell.pipeline import Block, LoadCellPipeline
+from superb_drivers.loadcell_diagnostics import LinkView, daq_status
+from superb_drivers.loadcell_parameters import (
+    PARAMETERS,
+    check_parameters,
+    default_calibration_file,
+)
 from superb_drivers.managed import ManagedDriver
 from superb_msgs.msg import DriveState, LoadCellBlock
 from superb_msgs.srv import Tare
 
+# (the parameter table lives in loadcell_parameters; re-exported here)
+__all__ = ["PARAMETERS", "LoadCellNode", "check_parameters", "default_calibration_file", "main"]
+
 BLOCK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
-
-
-def default_calibration_file() -> str:
-    """config/loadcells.yaml of the installed package (source tree as a fallback)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        path = Path(get_package_share_directory("superb_drivers")) / "config" / "loadcells.yaml"
-        if path.is_file():
-            return str(path)
-    except (ImportError, LookupError, ValueError):
-        pass
-    return str(Path(__file__).resolve().parents[1] / "config" / "loadcells.yaml")
-
-
-#: read-only: the DAQ link, its sample layout, the calibration and the tare history (fixed when the
-#: pipeline is built); the others are applied at run time (docs/loadcells.md)
-PARAMETERS: dict[str, Param] = {
-    "interface": Param("socketcan", "python-can interface of the DAQ link (socketcan, pcan, "
-                       "kvaser, virtual, ...)", read_only=True),
-    "channel": Param("can0", "python-can channel of the DAQ link", read_only=True),
-    "fd": Param(True, "open the bus in CAN FD mode (required: 64-byte frames)", read_only=True),
-    "bitrate": Param(0, "nominal (arbitration) bit rate, bit/s; 0 = interface default",
-                     (0, 8_000_000), read_only=True),
-    "data_bitrate": Param(0, "CAN FD data-phase bit rate, bit/s; 0 = default",
-                          (0, 16_000_000), read_only=True),
-    "arbitration_id": Param(DEFAULT_ARBITRATION_ID, "11-bit CAN id of the DAQ's sample frames",
-                            (0, 0x7FF), read_only=True),
-    "sample_rate": Param(10000.0, "nominal DAQ sample rate, Hz", (1.0, 100000.0),
-                         read_only=True),
-    "block_size": Param(100, "samples per published block", (1, 10000), read_only=True),
-    "calibration_file": Param("", "YAML calibration file (sensitivity, offset, range, position "
-                              "per cell); empty = config/loadcells.yaml of the package",
-                              read_only=True),
-    "wrench_decimation": Param(100, "samples averaged per loadcell/wrench message",
-                               (1, 100000)),
-    "poll_period": Param(0.02, "how often received frames are processed, s", (0.001, 0.1)),
-    "link_timeout": Param(0.25, "no valid frame for this long = DAQ link down, s",
-                          (0.01, 10.0)),
-    "diagnostics_rate": Param(1.0, "diagnostics publish rate, Hz", (0.1, 10.0)),
-    "tare_duration": Param(0.5, "default tare averaging window, s (at most tare_history)",
-                           (0.001, 5.0)),
-    "tare_history": Param(5.0, "history kept for tare (max window), s", (0.1, 60.0),
-                          read_only=True),
-    "tare_max_std": Param(0.3, "tare refused if a cell's std over the window exceeds this, N",
-                          (0.0, 50.0)),
-    "tare_max_peak_to_peak": Param(2.5, "tare refused if a cell's peak-to-peak over the window "
-                                   "exceeds this, N", (0.0, 100.0)),
-    "motion_velocity_threshold": Param(0.01, "tare refused while any drive/state axis velocity "
-                                       "exceeds this, rad/s", (0.0, 100.0)),
-    "drive_state_timeout": Param(0.5, "tare refused when the newest drive/state is older than "
-                                 "this (or none came): the motion check cannot see the rig, s",
-                                 (0.01, 60.0)),
-    "configure_timeout": Param(1.0, "s configure waits for the DAQ's first valid frame "
-                               "before it fails (DAQ off or not connected)", (0.05, 30.0)),
-    "configure_retry_period": Param(2.0, "s between two configure attempts while the DAQ is "
-                                    "absent (the node's own bring-up)", (0.1, 60.0)),
-    "frame_id": Param("loadcell_link", "frame of the blocks and the wrench", read_only=True),
-}
-
-
-def check_parameters(values: Mapping[str, Any], _changed: Any = ()) -> str | None:
-    """The checks a range cannot express (start-up and every run-time change)."""
-    if values["tare_duration"] > values["tare_history"]:
-        return (f"tare_duration ({values['tare_duration']:g} s) must not exceed tare_history "
-                f"({values['tare_history']:g} s): the window is taken from that history")
-    return None
 
 
 def _stamp(t: float) -> Time:
@@ -428,66 +368,9 @@ class LoadCellNode(ManagedDriver):
         pipeline, daq = self.pipeline, self.daq
         if pipeline is None or daq is None:
             return
-        st = pipeline.stats
-        cs = pipeline.counter.stats
-        now = time.monotonic()
-        rejected = sum(st.rejected.values())
-        t0, s0, g0, sat0, rej0 = self._diag_prev
-        dt = max(now - t0, 1e-9)
-        rate = (st.samples - s0) / dt
-        self._diag_prev = (now, st.samples, cs.gaps, st.saturated_samples, rejected)
-        err = daq.error
-        level, summary = DiagnosticStatus.OK, "streaming"
-        problems = []
-        if cs.gaps > g0:
-            problems.append(f"{cs.gaps - g0} counter gap(s)")
-        if rejected > rej0:
-            problems.append(f"{rejected - rej0} malformed frame(s) dropped")
-        if st.saturated_samples > sat0:
-            problems.append(f"{st.saturated_samples - sat0} saturated sample(s)")
-        if st.status_flags:
-            problems.append("DAQ status flags " + ", ".join(sorted(st.status_flags)))
-        if problems:
-            level, summary = DiagnosticStatus.WARN, "; ".join(problems)
-        if err is not None:
-            level, summary = DiagnosticStatus.ERROR, err
-        elif not self._link_up:
-            level = DiagnosticStatus.ERROR
-            summary = ("DAQ not answering" if self._last_frame is not None
-                       else "no frames from the DAQ yet")
-        age = "never" if self._last_frame is None else f"{now - self._last_frame:.3f}"
-        motion = self._last_motion
-        drive_age = "never" if motion is None else f"{now - motion[0]:.3f}"
-        values = {
-            "link": "up" if self._link_up else "down",
-            "daq": daq.description,
-            "last_frame_age_s": age,
-            "link_losses": str(self._link_losses),
-            "sample_rate_hz": f"{rate:.1f}",
-            "frames": str(st.frames),
-            "samples": str(st.samples),
-            "blocks": str(st.blocks),
-            "gaps": str(cs.gaps),
-            "missing_samples": str(cs.missing_samples),
-            "stale_frames": str(cs.stale_frames),
-            "counter_resyncs": str(cs.resyncs),
-            "malformed_frames": str(rejected),
-            "malformed_by_reason": ", ".join(f"{k}={v}" for k, v in sorted(st.rejected.items())),
-            "foreign_frames": str(st.foreign_frames),
-            "saturated_samples": str(st.saturated_samples),
-            "daq_status_flags": ", ".join(f"{k}={v}" for k, v in sorted(st.status_flags.items())),
-            "tared": str(pipeline.tare.tared).lower(),
-            "tare_offsets_n": ", ".join(f"{v:+.4f}" for v in pipeline.tare.offsets),
-            "tare_last": self._last_tare_message,
-            "drive_state_age_s": drive_age,
-            "clock_drift_ppm": f"{pipeline.clock.drift_ppm():.2f}",
-            "clock_steps": str(pipeline.clock.steps),
-        }
-        overflow = getattr(daq, "overflowed_frames", 0)
-        values["rx_queue_overflows"] = str(overflow)
-        status = DiagnosticStatus(level=level, name="loadcell_node: daq", message=summary,
-                                  hardware_id=daq.description,
-                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        link = LinkView(self._link_up, self._last_frame, self._link_losses, self._last_motion,
+                        self._last_tare_message)
+        status, self._diag_prev = daq_status(pipeline, daq, link, self._diag_prev)
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
