@@ -2,9 +2,15 @@
 
 Hosts the plant, the simulated CiA 402 drives, the production ``drive_node`` against them, and -
 when their modules exist - the simulated load-cell DAQ and the production ``loadcell_node``, all
-on one executor. ``sim_rig`` is a node too: it declares the simulation parameters and serves the
-test hook topic ``sim/force_lock_slip`` (sensor_msgs/JointState: ``name`` = [joint], ``position``
-= [delta rad]; moves a locked axis as if its lock slipped).
+on one executor. drive_node and loadcell_node are lifecycle nodes: sim_rig configures and
+activates them before it spins (:func:`bring_up_now`), so the rig is up as before; their
+``change_state``/``get_state`` services are served as in a process of their own.
+
+``sim_rig`` is a node too: it declares the simulation parameters and serves the test hook topic
+``sim/force_lock_slip`` (sensor_msgs/JointState: ``name`` = [joint], ``position`` = [delta rad];
+moves a locked axis as if its lock slipped) and ``sim/power_cycle_drive`` (JointState: ``name``
+= [joint], ``position`` = [off time s]; that joint's drive loses its power, then boots with its
+power-on configuration).
 
 Composition: :func:`build_sim_rig` returns a :class:`SimRig` holding the plant, the simulated
 drives, ``components`` (extra simulated devices with ``start()``/``stop()``) and ``nodes``.
@@ -24,6 +30,7 @@ from __future__ import annotations
 import argparse
 import gc
 import os
+import signal
 import sys
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -91,6 +98,9 @@ PARAMETERS: dict[str, Param] = {
                            "nominal schedule; 0 = skip late cycles as on a real bus "
                            "(docs/drives.md, Simulated time)", (0.0, 0.19), read_only=True),
     "drive_node_ids": Param([1, 2], "node ids of the simulated drives", read_only=True),
+    "bring_up": Param(True, "configure and activate drive_node and loadcell_node at start-up; "
+                      "false: they wait for their lifecycle transitions (bringup sim sends "
+                      "them)", read_only=True),
 }
 
 
@@ -104,7 +114,9 @@ class SimRigNode(Node):
         self.plant: Plant | None = None
         self.build_followers: list[Any] = []  # other simulated devices with set_build(build)
         self.params.on_change(self._apply_build, self._check_build)
+        self.drives: SimulatedDriveSet | None = None
         self.create_subscription(JointState, "sim/force_lock_slip", self._on_slip, 10)
+        self.create_subscription(JointState, "sim/power_cycle_drive", self._on_power_cycle, 10)
 
     def value(self, name: str) -> Any:
         return self.get_parameter(name).value
@@ -129,6 +141,21 @@ class SimRigNode(Node):
         for follower in self.build_followers:
             follower.set_build(build)
         self.get_logger().info(f"simulated rig rebuilt: {build}")
+
+    def _on_power_cycle(self, msg: JointState) -> None:
+        """Test hook: the drives of ``name`` lose their power for ``position`` s each, then boot
+        with their power-on configuration (a drive power cycle, an E-stop)."""
+        if self.drives is None or len(msg.name) != len(msg.position):
+            self.get_logger().warning("sim/power_cycle_drive: need one off time per name")
+            return
+        joints = ["actuator_1", "actuator_2"]
+        for name, off in zip(msg.name, msg.position, strict=True):
+            if name not in joints or joints.index(name) >= len(self.drives.drives):
+                self.get_logger().warning(f"sim/power_cycle_drive: unknown joint {name}")
+                continue
+            self.get_logger().warning(f"simulated power cycle of {name}'s drive: off "
+                                      f"{float(off):.2f} s")
+            self.drives.power_cycle(joints.index(name), max(0.0, float(off)))
 
     def _on_slip(self, msg: JointState) -> None:
         if self.plant is None or len(msg.name) != len(msg.position):
@@ -214,7 +241,24 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
         # defaults 0.25 s and 0.5 s stay in loadcell_node)
         overrides += [Parameter("link_timeout", value=1.0),
                       Parameter("drive_state_timeout", value=1.0)]
-    rig.nodes.append(LoadCellNode(daq=daq, parameter_overrides=overrides))
+    node = LoadCellNode(daq=daq, parameter_overrides=overrides)
+    rig.nodes.append(node)
+    if control.value("bring_up"):
+        bring_up_now(node)
+
+
+BRING_UP_ATTEMPTS = 3  # configure attempts of a composed node (a loaded machine's first frames)
+
+
+def bring_up_now(node: Any) -> None:
+    """Configure (up to BRING_UP_ATTEMPTS attempts) and activate a lifecycle driver node of the
+    rig before spinning (its simulated devices are already up); RuntimeError when it does not
+    come up."""
+    if not any(node.transition("configure") for _ in range(BRING_UP_ATTEMPTS)):
+        raise RuntimeError(f"{node.get_name()}: configure failed {BRING_UP_ATTEMPTS} times "
+                           "(see its log)")
+    if not node.transition("activate"):
+        raise RuntimeError(f"{node.get_name()}: activate failed (see its log)")
 
 
 def build_sim_rig(control: SimRigNode) -> SimRig:
@@ -253,6 +297,7 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     ids = tuple(int(v) for v in control.value("drive_node_ids"))
     drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids, pumped=True).start()
     rig = SimRig(plant, drives, channel)
+    control.drives = drives
     rig.nodes.append(control)
     drive = DriveNode(
         bus_factory=lambda _i, _c, _b: make_bus("virtual", channel, rx_depth=MASTER_RX_DEPTH),
@@ -269,6 +314,8 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
             *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
         ])
     rig.nodes.append(drive)
+    if control.value("bring_up"):
+        bring_up_now(drive)
     if control.value("with_loadcells"):
         add_loadcells(rig, control)
     control.get_logger().info(
@@ -337,6 +384,9 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     parser.add_argument("--params-set", default="superb", help="model parameter set or path")
     parser.add_argument("--start-pose", default="psi_2", help="psi_1, psi_2 or 'th1,th2' deg")
     parser.add_argument("--node-ids", default="1,2", help="comma-separated node ids")
+    parser.add_argument("--power-off-time", type=float, default=0.5, metavar="S",
+                        help="SIGUSR1 power-cycles the last drive: off for S s, then it boots "
+                        "with its power-on configuration (SIGUSR2: it reboots at once)")
     ns = parser.parse_args(sys.argv[1:] if args is None else args)
     sys.setswitchinterval(5e-4)
     params = load_params(ns.params_set)
@@ -345,6 +395,9 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     ids = tuple(int(v) for v in ns.node_ids.split(","))
     drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
     bridge = BusBridge(ns.socket, make_bus("virtual", channel))
+    last = len(drives.drives) - 1
+    signal.signal(signal.SIGUSR1, lambda *_: drives.power_cycle(last, ns.power_off_time))
+    signal.signal(signal.SIGUSR2, lambda *_: drives.drives[last].reboot())
     print(f"sim_drives: nodes {list(ids)} on {ns.socket} (build {ns.build})", flush=True)
     try:
         with StopSignal() as stop:
