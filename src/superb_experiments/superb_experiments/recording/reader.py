@@ -15,6 +15,10 @@ Stable API (the analysis builds on it)::
         for conn, t_ns, raw in run.messages(topics=["loadcell/blocks"]): ...
         for t_ns, msg in run.read("loadcell/blocks"): ...   # deserialized, in time order
 
+A run is either segments or, after a clean stop, one merged file ``<run_id>.mcap``
+(``merge.py``); ``metadata.yaml`` lists a complete set at every instant, and ``open_run`` reads
+it again if it was replaced while the bag was being opened.
+
 ``open_run`` raises ``BagError`` (message names the bag and what is wrong) for a missing path, a
 folder that is not a bag, an incomplete bag (no ``metadata.yaml``: crashed recording; the message
 gives the recovery command), truncated or corrupt files, and missing or empty required topics.
@@ -212,6 +216,14 @@ class RunReader(AnyReader):
         return False
 
 
+def _metadata_identity(bag: Path) -> tuple[int, int] | None:
+    try:
+        st = (bag / "metadata.yaml").stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns
+
+
 def open_run(path: str | os.PathLike[str], *, required_topics: Sequence[str] = ()) -> RunReader:
     """Open and check the run bag at ``path``; every problem is a ``BagError`` naming the bag.
 
@@ -221,13 +233,18 @@ def open_run(path: str | os.PathLike[str], *, required_topics: Sequence[str] = (
     problem = _bag_problem(bag)
     if problem:
         raise BagError(f"{bag}: {problem}")
-    try:
-        reader = RunReader(bag)
-        reader.open()
-    except BagError:
-        raise
-    except Exception as exc:
-        raise BagError(f"{bag}: cannot open bag (truncated or corrupt?): {exc}") from exc
+    for attempt in range(3):
+        before = _metadata_identity(bag)
+        try:
+            reader = RunReader(bag)
+            reader.open()
+            break
+        except BagError:
+            raise
+        except Exception as exc:
+            if attempt < 2 and _metadata_identity(bag) != before:
+                continue  # metadata.yaml replaced meanwhile (a merge committing): read it again
+            raise BagError(f"{bag}: cannot open bag (truncated or corrupt?): {exc}") from exc
     try:
         if required_topics:
             topics = reader.topics

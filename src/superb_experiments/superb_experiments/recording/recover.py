@@ -5,7 +5,9 @@ usually readable as is; this command makes it whole and honest: it checks every 
 rebuilds ``metadata.yaml`` from the segments that read, reports (and with ``--delete-partial``
 removes) the incomplete segment that was open at the crash, appends a final
 ``experiment/metadata`` message whose stop reason says the run crashed and was recovered, and
-updates ``run.yaml`` the same way. Uses rosbags only (runs without ROS). Idempotent.
+updates ``run.yaml`` the same way. A merge interrupted by the crash is settled first
+(``merge.settle_merge``: undone before its commit point, finished after it). Uses rosbags only
+(runs without ROS). Idempotent.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import Reader, Writer
 from ruamel.yaml import YAML
 
+from superb_experiments.recording.merge import is_merged_name, settle_merge
 from superb_experiments.recording.reader import run_typestore
 from superb_experiments.recording.writer import (
     BAG_VERSION,
@@ -51,10 +54,13 @@ class Recovery:
     topics: dict[str, int] = field(default_factory=dict)
     last_message_ns: int = 0
     stop_reason: str = ""
+    merge: list[str] = field(default_factory=list)
 
 
 def _segments(run_dir: Path) -> list[Path]:
-    found = [(segment_index(run_dir, p.name), p) for p in run_dir.iterdir() if p.is_file()]
+    """The run's bag files: its merged file (index -1) and segments, in order."""
+    found = [(-1 if is_merged_name(run_dir, p.name) else segment_index(run_dir, p.name), p)
+             for p in run_dir.iterdir() if p.is_file()]
     return [p for i, p in sorted((i, p) for i, p in found if i is not None)]
 
 
@@ -64,6 +70,7 @@ def recover(run_dir: Path, delete_partial: bool = False) -> Recovery:
     if not run_dir.is_dir():
         raise FileNotFoundError(f"{run_dir}: not a folder")
     result = Recovery(str(run_dir))
+    result.merge = settle_merge(run_dir)  # an interrupted merge: undone or finished first
     infos: list[SegmentInfo] = []
     topics: dict[str, list[Any]] = {}  # name -> [type, qos, digest, count]
     last_meta: bytes | None = None
@@ -194,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {topic}: {count}")
         for d in result.dropped:
             print(f"  dropped {d['file']} ({d['bytes']} bytes): {d['why']}")
+        for note in result.merge:
+            print(f"  {note}")
         print(f"  stop reason: {result.stop_reason}")
     return 0 if result.kept else 1
 

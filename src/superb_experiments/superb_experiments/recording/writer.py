@@ -47,6 +47,19 @@ from ruamel.yaml import YAML
 BAG_VERSION: Literal[9] = 9
 PARTIAL_DIR = ".partial"
 STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
+#: Bag compression: ``zstd`` compresses every mcap chunk (rosbags' storage-side compression, as
+#: rosbag2's mcap plugin does it); the files stay mcap, metadata.yaml's compression fields empty.
+COMPRESSIONS = {"none": CompressionMode.NONE, "zstd": CompressionMode.STORAGE}
+
+
+def check_compression(storage: str, compression: str) -> str | None:
+    """Why ``compression`` cannot be used with ``storage``, or None if it can."""
+    if compression not in COMPRESSIONS:
+        return f"unknown compression {compression!r}; use one of {sorted(COMPRESSIONS)}"
+    if compression != "none" and storage != "mcap":
+        return (f"compression {compression} is per-chunk mcap compression; storage {storage} "
+                "has none (use storage mcap)")
+    return None
 
 
 class RecordingError(Exception):
@@ -179,11 +192,11 @@ def bag_metadata(
 class _SegmentFile:
     """One segment being written: a rosbags storage plugin writing one .mcap/.db3 file."""
 
-    def __init__(self, directory: Path, plugin: StoragePlugin, topics: dict[str, TopicSpec]
-                 ) -> None:
+    def __init__(self, directory: Path, plugin: StoragePlugin, topics: dict[str, TopicSpec],
+                 compression: CompressionMode = CompressionMode.NONE) -> None:
         directory.mkdir(parents=True)
         self.directory = directory
-        self.storage = Writer.STORAGE_PLUGINS[plugin](directory, CompressionMode.NONE)
+        self.storage = Writer.STORAGE_PLUGINS[plugin](directory, compression)
         self.conns: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
         self.msgtypes: set[str] = set()
@@ -245,6 +258,7 @@ class SegmentedBagWriter:
         typestore: Typestore,
         *,
         storage: str = "mcap",
+        compression: str = "none",
         segment_duration: float = 0.5,
         fsync: bool = True,
         custom_data: dict[str, str] | None = None,
@@ -252,12 +266,16 @@ class SegmentedBagWriter:
     ) -> None:
         if storage not in STORAGES:
             raise RecordingError(f"unknown storage {storage!r}; use one of {sorted(STORAGES)}")
+        problem = check_compression(storage, compression)
+        if problem:
+            raise RecordingError(problem)
         if segment_duration <= 0:
             raise RecordingError(f"segment_duration must be > 0 s, got {segment_duration}")
         self.run_dir = Path(run_dir)
         self.typestore = typestore
         self.storage = storage
         self.plugin, self.suffix = STORAGES[storage]
+        self.compression = compression
         self.segment_duration = segment_duration
         self.fsync = fsync
         self.custom_data = dict(custom_data or {})
@@ -379,7 +397,7 @@ class SegmentedBagWriter:
         self._next_index += 1
         self._seg_stem = segment_name(self.run_dir, index, "")
         self._seg = _SegmentFile(self.run_dir / PARTIAL_DIR / self._seg_stem, self.plugin,
-                                 self.topics)
+                                 self.topics, COMPRESSIONS[self.compression])
         self._seg_opened_at = self.clock()
 
     def close_segment(self, update_metadata: bool = True) -> SegmentInfo | None:
