@@ -28,6 +28,7 @@ setup(
             "recorder = superb_experiments.recording.node:main",
             "replay = superb_experiments.replay.player:main",
             "recover_bag = superb_experiments.recording.recover:main",
+            "merge_bag = superb_experiments.recording.merge:main",
             "sequencer = superb_experiments.sequencing.node:main",
             "run_experiment = superb_experiments.sequencing.run_experiment:main",
             "campaign = superb_experiments.sequencing.run_campaign:main",

@@ -109,6 +109,35 @@ def run_yaml(run_dir: Path) -> dict[str, Any]:
     return YAML(typ="safe").load(path.read_text()) if path.is_file() else {}
 
 
+def start_recorder(ros_graph: Any, bags: Path, *params: str, args: tuple[str, ...] = (),
+                   merge: bool = False) -> Any:
+    """Start the real ``recorder`` on ``bags`` (``params``: more ``-p name:=value`` ros args).
+
+    ``merge`` is ``merge_at_stop``: off unless a test is about the merged file, so that the
+    others check the segments the recorder wrote without racing the background merge.
+    """
+    return ros_graph.start(
+        "superb_experiments", "recorder", *args,
+        ros_args=["-p", f"bags_root:={bags}", "-p", f"merge_at_stop:={str(merge).lower()}",
+                  *params],
+    )
+
+
+def merge_state(run_dir: Path) -> str:
+    """``merge.state`` of the run's run.yaml (``pending``, ``done``, ``failed``), or ``""``."""
+    try:
+        return str((run_yaml(run_dir).get("merge") or {}).get("state", ""))
+    except Exception:  # being replaced right now: try again at the next poll
+        return ""
+
+
+def wait_merged(ros_graph: Any, run_dir: Path, timeout: float = 30.0) -> None:
+    """Wait until the recorder's background merge of ``run_dir`` has finished, and succeeded."""
+    ros_graph.wait_until(lambda: merge_state(run_dir) in ("done", "failed"), timeout,
+                         f"the merge of {run_dir.name}")
+    assert merge_state(run_dir) == "done", run_yaml(run_dir).get("merge")
+
+
 def recorder_clients(node: Any) -> tuple[Any, Any]:
     from superb_msgs.srv import StartRecording, StopRecording
 
@@ -156,3 +185,36 @@ def values_equal(a: Any, b: Any, path: str = "msg") -> str | None:
                 return diff
         return None
     return None if a == b else f"{path}: {a!r} != {b!r}"
+
+
+def rerecord(src_run: Path, dst_root: Path, *, compression: str, merge: bool,
+             segment_s: float = 0.5) -> Path:
+    """``src_run`` written again as the recorder writes a run: segments of ``segment_s`` of
+    receive time through ``SegmentedBagWriter`` with ``compression``, its run.yaml beside, then
+    merged into one file when ``merge``. Returns ``dst_root/<campaign>/<run_id>``."""
+    from superb_experiments.recording.merge import merge_run
+    from superb_experiments.recording.reader import open_run, run_typestore
+    from superb_experiments.recording.writer import SegmentedBagWriter, dump_yaml
+
+    src_run = Path(src_run)
+    dst = Path(dst_root) / src_run.parent.name / src_run.name
+    now = [0.0]
+    writer = SegmentedBagWriter(dst, run_typestore(), compression=compression,
+                                segment_duration=segment_s, fsync=False, clock=lambda: now[0])
+    writer.open()
+    with open_run(src_run) as run:
+        for conn in run.connections:
+            ext = conn.ext
+            writer.add_topic(conn.topic, conn.msgtype, getattr(ext, "offered_qos_profiles", []))
+        for conn, t_ns, raw in run.messages():
+            now[0] = t_ns * 1e-9
+            writer.write(conn.topic, t_ns, raw)
+        doc = dict(run.run_metadata)
+    writer.close()
+    assert len(writer.segments) > 1
+    doc.update(segments=[s.name for s in writer.segments], compression=compression,
+               recorder={**(doc.get("recorder") or {}), "compression": compression})
+    (dst / "run.yaml").write_text(dump_yaml(doc))
+    if merge:
+        merge_run(dst, fsync=False)
+    return dst

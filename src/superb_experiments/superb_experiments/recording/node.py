@@ -55,6 +55,8 @@ from superb_experiments.recording.drain import (
     header_stamp_ns,
     message_has_header,
 )
+from superb_experiments.recording.merge import is_fault, merged_name
+from superb_experiments.recording.merge_jobs import BackgroundMerges
 from superb_experiments.recording.msgtypes import (
     KNOWN_TYPES,
     import_msg_type,
@@ -70,9 +72,11 @@ from superb_experiments.recording.provenance import (
 from superb_experiments.recording.reader import custom_types
 from superb_experiments.recording.services import RecorderServices
 from superb_experiments.recording.writer import (
+    COMPRESSIONS,
     RecordingError,
     RunExistsError,
     SegmentedBagWriter,
+    check_compression,
     dump_yaml,
     write_text_atomic,
 )
@@ -126,6 +130,10 @@ def parameter_table(root: Path) -> dict[str, Param]:
                            "next run)"),
         "storage": Param("mcap", "rosbag2 storage of the segments (from the next run)",
                          choices=("mcap", "sqlite3")),
+        "compression": Param("none", "zstd: compress every mcap chunk (storage mcap only; from "
+                             "the next run)", choices=tuple(COMPRESSIONS)),
+        "merge_at_stop": Param(True, "after a clean stop, merge the run's segments into one "
+                               "verified <run_id>.mcap in the background (from the next stop)"),
         "segment_duration": Param(0.5, "s, length of a segment file = worst-case data lost on "
                                   "SIGKILL", (0.05, 60.0), read_only=True),
         "min_free_mb": Param(500.0, "MB; refuse to start below this free space, stop with "
@@ -181,6 +189,8 @@ class Recorder(Node):
         seg = float(self.get_parameter("segment_duration").value)
         self.create_timer(min(0.25, seg / 2), self._rotate)
         self.create_timer(1.0, self._check_disk)
+        self.merges = BackgroundMerges(self.get_logger().info, self.get_logger().warn)
+        self.create_timer(0.5, self.merges.poll)
         period = float(self.get_parameter("progress_period").value)
         if period > 0:
             self.create_timer(period, self._progress)
@@ -198,6 +208,9 @@ class Recorder(Node):
         refused here."""
         if not str(values["bags_root"]).strip():
             return "bags_root must name a folder"
+        problem = check_compression(str(values["storage"]), str(values["compression"]))
+        if problem:
+            return problem
         for topic in values["stop_drain_exclude"]:
             if not str(topic).strip():
                 return "stop_drain_exclude: empty topic name"
@@ -334,6 +347,7 @@ class Recorder(Node):
         writer = SegmentedBagWriter(
             run_dir, self.typestore,
             storage=str(self.get_parameter("storage").value),
+            compression=str(self.get_parameter("compression").value),
             segment_duration=float(self.get_parameter("segment_duration").value),
             fsync=bool(self.get_parameter("fsync").value),
             custom_data={"campaign": campaign, "run_id": run_dir.name},
@@ -393,15 +407,21 @@ class Recorder(Node):
                 ok, message = False, f"error closing the bag: {exc}; "
                 rec.writer.abort()
         count = rec.writer.committed_count
+        merge = ok and not is_fault(reason) and bool(self.get_parameter("merge_at_stop").value)
         try:
-            self._write_run_yaml(rec, stopped=True)
+            self._write_run_yaml(rec, stopped=True, merge_pending=merge)
         except OSError as exc:
-            ok, message = False, message + f"cannot write run.yaml: {exc}; "
+            ok, merge, message = False, False, message + f"cannot write run.yaml: {exc}; "
         self.last_stop = {"stop_reason": reason, "bag_path": str(rec.run_dir), "messages": count}
         # last: whoever hears of the stop (the sequencer) finds bag, run.yaml and last_stop final
         self.meta_pub.publish(rec.metadata)
         message += (f"stopped ({reason}): {count} messages, {rec.writer.byte_count / 1e6:.1f} MB "
                     f"in {len(rec.writer.segments)} segments at {rec.run_dir}")
+        if merge:  # after the answer's facts are final: the child rewrites the bag's files
+            self.merges.submit(rec.run_dir, fsync=rec.writer.fsync,
+                               min_free_mb=float(self.get_parameter("min_free_mb").value))
+            message += (f"; merging into {merged_name(rec.run_dir, rec.writer.suffix)} in the "
+                        f"background")
         if rec.drain_report is not None:
             d = rec.drain_report
             message += f"; drained {d['duration_s']:.3f} s"
@@ -508,9 +528,9 @@ class Recorder(Node):
     def _metadata_doc(self, rec: Recording, stopped: bool = False) -> dict:
         params = {
             name: self.get_parameter(name).value
-            for name in ("topics", "bags_root", "storage", "segment_duration", "min_free_mb",
-                         "queue_depth", "fsync", "on_exists", "stop_drain_timeout",
-                         "stop_drain_exclude")
+            for name in ("topics", "bags_root", "storage", "compression", "merge_at_stop",
+                         "segment_duration", "min_free_mb", "queue_depth", "fsync", "on_exists",
+                         "stop_drain_timeout", "stop_drain_exclude")
         }
         params["topics"] = list(params["topics"])
         params["stop_drain_exclude"] = list(params["stop_drain_exclude"])
@@ -543,10 +563,14 @@ class Recorder(Node):
         rec.writer.add_topic(topic, "superb_msgs/msg/RunMetadata", [to_bag_qos(METADATA_QOS)])
         rec.writer.write(topic, self._now_ns(), serialize_message(rec.metadata))
 
-    def _write_run_yaml(self, rec: Recording, stopped: bool = False) -> None:
+    def _write_run_yaml(self, rec: Recording, stopped: bool = False,
+                        merge_pending: bool = False) -> None:
         doc = self._metadata_doc(rec, stopped)
         doc["segments"] = [s.name for s in rec.writer.segments]
         doc["storage"] = rec.writer.storage
+        doc["compression"] = rec.writer.compression
+        if merge_pending:
+            doc["merge"] = {"state": "pending"}
         write_text_atomic(rec.run_dir / "run.yaml", dump_yaml(doc))
 
     # --- timers ------------------------------------------------------------------------------
@@ -597,6 +621,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("--metadata-yaml", default="", help="YAML text stored as run metadata")
     parser.add_argument("--bags-root", help="override the bags_root parameter")
     parser.add_argument("--storage", choices=["mcap", "sqlite3"], help="override storage")
+    parser.add_argument("--compression", choices=sorted(COMPRESSIONS),
+                        help="override compression (zstd: mcap chunks)")
     parser.add_argument("--topics", nargs="+", help="override the topics parameter")
     args = parser.parse_args(list(argv))
     if bool(args.campaign) != bool(args.run):
@@ -614,6 +640,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides += ["-p", f"bags_root:={args.bags_root}"]
     if args.storage:
         overrides += ["-p", f"storage:={args.storage}"]
+    if args.compression:
+        overrides += ["-p", f"compression:={args.compression}"]
     if args.topics:
         overrides += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
     ros_argv = argv + (["--ros-args", *overrides] if overrides else [])
@@ -625,6 +653,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"recorder: refused to start: {exc}", file=sys.stderr)
             return 2
         services = RecorderServices(node, runner.executor.create_task)
+        # (at_stop runs last-registered first: the merges queued by the stop below run to the
+        # end unless a second signal comes)
+        runner.at_stop(lambda: node.merges.finish(lambda: len(runner.stop.names) < 2))
         runner.at_stop(services.close)
         # (at_stop runs last-registered first: an open bag is closed before the services go)
         runner.at_stop(lambda: node.recording is not None and node.stop(

@@ -14,6 +14,8 @@ from superb_experiments.analysis.report import markdown, to_json, write_csv
 from superb_experiments.analysis.run import AnalysisOptions, analyze_run
 from superb_experiments.analysis.synthetic_bags import SyntheticRunSpec, write_run
 
+from tests.harness.recorder_topics import rerecord
+
 SCALE = 0.08  # the "balanced" plant makes 8 % of the unbalanced reactions: 92 % reduction
 LP = AnalysisOptions(lowpass_hz=50.0)
 
@@ -50,6 +52,23 @@ def test_run_figures_match_the_plant(campaign: dict) -> None:
     assert hi == pytest.approx(tr.motion_end_s, abs=0.03)
     # the cell offsets (y, x-, x+) = (0.3, -0.2, 0.1) N are tared away
     assert r.tare_n == pytest.approx((-0.1, 0.3, -0.3 * 0.13), abs=0.005)
+
+
+@pytest.mark.parametrize("merge", [False, True], ids=["compressed_segments", "merged"])
+def test_compressed_and_merged_runs_analyse_the_same(campaign: dict, tmp_path: Path,
+                                                     merge: bool,
+                                                     capsys: pytest.CaptureFixture) -> None:
+    src = campaign["truths"]["u1"].path
+    copy = rerecord(src, tmp_path, compression="zstd", merge=merge)
+    def same(doc: dict) -> dict:  # everything but where the bag is
+        return {k: v for k, v in doc.items() if k != "path"}
+
+    assert same(analyze_run(copy, LP).summary()) == same(analyze_run(src, LP).summary())
+    docs = []
+    for path in (src, copy):  # the command line too
+        assert analyze_main([str(path), "--lowpass-hz", "50", "--json"]) == 0
+        docs.append([same(r) for r in json.loads(capsys.readouterr().out)["runs"]])
+    assert docs[0] == docs[1] and docs[0]
 
 
 def test_campaign_reductions(campaign: dict) -> None:

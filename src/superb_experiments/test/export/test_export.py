@@ -16,6 +16,8 @@ from superb_experiments.export import ExportOptions, export_campaign, export_run
 from superb_experiments.export.cli import main as export_main
 from superb_experiments.recording.reader import open_run
 
+from tests.harness.recorder_topics import rerecord
+
 
 def _bag(run: Path, topic: str) -> list[tuple[int, Any]]:
     with open_run(run) as r:
@@ -110,6 +112,18 @@ def test_csv_tables_equal_the_bag(run: Path, tmp_path: Path) -> None:
     js = pd.read_csv(res.files["joint_states"])
     bag_js = [m for _t, m in _bag(run, "joint_states")]
     np.testing.assert_array_equal(js["position_actuator_1_rad"], [m.position[0] for m in bag_js])
+
+
+@pytest.mark.parametrize("merge", [False, True], ids=["compressed_segments", "merged"])
+def test_compressed_and_merged_runs_export_the_same_tables(run: Path, tmp_path: Path,
+                                                           merge: bool) -> None:
+    copy = rerecord(run, tmp_path / "bags", compression="zstd", merge=merge)
+    assert len(list(copy.glob("*.mcap"))) == 1 if merge else len(list(copy.glob("*.mcap"))) > 1
+    want = export_run(run, tmp_path / "want", ExportOptions(row_group=4000))
+    got = export_run(copy, tmp_path / "got", ExportOptions(row_group=4000))
+    assert got.rows == want.rows and set(got.files) == set(want.files)
+    for name, path in want.files.items():
+        pd.testing.assert_frame_equal(pd.read_parquet(got.files[name]), pd.read_parquet(path))
 
 
 def test_campaign_runs_table_and_a_broken_run(tmp_path: Path) -> None:

@@ -14,8 +14,10 @@ from tests.harness.recorder_topics import (
     committed,
     recorder_clients,
     run_yaml,
+    start_recorder,
     start_req,
     stop_req,
+    wait_merged,
     wait_recorder_subscribed,
 )
 
@@ -32,15 +34,8 @@ def test_topic_entries_parse() -> None:
         parse_topic_entry("foo:String")
 
 
-def start_recorder(ros_graph, bags: Path, *params: str):
-    return ros_graph.start(
-        "superb_experiments", "recorder",
-        ros_args=["-p", f"bags_root:={bags}", "-p", "progress_period:=1.0", *params],
-    )
-
-
 def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path) -> None:
-    rec = start_recorder(ros_graph, tmp_bags)
+    rec = start_recorder(ros_graph, tmp_bags, "-p", "progress_period:=1.0", merge=True)
     node = ros_graph.node
     rig = FakeRig(node)
     start, stop = recorder_clients(node)
@@ -58,6 +53,10 @@ def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path
     res = ros_graph.call(stop, stop_req("completed"))
     assert res.success, res.message
     assert res.messages_written >= sent * 3
+    assert "merging into run1.mcap in the background" in res.message
+    wait_merged(ros_graph, run_dir)  # a clean stop: one verified file replaces the segments
+    assert sorted(p.name for p in run_dir.iterdir()) == ["metadata.yaml", "run.yaml",
+                                                         "run1.mcap"]
 
     with open_run(run_dir, required_topics=[BLOCKS, "/joint_states", "/drive/state",
                                             "/experiment/metadata", "/diagnostics"]) as run:
@@ -88,6 +87,8 @@ def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path
     assert meta["message_counts"][BLOCKS] == sent
     assert meta["run"] == {"plan": {"dof": 1, "build": "balanced"}}
     assert meta["software_version"] and "git_commit" in meta
+    assert meta["segments"] == ["run1.mcap"] and meta["merge"]["segments"] >= 5
+    assert meta["merge"]["messages"] == res.messages_written
     assert not (run_dir / ".partial").exists()
     assert "loadcell/blocks" in rec.log_text()  # progress lines name the topics
 
@@ -112,7 +113,7 @@ def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
 
     from superb_msgs.msg import RunMetadata
 
-    start_recorder(ros_graph, tmp_bags, "-p", "min_free_mb:=1.0")
+    start_recorder(ros_graph, tmp_bags, "-p", "min_free_mb:=1.0", merge=True)
     node = ros_graph.node
     announced: list[RunMetadata] = []
     node.create_subscription(RunMetadata, "experiment/metadata", announced.append, METADATA_QOS)
@@ -143,6 +144,8 @@ def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
         metas = [m for _, m in run.read("experiment/metadata")]
     assert blocks == [100 * i for i in range(len(blocks))] and len(blocks) >= 50
     assert metas[-1].stop_reason.startswith("disk full")
+    assert "merge" not in run_yaml(run_dir)  # a fault: the run keeps its segments
+    assert len(list(run_dir.glob("early_*.mcap"))) >= 2
     # and a new run is refused before it starts, creating nothing
     res = ros_graph.call(start, start_req("camp", "refused"))
     assert not res.success and "min_free_mb" in res.message
@@ -170,6 +173,8 @@ def test_run_time_parameters_take_effect_at_the_next_run_read_only_ones_are_refu
         assert not refused.successful and why in refused.reason, (name, refused.reason)
     assert set_parameter(ros_graph, "recorder", "on_exists", "rename").successful
     assert set_parameter(ros_graph, "recorder", "storage", "sqlite3").successful
+    refused = set_parameter(ros_graph, "recorder", "compression", "zstd")  # mcap chunks only
+    assert not refused.successful and "storage mcap" in refused.reason, refused.reason
     res = ros_graph.call(start, start_req("camp", "r"))
     assert res.success, res.message
     assert Path(res.bag_path) == tmp_bags / "camp" / "r_2"
@@ -190,8 +195,9 @@ def test_cli_mode_records_for_a_duration_and_renames_on_request(ros_graph, tmp_b
     assert result.returncode == 0, result.stdout + result.stderr
     run_dir = tmp_bags / "cli" / "r_2"
     assert "exists: recording as r_2" in result.stdout + result.stderr
-    assert sorted(p.suffix for p in run_dir.glob("r_2_*")) and all(
-        p.suffix == ".db3" for p in run_dir.glob("r_2_*"))
+    # merged (sqlite3 too) before the command returned, the segments gone
+    assert sorted(p.name for p in run_dir.iterdir()) == ["metadata.yaml", "r_2.db3", "run.yaml"]
+    assert run_yaml(run_dir)["merge"]["state"] == "done"
     with open_run(run_dir, required_topics=["experiment/metadata"]) as run:
         metas = [m for _, m in run.read("experiment/metadata")]
     assert metas[-1].stop_reason == "completed: duration elapsed"
@@ -221,3 +227,5 @@ def test_signal_closes_the_bag_cleanly(ros_graph, tmp_bags: Path, sig: str) -> N
     assert metas[-1].stop_reason == f"interrupted: {sig}"
     assert blocks == list(range(blocks[0], blocks[0] + 100 * len(blocks), 100))
     assert len(blocks) >= 30 and not (run_dir / ".partial").exists()
+    # an interrupted recording stopped cleanly: merged before the recorder exited
+    assert [p.name for p in run_dir.glob("*.mcap")] == [f"{sig}.mcap"]

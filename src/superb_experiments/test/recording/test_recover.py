@@ -16,6 +16,7 @@ from tests.harness.recorder_topics import (
     committed,
     recorder_clients,
     run_yaml,
+    start_recorder,
     start_req,
     wait_recorder_subscribed,
 )
@@ -25,8 +26,7 @@ BLOCKS = "/loadcell/blocks"
 
 @pytest.mark.topic
 def test_sigkill_mid_run_keeps_data_up_to_one_second_before(ros_graph, tmp_bags: Path) -> None:
-    rec = ros_graph.start("superb_experiments", "recorder",
-                          ros_args=["-p", f"bags_root:={tmp_bags}", "-p", "segment_duration:=0.5"])
+    rec = start_recorder(ros_graph, tmp_bags, "-p", "segment_duration:=0.5")
     node = ros_graph.node
     rig = FakeRig(node)
     start, _ = recorder_clients(node)
