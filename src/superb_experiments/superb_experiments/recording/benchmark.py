@@ -1,12 +1,17 @@
-"""Measure the recorder: CPU at the full rig rate, and data lost at SIGKILL.
+"""Measure the recorder: CPU at the full rig rate, bag sizes and merge, data lost at SIGKILL.
 
     source scripts/env.sh
-    python -m superb_experiments.recording.benchmark cpu [--seconds 10]
+    python -m superb_experiments.recording.benchmark cpu [--seconds 10] [--compression none zstd]
     python -m superb_experiments.recording.benchmark sigkill [--kills 8]
 
 Starts a real ``recorder`` process (``ros2 run``) on a private ROS domain, publishes the rig's
 topics from this process (100 load-cell blocks/s of 100 samples, joint_states and
-end_effector_state at 250 Hz, wrench 100 Hz, drive/state 20 Hz) and prints one JSON line.
+end_effector_state at 250 Hz, wrench 100 Hz, drive/state 20 Hz) and prints JSON. The load-cell
+blocks carry noisy signals (a pool of 5 s of them, longer than a segment and an mcap chunk), so
+that compression figures are not those of constant data. ``cpu`` records one run per
+``--compression`` value, each with a fresh recorder, and reports per value the recorder's CPU,
+the blocks published, recorded and their gaps, the bytes of the segments and of the merged file
+and the merge's duration.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import argparse
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -31,6 +37,7 @@ from ruamel.yaml import YAML
 from sensor_msgs.msg import JointState
 
 from superb_common import NodeRunner, spin_until
+from superb_experiments.recording.provenance import checkout_root
 from superb_experiments.recording.reader import open_run
 from superb_experiments.recording.recover import recover
 from superb_msgs.msg import DriveState, EndEffectorState, LoadCellBlock
@@ -64,12 +71,8 @@ class Rig(Node):
         self.start = self.create_client(StartRecording, "recorder/start")
         self.stop = self.create_client(StopRecording, "recorder/stop")
         n = 100
-        self.block = LoadCellBlock(sample_rate=1e4, sample_count=n)
-        self.block.raw_counts = np.arange(3 * n, dtype=np.int32)
-        self.block.cell_forces = np.ones(3 * n, np.float32)
-        for name in ("fx", "fy", "mz"):
-            setattr(self.block, name, np.ones(n, np.float32))
-        self.block.saturation = np.zeros(n, np.uint8)
+        self.pool = noisy_blocks(500, n)
+        self.block = self.pool[0]
         self.joints = JointState(name=["actuator_1", "actuator_2"], position=[0.0, 0.0],
                                  velocity=[0.0, 0.0], effort=[0.0, 0.0])
         self.on = False
@@ -86,6 +89,7 @@ class Rig(Node):
         self.pj.publish(self.joints)
         self.pe.publish(EndEffectorState())
         if k % 5 in (0, 2):  # 100 Hz
+            self.block = self.pool[self.blocks % len(self.pool)]
             self.block.first_sample_index = self.blocks * 100
             self.pb.publish(self.block)
             self.blocks += 1
@@ -104,10 +108,39 @@ class Rig(Node):
         return future.result()
 
 
-def start_recorder(bags: Path) -> subprocess.Popen:
+def scratch() -> Path:
+    """A fresh folder for the bags, in the checkout's ignored log/ (nothing outside the repo)."""
+    root = checkout_root() / "log" / "recording_benchmark"
+    root.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(dir=root))
+
+
+def noisy_blocks(count: int, n: int) -> list[LoadCellBlock]:
+    """``count`` load-cell blocks of ``n`` samples: three 24-bit cells carrying a slow force
+    signal plus a few counts of noise, and the forces derived from them."""
+    rng = np.random.default_rng(7)
+    blocks = []
+    for i in range(count):
+        t = (i * n + np.arange(n)) / 1e4
+        signal_counts = 2e5 * np.sin(2 * np.pi * 3.0 * t)[:, None] * np.array([1.0, -0.5, 0.5])
+        raw = (4_000_000 + signal_counts + rng.normal(0, 30, (n, 3))).astype(np.int32)
+        forces = ((raw - 4_000_000) * 2.5e-5).astype(np.float32)
+        block = LoadCellBlock(sample_rate=1e4, sample_count=n, tared=True)
+        block.raw_counts = raw.ravel()
+        block.cell_forces = forces.ravel()
+        block.fx = (forces[:, 1] + forces[:, 2]).astype(np.float32)
+        block.fy = forces[:, 0].copy()
+        block.mz = (0.13 * (forces[:, 2] - forces[:, 1])).astype(np.float32)
+        block.saturation = np.zeros(n, np.uint8)
+        blocks.append(block)
+    return blocks
+
+
+def start_recorder(bags: Path, compression: str = "none") -> subprocess.Popen:
     return subprocess.Popen(
         ["ros2", "run", "superb_experiments", "recorder", "--ros-args", "-p",
-         f"bags_root:={bags}", "-p", "progress_period:=0.0"],
+         f"bags_root:={bags}", "-p", "progress_period:=0.0", "-p",
+         f"compression:={compression}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )
 
@@ -117,14 +150,24 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def bench_cpu(rig: Rig, seconds: float) -> dict[str, Any]:
-    bags = Path(tempfile.mkdtemp()) / "bags"
-    rec = start_recorder(bags)
+def merge_report(run_dir: Path) -> dict[str, Any]:
+    try:
+        merge = YAML(typ="safe").load((run_dir / "run.yaml").read_text()).get("merge") or {}
+    except Exception:
+        return {}
+    return merge if merge.get("state") in ("done", "failed") else {}
+
+
+def bench_cpu(rig: Rig, seconds: float, compression: str) -> dict[str, Any]:
+    bags = scratch() / "bags"
+    rec = start_recorder(bags, compression)
+    rig.blocks = 0
     try:
         rig.spin_until(lambda: rig.pb.get_subscription_count() > 0, 30)
         res = rig.call(rig.start, StartRecording.Request(campaign="bench", run_id="cpu"))
         assert res.success, res.message
         rig.on = True
+        t_on = time.monotonic()
         rig.spin_until(lambda: False, 1.0)  # warm-up
         c0, w0, b0 = cpu_seconds(rec.pid), time.monotonic(), rig.blocks
         rig.spin_until(lambda: False, seconds)
@@ -133,23 +176,30 @@ def bench_cpu(rig: Rig, seconds: float) -> dict[str, Any]:
         run_dir = bags / "bench" / "cpu"
         complete = rig.spin_until(lambda: committed(run_dir, BLOCKS) >= rig.blocks, 20)
         res = rig.call(rig.stop, StopRecording.Request(reason="completed"))
+        rig.spin_until(lambda: bool(merge_report(run_dir)), 120)
+        merge = merge_report(run_dir)
         with open_run(run_dir) as run:
             idx = [m.first_sample_index for _, m in run.read("loadcell/blocks")]
         gaps = int(np.count_nonzero(np.diff(idx) != 100))
         return {"recorder_cpu_cores": round((c1 - c0) / (w1 - w0), 3),
                 "blocks_per_s": round((b1 - b0) / (w1 - w0), 1),
                 "messages_written": res.messages_written, "blocks_published": rig.blocks,
-                "blocks_recorded": len(idx), "block_gaps": gaps, "all_committed": complete}
+                "blocks_recorded": len(idx), "block_gaps": gaps, "all_committed": complete,
+                "published_s": round(w1 - t_on, 1),
+                "segment_bytes": merge.get("bytes_before"), "segments": merge.get("segments"),
+                "merged_bytes": merge.get("bytes_after"), "merge_s": merge.get("seconds"),
+                "merge_state": merge.get("state", "not finished")}
     finally:
         rec.send_signal(signal.SIGINT)
-        rec.wait(20)
+        rec.wait(60)
+        shutil.rmtree(bags.parent, ignore_errors=True)
 
 
 def bench_sigkill(rig: Rig, kills: int) -> dict[str, Any]:
     rng = random.Random(1)
     losses = []
     for k in range(kills):
-        bags = Path(tempfile.mkdtemp()) / "bags"
+        bags = scratch() / "bags"
         rec = start_recorder(bags)
         rig.spin_until(lambda: rig.start.service_is_ready()
                        and rig.pb.get_subscription_count() > 0, 30)
@@ -168,6 +218,7 @@ def bench_sigkill(rig: Rig, kills: int) -> dict[str, Any]:
         with open_run(run_dir) as run:
             kept = sum(1 for _ in run.messages(topics=["loadcell/blocks"]))
         losses.append((sent - kept) / 100)
+        shutil.rmtree(bags.parent, ignore_errors=True)
         # the killed recorder's service lingers in discovery until its lease expires
         rig.spin_until(lambda: not rig.start.service_is_ready(), 60)
     return {"kills": kills, "max_loss_s": max(losses), "mean_loss_s": round(
@@ -179,14 +230,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("what", choices=["cpu", "sigkill"])
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--kills", type=int, default=8)
+    parser.add_argument("--compression", nargs="+", choices=["none", "zstd"],
+                        default=["none", "zstd"], help="cpu: one run per value")
+    parser.add_argument("--json", action="store_true", help="print JSON (the only output)")
     parser.add_argument("--domain", type=int, default=177)
     args = parser.parse_args(argv)
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     with NodeRunner(executor="single") as runner:
         rig = runner.add(Rig())
         rig.executor_ = runner.executor
-        out = bench_cpu(rig, args.seconds) if args.what == "cpu" else bench_sigkill(rig, args.kills)
-        print(json.dumps(out))
+        if args.what == "cpu":
+            out: dict[str, Any] = {c: bench_cpu(rig, args.seconds, c) for c in args.compression}
+        else:
+            out = bench_sigkill(rig, args.kills)
+        print(json.dumps(out, indent=1 if not args.json else None))
     return 0
 
 
