@@ -8,7 +8,10 @@ folder as ``<run>_NNNNN.mcap`` (or ``.db3``); then the bag's ``metadata.yaml``, 
 complete segment as one rosbag2 bag (several ``relative_file_paths``), is atomically replaced. So
 at any instant the run folder is a readable bag holding everything but the open segment: a SIGKILL
 loses at most one segment (plus what was still queued in the middleware). ``recover_bag`` rebuilds
-``metadata.yaml`` from the segment files and marks the run as crashed. See docs/recording.md.
+``metadata.yaml`` from the segment files and marks the run as crashed. With ``compression="zstd"``
+every mcap chunk is zstd-compressed by rosbags' storage plugin (storage-side compression, as
+rosbag2's mcap storage does it); a clean stop may then merge the segments into one file
+(``merge.py``). See docs/recording.md.
 
 Speed: the segment files are written through rosbags' storage plugins (``Writer.STORAGE_PLUGINS``,
 the storage protocol rosbags' ``Writer`` itself uses) rather than a ``Writer`` per segment, because
