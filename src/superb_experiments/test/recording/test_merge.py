@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from rosbags.rosbag2.storage_mcap import McapWriter
+from ruamel.yaml import YAML
 from superb_experiments.recording.merge import MERGE_DIR, MergeError, main, merge_run
 from superb_experiments.recording.reader import open_run, run_typestore
 from superb_experiments.recording.recover import recover
@@ -78,6 +79,11 @@ def chunk_compressions(path: Path) -> set[str]:
     return {c.compression for c in summary.chunk_indexes}
 
 
+def bag_info(run_dir: Path) -> dict:
+    return YAML(typ="safe").load((run_dir / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"]
+
+
 def bag_files(run_dir: Path) -> list[str]:
     return sorted(p.name for p in run_dir.iterdir() if p.suffix in (".mcap", ".db3"))
 
@@ -91,8 +97,17 @@ def test_merge_replaces_the_segments_by_one_verified_file(tmp_path: Path, compre
     assert all(chunk_compressions(run_dir / s) == {"zstd" if compression == "zstd" else ""}
                for s in segments)
     before = contents(run_dir)
+    info_before = bag_info(run_dir)
     result = merge_run(run_dir, fsync=False)
     assert result.state == "done" and result.segments == len(segments)
+    info = bag_info(run_dir)  # rosbag2's metadata.yaml: one file, the same counts and times
+    assert info["relative_file_paths"] == ["r1.mcap"] and len(info["files"]) == 1
+    for key in ("starting_time", "duration", "message_count", "topics_with_message_count",
+                "storage_identifier", "version"):
+        assert info[key] == info_before[key], key
+    assert info["files"][0]["message_count"] == info["message_count"] == 3 * N_BLOCKS
+    assert info["files"][0]["starting_time"] == info["starting_time"]
+    assert info["files"][0]["duration"] == info["duration"]
     assert result.messages == 3 * N_BLOCKS and result.compression == compression
     assert bag_files(run_dir) == ["r1.mcap"] and not (run_dir / MERGE_DIR).exists()
     assert chunk_compressions(run_dir / "r1.mcap") == {"zstd" if compression == "zstd" else ""}
