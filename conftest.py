@@ -78,17 +78,5 @@ def pytest_configure(config: pytest.Config) -> None:
         "markers", "sim_e2e: whole experiments on the simulated rig (sim_rig + recorder + "
         "sequencer + kinematics_node); select or deselect with -m")
     config.addinivalue_line(
-        "markers", "two_hosts: the rig and the lab on two network namespaces (tests/lab); run "
-        "only with SUPERB_TWO_HOSTS=1 (docs/lab-network.md says why)")
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The two-host tests are not yet reliable enough for every run (docs/lab-network.md: a
-    short partition still aborts the run); they run when SUPERB_TWO_HOSTS=1."""
-    if os.environ.get("SUPERB_TWO_HOSTS") == "1":
-        return
-    skip = pytest.mark.skip(reason="two-host test: set SUPERB_TWO_HOSTS=1 to run it "
-                            "(not yet reliable, docs/lab-network.md)")
-    for item in items:
-        if "two_hosts" in item.keywords:
-            item.add_marker(skip)
+        "markers", "two_hosts: the rig and the lab on two network namespaces (tests/lab; "
+        "skipped, saying why, where namespaces cannot be made; docs/lab-network.md)")

@@ -44,6 +44,12 @@ from tests.harness.sim_graph import SEQ_SLACK, require_executables, start_sim_gr
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e, pytest.mark.two_hosts]
 
 ROOT = Path(__file__).resolve().parents[2]
+#: the writers' heartbeat every 100 ms (docs/lab-network.md): a short outage is repaired within
+#: ~0.1 s of the link returning instead of at the next 3 s heartbeat
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_lab.xml")
+#: what the sequencer says when the link is gone (its two watchdogs expire together; the first
+#: checked names the reason)
+LINK_LOST = re.compile(r"aborted: (drive_node lost|load cells silent)")
 REQUIRED = ("/loadcell/blocks", "/joint_states", "/drive/state", "/end_effector_state",
             "/experiment/metadata")
 #: the sequencer's drive/state watchdog in this graph (sim_graph.SEQ_SLACK)
@@ -135,13 +141,15 @@ def cdr_stamp(data: bytes) -> float:
 def check_gap_free(lab: Lab, bag: Path, expect_reason: str) -> dict[str, Any]:
     """The bag holds every load-cell block (contiguous sample indices, no DAQ gap) and every
     joint_states message the rig host saw published while it recorded; returns figures."""
-    from superb_experiments.bagio import open_run
+    from superb_experiments.recording.reader import open_run
 
     with open_run(bag, required_topics=REQUIRED) as reader:
         meta = reader.run_metadata
-        blocks = [m for _t, m in reader.read("/loadcell/blocks")]
+        block_rx = [(t, m) for t, m in reader.read("/loadcell/blocks")]
+        blocks = [m for _t, m in block_rx]
         js = [stamp(m) for _t, m in reader.read("/joint_states")]
-        lost_sync = [int(m.lost_sync_cycles) for _t, m in reader.read("/drive/state")]
+        drive_rx = [(t, m) for t, m in reader.read("/drive/state")]
+        lost_sync = [int(m.lost_sync_cycles) for _t, m in drive_rx]
     assert meta["stop_reason"] == expect_reason
     assert sum(int(b.gap_before) for b in blocks) == 0
     for a, b in itertools.pairwise(blocks):  # contiguous: no block lost on the way either
@@ -156,7 +164,15 @@ def check_gap_free(lab: Lab, bag: Path, expect_reason: str) -> dict[str, Any]:
                          f"first at {missing[0]:.3f}")
     return {"blocks": len(blocks), "joint_states": len(js),
             "max_joint_state_step_s": round(max(b - a for a, b in itertools.pairwise(js)), 3),
-            "rig_lost_sync_cycles": max(lost_sync) - min(lost_sync)}
+            "rig_lost_sync_cycles": max(lost_sync) - min(lost_sync),
+            # the longest the lab host received nothing (the sequencer's watchdogs: 1.5 s)
+            "lab_silence_drive_state_s": longest_silence(drive_rx),
+            "lab_silence_blocks_s": longest_silence(block_rx)}
+
+
+def longest_silence(received: list[tuple[int, Any]]) -> float:
+    """The longest gap between two receptions (bag receive times, ns) of a recorded topic."""
+    return round(max(b - a for (a, _), (b, _) in itertools.pairwise(received)) * 1e-9, 3)
 
 
 def stamp(msg: Any) -> float:
@@ -181,13 +197,17 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
     domain = allocate_domain_id()
     env = graph_environment(domain, log_dir)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
     graph = RosGraph(domain_id=domain, log_dir=log_dir, env=env)
-    saved_range = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    saved = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                            "FASTRTPS_DEFAULT_PROFILES_FILE")}
     lab: Lab | None = None
     try:
         start_sim_graph(graph, bags, rig_prefix=hosts.rig.prefix(),
                         lab_prefix=hosts.lab.prefix())
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # read when the node is made
+        # read when the node is made
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
         with hosts.rig.entered():
             from rclpy.node import Node
             from rclpy.qos import QoSProfile
@@ -218,10 +238,11 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
                            "the lab host's sequencer (experiment/status) seen from the rig")
             yield lab
     finally:
-        if saved_range is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved_range
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
         try:
             hosts.heal()
             hosts.clear_shaping()
@@ -326,12 +347,12 @@ def test_partition_longer_than_the_watchdogs_aborts(case: Lab) -> None:
     code, out = case.finish(proc)
     # the lab side: aborted with the reason, the bag closed with it
     assert code == 1, out
-    assert "aborted: drive_node lost" in out, out
-    from superb_experiments.bagio import open_run
+    assert LINK_LOST.search(out), out
+    from superb_experiments.recording.reader import open_run
 
     with open_run(bag_of(out)) as reader:
         reason = reader.run_metadata["stop_reason"]
-    assert reason.startswith("aborted: drive_node lost"), reason
+    assert LINK_LOST.match(reason), reason
     # the rig side alone: it went on with the profile it was given (no stop of its own, no
     # fault), up to its end or until the lab's stop reached it after the link came back
     assert len(during) >= 5, "too few drive/state on the rig host during the partition"
