@@ -13,7 +13,7 @@ from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
-from superb_experiments.recording.merge import load_yaml
+from superb_experiments.recording.merge import load_yaml, record_failure
 
 
 class BackgroundMerges:
@@ -43,19 +43,35 @@ class BackgroundMerges:
             if proc.poll() is None:
                 return
             self.current = None
-            merge = load_yaml(run_dir / "run.yaml").get("merge") or {}
+            try:
+                merge = load_yaml(run_dir / "run.yaml").get("merge") or {}
+            except Exception as exc:  # the run folder gone or run.yaml unreadable: say so
+                merge = {"why": f"run.yaml unreadable: {exc}"}
             if proc.returncode == 0 and merge.get("state") == "done":
                 self.log(f"merged {run_dir} into {merge.get('file')}: {merge.get('messages')} "
                          f"messages from {merge.get('segments')} segments in "
                          f"{merge.get('seconds')} s")
             else:
-                self.warn(f"merging {run_dir} failed (exit {proc.returncode}), its segments "
-                          f"stay the bag: {merge.get('why', '?')}")
-        if self.queue:
+                why = merge.get("why") or f"merge_bag exited with {proc.returncode}"
+                self.warn(f"merging {run_dir} failed, its segments stay the bag: {why}")
+                if merge.get("state") == "pending":  # the child died before it could say so
+                    self._note_failure(run_dir, why)
+        while self.queue and self.current is None:
             run_dir, args = self.queue.popleft()
             cmd = [sys.executable, "-m", "superb_experiments.recording.merge", "--background",
                    *args, str(run_dir)]
-            self.current = (run_dir, subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
+            try:
+                self.current = (run_dir, subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
+            except OSError as exc:
+                self.warn(f"cannot start the merge of {run_dir}, its segments stay the bag: "
+                          f"{exc}")
+                self._note_failure(run_dir, f"cannot start merge_bag: {exc}")
+
+    def _note_failure(self, run_dir: Path, why: str) -> None:
+        try:
+            record_failure(run_dir, why)
+        except Exception as exc:  # (a timer callback: never let it stop the recorder)
+            self.warn(f"cannot note the failed merge in {run_dir}/run.yaml: {exc}")
 
     def finish(self, keep_waiting: Callable[[], bool]) -> None:
         """Run the queued merges to the end while ``keep_waiting()``; else stop the child (its

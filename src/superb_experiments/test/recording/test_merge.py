@@ -16,6 +16,7 @@ from mcap.reader import make_reader
 from rosbags.rosbag2.storage_mcap import McapWriter
 from ruamel.yaml import YAML
 from superb_experiments.recording.merge import MERGE_DIR, MergeError, main, merge_run
+from superb_experiments.recording.merge_jobs import BackgroundMerges
 from superb_experiments.recording.reader import open_run, run_typestore
 from superb_experiments.recording.recover import recover
 from superb_experiments.recording.writer import RecordingError, SegmentedBagWriter, dump_yaml
@@ -236,3 +237,21 @@ def test_recover_bag_undoes_an_uncommitted_merge(tmp_path: Path) -> None:
     assert any("uncommitted merged file r1.mcap removed" in n for n in rec.merge), rec.merge
     assert bag_files(run_dir) == segments and rec.stop_reason == "completed"
     assert contents(run_dir) == before
+
+
+def test_the_recorders_background_merges_run_in_order_and_report(tmp_path: Path) -> None:
+    good = make_run(tmp_path / "a")
+    bad = make_run(tmp_path / "b")
+    (bad / ".partial").mkdir()  # refused by merge_bag: the failure is noted, segments kept
+    logs: list[str] = []
+    merges = BackgroundMerges(logs.append, logs.append)
+    merges.submit(good, fsync=False, min_free_mb=0.0)
+    merges.submit(bad, fsync=False, min_free_mb=0.0)
+    assert merges.busy
+    merges.finish(lambda: True)
+    assert not merges.busy
+    assert bag_files(good) == ["r1.mcap"]
+    assert open_run(good).run_metadata["merge"]["state"] == "done"
+    assert len(bag_files(bad)) >= 5
+    assert open_run(bad).run_metadata["merge"]["state"] == "failed"
+    assert logs[0].startswith(f"merged {good}") and "recover_bag first" in logs[1], logs
