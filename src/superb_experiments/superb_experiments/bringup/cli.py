@@ -168,9 +168,10 @@ class BringUp:
                         state = "inactive"
                         say(f"{name}: inactive (configured)")
                     else:
+                        why = self.host[name].last_line_with("configure failed: ", name)
                         say(f"{name}: waiting for its hardware (configure attempt "
-                            f"{attempts[name]} failed, {time.monotonic() - t0:.0f} s; why: "
-                            f"{self.host[name].log})")
+                            f"{attempts[name]} failed, {time.monotonic() - t0:.0f} s: "
+                            f"{why[:160] or 'see ' + str(self.host[name].log)})")
                 if state == "inactive":
                     if client.change("activate"):
                         state = "active"

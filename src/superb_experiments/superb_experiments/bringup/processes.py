@@ -41,6 +41,17 @@ class Child:
         except OSError:
             return ""
 
+    def last_line_with(self, text: str, node: str) -> str:
+        """The end of the newest log line of ``node`` containing ``text`` ('' if none)."""
+        try:
+            lines = self.log.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        for line in reversed(lines):
+            if text in line and f"[{node}]" in line:
+                return line.split(text, 1)[1].strip()
+        return ""
+
     def stop(self) -> int:
         """SIGINT, SIGTERM, SIGKILL with bounded waits; the exit code (negative: a signal)."""
         for sig, wait in ((signal.SIGINT, STOP_WAITS_S[0]), (signal.SIGTERM, STOP_WAITS_S[1]),
