@@ -6,7 +6,8 @@
 Prints {"scenarios": [{"name", "passed", "detail"}]} with --json. Scenarios (docs/experiments.md):
 limit_violation, operator_abort, sample_gap, daq_disconnect, malformed_can_frames, disk_full,
 recorder_sigkill, truncated_bag, cancel_near_limit, drive_reboot_mid_run,
-operator_lock_workflow, feedback_never_starts, drive_node_sigkill.
+operator_lock_workflow, feedback_never_starts, drive_node_sigkill, drive_power_cycle,
+late_hardware (the last two in fault_scenarios_lifecycle.py).
 
 The rig is sim_rig's own composition (``superb_drivers.sim_rig.build_sim_rig``) hosted by this
 script in a child process (``--host-rig``), which adds fault services on top of it:
@@ -51,9 +52,11 @@ SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect"
              # leaves drive 2 rebooted (drive_node must restart): the last one on this graph
              "drive_reboot_mid_run",
              # each on a graph of its own
-             "operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill")
+             "operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill",
+             "drive_power_cycle", "late_hardware")
 #: the scenarios that do not use the shared rig graph (each opens its own)
-OWN_GRAPH = ("operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill")
+OWN_GRAPH = ("operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill",
+             "drive_power_cycle", "late_hardware")
 
 
 # =============================================================================== rig host mode
@@ -522,6 +525,12 @@ def sc_truncated_bag(b: Bench) -> tuple[bool, str]:
         src = write_run(b.workdir / "synthetic", SyntheticRunSpec(run_id="complete",
                                                                    campaign="faults")).path
         origin = "a synthetic bag"
+    else:  # the recorder merges a cleanly stopped run's segments in the background: copy the
+        # run once that is over (a copy taken during the merge mixes the two layouts)
+        from tests.harness.recorder_topics import merge_state
+
+        b.graph.wait_until(lambda: merge_state(src) in ("done", "failed"), 60,
+                           "the merge of the completed run")
     dst = b.bags / "faults" / "truncated"
     shutil.copytree(src, dst)
     segments = sorted(p for p in dst.iterdir() if p.suffix in (".mcap", ".db3"))
@@ -769,6 +778,20 @@ def sc_feedback_never_starts(b: Bench) -> tuple[bool, str]:
             f"afterwards {rest}, both disabled: {disabled}")
 
 
+def sc_drive_power_cycle(b: Bench) -> tuple[bool, str]:
+    """The managed drive_node recovers a drive power-cycled at rest (fault_scenarios_lifecycle)."""
+    from fault_scenarios_lifecycle import sc_drive_power_cycle as scenario
+
+    return scenario(b)
+
+
+def sc_late_hardware(b: Bench) -> tuple[bool, str]:
+    """The driver nodes started before their devices (fault_scenarios_lifecycle)."""
+    from fault_scenarios_lifecycle import sc_late_hardware as scenario
+
+    return scenario(b)
+
+
 FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "limit_violation": sc_limit_violation, "operator_abort": sc_operator_abort,
     "sample_gap": sc_sample_gap, "daq_disconnect": sc_daq_disconnect,
@@ -777,6 +800,7 @@ FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "drive_reboot_mid_run": sc_drive_reboot_mid_run, "drive_node_sigkill": sc_drive_node_sigkill,
     "cancel_near_limit": sc_cancel_near_limit, "operator_lock_workflow": sc_operator_lock_workflow,
     "feedback_never_starts": sc_feedback_never_starts,
+    "drive_power_cycle": sc_drive_power_cycle, "late_hardware": sc_late_hardware,
 }
 
 
