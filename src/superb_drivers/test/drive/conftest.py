@@ -57,9 +57,10 @@ class Rig:
         l1, l2 = model_axis_limits(load_params("superb"))
         self.limits = {"actuator_1": l1, "actuator_2": l2}
         self.events: list[str] = []
-        # generous communication timeouts: the test machine is shared and often overloaded
+        # generous communication timeouts: the test machine is shared and often overloaded (a
+        # 0.18 s pause of this process' bus threads aborted runs at the 0.05 s feedback_timeout)
         config = {"drive_heartbeat_timeout": 0.5, "drive_consumer_timeout": 0.5,
-                  "rpdo_deadline": 0.2, **config}
+                  "rpdo_deadline": 0.2, "feedback_timeout": 0.3, **config}
         cfg = MasterConfig(joint_names=JOINTS, node_ids=(1, 2), limits=self.limits, **config)
         self.setpoints: list[tuple[float, list[float]]] = []  # (stamp, positions) per cycle
         self.master = DriveMaster(cfg, bus(), lock_actuator=self.plant.set_locked,

@@ -13,7 +13,8 @@ CATCH_UP_PERIOD = 0.004
 
 
 def test_catch_up_runs_late_cycles_on_the_nominal_schedule(rig_factory, wait):
-    rig = rig_factory(pumped=True, sync_catch_up=1.0, sync_period=CATCH_UP_PERIOD)
+    rig = rig_factory(pumped=True, sync_catch_up=1.0, sync_period=CATCH_UP_PERIOD,
+                      feedback_timeout=0.05)
     m = rig.master
     assert "enabled" in m.command(1)  # setpoints are reported while an axis is enabled
     wait(lambda: len(rig.setpoints) > 20, 2.0, "setpoints")
@@ -23,7 +24,7 @@ def test_catch_up_runs_late_cycles_on_the_nominal_schedule(rig_factory, wait):
     assert m.lost_sync_cycles == 0
     assert m.sync_lateness().max() > 0.03  # the stalls did make cycles late
     # the cycles run back to back after a stall, before their feedback is read, are no feedback
-    # loss (feedback_timeout 0.05 s is shorter than the stalls)
+    # loss (feedback_timeout 0.05 s is close to the 0.04 s stalls plus the catch-up)
     assert m.snapshot().safety_message == "", m.snapshot().safety_message
     d = rig.stamp_intervals()
     # stamped with their due times (a unix time in a double resolves ~0.2 us)

@@ -41,7 +41,10 @@ def _stamp(msg) -> float:
 
 def test_blocks_are_gap_free_through_the_counter_wrap_with_monotonic_stamps(ros_graph) -> None:
     probe = Probe(ros_graph)
-    ros_graph.start("superb_drivers", "sim_daq", "--counter-start", str(WRAP_START))
+    # the simulated DAQ shares its process (and the GIL) with the node: a stall of that process
+    # over the hardware's 0.25 s link_timeout read as a DAQ dropout under load (as sim_rig's)
+    ros_graph.start("superb_drivers", "sim_daq", "--counter-start", str(WRAP_START),
+                    ros_args=["-p", "link_timeout:=1.0"])
     ros_graph.wait_for_topic("loadcell/blocks")
     ros_graph.wait_until(lambda: len(probe.blocks) >= 250, 30.0, "250 load-cell blocks")
     blocks = list(probe.blocks)
