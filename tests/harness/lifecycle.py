@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
+#: s one get_state attempt waits: a response can be lost right after discovery (the service
+#: answered before it matched this client's response reader; rmw_fastrtps: "failed to send
+#: response (timeout)"), so the idempotent query is asked again rather than waited for
+STATE_ATTEMPT_S = 2.0
+
 
 def _clients(graph: Any, node_name: str) -> tuple[Any, Any]:
     from lifecycle_msgs.srv import ChangeState, GetState
@@ -20,8 +25,21 @@ def state(graph: Any, node_name: str, timeout: float = 20.0) -> str:
     """The node's lifecycle state label (unconfigured, inactive, active, ...)."""
     from lifecycle_msgs.srv import GetState
 
+    from tests.harness.ros_graph import WaitTimeout
+
     get, _change = _clients(graph, node_name)
-    return str(graph.call(get, GetState.Request(), timeout=timeout).current_state.label)
+    graph.wait_for_service(get, timeout)
+    attempts = max(1, round(timeout / STATE_ATTEMPT_S))
+    for attempt in range(attempts):
+        future = get.call_async(GetState.Request())
+        try:
+            reply = graph.wait_future(future, timeout / attempts, f"{node_name}/get_state")
+            return str(reply.current_state.label)
+        except WaitTimeout:
+            get.remove_pending_request(future)
+            if attempt == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def transition(graph: Any, node_name: str, label: str, timeout: float = 60.0) -> bool:

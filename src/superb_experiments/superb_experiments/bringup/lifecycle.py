@@ -1,5 +1,11 @@
 """A client of one lifecycle node's standard services (``<node>/get_state``,
-``<node>/change_state``), every call bounded in time."""
+``<node>/change_state``), every call bounded in time.
+
+A response can be lost right after discovery: the service answers before it has matched this
+client's response reader (rmw_fastrtps logs "failed to send response (timeout)") and the client
+would wait forever. So a state query is asked again after a short attempt (it is idempotent),
+and a transition whose answer never came is judged by the state the node is in afterwards.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,11 @@ from lifecycle_msgs.srv import ChangeState, GetState
 #: s a configure may take on the node's side (it waits for the hardware, bounded by the
 #: driver's own timeouts)
 CHANGE_TIMEOUT_S = 60.0
+#: s one get_state attempt waits before it is asked again
+STATE_ATTEMPT_S = 2.0
+#: the state a successful transition leaves the node in
+GOAL_STATE = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+              "cleanup": "unconfigured", "shutdown": "finalized"}
 
 
 class LifecycleClient:
@@ -38,14 +49,21 @@ class LifecycleClient:
             return None
         return future.result()
 
-    def state(self, timeout: float = 5.0) -> str:
-        """The state's label, or 'unreachable' when the node does not answer."""
-        res = self._call(self._get, GetState.Request(), timeout)
-        return "unreachable" if res is None else str(res.current_state.label)
+    def state(self, timeout: float = 10.0) -> str:
+        """The state's label, or 'unreachable' when the node does not answer within
+        ``timeout`` s (asked again every STATE_ATTEMPT_S: a lost answer is not a dead node)."""
+        attempts = max(1, round(timeout / STATE_ATTEMPT_S))
+        for _ in range(attempts):
+            res = self._call(self._get, GetState.Request(), timeout / attempts)
+            if res is not None:
+                return str(res.current_state.label)
+        return "unreachable"
 
     def change(self, label: str, timeout: float = CHANGE_TIMEOUT_S) -> bool:
-        """Request the transition ``label``; whether it succeeded (False: refused, failed or no
-        answer in ``timeout`` s)."""
+        """Request the transition ``label``; whether it succeeded (False: refused, failed, or
+        no answer in ``timeout`` s and the node not in the transition's goal state)."""
         res = self._call(self._change, ChangeState.Request(transition=Transition(label=label)),
                          timeout)
-        return bool(res is not None and res.success)
+        if res is None:  # the answer may be lost, not the transition: look at the state
+            return GOAL_STATE.get(label) == self.state()
+        return bool(res.success)
