@@ -166,6 +166,7 @@ class Bench:
         self.bags.mkdir(parents=True, exist_ok=True)
         self.completed_bag: Path | None = None
         self.procs: dict[str, Any] = {}
+        self._clients: dict[str, Any] = {}  # of the current graph
 
     def log(self, text: str) -> None:
         if self.verbose:
@@ -182,6 +183,7 @@ class Bench:
         self.graph = RosGraph(domain_id=domain, log_dir=log_dir,
                               env=graph_environment(domain, log_dir))
         self.procs = {}
+        self._clients = {}
         return self.graph
 
     def close_graph(self) -> None:
@@ -232,13 +234,20 @@ class Bench:
                              *(params or [])])
 
     def setup_clients(self) -> None:
+        from rcl_interfaces.srv import SetParameters
         from rclpy.action import ActionClient
 
         from superb_msgs.action import RunExperiment
         from superb_msgs.msg import DriveState, LoadCellBlock
+        from superb_msgs.srv import DriveCommand, StartRecording, StopRecording
 
         node = self.graph.node
-        self.client = ActionClient(node, RunExperiment, "experiment/run")
+        for name, srv_type in (("recorder/start", StartRecording), ("recorder/stop",
+                               StopRecording), ("drive/command", DriveCommand),
+                               ("/drive_node/set_parameters", SetParameters),
+                               ("/recorder/set_parameters", SetParameters)):
+            self.client(name, srv_type)  # discovered while the graph comes up
+        self.action = ActionClient(node, RunExperiment, "experiment/run")
         self.drive: list[Any] = []
         self.drive_count = 0
         self.blocks = 0
@@ -248,7 +257,7 @@ class Bench:
             self.blocks += 1
 
         node.create_subscription(LoadCellBlock, "loadcell/blocks", on_block, 100)
-        self.graph.wait_for_action_server(self.client, timeout=60)
+        self.graph.wait_for_action_server(self.action, timeout=60)
         self.graph.wait_until(lambda: len(self.drive) > 2 and self.blocks > 10, 60,
                               "drive/state and load-cell blocks")
 
@@ -257,9 +266,17 @@ class Bench:
         self.drive_count += 1
         del self.drive[:-50]
 
+    def client(self, name: str, srv_type: Any) -> Any:
+        """One client per service and graph, made early (setup_clients) where possible: the
+        first request of a client made just before it can lose its answer (the server answers
+        before it has discovered the client's response reader; rmw_fastrtps: "failed to send
+        response (timeout)"), and a recorder/start must not be sent twice."""
+        if name not in self._clients:
+            self._clients[name] = self.graph.node.create_client(srv_type, name)
+        return self._clients[name]
+
     def trigger(self, name: str, srv_type: Any, req: Any) -> Any:
-        cli = self.graph.node.create_client(srv_type, name)
-        return self.graph.call(cli, req, timeout=20)
+        return self.graph.call(self.client(name, srv_type), req, timeout=20)
 
     def drive_command(self, command: int) -> Any:
         from superb_msgs.srv import DriveCommand
@@ -311,7 +328,7 @@ class Bench:
 
         fb: list[Any] = []
         g = self.graph
-        fut = self.client.send_goal_async(RunExperiment.Goal(spec=spec_msg(exp)),
+        fut = self.action.send_goal_async(RunExperiment.Goal(spec=spec_msg(exp)),
                                           feedback_callback=lambda f: fb.append(f.feedback))
         handle = g.wait_future(fut, 20, "goal response")
         if not handle.accepted:
@@ -453,7 +470,7 @@ def sc_disk_full(b: Bench) -> tuple[bool, str]:
     b.completed_bag = Path(first.bag_paths[0])
     with open_run(b.completed_bag) as r:
         n_before = sum(c.msgcount for c in r.connections)
-    cli = b.graph.node.create_client(SetParameters, "/recorder/set_parameters")
+    cli = b.client("/recorder/set_parameters", SetParameters)
     req = SetParameters.Request(parameters=[Parameter(name="min_free_mb", value=ParameterValue(
         type=ParameterType.PARAMETER_DOUBLE, double_value=0.0))])
     box: dict[str, float] = {}
@@ -481,7 +498,7 @@ def sc_recorder_sigkill(b: Bench) -> tuple[bool, str]:
 
     from superb_msgs.srv import StartRecording
 
-    cli = b.graph.node.create_client(StartRecording, "recorder/start")
+    cli = b.client("recorder/start", StartRecording)
     res = b.graph.call(cli, StartRecording.Request(campaign="faults", run_id="rec-kill",
                                                    metadata_yaml="scenario: recorder_sigkill"))
     if not res.success:
