@@ -53,7 +53,8 @@ def test_drive_node_started_before_its_drives_configures_once_they_appear(ros_gr
     ros_graph.wait_until(lambda: "configure attempt 2 failed" in drive.log_text(), 60.0,
                          "two failed configure attempts (no drives yet)")
     assert drive.alive()
-    assert state(ros_graph, "drive_node") == "unconfigured"
+    # not configured: between two attempts (unconfigured) or during one (configuring)
+    assert state(ros_graph, "drive_node") in ("unconfigured", "configuring")
     assert "CAN bus unix:" in drive.log_text()  # the reason is in the log
     ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
     wait_for_state(ros_graph, "drive_node", "active", 60.0)

@@ -25,7 +25,8 @@ def test_loadcell_node_started_before_its_daq_configures_once_it_sends(ros_graph
     ros_graph.wait_until(lambda: "configure attempt 2 failed" in lc.log_text(), 30.0,
                          "two failed configure attempts (the DAQ silent)")
     assert "no frame from the DAQ" in lc.log_text()
-    assert state(ros_graph, "loadcell_node") == "unconfigured"
+    # not configured: between two attempts (unconfigured) or during one (configuring)
+    assert state(ros_graph, "loadcell_node") in ("unconfigured", "configuring")
     assert not probe.blocks
     wait_for_state(ros_graph, "loadcell_node", "active", 30.0)
     ros_graph.wait_until(lambda: len(probe.blocks) >= 20, 30.0, "blocks once the DAQ sends")

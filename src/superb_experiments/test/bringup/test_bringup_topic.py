@@ -51,7 +51,8 @@ def test_rig_bringup_waits_for_late_devices_then_runs_and_stops_cleanly(ros_grap
     ros_graph.wait_until(lambda: up.log_text().count("waiting for its hardware") >= 2, 120.0,
                          "the bring-up waiting for the absent devices")
     assert "drive_node: waiting for its hardware" in up.log_text()
-    assert state(ros_graph, "drive_node") == "unconfigured"
+    # not configured: between two attempts (unconfigured) or during one (configuring)
+    assert state(ros_graph, "drive_node") in ("unconfigured", "configuring")
     ros_graph.start("superb_drivers", "sim_drives", "--socket", drive_sock)
     ros_graph.start("superb_drivers", "sim_daq", "--bridge", daq_sock, "--no-drive-state")
     ros_graph.wait_until(lambda: "graph up:" in up.log_text(), 120.0, "the graph up")
