@@ -1,94 +1,193 @@
-"""Tracking of a thesis-style 8 G single-actuator S-curve on the simulated rig, with and without
-the model feedforward in the CiA 402 torque offset (0x60B2).
+"""Punctuality of the 1 kHz drive cycle and tracking of a thesis-style 8 G single-actuator
+S-curve, with and without the model feedforward in the CiA 402 torque offset (0x60B2).
 
-What runs: the plant (superb_kinematics dynamics, balanced build, friction), the two simulated
-CiA 402 drives (PID at 10 kHz + torque offset, lock-step with SYNC) and the production drive
-master core (superb_drivers.drive.master, as used by drive_node) on one python-can virtual bus,
-SYNC at 1 kHz from the master's setpoint thread. Actuator 1 is locked (thesis protocol);
-actuator 2 moves theta2 150 -> 120 deg at theta1 = 45 deg (jerk-limited, planned by
-superb_kinematics.profiles.plan_single_actuator for an 8 G peak tip acceleration) and back.
+Layout (default, ``--layout processes``), as on the rig: the production drive master in its
+cyclic process (``superb_drivers.drive.remote.CyclicMaster``: SCHED_FIFO where permitted, as
+drive_node runs it), the simulated drives and plant in another process (``sim_drives --p2p``,
+a point-to-point socket link), this process in the role of drive_node. ``--layout single``: the
+former layout, master and simulated drives lock-stepped in this one process (for comparison).
 
-The tracking error is the master's: |setpoint - actual| per SYNC cycle, the actual position
-coming back in the TPDO of the following SYNC. The setpoint period statistics are the measured
-intervals between SYNC frames sent by the master during the runs.
+Actuator 1 is locked (thesis protocol); actuator 2 moves theta2 150 -> 120 deg at theta1 = 45
+deg (superb_kinematics.profiles.plan_single_actuator, 8 G peak tip acceleration) and back,
+alternately without and with feedforward, until ``--cycles`` SYNC cycles have been measured.
+``--load N`` starts N busy processes competing for the cores meanwhile.
 
-    python benchmarks/drive_tracking.py --json
+Figures: lost_sync_cycles; the setpoint period (intervals between SYNC frames sent) p50, p99,
+p999, max; lateness (how late cycles ran past their due time); the max tracking error
+|setpoint - actual| with and without feedforward and their ratio; CPU (cores) of the cyclic
+process, of this process and of the simulated drives.
+
+    python benchmarks/drive_tracking.py --load 2 --cycles 10000 --json
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import subprocess
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import psutil
+
+BUSY_LOOP = "while True: pass"
+CYCLE_PRIORITY = 80  # SCHED_FIFO of the cyclic process (drive_node's default)
+# the simulated drives, above the master: hardware answers whatever the host does
+DEVICE_PRIORITY = 90
 
 
-def run(peak_g: float, repeats: int) -> dict:
+@dataclass
+class Rig:
+    master: Any
+    processes: dict[str, psutil.Process]
+
+
+@contextlib.contextmanager
+def busy_load(n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """``n`` processes each spinning a core (default scheduler), ended on exit."""
+    procs = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(n)]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            p.kill()
+        for p in procs:
+            p.wait(timeout=5)
+
+
+@contextlib.contextmanager
+def processes_rig(cfg: Any, workdir: str, priority: int) -> Iterator[Rig]:
+    from superb_drivers.drive.cyclic_messages import BusSpec
+    from superb_drivers.drive.remote import CyclicMaster
+
+    sock = os.path.join(workdir, "can.sock")
+    sim = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from superb_drivers.sim_rig import "
+         "sim_drives_main; sys.exit(sim_drives_main())", "--p2p", "--socket", sock,
+         "--locked", "actuator_1", "--realtime", str(DEVICE_PRIORITY if priority else 0)],
+        stdout=subprocess.DEVNULL)
+    master = CyclicMaster(cfg, BusSpec("unix-p2p", sock), priority=priority)
+    try:
+        master.start()
+        yield Rig(master, {"cyclic_process": psutil.Process(master.process.pid),
+                           "node": psutil.Process(), "sim_drives": psutil.Process(sim.pid)})
+    finally:
+        master.close()
+        sim.terminate()
+        sim.wait(timeout=10)
+
+
+@contextlib.contextmanager
+def single_rig(cfg: Any, params: Any, q0: tuple[float, float]) -> Iterator[Rig]:
     from superb_drivers.drive.bus import make_bus
-    from superb_drivers.drive.limits import model_axis_limits, resample
-    from superb_drivers.drive.master import DriveMaster, MasterConfig
+    from superb_drivers.drive.master import DriveMaster
     from superb_drivers.sim.drive import SimulatedDriveSet
     from superb_drivers.sim.plant import make_plant
-    from superb_kinematics.params import load_params
-    from superb_kinematics.profiles import plan_single_actuator
 
     sys.setswitchinterval(5e-4)
-    params = load_params("superb")
-    start = np.radians([45.0, 150.0])
-    goal = np.radians([45.0, 120.0])
-    out_traj = plan_single_actuator(params, 2, start, goal, peak_tip_accel_g=peak_g)
-    back_traj = plan_single_actuator(params, 2, goal, start, peak_tip_accel_g=peak_g)
     channel = f"bench_{time.monotonic_ns()}"
-    plant = make_plant(params, "balanced", tuple(out_traj.q[0]))
+    plant = make_plant(params, "balanced", q0)
     sim = SimulatedDriveSet(plant, make_bus("virtual", channel), (1, 2)).start()
-    l1, l2 = model_axis_limits(params)
-    cfg = MasterConfig(limits={"actuator_1": l1, "actuator_2": l2}, following_error_limit=0.2,
-                       drive_following_error_window=0.5)
-    master = DriveMaster(cfg, make_bus("virtual", channel),
-                         lock_actuator=plant.set_locked).start()
-    results: dict[str, list[float]] = {"without_feedforward": [], "with_feedforward": []}
+    master = DriveMaster(cfg, make_bus("virtual", channel), lock_actuator=plant.set_locked)
     try:
-        master.set_lock("actuator_1", True, confirmed=True)
-        master.command(1, ["actuator_2"])
-        master.wait_cycles(50)
-        lost0 = master.lost_sync_cycles
-        n_periods0 = len(master.sync_periods())
-        for _ in range(repeats):
-            for key, ff in (("without_feedforward", False), ("with_feedforward", True)):
-                errs = []
-                for tr in (out_traj, back_traj):
-                    tau = tr.tau_ff[:, 1:2] if ff else None
-                    traj = resample(["actuator_2"], tr.t - tr.t[0], tr.q[:, 1:2], tau, 1e-3)
-                    r = master.start_profile(traj)
-                    if not r.done.wait(10.0):
-                        raise RuntimeError("profile did not finish")
-                    if not r.success:
-                        raise RuntimeError(f"profile failed: {r.message}")
-                    errs.append(r.max_tracking_error)
-                    master.wait_cycles(100)  # settle
-                results[key].append(max(errs))
-        periods = master.sync_periods()[n_periods0:]
-        lost = master.lost_sync_cycles - lost0
+        master.start()
+        yield Rig(master, {"node": psutil.Process()})
     finally:
         master.close()
         sim.stop()
-    without = float(np.max(results["without_feedforward"]))
-    with_ff = float(np.max(results["with_feedforward"]))
+
+
+def cpu_seconds(procs: dict[str, psutil.Process]) -> dict[str, float]:
+    out = {}
+    for name, p in procs.items():
+        t = p.cpu_times()
+        out[name] = t.user + t.system
+    return out
+
+
+def run(ns: argparse.Namespace) -> dict[str, Any]:
+    from superb_drivers.drive.limits import model_axis_limits, resample
+    from superb_drivers.drive.master import MasterConfig
+    from superb_kinematics.params import load_params
+    from superb_kinematics.profiles import plan_single_actuator
+
+    params = load_params("superb")
+    start = np.radians([45.0, 150.0])
+    goal = np.radians([45.0, 120.0])
+    moves = [plan_single_actuator(params, 2, a, b, peak_tip_accel_g=ns.peak_g)
+             for a, b in ((start, goal), (goal, start))]
+    l1, l2 = model_axis_limits(params)
+    cfg = MasterConfig(limits={"actuator_1": l1, "actuator_2": l2}, following_error_limit=0.2,
+                       drive_following_error_window=0.5)
+    trajs = {ff: [resample(["actuator_2"], tr.t - tr.t[0], tr.q[:, 1:2],
+                           tr.tau_ff[:, 1:2] if ff else None, cfg.sync_period) for tr in moves]
+             for ff in (False, True)}
+    errors: dict[bool, list[float]] = {False: [], True: []}
+    with contextlib.ExitStack() as stack:
+        workdir = stack.enter_context(tempfile.TemporaryDirectory(prefix="drive_tracking_"))
+        if ns.layout == "processes":
+            rig = stack.enter_context(processes_rig(cfg, workdir, ns.priority))
+        else:
+            from superb_kinematics.kinematics import q_from_theta
+
+            q0 = tuple(float(v) for v in q_from_theta(params, start))
+            rig = stack.enter_context(single_rig(cfg, params, q0))  # type: ignore[arg-type]
+        master = rig.master
+        master.set_lock("actuator_1", True, True)
+        master.command(1, ["actuator_2"])
+        master.wait_cycles(100)
+        stack.enter_context(busy_load(ns.load))
+        time.sleep(0.5)  # the load is running
+        lost0, cycles0 = master.lost_sync_cycles, master.snapshot().cycles
+        cpu0, t0 = cpu_seconds(rig.processes), time.monotonic()
+        moves_done = 0
+        while master.snapshot().cycles - cycles0 < ns.cycles or moves_done < 4:
+            ff = (moves_done // 2) % 2 == 1
+            run_ = master.start_profile(trajs[ff][moves_done % 2])
+            if not run_.done.wait(30.0):
+                raise RuntimeError("profile did not finish")
+            if not run_.success:
+                raise RuntimeError(f"profile failed: {run_.message}")
+            errors[ff].append(run_.max_tracking_error)
+            master.wait_cycles(100)  # settle
+            moves_done += 1
+            print(f"[drive_tracking] {master.snapshot().cycles - cycles0} / {ns.cycles} "
+                  "cycles", file=sys.stderr, flush=True)
+        wall = time.monotonic() - t0
+        cpu1 = cpu_seconds(rig.processes)
+        cycles = master.snapshot().cycles - cycles0
+        lost = master.lost_sync_cycles - lost0
+        periods = master.sync_periods(last=cycles)
+        lateness = master.sync_lateness(last=cycles)
+        realtime = getattr(master, "realtime", "")
+    without, with_ff = max(errors[False]), max(errors[True])
+    nominal = cfg.sync_period
+    pct = {q: float(np.percentile(periods, q)) for q in (50, 99, 99.9)}
     return {
-        "profile": {"dof": 2, "theta_start_deg": [45.0, 150.0], "theta_goal_deg": [45.0, 120.0],
-                    "peak_tip_accel_g": float(out_traj.peak_tip_accel_g),
-                    "duration_s": float(out_traj.duration),
-                    "peak_torque_nm": float(out_traj.peak_torque_nm),
-                    "moves_per_case": 2 * repeats},
-        "setpoint_period_nominal_s": cfg.sync_period,
-        "setpoint_period_p50_s": float(np.percentile(periods, 50)),
-        "setpoint_period_p99_s": float(np.percentile(periods, 99)),
+        "layout": ns.layout, "load_processes": ns.load, "cpu_count": os.cpu_count(),
+        "realtime": realtime,
+        "profile": {"dof": 2, "theta_start_deg": [45.0, 150.0],
+                    "theta_goal_deg": [45.0, 120.0], "peak_tip_accel_g": ns.peak_g,
+                    "duration_s": float(moves[0].duration), "moves": moves_done},
+        "sync_cycles_measured": int(cycles),
         "lost_sync_cycles": int(lost),
-        "sync_cycles_measured": int(periods.size),
+        "setpoint_period_nominal_s": nominal,
+        "setpoint_period_p50_s": pct[50], "setpoint_period_p99_s": pct[99],
+        "setpoint_period_p999_s": pct[99.9], "setpoint_period_max_s": float(periods.max()),
+        "setpoint_period_p99_ratio": pct[99] / nominal,
+        "lateness_p50_s": float(np.percentile(lateness, 50)),
+        "lateness_p99_s": float(np.percentile(lateness, 99)),
+        "lateness_max_s": float(lateness.max()),
         "tracking_error_max_rad": {"without_feedforward": without, "with_feedforward": with_ff},
         "feedforward_reduction_factor": without / with_ff if with_ff > 0 else float("inf"),
+        "cpu_cores": {name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1},
     }
 
 
@@ -96,9 +195,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--peak-g", type=float, default=8.0, help="peak tip acceleration, g")
-    parser.add_argument("--repeats", type=int, default=2, help="out-and-back moves per case")
+    parser.add_argument("--cycles", type=int, default=3000,
+                        help="SYNC cycles to measure (moves are repeated until then)")
+    parser.add_argument("--load", type=int, default=0, metavar="N",
+                        help="busy processes competing for the cores meanwhile")
+    parser.add_argument("--layout", choices=("processes", "single"), default="processes",
+                        help="processes: cyclic process + sim_drives (as drive_node); single: "
+                        "master and simulated drives in this process (the former layout)")
+    parser.add_argument("--priority", type=int, default=CYCLE_PRIORITY,
+                        help="SCHED_FIFO priority of the cyclic process (0: none)")
     ns = parser.parse_args(argv)
-    res = run(ns.peak_g, ns.repeats)
+    res = run(ns)
     if ns.json:
         print(json.dumps(res, indent=2))
     else:

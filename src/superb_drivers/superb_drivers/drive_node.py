@@ -47,6 +47,7 @@ from sensor_msgs.msg import JointState
 
 from superb_common import NodeParameters, NodeRunner, ParameterError
 from superb_drivers.drive.bus import make_bus
+from superb_drivers.drive.cyclic_messages import BusSpec
 from superb_drivers.drive.limits import (
     AxisLimits,
     TrajectoryRejected,
@@ -54,6 +55,7 @@ from superb_drivers.drive.limits import (
     resample,
 )
 from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
+from superb_drivers.drive.remote import CyclicMaster
 from superb_drivers.drive_parameters import (
     PARAMETERS,
     SIMULATED_BUS,
@@ -105,11 +107,12 @@ class DriveNode(ManagedDriver):
         self.period = 1.0 / float(p["sync_rate"])
         self.auto_confirm = bool(p["auto_confirm_lock"])
         self.auto_recover = bool(p["auto_recover"])
+        self._custom_bus = bus_factory is not None
         self._bus_factory = bus_factory or (lambda i, c, b: make_bus(
             i, c, b, connect_timeout=BUS_CONNECT_TIMEOUT_S))
         self._lock_actuator = lock_actuator
         self._pace = pace
-        self.master: DriveMaster | None = None  # one per configuration
+        self.master: DriveMaster | CyclicMaster | None = None  # one per configuration
         self._topics: DriveTopics | None = None  # one per activation
         self._recovering = threading.Event()  # auto-recovery requested for this master
         if p["interface"] == SIMULATED_BUS:
@@ -137,17 +140,31 @@ class DriveNode(ManagedDriver):
         p = self._values()
         interface, channel = p["interface"], p["channel"]
         cfg = self._master_config(p)
-        try:
-            bus = self._bus_factory(interface, channel, int(p["bitrate"]))
-        except (can.CanError, OSError, ValueError) as exc:
-            return f"CAN bus {interface}:{channel} not available ({exc})"
-        master = DriveMaster(cfg, bus, lock_actuator=self._lock_actuator,  # type: ignore[arg-type]
-                             on_event=self._on_master_event, pace=self._pace)
+        bus = None
+        if self._in_process(p):
+            try:
+                bus = self._bus_factory(interface, channel, int(p["bitrate"]))
+            except (can.CanError, OSError, ValueError) as exc:
+                return f"CAN bus {interface}:{channel} not available ({exc})"
+        master: DriveMaster | CyclicMaster
+        if self._in_process(p):
+            master = DriveMaster(cfg, bus, lock_actuator=self._lock_actuator,  # type: ignore[arg-type]
+                                 on_event=self._on_master_event, pace=self._pace)
+        else:
+            master = CyclicMaster(cfg, BusSpec(interface, channel, int(p["bitrate"]),
+                                               connect_timeout=BUS_CONNECT_TIMEOUT_S),
+                                  priority=int(p["cycle_priority"]),
+                                  on_event=self._on_master_event)
         self.master = master
         try:
             master.configure()
-        except (DriveError, can.CanError, OSError) as exc:
+        except (can.CanInitializationError, can.CanOperationError) as exc:
+            return f"CAN bus {interface}:{channel} not available ({exc})"
+        except (RuntimeError, can.CanError, OSError) as exc:  # DriveError, the process' own
             return f"drives {list(cfg.node_ids)} on {interface}:{channel}: {exc}"
+        if isinstance(master, CyclicMaster):
+            self.get_logger().info(f"cyclic process {master.process.pid}: "
+                                   f"{master.realtime or 'real-time set-up not reported yet'}")
         self._recovering.clear()
         self.get_logger().info(
             f"drives {list(cfg.node_ids)} on {interface}:{channel} configured, SYNC "
@@ -155,6 +172,13 @@ class DriveNode(ManagedDriver):
             + ", ".join(f"{n} [{lim.position_min:.3f}, {lim.position_max:.3f}] rad"
                         for n, lim in cfg.limits.items()))
         return None
+
+    def _in_process(self, values: Mapping[str, Any]) -> bool:
+        """Whether the master runs in this process: asked for (``cyclic_process`` false), or
+        needed (a bus inside this process: interface virtual, a bus factory or a pace of a
+        composed simulation)."""
+        return (not values["cyclic_process"] or values["interface"] == SIMULATED_BUS
+                or self._custom_bus or self._pace is not None)
 
     def activate_hardware(self) -> str | None:
         """NMT start, SYNC on, publishing on (the axes stay disabled: ENABLE is the client's)."""
@@ -263,14 +287,11 @@ class DriveNode(ManagedDriver):
         master = self.master
         if master is not None:  # else the next configuration reads the new values
             master.config = cfg
-            if "sdo_timeout" in changed:
-                for node in master.nodes:
-                    node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
         self.auto_confirm = bool(values["auto_confirm_lock"])
         self.auto_recover = bool(values["auto_recover"])
 
     # --- services and action ---------------------------------------------------------------------
-    def _active_master(self) -> tuple[DriveMaster | None, str]:
+    def _active_master(self) -> tuple[DriveMaster | CyclicMaster | None, str]:
         """The master while active, else None and why the request is refused."""
         refusal = self.refusal()
         master = self.master

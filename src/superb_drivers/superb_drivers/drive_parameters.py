@@ -93,6 +93,13 @@ PARAMETERS: dict[str, Param] = {
     "configure_retry_period": Param(2.0, "s between two configure attempts while the drives "
                                     "do not answer (the node's own bring-up and recovery)",
                                     (0.1, 60.0)),
+    "cyclic_process": Param(True, "run the SYNC cycle and every guard of the master in a "
+                            "process of its own (superb_drivers.drive.cyclic_process), under "
+                            "SCHED_FIFO cycle_priority where permitted; on interface virtual "
+                            "(a bus inside one process) the master runs in this process",
+                            read_only=True),
+    "cycle_priority": Param(80, "SCHED_FIFO priority of the cyclic process (1-99; 0 = the "
+                            "default scheduler)", (0, 99), read_only=True),
     "setpoint_batch": Param(50, "SYNC cycles collected per drive/setpoints burst (each cycle "
                             "is one JointState message)", (1, 1000), read_only=True),
 }

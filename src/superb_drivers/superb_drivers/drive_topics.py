@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 
 from superb_drivers.drive.master import HIST, DriveMaster
+from superb_drivers.drive.remote import CyclicMaster
 from superb_msgs.msg import DriveAxisState, DriveState
 
 MAX_JOINT_BURST = 64  # joint_states messages per publishing tick at most (after a stall)
@@ -31,7 +32,8 @@ SETPOINT_QUEUE = 20_000  # SYNC cycles of setpoints kept for the next burst at m
 class DriveTopics:
     """The publishing thread of one activation (see module docstring)."""
 
-    def __init__(self, node: Any, master: DriveMaster, params: dict[str, Any]) -> None:
+    def __init__(self, node: Any, master: DriveMaster | CyclicMaster,
+                 params: dict[str, Any]) -> None:
         """``node``: the DriveNode (publishers pub_js, pub_state, pub_sp, pub_diag; clock,
         logger, name); ``params``: its parameter values."""
         self.node = node

@@ -291,19 +291,38 @@ class CheapCopyVirtualBus(VirtualBus):
             raise can.CanOperationError("Could not send message to one or more recipients")
 
 
+def _virtual_bus(channel: str, rx_depth: int | None) -> can.BusABC:
+    bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth)
+    missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",
+                           "receive_own_messages") if not hasattr(bus, a)]
+    if missing:  # another python-can release: keep its own send
+        bus.shutdown()
+        return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    return bus
+
+
+def _peer_bus(channel: str, connect_timeout: float) -> can.BusABC:
+    from superb_drivers.drive.peer_bus import PeerSocketBus
+
+    return PeerSocketBus(channel, connect_timeout=connect_timeout)
+
+
+#: interfaces of our own, beside python-can's (name -> factory(channel, rx_depth, timeout))
+LOCAL_INTERFACES: dict[str, Any] = {
+    "unix": lambda channel, _depth, timeout: UnixSocketBus(channel, connect_timeout=timeout),
+    "unix-p2p": lambda channel, _depth, timeout: _peer_bus(channel, timeout),
+    "virtual": lambda channel, depth, _timeout: _virtual_bus(channel, depth),
+}
+
+
 def make_bus(interface: str, channel: str, bitrate: int = 1_000_000,
              rx_depth: int | None = None, connect_timeout: float = 5.0) -> can.BusABC:
-    """A python-can bus; ``interface="unix"`` connects to a :class:`BusBridge` at ``channel``
-    (waiting up to ``connect_timeout`` s for it); ``rx_depth`` bounds the receive FIFO of a
-    virtual bus (see :class:`CheapCopyVirtualBus`)."""
-    if interface == "unix":
-        return UnixSocketBus(channel, connect_timeout=connect_timeout)
-    if interface == "virtual":
-        bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth)
-        missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",
-                               "receive_own_messages") if not hasattr(bus, a)]
-        if missing:  # another python-can release: keep its own send
-            bus.shutdown()
-            return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        return bus
+    """A python-can bus. Beside python-can's interfaces (``socketcan``, ``pcan``, ...):
+    ``unix`` connects to a :class:`BusBridge` at ``channel``, ``unix-p2p`` is the master's end
+    of a point-to-point link (:mod:`.peer_bus`), both waiting up to ``connect_timeout`` s for
+    the other side; ``virtual`` is python-can's in-process bus with ``rx_depth`` bounding its
+    receive FIFO (see :class:`CheapCopyVirtualBus`)."""
+    local = LOCAL_INTERFACES.get(interface)
+    if local is not None:
+        return local(channel, rx_depth, connect_timeout)
     return can.Bus(interface=interface, channel=channel, bitrate=bitrate)

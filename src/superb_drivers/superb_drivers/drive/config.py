@@ -25,6 +25,9 @@ class MasterConfig:
     # lock-stepped plant while host time goes on, which the load cells see as a jolt; at rest a
     # slip is harmless, so the schedule may lag further only while moving
     sync_catch_up_in_profile: float = 0.0
+    # s: a cycle is computed this long before it is due and its frames (RPDOs, SYNC) sent at
+    # the due time (at most half a period is used)
+    sync_lead: float = 3e-4
     master_node_id: int = 127
     master_heartbeat_period: float = 0.02
     drive_heartbeat_period: float = 0.02
@@ -60,6 +63,8 @@ class MasterConfig:
             raise ValueError("master_node_id must differ from the drive node ids")
         if not 1e-4 <= self.sync_period <= 0.1:
             raise ValueError("sync_period must be in [0.1 ms, 100 ms]")
+        if not 0.0 <= self.sync_lead < self.sync_period:
+            raise ValueError("sync_lead must be in [0, sync_period)")
         if not (0.0 <= self.sync_catch_up <= 1.0 and 0.0 <= self.sync_catch_up_in_profile <= 2.0):
             raise ValueError("sync_catch_up must be in [0, 1] s, sync_catch_up_in_profile in "
                              "[0, 2] s")

@@ -1,10 +1,11 @@
 """The cyclic loop of the master: the SYNC producer on its schedule (with the simulation's
 catch-up), and per cycle supervision, the profile sample, the RPDO setpoints, then SYNC.
 
-One thread runs :meth:`SyncLoop._loop` at the SYNC period. A cycle up to ``sync_catch_up`` late
-(simulation only, 0 on a real bus) is run late, back to back, and stamped with the time it was
-due; later ones are skipped and counted (:attr:`SyncLoop.lost_sync`). See docs/drives.md,
-"Simulated time".
+One thread runs :meth:`SyncLoop._loop` at the SYNC period: each cycle is computed
+``sync_lead`` before it is due and its frames are sent at the due time. A cycle up to
+``sync_catch_up`` late (simulation only, 0 on a real bus) is run late, back to back, and
+stamped with the time it was due; later ones are skipped and counted
+(:attr:`SyncLoop.lost_sync`). See docs/drives.md, "Simulated time".
 
 Every setpoint sent to an enabled axis passes the one limit check of the master
 (:func:`.limits.setpoint_violation`: range, velocity and acceleration from the two setpoints
@@ -73,6 +74,10 @@ class SyncLoop:
         self.record: list[tuple[float, ...]] | None = None  # optional per-cycle log (benchmarks)
         #: called every cycle while an axis is enabled: (unix time, setpoints rad, torques Nm)
         self.on_setpoints: Callable[[float, list[float], list[float]], None] | None = None
+        self._sync_sent_at: float | None = None  # when this cycle's SYNC went out
+        #: monotonic time the last SYNC went out (other work of the process can keep clear of
+        #: the next cycle's computation and send: :meth:`quiet_delay`)
+        self.last_sync_sent = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         # the two setpoints sent before, per enabled axis (None: not enabled, or just enabled)
@@ -91,13 +96,19 @@ class SyncLoop:
             self._thread.join(timeout=2.0)
 
     def _loop(self) -> None:
+        """Each cycle is computed ``sync_lead`` before it is due (supervision, profile sample,
+        setpoint checks: the variable part) and sent at its due time (the RPDOs and the SYNC:
+        a few frames), so that the SYNC's punctuality does not depend on how long the
+        computation took nor on the GIL being free while it ran."""
         T = self.config.sync_period
         catch_up = self.config.sync_catch_up
         wall_offset = time.time() - time.monotonic()  # due times (monotonic) -> unix stamps
         next_t = time.monotonic() + T
-        prev_sync = None
+        prev_sync: float | None = None
         while not self._stop.is_set():
-            delay = next_t - time.monotonic()
+            self._sync_sent_at = None
+            lead = min(self.config.sync_lead, 0.5 * T)
+            delay = next_t - lead - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             now = time.monotonic()
@@ -111,12 +122,15 @@ class SyncLoop:
                 next_t += missed * T
             due = next_t
             next_t += T
-            self.lateness.append(max(0.0, now - due))
-            stamp = due + wall_offset if catch_up > 0 else time.time()
             try:
-                self._cycle(now, stamp)
-                self.history.mark_sent(self.cycles + 1, time.time())
-                self._send_sync(stamp if catch_up > 0 else None)
+                frames, setpoints = self._cycle(now)
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                sent_at = time.monotonic()
+                self.lateness.append(max(0.0, sent_at - due))
+                stamp = due + wall_offset if catch_up > 0 else time.time()
+                self._send(frames, setpoints, stamp, now)
                 if self.pace is not None:
                     self.pace()
             except can.CanError as exc:
@@ -124,11 +138,29 @@ class SyncLoop:
                 self.supervisor.safety_stop(f"CAN send failed: {exc}", quick_stop=False)
             except Exception:
                 LOG.exception("setpoint cycle failed")
-            sent = time.monotonic()
-            if prev_sync is not None:
+            sent = self._sync_sent_at
+            if prev_sync is not None and sent is not None:
                 self.periods.append(sent - prev_sync)
             prev_sync = sent
             self.cycles += 1
+
+    def _send(self, frames: list[tuple[int, bytes]], setpoints: list[float], stamp: float,
+              now: float) -> None:
+        """The cycle's RPDOs, then its SYNC (stamped ``stamp``), recorded in the history."""
+        m = self.cycles + 1
+        self.history.begin(m, setpoints, stamp)  # the SYNC about to be sent
+        for cob_id, payload in frames:
+            self.network.send_message(cob_id, payload)
+        self.history.mark_sent(m, time.time())
+        self._send_sync(stamp if self.config.sync_catch_up > 0 else None)
+        self._sync_sent_at = time.monotonic()  # the setpoint period: between SYNC frames sent
+        self.last_sync_sent = self._sync_sent_at
+        axes = self.state.axes
+        if self.on_setpoints is not None and any(a.enabled for a in axes):
+            self.on_setpoints(stamp, setpoints, [a.torque_setpoint for a in axes])
+        if self.record is not None:
+            self.record.append((now, *setpoints, *(a.position for a in axes),
+                                *(a.torque_setpoint for a in axes)))
 
     def _send_sync(self, stamp: float | None) -> None:
         """Send the SYNC frame. With ``stamp`` (catch-up mode) the frame carries the time it was
@@ -145,12 +177,14 @@ class SyncLoop:
         with self.network.send_lock:
             bus.send(msg)
 
-    def _cycle(self, now: float, stamp: float) -> None:
-        """One SYNC cycle: check feedback, compute and send setpoints (before the SYNC).
-        ``now``: monotonic time (timeouts); ``stamp``: unix time stamp of this cycle."""
+    def _cycle(self, now: float) -> tuple[list[tuple[int, bytes]], list[float]]:
+        """Compute one SYNC cycle: check feedback, the setpoints of every unlocked axis (RPDO1
+        frames to send before the SYNC) and the setpoints of all axes. ``now``: monotonic time
+        (timeouts)."""
         state = self.state
         axes = state.axes
         run = state.run
+        frames: list[tuple[int, bytes]] = []
         with state.lock:
             self.supervisor.check(now, self.cycles)
             if run is not None and not run.done.is_set():
@@ -166,17 +200,11 @@ class SyncLoop:
                     self._sent[k] = None
                 else:
                     self._guard(k)
-                self.network.send_message(node.rpdo[1].cob_id, RPDO1.pack(
+                frames.append((node.rpdo[1].cob_id, RPDO1.pack(
                     max(INT32_MIN, min(INT32_MAX, round(
                         axis.position_setpoint * axis.counts_per_rad))),
-                    nm_to_permille(axis.torque_setpoint, axis.rated_torque)))
-            setpoints = [a.position_setpoint for a in axes]
-            self.history.begin(self.cycles + 1, setpoints, stamp)  # the SYNC about to be sent
-            if self.on_setpoints is not None and any(a.enabled for a in axes):
-                self.on_setpoints(stamp, setpoints, [a.torque_setpoint for a in axes])
-            if self.record is not None:
-                self.record.append((now, *setpoints, *(a.position for a in axes),
-                                    *(a.torque_setpoint for a in axes)))
+                    nm_to_permille(axis.torque_setpoint, axis.rated_torque))))
+            return frames, [a.position_setpoint for a in axes]
 
     def _guard(self, k: int) -> None:
         """The last check of the setpoint of enabled axis k before it is sent (see module
@@ -201,6 +229,16 @@ class SyncLoop:
             q = held
             self.supervisor.safety_stop(f"setpoint refused: {why}", quick_stop=True)
         self._sent[k] = (sent[1], q) if sent is not None else (q, q)
+
+    def quiet_delay(self, margin: float = 5e-5) -> float:
+        """Seconds until just after the next SYNC goes out: work that starts then (a report)
+        has most of a cycle before the next one is computed, instead of holding the GIL while
+        it is due."""
+        if not self.last_sync_sent:
+            return 0.0
+        T = self.config.sync_period
+        since = time.monotonic() - self.last_sync_sent
+        return max(0.0, T - since % T + margin) if since % T > margin * 2 else 0.0
 
     def sync_periods(self, last: int | None = None) -> np.ndarray:
         """Measured intervals between consecutive SYNC frames sent (s); the ``last`` ones."""

@@ -126,6 +126,8 @@ class DriveMaster:
         for part in ("configurator", "supervisor", "commands", "profiles", "loop"):
             if hasattr(self, part):
                 getattr(self, part).config = config
+        for node in getattr(self, "nodes", ()):  # the SDO clients: from their next request
+            node.sdo.RESPONSE_TIMEOUT = config.sdo_timeout
 
     @property
     def axes(self) -> list[AxisStatus]:

@@ -190,11 +190,9 @@ class SimulatedDriveSet:
         for d in drives:
             with d.lock:
                 if send_tpdos and d.powered and d.node.nmt.state == "OPERATIONAL":
-                    # synchronous TPDOs sample the state at the SYNC
-                    d.begin_cycle(period, new_setpoint)
+                    # synchronous TPDOs sample the state at the SYNC (the position reached,
+                    # the following error from the target of the cycle that ends), first
                     frames.extend(d.tpdo_frames())
-                else:
-                    d.begin_cycle(period, new_setpoint)
         for cob, payload in frames:
             try:
                 self.network.send_message(cob, payload)
@@ -203,6 +201,9 @@ class SimulatedDriveSet:
                         d.stats.tpdos += 1
             except Exception as exc:
                 LOG.warning("TPDO 0x%X not sent: %s", cob, exc)
+        for d in drives:
+            with d.lock:
+                d.begin_cycle(period, new_setpoint)
         by_axis = {d.axis: d for d in drives}
         dt = self.plant.substep
         d0, d1 = by_axis.get(0), by_axis.get(1)
@@ -211,6 +212,11 @@ class SimulatedDriveSet:
             return (d0.torque(t, dt) if d0 else 0.0, d1.torque(t, dt) if d1 else 0.0)
 
         self.plant.step(torques, period, host_time)
+        if send_tpdos:
+            for d in drives:
+                with d.lock:
+                    if d.powered and d.node.nmt.state == "OPERATIONAL":
+                        d.prepare_tpdos()
         for fn in self._hooks:
             fn()
 

@@ -145,14 +145,15 @@ class DevicePdos:
             self.stats.rpdos += 1
             self.last_rpdo = time.monotonic()
 
-    def tpdo_frames(self) -> list[tuple[int, bytes]]:
-        """Sample the synchronous TPDOs due at this SYNC."""
+    def tpdo_frames(self, sync_counter: int | None = None) -> list[tuple[int, bytes]]:
+        """Sample the synchronous TPDOs due at SYNC number ``sync_counter`` (this one if None)."""
+        counter = self.sync_counter if sync_counter is None else sync_counter
         frames = []
         for p in self.tpdos:
             if not (p.valid and p.entries) or p.trans_type > 240:
                 continue
             every = max(1, p.trans_type)
-            if self.sync_counter % every:
+            if counter % every:
                 continue
             payload = b"".join(self.node.get_data(i, s) for i, s, _b in p.entries)
             frames.append((p.cob_id, payload))

@@ -1,0 +1,366 @@
+"""drive_node's side of the cyclic process (no ROS): :class:`CyclicMaster`, the
+:class:`.master.DriveMaster` front with the master running in :mod:`.cyclic_process`.
+
+Same methods and results as ``DriveMaster`` (configure, activate, deactivate, close, command,
+set_lock, start_profile, cancel_profile, snapshot, feedback_sample, sync statistics,
+``on_setpoints``, ``record``, ``config``), so drive_node and the benchmarks use either. What
+differs is where it runs:
+
+- commands, locks, profiles and configuration changes are requests, answered by the process
+  (its exceptions are raised here); a profile goes in whole and is checked there;
+- state, feedback, setpoints and the running profile come in reports every few milliseconds,
+  kept here: ``snapshot()`` and ``feedback_sample()`` read the newest without asking;
+- the master's events (safety stops) call ``on_event`` from a thread of this class.
+
+Nothing in this process can delay a SYNC; if this process dies, the cyclic process stops the
+drives on its own (:mod:`.cyclic_process`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import logging
+import os
+import queue
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.cyclic_messages import (
+    BusSpec,
+    Event,
+    Reply,
+    Report,
+    Request,
+    RunStatus,
+    Start,
+)
+from superb_drivers.drive.history import HIST
+from superb_drivers.drive.limits import SampledTrajectory
+from superb_drivers.drive.state import AxisStatus, DriveError, FeedbackSample, Snapshot
+
+LOG = logging.getLogger(__name__)
+
+REQUEST_TIMEOUT_S = 60.0  # a configuration resets and configures every drive over SDO
+CLOSE_TIMEOUT_S = 5.0
+DEFAULT_PRIORITY = 80  # SCHED_FIFO of the cyclic process (below the kernel's IRQ threads, 50+)
+
+
+@dataclass
+class RemoteRun:
+    """A profile run in the cyclic process, as ``profile.ProfileRun`` shows it to the action."""
+
+    run_id: int
+    progress: float = 0.0
+    tracking_error: float = 0.0
+    max_tracking_error: float = 0.0
+    samples_sent: int = 0
+    success: bool = False
+    message: str = ""
+    done: threading.Event = field(default_factory=threading.Event)
+
+    def update(self, status: RunStatus) -> None:
+        self.progress = status.progress
+        self.tracking_error = status.tracking_error
+        self.max_tracking_error = status.max_tracking_error
+        self.samples_sent = status.samples_sent
+        if status.done and not self.done.is_set():
+            self.success, self.message = status.success, status.message
+            self.done.set()
+
+
+class CyclicMaster:
+    """The drive master in its own process (module docstring). Thread-safe."""
+
+    def __init__(self, config: MasterConfig, bus: BusSpec, priority: int = DEFAULT_PRIORITY,
+                 on_event: Callable[[str], None] | None = None,
+                 report_period: float = 0.005) -> None:
+        self._config = config
+        self.on_event = on_event or (lambda msg: LOG.warning("%s", msg))
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([p for p in sys.path if p])
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "superb_drivers.drive.cyclic_process",
+             "--fd", str(theirs.fileno()), "--priority", str(priority)],
+            pass_fds=(theirs.fileno(),), env=env)
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        self._send_lock = threading.Lock()
+        self._ids = itertools.count(1)
+        self._pending: dict[int, tuple[threading.Event, list[Reply]]] = {}
+        self._pending_lock = threading.Lock()
+        self._snapshot: Snapshot | None = None
+        self._feedback: OrderedDict[int, FeedbackSample] = OrderedDict()
+        self._newest_feedback: FeedbackSample | None = None
+        self._runs: dict[int, RemoteRun] = {}
+        self._early: dict[int, RunStatus] = {}  # statuses of runs not yet returned
+        self._configured = self._active = False
+        self._closed = False
+        self.realtime = ""  # the process' real-time set-up (make_realtime's summary)
+        self._on_setpoints: Callable[[float, list[float], list[float]], None] | None = None
+        self._record: list[tuple[float, ...]] | None = None
+        self._events: queue.Queue[str | None] = queue.Queue()
+        self._lock = threading.Lock()  # the mirror (snapshot, feedback, runs)
+        self._conn.send(Start(config, bus, report_period))
+        self._reader = threading.Thread(target=self._read, name="cyclic-master-read",
+                                        daemon=True)
+        self._reader.start()
+        self._event_thread = threading.Thread(target=self._dispatch_events, daemon=True,
+                                              name="cyclic-master-events")
+        self._event_thread.start()
+
+    # --- the channel -----------------------------------------------------------------------------
+    def _read(self) -> None:
+        while True:
+            try:
+                message = self._conn.recv()
+            except (EOFError, OSError):
+                break
+            if isinstance(message, Report):
+                self._take(message)
+            elif isinstance(message, Reply):
+                with self._pending_lock:
+                    waiter = self._pending.pop(message.id, None)
+                if message.snapshot is not None:
+                    with self._lock:
+                        self._snapshot = message.snapshot
+                if waiter is not None:
+                    waiter[1].append(message)
+                    waiter[0].set()
+            elif isinstance(message, Event):
+                self._events.put(message.message)
+        # the process ended: nobody answers any more
+        with self._pending_lock:
+            waiters, self._pending = list(self._pending.values()), {}
+        for event, _box in waiters:
+            event.set()
+        with self._lock:
+            runs = list(self._runs.values())
+        for run in runs:
+            if not run.done.is_set():
+                run.message = f"aborted: cyclic process ended ({self._exit_text()})"
+                run.done.set()
+        self._active = False
+        self._events.put(None)
+
+    def _dispatch_events(self) -> None:
+        while (message := self._events.get()) is not None:
+            try:
+                self.on_event(message)
+            except Exception:
+                LOG.exception("on_event failed")
+
+    def _take(self, report: Report) -> None:
+        with self._lock:
+            if report.snapshot is not None:
+                self._snapshot = report.snapshot
+            self._configured, self._active = report.configured, report.active
+            self.realtime = report.realtime
+            for sample in report.feedback:
+                self._feedback[sample.sync] = sample
+                self._newest_feedback = sample
+            while len(self._feedback) > HIST:
+                self._feedback.popitem(last=False)
+            for status in report.runs:
+                run = self._runs.get(status.run_id)
+                if run is None:
+                    self._early[status.run_id] = status
+                    continue
+                run.update(status)
+                if status.done:
+                    del self._runs[status.run_id]
+            while len(self._early) > 16:  # runs whose reply never came (timed out)
+                self._early.pop(next(iter(self._early)))
+        callback = self._on_setpoints
+        if callback is not None:
+            for stamp, positions, torques in report.setpoints:
+                callback(stamp, positions, torques)
+        if self._record is not None:
+            self._record.extend(report.record)
+
+    def _exit_text(self) -> str:
+        code = self.process.poll()
+        return "running" if code is None else f"exit code {code}"
+
+    def _call(self, method: str, *args: Any, timeout: float = REQUEST_TIMEOUT_S) -> Any:
+        """Send a request and wait for its reply; raises what the process raised."""
+        rid = next(self._ids)
+        waiter: tuple[threading.Event, list[Reply]] = (threading.Event(), [])
+        with self._pending_lock:
+            self._pending[rid] = waiter
+        try:
+            with self._send_lock:
+                self._conn.send(Request(rid, method, args))
+        except (OSError, ValueError) as exc:
+            with self._pending_lock:
+                self._pending.pop(rid, None)
+            raise DriveError(f"cyclic process gone ({self._exit_text()})") from exc
+        if not waiter[0].wait(timeout):
+            with self._pending_lock:
+                self._pending.pop(rid, None)
+            raise DriveError(f"cyclic process did not answer {method} in {timeout:.0f} s")
+        if not waiter[1]:
+            raise DriveError(f"cyclic process ended ({self._exit_text()}) during {method}")
+        reply = waiter[1][0]
+        if reply.error is not None:
+            raise reply.error
+        return reply.value
+
+    # --- life cycle ------------------------------------------------------------------------------
+    def configure(self) -> CyclicMaster:
+        self._call("configure")
+        self._configured = True
+        return self
+
+    def activate(self) -> CyclicMaster:
+        self._call("activate")
+        self._active = True
+        return self
+
+    def deactivate(self) -> None:
+        self._call("deactivate")
+        self._active = False
+
+    def start(self) -> CyclicMaster:
+        return self.configure().activate()
+
+    @property
+    def configured(self) -> bool:
+        return self._configured
+
+    @property
+    def active(self) -> bool:
+        return self._active
+
+    def close(self) -> None:
+        """Release the bus and end the process (killed if it does not end). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(DriveError, OSError):
+            self._call("close", timeout=CLOSE_TIMEOUT_S)
+        try:
+            self.process.wait(timeout=CLOSE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            LOG.error("cyclic process did not end: killed")
+            self.process.kill()
+            self.process.wait(timeout=CLOSE_TIMEOUT_S)
+        with contextlib.suppress(OSError):
+            self._conn.close()
+        self._reader.join(timeout=CLOSE_TIMEOUT_S)
+        self._active = False
+
+    # --- configuration ---------------------------------------------------------------------------
+    @property
+    def config(self) -> MasterConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: MasterConfig) -> None:
+        """Run-time parameter changes: the process' master takes them from its next use."""
+        self._call("set_config", config, timeout=CLOSE_TIMEOUT_S)
+        self._config = config
+
+    # --- commands, locks, profiles ---------------------------------------------------------------
+    def command(self, command: int, names: list[str] | tuple[str, ...] = ()) -> str:
+        return str(self._call("command", command, list(names)))
+
+    def set_lock(self, name: str, lock: bool, confirmed: bool) -> str:
+        return str(self._call("set_lock", name, lock, confirmed))
+
+    def start_profile(self, traj: SampledTrajectory) -> RemoteRun:
+        """Send the whole trajectory; the process checks it (TrajectoryRejected) and runs it."""
+        run_id = int(self._call("start_profile", traj))
+        with self._lock:
+            run = RemoteRun(run_id)
+            early = self._early.pop(run_id, None)  # a report came before the reply
+            if early is not None:
+                run.update(early)
+            if not run.done.is_set():
+                self._runs[run_id] = run
+        return run
+
+    def cancel_profile(self, run: RemoteRun) -> None:
+        self._call("cancel_profile", run.run_id, timeout=CLOSE_TIMEOUT_S)
+
+    # --- inspection (from the reports) -----------------------------------------------------------
+    def snapshot(self) -> Snapshot:
+        with self._lock:
+            snap = self._snapshot
+        if snap is None:
+            snap = self._call("snapshot", timeout=CLOSE_TIMEOUT_S)
+        return snap
+
+    @property
+    def axes(self) -> list[AxisStatus]:
+        return self.snapshot().axes
+
+    def feedback_sample(self, at: int | None = None) -> FeedbackSample | None:
+        with self._lock:
+            if at is None:
+                return self._newest_feedback
+            return self._feedback.get(at)
+
+    def sync_periods(self, last: int | None = None) -> np.ndarray:
+        return np.asarray(self._call("stats", last, timeout=CLOSE_TIMEOUT_S)[0])
+
+    def sync_lateness(self, last: int | None = None) -> np.ndarray:
+        return np.asarray(self._call("stats", last, timeout=CLOSE_TIMEOUT_S)[1])
+
+    @property
+    def lost_sync_cycles(self) -> int:
+        snap = self._snapshot
+        return snap.lost_sync_cycles if snap is not None else 0
+
+    @property
+    def cycles(self) -> int:
+        snap = self._snapshot
+        return snap.cycles if snap is not None else 0
+
+    def wait_cycles(self, n: int, timeout: float = 5.0) -> bool:
+        """Block until the reports show ``n`` more SYNC cycles sent."""
+        target = self.cycles + n
+        deadline = time.monotonic() + timeout
+        while self.cycles < target:
+            if time.monotonic() > deadline or self.process.poll() is not None:
+                return False
+            time.sleep(self._config.sync_period * 5)
+        return True
+
+    # --- streams ---------------------------------------------------------------------------------
+    @property
+    def on_setpoints(self) -> Callable[[float, list[float], list[float]], None] | None:
+        return self._on_setpoints
+
+    @on_setpoints.setter
+    def on_setpoints(self, fn: Callable[[float, list[float], list[float]], None] | None) -> None:
+        self._on_setpoints = fn
+        self._stream()
+
+    @property
+    def record(self) -> list[tuple[float, ...]] | None:
+        return self._record
+
+    @record.setter
+    def record(self, log: list[tuple[float, ...]] | None) -> None:
+        self._record = log
+        self._stream()
+
+    def _stream(self) -> None:
+        if self._closed or self.process.poll() is not None:
+            return
+        with contextlib.suppress(DriveError):
+            self._call("stream", self._on_setpoints is not None, self._record is not None,
+                       timeout=CLOSE_TIMEOUT_S)
