@@ -16,7 +16,8 @@ script in a child process (``--host-rig``), which adds fault services on top of 
 drives' virtual CAN bus), ``fault/drive_reboot`` (Trigger: drive 2 resets). drive_node_sigkill
 runs drive_node in its own process against ``sim_drives`` (UNIX-socket CAN bridge) with
 ``sim_daq`` load cells, so drive_node can be killed alone; feedback_never_starts does the same
-against this script's ``--host-drives`` (sim_drives with drive 2's TPDOs muted from power-on).
+against ``sim_drives --mute-tpdos 2`` (drive 2's TPDOs muted from power-on). Both use the
+point-to-point link (``sim_drives --p2p``), the drives under SCHED_FIFO where permitted.
 operator_lock_workflow runs the rig with the real rig's lock defaults (nothing auto-confirmed)
 and ``run_experiment`` answered by a scripted operator on its standard input. disk_full uses
 the recorder's free-space threshold (``min_free_mb`` raised to just below the free space): no
@@ -40,10 +41,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import psutil
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from tests.harness.sim_drives import drive_bus_params, sim_drives_args  # noqa: E402
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402  (after sys.path)
 
 SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect",
@@ -120,38 +123,6 @@ def host_rig(argv: list[str]) -> int:
         return [Faults()]
 
     return serve_rig(argv, num_threads=4, extend=fault_services)
-
-
-def host_drives(argv: list[str]) -> int:
-    """sim_drives with drive 2 (node 2) mute on PDO from power-on: NMT, SDO and heartbeat work,
-    no TPDO is ever sent (a drive whose PDO configuration silently failed)."""
-    from superb_drivers.drive.bus import BusBridge, make_bus
-    from superb_drivers.sim.drive import SimulatedDriveSet
-    from superb_drivers.sim.plant import make_plant
-    from superb_drivers.sim_rig import start_q0
-    from superb_kinematics.params import load_params
-
-    from superb_common import StopSignal
-
-    ap = argparse.ArgumentParser(prog="fault_injection.py --host-drives")
-    ap.add_argument("--socket", required=True)
-    ns = ap.parse_args(argv)
-    params = load_params("superb")
-    plant = make_plant(params, "balanced", start_q0(params, "psi_2"))
-    channel = f"superb_fault_drives_{os.getpid()}"
-    drives = SimulatedDriveSet(plant, make_bus("virtual", channel), (1, 2))
-    drives.drives[1].tpdos_muted = True
-    drives.start()
-    bridge = BusBridge(ns.socket, make_bus("virtual", channel))
-    print(f"drives on {ns.socket}; node 2 sends no TPDO", flush=True)
-    try:
-        with StopSignal() as stop:
-            while not stop.event.wait(0.5):
-                pass
-    finally:
-        bridge.close()
-        drives.stop()
-    return 0
 
 
 # =============================================================================== the scenarios
@@ -572,9 +543,9 @@ def sc_drive_node_sigkill(b: Bench) -> tuple[bool, str]:
     b.open_graph("drive_node_sigkill")
     sock = str(b.workdir / "can.sock")
     b.start_cmd("sim_drives", [str(resolve_executable("superb_drivers", "sim_drives")),
-                               "--socket", sock])
+                               *sim_drives_args(sock)])
     b.graph.wait_until(lambda: Path(sock).exists(), 30, "the sim_drives socket")
-    drive_args = ["-p", "interface:=unix", "-p", f"channel:={sock}", *SIM_SLACK]
+    drive_args = [*drive_bus_params(sock), *SIM_SLACK]
     b.start("drive_node", "superb_drivers", "drive_node", ros_args=drive_args)
     # the real drive_node publishes drive/state here: sim_daq must not stand in for it
     b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
@@ -586,14 +557,27 @@ def sc_drive_node_sigkill(b: Bench) -> tuple[bool, str]:
     b.graph._expect_exit = True
     q_start = None
 
+    cyclic: list[psutil.Process] = []
+
     def kill() -> None:
         nonlocal q_start
         b.graph.spin_for(0.5)
         q_start = [a.position for a in b.drive[-1].axes]
+        # drive_node's cyclic process (superb_drivers.drive.cyclic_process), mid-profile
+        node = psutil.Process(b.procs["drive_node"].popen.pid)
+        cyclic.extend(c for c in node.children() if "cyclic_process" in " ".join(c.cmdline()))
         b.procs["drive_node"].send_signal(signal.SIGKILL)
 
     res = b.run(b.experiment("drive-kill", kind="sweep", duration=6.0), kill)
     ok, detail = expect_abort(res, "drive_node lost", b)
+    if not cyclic:
+        return False, f"{detail}; drive_node had no cyclic process"
+    _gone, alive = psutil.wait_procs(cyclic, timeout=15.0)
+    orphan_stop = "drive_node gone: stopping the drives" in b.procs["drive_node"].log_text()
+    ok = ok and not alive and orphan_stop
+    detail += (f"; its cyclic process (pid {cyclic[0].pid}) "
+               + ("stopped the drives and ended" if not alive and orphan_stop
+                  else f"alive={bool(alive)}, stop logged={orphan_stop}"))
     # a new drive_node on the same drives: they stopped (heartbeat lost) and stay still
     b.drive.clear()
     b.start("drive_node2", "superb_drivers", "drive_node", ros_args=drive_args)
@@ -758,14 +742,15 @@ def sc_feedback_never_starts(b: Bench) -> tuple[bool, str]:
 
     from superb_msgs.action import RunProfile
     from superb_msgs.srv import DriveCommand
+    from tests.harness.ros_graph import resolve_executable
 
     b.open_graph("feedback_never_starts")
     sock = str(b.workdir / "mute.sock")
-    b.start_cmd("drives", [sys.executable, str(Path(__file__).resolve()), "--host-drives",
-                           "--socket", sock])
+    b.start_cmd("drives", [str(resolve_executable("superb_drivers", "sim_drives")),
+                           *sim_drives_args(sock, "--mute-tpdos", "2")])
     b.graph.wait_until(lambda: Path(sock).exists(), 30, "the drives' socket")
     b.start("drive_node", "superb_drivers", "drive_node",
-            ros_args=["-p", "interface:=unix", "-p", f"channel:={sock}", *SIM_SLACK])
+            ros_args=[*drive_bus_params(sock), *SIM_SLACK])
     b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
     b.start_recorder()
     b.start("sequencer", "superb_experiments", "sequencer",
@@ -825,8 +810,6 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--host-rig" in argv:
         return host_rig([sys.argv[0], *[a for a in argv if a != "--host-rig"]])
-    if "--host-drives" in argv:
-        return host_drives([a for a in argv if a != "--host-drives"])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--only", nargs="+", choices=SCENARIOS, help="run only these scenarios")

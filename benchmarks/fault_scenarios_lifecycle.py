@@ -23,14 +23,10 @@ Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_lifecycl
 
 from __future__ import annotations
 
-import json
-import shutil
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -39,6 +35,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from fault_injection import Bench  # noqa: E402  (after sys.path)
 
 from tests.harness.lifecycle import state, transition  # noqa: E402
+from tests.harness.sim_drives import drive_bus_params, sim_drives_args  # noqa: E402
 from tests.harness.sim_graph import SEQ_SLACK  # noqa: E402
 
 #: drive_node on a bridge: sim_rig's relaxed_timeouts (a shared, loaded CPU: heartbeats 1 s,
@@ -62,10 +59,10 @@ def sc_drive_power_cycle(b: Bench) -> tuple[bool, str]:
     b.open_graph("drive_power_cycle")
     sock = str(b.workdir / "power_cycle.sock")
     sim = b.start_cmd("sim_drives", [str(resolve_executable("superb_drivers", "sim_drives")),
-                                     "--socket", sock, "--power-off-time", "1.0"])
+                                     *sim_drives_args(sock, "--power-off-time", "1.0")])
     b.graph.wait_until(lambda: Path(sock).exists(), 30, "the sim_drives socket")
     drive = b.start("drive_node", "superb_drivers", "drive_node",
-                    ros_args=["-p", "interface:=unix", "-p", f"channel:={sock}", *DRIVE_SLACK])
+                    ros_args=[*drive_bus_params(sock), *DRIVE_SLACK])
     b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
     _lab_side(b)
     b.setup_clients()
@@ -103,8 +100,7 @@ def sc_late_hardware(b: Bench) -> tuple[bool, str]:
     drive_sock = str(b.workdir / "late_drives.sock")
     daq_sock = str(b.workdir / "late_daq.sock")
     drive = b.start("drive_node", "superb_drivers", "drive_node",
-                    ros_args=["-p", "interface:=unix", "-p", f"channel:={drive_sock}",
-                              *DRIVE_SLACK])
+                    ros_args=[*drive_bus_params(drive_sock), *DRIVE_SLACK])
     loadcell = b.start("loadcell_node", "superb_drivers", "loadcell_node",
                        ros_args=["-p", "interface:=unix", "-p", f"channel:={daq_sock}",
                                  "-p", "configure_retry_period:=0.5", "-p", "link_timeout:=1.0",
@@ -115,7 +111,7 @@ def sc_late_hardware(b: Bench) -> tuple[bool, str]:
                            f"{name} retrying while its device is absent")
     waiting = {n: state(b.graph, n) for n in ("drive_node", "loadcell_node")}
     b.start_cmd("sim_drives", [str(resolve_executable("superb_drivers", "sim_drives")),
-                               "--socket", drive_sock])
+                               *sim_drives_args(drive_sock)])
     b.start("sim_daq", "superb_drivers", "sim_daq", "--bridge", daq_sock, "--no-drive-state")
     b.setup_clients()  # drive/state and load-cell blocks: both nodes configured and active
     up = {n: state(b.graph, n) for n in ("drive_node", "loadcell_node")}
@@ -129,36 +125,14 @@ FUNCS = {"drive_power_cycle": sc_drive_power_cycle, "late_hardware": sc_late_har
 
 
 def main(argv: list[str] | None = None) -> int:
+    """These scenarios alone, through fault_injection's runner (same options and output)."""
+    import fault_injection
+
     args = list(sys.argv[1:] if argv is None else argv)
-    workdir = Path(tempfile.mkdtemp(prefix="superb_faults_lc_"))
-    bench = Bench(workdir, "-v" in args)
-    results: list[dict[str, Any]] = []
-    try:
-        only = [a for a in args if a in FUNCS]
-        for name, fn in FUNCS.items():
-            if only and name not in only:
-                continue
-            t0 = time.monotonic()
-            try:
-                passed, detail = fn(bench)
-            except Exception as exc:
-                passed, detail = False, f"{type(exc).__name__}: {exc}"
-            results.append({"name": name, "passed": bool(passed), "detail": detail,
-                            "seconds": round(time.monotonic() - t0, 1)})
-            bench.close_graph()
-    finally:
-        bench.close_graph()
-        shutil.rmtree(workdir, ignore_errors=True)
-    if "--json" in args:
-        print(json.dumps({"scenarios": results}, indent=1))
-    else:
-        for r in results:
-            print(f"{'PASS' if r['passed'] else 'FAIL'}  {r['name']:<22} {r['detail']}")
-    return 0 if all(r["passed"] for r in results) else 1
+    names = [a for a in args if a in FUNCS] or list(FUNCS)
+    rest = [a for a in args if a not in FUNCS]
+    return fault_injection.main([*rest, "--only", *names])
 
 
 if __name__ == "__main__":
-    import os
-
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     sys.exit(main())

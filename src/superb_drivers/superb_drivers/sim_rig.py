@@ -396,6 +396,9 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="SCHED_FIFO priority of the drives' threads (0: none): drives are "
                         "hardware, a busy host must not delay their answers")
+    parser.add_argument("--mute-tpdos", default="", metavar="NODE_IDS",
+                        help="comma-separated node ids whose TPDOs are never sent (NMT, SDO and "
+                        "heartbeat work: a drive whose PDO configuration silently failed)")
     parser.add_argument("--power-off-time", type=float, default=0.5, metavar="S",
                         help="SIGUSR1 power-cycles the last drive: off for S s, then it boots "
                         "with its power-on configuration (SIGUSR2: it reboots at once)")
@@ -421,6 +424,9 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     else:
         drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
         bridge = BusBridge(ns.socket, make_bus("virtual", channel))
+    mute = {int(v) for v in ns.mute_tpdos.split(",") if v}
+    for d in drives.drives:
+        d.tpdos_muted = d.id in mute
     last = len(drives.drives) - 1
     signal.signal(signal.SIGUSR1, lambda *_: drives.power_cycle(last, ns.power_off_time))
     signal.signal(signal.SIGUSR2, lambda *_: drives.drives[last].reboot())

@@ -1,5 +1,6 @@
-"""Topic-level tests of drive_node as a lifecycle node: drive_node and sim_drives in two processes
-joined by the UNIX-socket CAN bridge, the transitions sent over the standard lifecycle services.
+"""Topic-level tests of drive_node as a lifecycle node: drive_node (with its cyclic process) and
+sim_drives in processes of their own on a point-to-point CAN link, the transitions sent over
+the standard lifecycle services.
 
 Late hardware (drive_node started before its drives), a drive power-cycled at rest (recovered on
 command, and on its own with auto_recover), a drive rebooted mid-profile, motion refused in every
@@ -13,13 +14,14 @@ import signal
 import pytest
 
 from tests.harness.lifecycle import state, transition, wait_for_state
+from tests.harness.sim_drives import drive_bus_params, start_sim_drives
 
 from .test_sim_rig import Client, trajectory
 
 pytestmark = pytest.mark.topic
 
 #: as sim_rig's relaxed_timeouts (a shared, loaded CPU), and quick retries
-BUS_PARAMS = ["-p", "interface:=unix", "-p", "drive_heartbeat_timeout:=1.0",
+BUS_PARAMS = ["-p", "drive_heartbeat_timeout:=1.0",
               "-p", "drive_consumer_timeout:=1.0", "-p", "rpdo_deadline:=0.5",
               "-p", "feedback_timeout:=0.5", "-p", "sdo_timeout:=1.0",
               "-p", "state_timeout:=5.0",
@@ -29,7 +31,7 @@ RECOVER = ("deactivate", "cleanup", "configure", "activate")
 
 def start_drive_node(ros_graph, sock: str, *args: str, params: tuple[str, ...] = ()):
     return ros_graph.start("superb_drivers", "drive_node", *args,
-                           ros_args=[*BUS_PARAMS, "-p", f"channel:={sock}", *params])
+                           ros_args=[*BUS_PARAMS, *drive_bus_params(sock), *params])
 
 
 Q2_MID = -2.74  # rad, the middle of actuator_2's range [-3.265, -2.216] rad
@@ -55,8 +57,8 @@ def test_drive_node_started_before_its_drives_configures_once_they_appear(ros_gr
     assert drive.alive()
     # not configured: between two attempts (unconfigured) or during one (configuring)
     assert state(ros_graph, "drive_node") in ("unconfigured", "configuring")
-    assert "CAN bus unix:" in drive.log_text()  # the reason is in the log
-    ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
+    assert "CAN bus unix-p2p:" in drive.log_text()  # the reason is in the log
+    start_sim_drives(ros_graph, sock)
     wait_for_state(ros_graph, "drive_node", "active", 60.0)
     c = Client(ros_graph, setpoints=False)
     result = run_small_profile(ros_graph, c)
@@ -65,7 +67,7 @@ def test_drive_node_started_before_its_drives_configures_once_they_appear(ros_gr
 
 def test_motion_is_refused_in_every_state_but_active(ros_graph, tmp_path):
     sock = str(tmp_path / "can.sock")
-    ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
+    start_sim_drives(ros_graph, sock)
     start_drive_node(ros_graph, sock, "--managed")
     c = Client(ros_graph, setpoints=False)
 
@@ -99,8 +101,7 @@ def test_motion_is_refused_in_every_state_but_active(ros_graph, tmp_path):
 
 def test_a_drive_power_cycled_at_rest_is_recovered_on_command(ros_graph, tmp_path):
     sock = str(tmp_path / "can.sock")
-    sim = ros_graph.start("superb_drivers", "sim_drives", "--socket", sock,
-                          "--power-off-time", "1.0")
+    sim = start_sim_drives(ros_graph, sock, "--power-off-time", "1.0")
     drive = start_drive_node(ros_graph, sock)
     wait_for_state(ros_graph, "drive_node", "active", 60.0)
     c = Client(ros_graph, setpoints=False)
@@ -123,8 +124,7 @@ def test_a_drive_power_cycled_at_rest_is_recovered_on_command(ros_graph, tmp_pat
 def test_a_drive_power_cycled_at_rest_recovers_on_its_own_with_auto_recover(ros_graph,
                                                                             tmp_path):
     sock = str(tmp_path / "can.sock")
-    sim = ros_graph.start("superb_drivers", "sim_drives", "--socket", sock,
-                          "--power-off-time", "1.5")
+    sim = start_sim_drives(ros_graph, sock, "--power-off-time", "1.5")
     drive = start_drive_node(ros_graph, sock, params=("-p", "auto_recover:=true"))
     wait_for_state(ros_graph, "drive_node", "active", 60.0)
     c = Client(ros_graph, setpoints=False)
@@ -144,7 +144,7 @@ def test_a_drive_power_cycled_at_rest_recovers_on_its_own_with_auto_recover(ros_
 
 def test_a_drive_rebooted_mid_profile_stops_the_run_and_is_recoverable(ros_graph, tmp_path):
     sock = str(tmp_path / "can.sock")
-    sim = ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
+    sim = start_sim_drives(ros_graph, sock)
     start_drive_node(ros_graph, sock)
     wait_for_state(ros_graph, "drive_node", "active", 60.0)
     c = Client(ros_graph, setpoints=False)

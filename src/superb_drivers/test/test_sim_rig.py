@@ -9,6 +9,8 @@ import time
 
 import pytest
 
+from tests.harness.sim_drives import drive_bus_params, start_sim_drives
+
 pytestmark = pytest.mark.topic
 
 Q2_START = -3.1059755  # actuator_2 at theta = (45, 150) deg (start_pose psi_2)
@@ -174,17 +176,16 @@ def test_locked_axis_holds_and_a_slip_faults_the_run(ros_graph):
     ros_graph.wait_until(lambda: not c.states[-1].armed, 5.0, "disarmed")
 
 
-def test_killing_drive_node_stops_the_drives(ros_graph, tmp_path):
-    """sim_drives and drive_node in two processes joined by the UNIX-socket CAN bridge."""
-    import canopen
-    from superb_drivers.drive import cia402
-    from superb_drivers.drive.bus import UnixSocketBus
-    from superb_drivers.drive.eds import default_eds_path
+def _kill_mid_profile(ros_graph, tmp_path, with_cyclic_process: bool):
+    """sim_drives and drive_node in processes of their own (point-to-point CAN link); drive_node
+    SIGKILLed (its process group) while actuator_2 moves fast, its cyclic process too if asked.
+    Returns the socket, the time of the kill and what drive_node logged."""
+    import psutil
 
     sock = str(tmp_path / "can.sock")
-    ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
+    start_sim_drives(ros_graph, sock)
     drive = ros_graph.start("superb_drivers", "drive_node",
-                            ros_args=["-p", "interface:=unix", "-p", f"channel:={sock}",
+                            ros_args=[*drive_bus_params(sock),
                                       # as sim_rig's relaxed_timeouts (shared, loaded CPU)
                                       "-p", "drive_heartbeat_timeout:=1.0",
                                       "-p", "drive_consumer_timeout:=1.0",
@@ -197,17 +198,63 @@ def test_killing_drive_node_stops_the_drives(ros_graph, tmp_path):
         trajectory=trajectory("actuator_2", q0, 0.8, 2.0)))
     ros_graph.wait_future(goal_future, 10.0, "goal accepted")
     ros_graph.wait_until(lambda: abs(c.joint_states[-1].velocity[1]) > 0.3, 10.0, "moving fast")
+    cyclic = [p for p in psutil.Process(drive.popen.pid).children()
+              if "cyclic_process" in " ".join(p.cmdline())]
+    assert len(cyclic) == 1, "drive_node runs its master in a cyclic process"
     ros_graph._expect_exit = True
     drive.send_signal(signal.SIGKILL)
+    if with_cyclic_process:
+        cyclic[0].kill()
     drive.wait(5.0)
     t_kill = time.monotonic()
-    # look at the drive through the bus, as any CANopen tool would
-    net = canopen.Network(UnixSocketBus(sock))
+    _gone, alive = psutil.wait_procs(cyclic, timeout=15.0)
+    assert not alive, "the cyclic process outlived drive_node"
+    return sock, t_kill, drive.log_text()
+
+
+def _drive_2(sock):
+    """A CANopen client of drive 2 on the link (the device end serves it once the master's
+    process is gone)."""
+    import canopen
+    from superb_drivers.drive.eds import default_eds_path
+    from superb_drivers.drive.peer_bus import PeerSocketBus
+
+    net = canopen.Network(PeerSocketBus(sock))
     net.NOTIFIER_CYCLE = 0.1
     net.connect()
+    node = canopen.RemoteNode(2, str(default_eds_path()))
+    net.add_node(node)
+    return net, node
+
+
+def test_killing_drive_node_leaves_its_cyclic_process_to_stop_the_drives(ros_graph, tmp_path):
+    """drive_node dies mid-profile; its cyclic process stops the profile on its controlled stop,
+    disables the drives and ends: drive 2 is at rest, disabled (and faulted once the master's
+    heartbeat has been missing for the drives' consumer time)."""
+    from superb_drivers.drive import cia402
+
+    sock, _t_kill, log = _kill_mid_profile(ros_graph, tmp_path, with_cyclic_process=False)
+    assert "drive_node gone: stopping the drives" in log
+    assert "controlled stop not done" not in log
+    net, node = _drive_2(sock)
     try:
-        node = canopen.RemoteNode(2, str(default_eds_path()))
-        net.add_node(node)
+        assert (cia402.decode_statusword(node.sdo[cia402.STATUSWORD].raw)
+                in (cia402.State.SWITCH_ON_DISABLED, cia402.State.FAULT))
+        ros_graph.wait_until(
+            lambda: abs(node.sdo[cia402.VELOCITY_ACTUAL].raw) / (2**20 / (2 * math.pi)) < 0.05,
+            5.0, "drive 2 at rest")
+    finally:
+        net.disconnect()
+
+
+def test_killing_drive_node_and_its_cyclic_process_faults_the_drives(ros_graph, tmp_path):
+    """No master left at all: the drives' own watchdogs (master heartbeat, RPDO deadline) stop
+    them."""
+    from superb_drivers.drive import cia402
+
+    sock, t_kill, _log = _kill_mid_profile(ros_graph, tmp_path, with_cyclic_process=True)
+    net, node = _drive_2(sock)
+    try:
         ros_graph.wait_until(
             lambda: cia402.decode_statusword(node.sdo[cia402.STATUSWORD].raw)
             == cia402.State.FAULT, 8.0, "drive 2 in FAULT after the master died")
@@ -279,12 +326,12 @@ def test_following_error_limit_changed_at_run_time_is_used_by_the_next_profile(r
 
 
 def test_simulation_only_parameters_are_refused_off_the_simulated_bus(ros_graph, tmp_path):
-    """drive_node on the UNIX-socket bridge to sim_drives (interface unix, not virtual)."""
+    """drive_node on the point-to-point link to sim_drives (interface unix-p2p, not virtual)."""
     from tests.harness.parameters import set_parameter
 
     sock = str(tmp_path / "can.sock")
-    ros_graph.start("superb_drivers", "sim_drives", "--socket", sock)
-    bus = ["-p", "interface:=unix", "-p", f"channel:={sock}",
+    start_sim_drives(ros_graph, sock)
+    bus = [*drive_bus_params(sock),
            # as sim_rig's relaxed_timeouts (shared, loaded CPU)
            "-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
            "-p", "rpdo_deadline:=0.5"]

@@ -94,7 +94,9 @@ class CyclicMaster:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "superb_drivers.drive.cyclic_process",
              "--fd", str(theirs.fileno()), "--priority", str(priority)],
-            pass_fds=(theirs.fileno(),), env=env)
+            # a session of its own: a signal to drive_node's process group (a SIGKILL of the
+            # group, a terminal's Ctrl-C) leaves it to stop the drives in order
+            pass_fds=(theirs.fileno(),), env=env, start_new_session=True)
         theirs.close()
         self._conn = Connection(ours.detach())
         self._send_lock = threading.Lock()

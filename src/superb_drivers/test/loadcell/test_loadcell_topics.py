@@ -57,7 +57,9 @@ def test_blocks_are_gap_free_through_the_counter_wrap_with_monotonic_stamps(ros_
     stamps = np.array([_stamp(b) for b in blocks])
     dt = np.diff(stamps)
     assert np.all(dt > 0)
-    np.testing.assert_allclose(dt, 100 / 10000.0, rtol=0.02)
+    # regular once the clock mapper's warm-up (3 buckets of 1000 samples: 30 blocks), where it
+    # follows its first fits forward only (loadcell/clock.py), is over
+    np.testing.assert_allclose(dt[30:], 100 / 10000.0, rtol=0.02)
     b = blocks[-1]
     assert len(b.raw_counts) == 300 and len(b.cell_forces) == 300 and len(b.fx) == 100
     assert len(b.saturation) == 100 and b.header.frame_id == "loadcell_link"

@@ -11,18 +11,20 @@ from pathlib import Path
 import pytest
 
 from tests.harness.lifecycle import state
+from tests.harness.sim_drives import DRIVE_INTERFACE, start_sim_drives
 
 pytestmark = pytest.mark.topic
 
 
 def rig_overrides(tmp_path: Path, drive_sock: str, daq_sock: str) -> Path:
-    """The rig's files with the buses pointed at the simulated devices' bridges, and the
-    timeouts of sim_rig's relaxed_timeouts (a shared, loaded CPU)."""
+    """The rig's files with the buses pointed at the simulated devices (the drives'
+    point-to-point link, the DAQ's bridge), and the timeouts of sim_rig's relaxed_timeouts (a
+    shared, loaded CPU)."""
     path = tmp_path / "sim_buses.yaml"
     path.write_text(f"""\
 drive_node:
   ros__parameters:
-    interface: unix
+    interface: {DRIVE_INTERFACE}
     channel: {drive_sock}
     drive_heartbeat_timeout: 1.0
     drive_consumer_timeout: 1.0
@@ -53,7 +55,7 @@ def test_rig_bringup_waits_for_late_devices_then_runs_and_stops_cleanly(ros_grap
     assert "drive_node: waiting for its hardware" in up.log_text()
     # not configured: between two attempts (unconfigured) or during one (configuring)
     assert state(ros_graph, "drive_node") in ("unconfigured", "configuring")
-    ros_graph.start("superb_drivers", "sim_drives", "--socket", drive_sock)
+    start_sim_drives(ros_graph, drive_sock)
     ros_graph.start("superb_drivers", "sim_daq", "--bridge", daq_sock, "--no-drive-state")
     ros_graph.wait_until(lambda: "graph up:" in up.log_text(), 120.0, "the graph up")
     assert "graph up: drive_node active, loadcell_node active" in up.log_text()
