@@ -116,7 +116,8 @@ def sc_late_hardware(b: Bench) -> tuple[bool, str]:
     b.setup_clients()  # drive/state and load-cell blocks: both nodes configured and active
     up = {n: state(b.graph, n) for n in ("drive_node", "loadcell_node")}
     res = b.run(b.experiment("late-hardware", kind="sweep", duration=3.0))
-    ok = (all(s == "unconfigured" for s in waiting.values())
+    # not configured: between two attempts (unconfigured) or during one (configuring)
+    ok = (all(s in ("unconfigured", "configuring") for s in waiting.values())
           and all(s == "active" for s in up.values()) and res.success)
     return ok, f"before the devices {waiting}, after {up}; run: {res.message}"
 
