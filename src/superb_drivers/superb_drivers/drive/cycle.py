@@ -1,8 +1,8 @@
 """The cyclic loop of the master: the SYNC producer on its schedule (with the simulation's
 catch-up), and per cycle supervision, the profile sample, the RPDO setpoints, then SYNC.
 
-One thread runs :meth:`SyncLoop._loop` at the SYNC period: each cycle is computed
-``sync_lead`` before it is due and its frames are sent at the due time. A cycle up to
+One thread runs :meth:`SyncLoop._loop` at the SYNC period: each cycle is computed and its RPDOs
+sent ``sync_lead`` before it is due, its SYNC at the due time. A cycle up to
 ``sync_catch_up`` late (simulation only, 0 on a real bus) is run late, back to back, and
 stamped with the time it was due; later ones are skipped and counted
 (:attr:`SyncLoop.lost_sync`). See docs/drives.md, "Simulated time".
@@ -97,9 +97,9 @@ class SyncLoop:
 
     def _loop(self) -> None:
         """Each cycle is computed ``sync_lead`` before it is due (supervision, profile sample,
-        setpoint checks: the variable part) and sent at its due time (the RPDOs and the SYNC:
-        a few frames), so that the SYNC's punctuality does not depend on how long the
-        computation took nor on the GIL being free while it ran."""
+        setpoint checks: the variable part) and its RPDOs sent then; the SYNC alone goes out at
+        the due time, so that its punctuality does not depend on how long the computation and
+        the other frames took nor on the GIL being free meanwhile."""
         T = self.config.sync_period
         catch_up = self.config.sync_catch_up
         wall_offset = time.time() - time.monotonic()  # due times (monotonic) -> unix stamps
@@ -124,13 +124,17 @@ class SyncLoop:
             next_t += T
             try:
                 frames, setpoints = self._cycle(now)
+                # the RPDOs go out now (a drive latches them at the next SYNC); at the due time
+                # only the SYNC is sent, one frame
+                for cob_id, payload in frames:
+                    self.network.send_message(cob_id, payload)
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
                 sent_at = time.monotonic()
                 self.lateness.append(max(0.0, sent_at - due))
                 stamp = due + wall_offset if catch_up > 0 else time.time()
-                self._send(frames, setpoints, stamp, now)
+                self._send(setpoints, stamp, now)
                 if self.pace is not None:
                     self.pace()
             except can.CanError as exc:
@@ -144,17 +148,14 @@ class SyncLoop:
             prev_sync = sent
             self.cycles += 1
 
-    def _send(self, frames: list[tuple[int, bytes]], setpoints: list[float], stamp: float,
-              now: float) -> None:
-        """The cycle's RPDOs, then its SYNC (stamped ``stamp``), recorded in the history."""
+    def _send(self, setpoints: list[float], stamp: float, now: float) -> None:
+        """The cycle's SYNC (stamped ``stamp``), recorded in the history with the setpoints its
+        RPDOs carried."""
         m = self.cycles + 1
         self.history.begin(m, setpoints, stamp)  # the SYNC about to be sent
-        for cob_id, payload in frames:
-            self.network.send_message(cob_id, payload)
         self.history.mark_sent(m, time.time())
         self._send_sync(stamp if self.config.sync_catch_up > 0 else None)
-        self._sync_sent_at = time.monotonic()  # the setpoint period: between SYNC frames sent
-        self.last_sync_sent = self._sync_sent_at
+        self.last_sync_sent = self._sync_sent_at or time.monotonic()
         axes = self.state.axes
         if self.on_setpoints is not None and any(a.enabled for a in axes):
             self.on_setpoints(stamp, setpoints, [a.torque_setpoint for a in axes])
@@ -163,18 +164,18 @@ class SyncLoop:
                                 *(a.torque_setpoint for a in axes)))
 
     def _send_sync(self, stamp: float | None) -> None:
-        """Send the SYNC frame. With ``stamp`` (catch-up mode) the frame carries the time it was
+        """Send the SYNC frame; :attr:`_sync_sent_at` is when it was handed to the bus (the
+        setpoint period is measured between these: a thread preempted right after the send
+        does not stretch it). With ``stamp`` (catch-up mode) the frame carries the time it was
         due as its timestamp: a simulated bus (``drive.bus.CheapCopyVirtualBus``) delivers it
         with that time, a real bus ignores it."""
-        if stamp is None:
-            self.network.sync.transmit()
-            return
         msg = can.Message(arbitration_id=self.network.sync.cob_id, is_extended_id=False,
-                          data=b"", timestamp=stamp)
+                          data=b"", timestamp=stamp or 0.0)
         bus = self.network.bus
         if bus is None:
             raise can.CanOperationError("the network is not connected")
         with self.network.send_lock:
+            self._sync_sent_at = time.monotonic()
             bus.send(msg)
 
     def _cycle(self, now: float) -> tuple[list[tuple[int, bytes]], list[float]]:
