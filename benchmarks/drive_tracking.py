@@ -15,7 +15,10 @@ alternately without and with feedforward, until ``--cycles`` SYNC cycles have be
 Figures: lost_sync_cycles; the setpoint period (intervals between SYNC frames sent) p50, p99,
 p999, max; lateness (how late cycles ran past their due time); the max tracking error
 |setpoint - actual| with and without feedforward and their ratio; CPU (cores) of the cyclic
-process, of this process and of the simulated drives.
+process, of this process and of the simulated drives. The machine's floor: the same figures of
+a bare Python loop of 1 ms at the same priority under the same load, run just before (a
+virtual machine's host adds latency no scheduling inside it removes), and the ratio of the two
+p99s.
 
     python benchmarks/drive_tracking.py --load 2 --cycles 10000 --json
 """
@@ -38,6 +41,22 @@ import numpy as np
 import psutil
 
 BUSY_LOOP = "while True: pass"
+#: the machine's floor: a bare Python loop of 1 ms under the same scheduling, nothing else in it
+FLOOR_LOOP = """
+import json, sys, time
+from superb_drivers.drive.realtime import make_realtime
+make_realtime(int(sys.argv[1]))
+n, T = int(sys.argv[2]), 1e-3
+sent = []
+due = time.monotonic() + T
+for _ in range(n):
+    d = due - time.monotonic()
+    if d > 0:
+        time.sleep(d)
+    sent.append(time.monotonic())
+    due += T
+print(json.dumps([b - a for a, b in zip(sent, sent[1:])]))
+"""
 CYCLE_PRIORITY = 80  # SCHED_FIFO of the cyclic process (drive_node's default)
 # the simulated drives, above the master: hardware answers whatever the host does
 DEVICE_PRIORITY = 90
@@ -104,6 +123,13 @@ def single_rig(cfg: Any, params: Any, q0: tuple[float, float]) -> Iterator[Rig]:
         sim.stop()
 
 
+def floor_periods(priority: int, cycles: int) -> np.ndarray:
+    """Periods of the bare loop (FLOOR_LOOP) run now, in a process of its own."""
+    out = subprocess.run([sys.executable, "-c", FLOOR_LOOP, str(priority), str(cycles)],
+                         capture_output=True, text=True, check=True, timeout=cycles * 0.01 + 30)
+    return np.array(json.loads(out.stdout))
+
+
 def cpu_seconds(procs: dict[str, psutil.Process]) -> dict[str, float]:
     out = {}
     for name, p in procs.items():
@@ -145,6 +171,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         master.wait_cycles(100)
         stack.enter_context(busy_load(ns.load))
         time.sleep(0.5)  # the load is running
+        floor = floor_periods(ns.priority, ns.cycles) if ns.floor else None
         lost0, cycles0 = master.lost_sync_cycles, master.snapshot().cycles
         cpu0, t0 = cpu_seconds(rig.processes), time.monotonic()
         moves_done = 0
@@ -170,6 +197,13 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
     without, with_ff = max(errors[False]), max(errors[True])
     nominal = cfg.sync_period
     pct = {q: float(np.percentile(periods, q)) for q in (50, 99, 99.9)}
+    floor_figures = {}
+    if floor is not None:
+        fp99 = float(np.percentile(floor, 99))
+        floor_figures = {"floor_period_p50_s": float(np.percentile(floor, 50)),
+                         "floor_period_p99_s": fp99,
+                         "floor_period_max_s": float(floor.max()),
+                         "setpoint_period_p99_over_floor": pct[99] / fp99}
     return {
         "layout": ns.layout, "load_processes": ns.load, "cpu_count": os.cpu_count(),
         "realtime": realtime,
@@ -188,6 +222,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         "tracking_error_max_rad": {"without_feedforward": without, "with_feedforward": with_ff},
         "feedforward_reduction_factor": without / with_ff if with_ff > 0 else float("inf"),
         "cpu_cores": {name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1},
+        **floor_figures,
     }
 
 
@@ -204,6 +239,9 @@ def main(argv: list[str] | None = None) -> int:
                         "master and simulated drives in this process (the former layout)")
     parser.add_argument("--priority", type=int, default=CYCLE_PRIORITY,
                         help="SCHED_FIFO priority of the cyclic process (0: none)")
+    parser.add_argument("--no-floor", dest="floor", action="store_false",
+                        help="skip the machine's floor (a bare 1 ms loop at the same priority "
+                        "and load, run just before)")
     ns = parser.parse_args(argv)
     res = run(ns)
     if ns.json:

@@ -23,7 +23,10 @@ Figures (printed, or one JSON object with --json):
   joint_states_regular_fraction
                             recorded joint_states exactly one joint_state period apart by
                             their stamps (one per 2nd SYNC, stamped with it)
-Run: source scripts/env.sh && python benchmarks/graph_cpu.py --json
+With --layout processes the graph is `bringup sim --layout processes` (the simulated devices,
+drive_node with its cyclic process and loadcell_node in processes of their own, SYNC at 1 kHz),
+every process of it measured.
+Run: source scripts/env.sh && python benchmarks/graph_cpu.py [--layout processes] --json
 """
 
 from __future__ import annotations
@@ -68,7 +71,8 @@ def measure(procs: dict[str, psutil.Process], seconds: float) -> dict[str, float
     return out
 
 
-def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
+def sync_figures(bag: Path, diagnostics: list[Any], period: float = SIM_PERIOD
+                 ) -> dict[str, float]:
     """SYNC figures of a recorded run: the schedule from the setpoint stamps, the lateness from
     drive_node's diagnostics received during the run (1 Hz, each over the last 1000 cycles)."""
     from superb_experiments.analysis import bagsource
@@ -92,8 +96,8 @@ def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
            "sync_interval_p50_s": round(float(np.median(d)), 5),
            "sync_interval_p99_s": round(float(np.percentile(d, 99)), 5),
            "sync_interval_max_s": round(float(d.max()), 5),
-           "sync_late_fraction": round(float(np.mean(d > 1.5 * SIM_PERIOD)), 3),
-           "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * SIM_PERIOD) - 1), 3),
+           "sync_late_fraction": round(float(np.mean(d > 1.5 * period)), 3),
+           "sync_stretch": round(float((stamps[-1] - stamps[0]) / (d.size * period) - 1), 3),
            "joint_states_intervals": int(joints.size),
            "joint_states_regular_fraction": round(float(np.mean(
                np.abs(joints - JOINT_PERIOD) < 1e-5)), 4) if joints.size else 0.0}
@@ -105,7 +109,28 @@ def sync_figures(bag: Path, diagnostics: list[Any]) -> dict[str, float]:
     return out
 
 
-def run(idle_s: float, settle_s: float, experiment: list[str]) -> dict[str, Any]:
+def _label(p: psutil.Process) -> str:
+    """A process of the bring-up by what it runs (drive_node's cyclic process by its module)."""
+    cmd = p.cmdline()
+    if "superb_drivers.drive.cyclic_process" in cmd:
+        return "cyclic_process"
+    return Path(next((a for a in cmd[1:2] if not a.startswith("-")), cmd[0])).name
+
+
+def start_processes_graph(graph: Any, bags: Path, log_dir: Path) -> dict[str, psutil.Process]:
+    """``bringup sim --layout processes``: every device and driver in a process of its own, the
+    SYNC at 1 kHz; its processes (the bring-up's children and drive_node's cyclic process)."""
+    up = graph.start("superb_experiments", "bringup", "sim", "--layout", "processes",
+                     "--bags", str(bags), "--log-dir", str(log_dir / "bringup"))
+    graph.wait_until(lambda: "graph up:" in up.log_text(), 180.0, "the bring-up's graph")
+    root = psutil.Process(up.popen.pid)
+    procs = {_label(p): p for p in root.children(recursive=True)}
+    procs["bringup"] = root
+    return procs
+
+
+def run(idle_s: float, settle_s: float, experiment: list[str], layout: str = "composed"
+        ) -> dict[str, Any]:
     from tests.harness.ros_graph import RosGraph, allocate_domain_id, graph_environment
     from tests.harness.sim_graph import start_sim_graph
 
@@ -117,8 +142,11 @@ def run(idle_s: float, settle_s: float, experiment: list[str]) -> dict[str, Any]
         bags = Path(tmp) / "bags"
         bags.mkdir()
         try:
-            start_sim_graph(graph, bags)
-            procs = {p.name: psutil.Process(p.popen.pid) for p in graph.processes}
+            if layout == "processes":
+                procs = start_processes_graph(graph, bags, log_dir)
+            else:
+                start_sim_graph(graph, bags)
+                procs = {p.name: psutil.Process(p.popen.pid) for p in graph.processes}
             print(f"[graph_cpu] graph up; settling {settle_s:.0f} s", file=sys.stderr)
             time.sleep(settle_s)  # discovery and start-up are not what is measured
             print(f"[graph_cpu] idle for {idle_s:.0f} s", file=sys.stderr)
@@ -139,11 +167,12 @@ def run(idle_s: float, settle_s: float, experiment: list[str]) -> dict[str, Any]
                 raise RuntimeError(f"run_experiment failed: {exp.log_text()[-1500:]}")
             busy = {n: round((b[n] - a[n]) / dt, 3) for n in procs}
             busy["total"] = round(sum(busy.values()), 3)
-            sync = sync_figures(bags / "graph_cpu" / "run", diagnostics)
+            sync = sync_figures(bags / "graph_cpu" / "run", diagnostics,
+                                1e-3 if layout == "processes" else SIM_PERIOD)
         finally:
             graph.close()
-    return {"idle_s": idle_s, "idle_cpu": idle, "run_s": round(dt, 2), "run_cpu": busy,
-            "experiment": experiment, **sync}
+    return {"layout": layout, "idle_s": idle_s, "idle_cpu": idle, "run_s": round(dt, 2),
+            "run_cpu": busy, "experiment": experiment, **sync}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,8 +183,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--experiment", default="--dof 1 --sweep --f0 10 --f1 200 "
                     "--sweep-duration 4 --amplitude 1e-4",
                     help="run_experiment arguments, one string (default: %(default)s)")
+    ap.add_argument("--layout", choices=("composed", "processes"), default="composed",
+                    help="composed: sim_rig (500 Hz, lock-stepped); processes: bringup sim "
+                    "--layout processes (sim_devices, drive_node + cyclic process, "
+                    "loadcell_node in processes of their own, 1 kHz)")
     ns = ap.parse_args(argv)
-    res = run(ns.idle, ns.settle, shlex.split(ns.experiment))
+    res = run(ns.idle, ns.settle, shlex.split(ns.experiment), ns.layout)
     if ns.json:
         print(json.dumps(res, indent=2))
     else:

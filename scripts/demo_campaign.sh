@@ -44,7 +44,8 @@ for build in balanced unbalanced; do
   fi
   echo "== bringup sim (build $build) =="
   if ! ros2 run superb_experiments bringup sim --build "$build" \
-      --as-built "${DEMO_AS_BUILT:-thesis}" --bags "$BAGS" --log-dir "$LOGDIR/$build" -- \
+      --as-built "${DEMO_AS_BUILT:-thesis}" --layout "${DEMO_LAYOUT:-composed}" \
+      --bags "$BAGS" --log-dir "$LOGDIR/$build" -- \
       ros2 run superb_experiments campaign "$PLAN" --campaign "$CAMPAIGN" --builds "$build" \
       --sim --yes --keep-going --retries 2; then
     status=1

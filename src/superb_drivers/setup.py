@@ -30,6 +30,7 @@ setup(
             "drive_node = superb_drivers.drive_node:main",
             "sim_rig = superb_drivers.sim_rig:main",
             "sim_drives = superb_drivers.sim_rig:sim_drives_main",
+            "sim_devices = superb_drivers.sim_devices:main",
             "commission = superb_drivers.commissioning.cli:main",
         ],
     },

@@ -261,8 +261,8 @@ def bring_up_now(node: Any) -> None:
         raise RuntimeError(f"{node.get_name()}: activate failed (see its log)")
 
 
-def build_sim_rig(control: SimRigNode) -> SimRig:
-    """Plant, simulated drives, drive_node (and load cells) from the sim_rig parameters.
+def make_rig_plant(control: SimRigNode) -> tuple[Plant, Any]:
+    """The plant of the simulated rig from the sim_rig parameters, and its as-built parameters.
 
     The plant and the simulated load cells use the as-built parameters (read-only parameter
     ``as_built``: shipped overlay names or paths, comma-separated, applied in order; "" is the
@@ -272,7 +272,6 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     """
     from superb_kinematics.params import load_params
 
-    from superb_drivers.drive_node import DriveNode
     from superb_drivers.sim.as_built import load_rig_params, shipped
 
     S = ParameterType.PARAMETER_STRING
@@ -289,10 +288,19 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
              "sha256 of the applied overlays' canonical text ('' for nominal)")):
         control.declare_parameter(name, value, ParameterDescriptor(
             description=text, type=S, read_only=True))
-    params = rig_params.params
     # the start pose is commanded in the nominal model's angles, as the planner does
-    plant = make_plant(params, build, start_q0(nominal, control.value("start_pose")))
+    plant = make_plant(rig_params.params, build, start_q0(nominal, control.value("start_pose")))
     control.plant = plant
+    return plant, rig_params
+
+
+def build_sim_rig(control: SimRigNode) -> SimRig:
+    """Plant (:func:`make_rig_plant`), simulated drives, drive_node (and load cells) from the
+    sim_rig parameters."""
+    from superb_drivers.drive_node import DriveNode
+
+    build = control.value("build")
+    plant, rig_params = make_rig_plant(control)
     channel = f"superb_sim_{os.getpid()}"
     ids = tuple(int(v) for v in control.value("drive_node_ids"))
     drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids, pumped=True).start()

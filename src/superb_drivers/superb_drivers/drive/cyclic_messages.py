@@ -85,6 +85,8 @@ class Report:
 
 @dataclass(frozen=True)
 class Event:
-    """A message of the master's supervision (a safety stop and its reason)."""
+    """A message of the master's supervision (a safety stop and its reason), with the state when
+    it was said (what the node's reaction reads: the report before it may not show it yet)."""
 
     message: str
+    snapshot: Snapshot | None = None

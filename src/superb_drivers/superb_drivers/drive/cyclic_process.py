@@ -113,8 +113,7 @@ class CyclicServer:
                 spec = self.start.bus
                 bus = make_bus(spec.interface, spec.channel, spec.bitrate, rx_depth=spec.rx_depth,
                                connect_timeout=spec.connect_timeout)
-                self.master = DriveMaster(self.start.config, bus,
-                                          on_event=lambda msg: self.send(Event(msg)))
+                self.master = DriveMaster(self.start.config, bus, on_event=self._on_event)
             self.master.configure()
             return None
         master = self.master
@@ -151,6 +150,10 @@ class CyclicServer:
         if method in ("command", "set_lock"):
             return getattr(master, method)(*args)
         raise ValueError(f"unknown request {method!r}")
+
+    def _on_event(self, message: str) -> None:
+        master = self.master
+        self.send(Event(message, master.snapshot() if master is not None else None))
 
     def _on_setpoints(self, stamp: float, positions: list[float], torques: list[float]) -> None:
         self._setpoints.append((stamp, positions, torques))

@@ -43,15 +43,16 @@ class RealtimeReport:
         return text + (f" (fallback: {'; '.join(self.fallbacks)})" if self.fallbacks else "")
 
 
-def set_fifo(priority: int) -> str | None:
-    """SCHED_FIFO at ``priority`` (1-99) for the calling thread; None, or why not."""
+def set_fifo(priority: int, thread_id: int = 0) -> str | None:
+    """SCHED_FIFO at ``priority`` (1-99) for the calling thread (``thread_id`` 0) or the thread
+    of that native id (``threading.Thread.native_id``); None, or why not."""
     if not hasattr(os, "sched_setscheduler"):
         return "no sched_setscheduler on this platform"
     low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
     if not low <= priority <= high:
         return f"priority {priority} outside {low}..{high}"
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(thread_id, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as exc:
         return f"SCHED_FIFO {priority} not permitted ({exc.strerror})"
     return None

@@ -142,6 +142,9 @@ class CyclicMaster:
                     waiter[1].append(message)
                     waiter[0].set()
             elif isinstance(message, Event):
+                if message.snapshot is not None:  # the state the event speaks of
+                    with self._lock:
+                        self._snapshot = message.snapshot
                 self._events.put(message.message)
         # the process ended: nobody answers any more
         with self._pending_lock:

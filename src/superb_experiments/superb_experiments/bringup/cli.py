@@ -28,7 +28,7 @@ from pathlib import Path
 from rclpy.node import Node
 
 from superb_common import NodeRunner
-from superb_experiments.bringup.graph import Proc, rig_graph, sim_graph
+from superb_experiments.bringup.graph import Proc, rig_graph, sim_graph, sim_processes_graph
 from superb_experiments.bringup.lifecycle import LifecycleClient
 from superb_experiments.bringup.processes import Child, start
 
@@ -64,6 +64,10 @@ def parse_args(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
                     help="sim: the simulated rig's build")
     ap.add_argument("--as-built", default="thesis",
                     help="sim: as-built overlay of the simulated plant ('' = nominal)")
+    ap.add_argument("--layout", choices=("composed", "processes"), default="composed",
+                    help="sim: composed = sim_rig, devices and driver nodes in one process "
+                    "(500 Hz SYNC, lock-stepped); processes = sim_devices, drive_node (with its "
+                    "cyclic process) and loadcell_node in processes of their own (1 kHz)")
     ap.add_argument("--log-dir", type=Path, default=None,
                     help="logs of the processes (default: log/bringup/<time>/ of the checkout)")
     ap.add_argument("--retry-period", type=float, default=2.0,
@@ -79,7 +83,7 @@ def checkout() -> Path:
     return Path(os.environ.get("SUPERB_ROOT") or os.getcwd())
 
 
-def make_graph(ns: argparse.Namespace) -> list[Proc]:
+def make_graph(ns: argparse.Namespace, log_dir: Path) -> list[Proc]:
     own: dict[str, Path] = {}
     extra: list[Path] = []
     for item in ns.params_file:
@@ -96,6 +100,8 @@ def make_graph(ns: argparse.Namespace) -> list[Proc]:
         return rig_graph(bags, own, extra)
     if own:
         raise SystemExit("bringup: sim takes whole parameter files only (no NODE=FILE)")
+    if ns.layout == "processes":  # the devices' sockets live with the logs
+        return sim_processes_graph(bags, log_dir, ns.build, ns.as_built, extra)
     return sim_graph(bags, ns.build, ns.as_built, extra)
 
 
@@ -251,9 +257,9 @@ class BringUp:
 
 
 def run_graph(ns: argparse.Namespace, command: list[str]) -> int:
-    graph = make_graph(ns)
     log_dir = ns.log_dir or checkout() / "log" / "bringup" / datetime.now().strftime(
         "%Y%m%d-%H%M%S")
+    graph = make_graph(ns, log_dir)
     say(f"{ns.mode} graph on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in "
         f"{log_dir}")
     code = 1

@@ -6,6 +6,8 @@ given, which override it). sim: sim_rig (its drive_node and loadcell_node left u
 ``bring_up:=false``, the bring-up sends their transitions as on the rig), kinematics_node,
 recorder and a sequencer with the simulation's conveniences (locks confirmed automatically, the
 drive and load-cell watchdogs relaxed for a loaded 2-core machine), as ``make demo`` runs them.
+sim, layout processes: the simulated devices in a process of their own (sim_devices), drive_node
+(with its cyclic process) and loadcell_node in theirs as on the rig, the SYNC at the real 1 kHz.
 """
 
 from __future__ import annotations
@@ -71,6 +73,38 @@ def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
         Proc("sim_rig", "superb_drivers", "sim_rig", (),
              (*files, "-p", "bring_up:=false", "-p", f"build:={build}",
               "-p", f"as_built:={as_built}"), ("drive_node", "loadcell_node")),
+        Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
+        Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
+        Proc("sequencer", "superb_experiments", "sequencer", (),
+             (*files, *bags_root, *SIM_SEQUENCER)),
+    ]
+
+
+#: drive_node and loadcell_node beside sim_devices: sim_rig's relaxed_timeouts (a shared,
+#: loaded CPU; docs/drives.md), the rest of the rig's defaults (1 kHz SYNC, cyclic process)
+SIM_DRIVE_NODE = ("-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
+                  "-p", "rpdo_deadline:=0.5", "-p", "feedback_timeout:=0.5",
+                  "-p", "sdo_timeout:=2.0", "-p", "state_timeout:=5.0")
+SIM_LOADCELL_NODE = ("-p", "link_timeout:=1.0", "-p", "drive_state_timeout:=1.0")
+
+
+def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
+                        as_built: str = "thesis", extra: Sequence[Path] = ()) -> list[Proc]:
+    """The simulated rig with every device and driver in a process of its own (``sockets``: the
+    folder of the drives' link and the DAQ's bridge)."""
+    files = tuple(a for f in extra for a in ("--params-file", str(f)))
+    bags_root = ("-p", f"bags_root:={bags}")
+    drives, daq = sockets / "drives.sock", sockets / "daq.sock"
+    return [
+        Proc("sim_devices", "superb_drivers", "sim_devices",
+             ("--drive-socket", str(drives), "--daq-socket", str(daq)),
+             (*files, "-p", f"build:={build}", "-p", f"as_built:={as_built}")),
+        Proc("drive_node", "superb_drivers", "drive_node", ("--managed",),
+             (*files, "-p", "interface:=unix-p2p", "-p", f"channel:={drives}",
+              *SIM_DRIVE_NODE), ("drive_node",)),
+        Proc("loadcell_node", "superb_drivers", "loadcell_node", ("--managed",),
+             (*files, "-p", "interface:=unix", "-p", f"channel:={daq}", *SIM_LOADCELL_NODE),
+             ("loadcell_node",)),
         Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
         Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
         Proc("sequencer", "superb_experiments", "sequencer", (),

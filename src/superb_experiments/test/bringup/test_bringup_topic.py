@@ -8,6 +8,7 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.harness.lifecycle import state
@@ -93,3 +94,33 @@ def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_gr
                             "false", timeout=300)
     assert failing.returncode == 1, failing.stdout  # the command's exit code
     assert "sim_rig stopped (exit 0)" in failing.stdout
+
+
+def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment_at_1khz(
+        ros_graph, tmp_path):
+    """``bringup sim --layout processes``: sim_devices, drive_node (with its cyclic process) and
+    loadcell_node in processes of their own; a run with a locked actuator completes, its
+    setpoints one per 1 kHz SYNC, and everything stops cleanly."""
+    from superb_experiments.analysis import bagsource
+
+    bags = tmp_path / "b"
+    res = ros_graph.run(
+        "superb_experiments", "bringup", "sim", "--layout", "processes", "--bags", str(bags),
+        "--log-dir", str(tmp_path / "logs"), "--",
+        "ros2", "run", "superb_experiments", "run_experiment", "--dof", "2", "--sweep",
+        "--f0", "10", "--f1", "50", "--sweep-duration", "1.5", "--amplitude", "1e-4",
+        "--campaign", "layout", "--run-id", "run", "--wait-sequencer", "60", timeout=400)
+    out = res.stdout
+    assert res.returncode == 0, out[-4000:] + res.stderr[-2000:]
+    assert "graph up: drive_node active, loadcell_node active" in out
+    for name in ("sequencer", "recorder", "kinematics_node", "loadcell_node", "drive_node",
+                 "sim_devices"):
+        assert f"{name} stopped (exit 0)" in out, out[-3000:]
+    drive_log = next((tmp_path / "logs").glob("*drive_node*")).read_text()
+    assert "cyclic process" in drive_log
+    src = bagsource.open_run(bags / "layout" / "run")
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+              for _t, _ns, m in src.messages(["drive/setpoints"])]
+    src.close()
+    assert len(stamps) > 1000
+    assert np.median(np.diff(stamps)) == pytest.approx(1e-3, rel=0.05)
