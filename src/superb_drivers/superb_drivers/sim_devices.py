@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import rclpy
 
 from superb_common import NodeRunner
+from superb_drivers.drive.realtime import SWITCH_INTERVAL_S
 from superb_msgs.msg import DriveState
 
 JOINTS = ("actuator_1", "actuator_2")
@@ -56,13 +57,16 @@ def main(args: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv if args is None else args)
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    # the drives' thread gets the GIL within this of asking (default 5 ms: the DAQ's and the
+    # executor's threads held it for cycles, the TPDOs answered the wrong SYNC)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     with NodeRunner(argv) as runner:
         control = runner.add(SimRigNode())
         plant, rig_params = make_rig_plant(control)
         ids = tuple(int(v) for v in control.value("drive_node_ids"))
         before = set(threading.enumerate())
         drives = SimulatedDriveSet(plant, PeerSocketBus(ns.drive_socket, listen=True),
-                                   ids).start()
+                                   ids, stamp_tpdos=True).start()
         runner.at_exit(drives.stop)
         control.drives = drives
         if ns.realtime:

@@ -428,7 +428,8 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     ids = tuple(int(v) for v in ns.node_ids.split(","))
     bridge: BusBridge | None = None
     if ns.p2p:
-        drives = SimulatedDriveSet(plant, PeerSocketBus(ns.socket, listen=True), ids).start()
+        drives = SimulatedDriveSet(plant, PeerSocketBus(ns.socket, listen=True), ids,
+                                   stamp_tpdos=True).start()
     else:
         drives = SimulatedDriveSet(plant, make_bus("virtual", channel), ids).start()
         bridge = BusBridge(ns.socket, make_bus("virtual", channel))

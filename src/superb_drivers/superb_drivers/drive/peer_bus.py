@@ -10,7 +10,10 @@ of the device process for every frame.
 Receive stamps come from the kernel (``SO_TIMESTAMPNS``): the time the frame entered the
 socket, as a CAN adapter stamps a frame when it is on the wire, so a receiving thread that runs
 late does not make a TPDO look like the answer to a later SYNC (the master attributes TPDOs to
-SYNCs by these stamps, :mod:`.history`).
+SYNCs by these stamps, :mod:`.history`). A frame sent with a timestamp (> 0) carries it instead
+(80 bytes a message: the stamp, then the bridge's 72-byte record): the simulated drives stamp
+their TPDOs with the time their hardware would have sent them, right after the SYNC, whatever
+the Python process answering it was doing (``SimulatedDriveSet(stamp_tpdos=True)``).
 
 Like a CAN bus with two nodes: the listening end serves one peer at a time (a second one waits
 in the backlog until the first is gone: a restarted drive_node finds the drives once its
@@ -34,6 +37,9 @@ import can
 
 from superb_drivers.drive.bus import FRAME, pack_frame, unpack_frame
 
+#: a frame on the link: the sender's transmit time (unix s; 0: none) and the bridge's record
+STAMP = struct.Struct("<d")
+MESSAGE_SIZE = STAMP.size + FRAME.size
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux value; Python 3.11 lacks it
 _TIMESPEC = struct.Struct("qq")
 _ANCILLARY = socket.CMSG_SPACE(_TIMESPEC.size)
@@ -97,7 +103,8 @@ class PeerSocketBus(can.BusABC):
                 return  # nobody on the bus: the frame reaches nobody
             raise can.CanOperationError(f"CAN peer on {self.path} gone")
         try:
-            peer.sendall(pack_frame(msg))
+            peer.sendall(STAMP.pack(msg.timestamp if msg.timestamp > 0 else 0.0)
+                         + pack_frame(msg))
         except OSError as exc:
             self._drop(peer)
             if self._listen:
@@ -138,15 +145,16 @@ class PeerSocketBus(can.BusABC):
                         self._peer = conn
                 continue
             try:
-                raw, ancillary, _flags, _addr = peer.recvmsg(FRAME.size, _ANCILLARY)
+                raw, ancillary, _flags, _addr = peer.recvmsg(MESSAGE_SIZE, _ANCILLARY)
             except OSError:
                 raw = b""
-            if len(raw) != FRAME.size:  # end of file (peer gone) or a foreign message
+            if len(raw) != MESSAGE_SIZE:  # end of file (peer gone) or a foreign message
                 if not raw:
                     self._drop(peer)
                 continue
-            msg = unpack_frame(raw)
-            stamp = _stamp(ancillary)
+            (sent,) = STAMP.unpack_from(raw)
+            msg = unpack_frame(raw[STAMP.size:])
+            stamp = sent or _stamp(ancillary)
             if stamp is not None:
                 msg.timestamp = stamp
             return msg, False

@@ -53,6 +53,7 @@ class SimulatedDriveSet:
     """
 
     WATCHDOG_PERIOD = 0.002
+    TPDO_LATENCY = 5e-5  # s from a SYNC to the drives' TPDOs (a drive's hardware)
     # no SYNC for this long = the master is gone: the plant runs on in wall-clock time. Not
     # shorter: the Python SYNC producer stalls for 20-220 ms on a loaded machine, and
     # free-running through a stall held the targets mid-motion (a velocity dip, a jerk of 3 G);
@@ -62,8 +63,12 @@ class SimulatedDriveSet:
 
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),
                  eds: str | Path | None = None, free_run: bool = True,
-                 pumped: bool = False) -> None:
+                 pumped: bool = False, stamp_tpdos: bool = False) -> None:
+        """``stamp_tpdos``: send each TPDO stamped with the time a drive's hardware sends it,
+        ``TPDO_LATENCY`` after the SYNC it answers (a bus that carries the sender's stamp:
+        ``drive.peer_bus``), not when this process got round to it."""
         self.plant = plant
+        self.stamp_tpdos = stamp_tpdos
         self.pumped = pumped
         self._pump_lock = threading.Lock()
         self.network = canopen.Network(bus)
@@ -180,11 +185,13 @@ class SimulatedDriveSet:
             sent = min(now, timestamp - (time.time() - now))
         with self._lock:
             self._last_sync_wall = now
-            self._run_cycle(period, new_setpoint=True, send_tpdos=True, host_time=sent)
+            self._run_cycle(period, new_setpoint=True, send_tpdos=True, host_time=sent,
+                            tpdo_stamp=timestamp + self.TPDO_LATENCY
+                            if self.stamp_tpdos and timestamp > 0 else 0.0)
             self._last_step_wall = now
 
     def _run_cycle(self, period: float, new_setpoint: bool, send_tpdos: bool,
-                   host_time: float | None = None) -> None:
+                   host_time: float | None = None, tpdo_stamp: float = 0.0) -> None:
         drives = self.drives
         frames: list[tuple[int, bytes]] = []
         for d in drives:
@@ -195,7 +202,10 @@ class SimulatedDriveSet:
                     frames.extend(d.tpdo_frames())
         for cob, payload in frames:
             try:
-                self.network.send_message(cob, payload)
+                if tpdo_stamp:
+                    self._send_stamped(cob, payload, tpdo_stamp)
+                else:
+                    self.network.send_message(cob, payload)
                 for d in drives:
                     if d.pdos.sends(cob):
                         d.stats.tpdos += 1
@@ -219,6 +229,14 @@ class SimulatedDriveSet:
                         d.prepare_tpdos()
         for fn in self._hooks:
             fn()
+
+    def _send_stamped(self, cob: int, payload: bytes, stamp: float) -> None:
+        bus = self.network.bus
+        if bus is None:
+            raise can.CanOperationError("the network is not connected")
+        with self.network.send_lock:
+            bus.send(can.Message(arbitration_id=cob, data=payload, is_extended_id=False,
+                                 timestamp=stamp))
 
     def _watch(self) -> None:
         while not self._stop.wait(self.WATCHDOG_PERIOD):

@@ -86,3 +86,23 @@ def test_a_receiver_blocked_in_recv_returns_when_the_bus_is_shut_down(tmp_path):
     device.shutdown()
     t.join(timeout=3.0)
     assert not t.is_alive() and result == [None]
+
+
+def test_a_frame_sent_with_a_timestamp_carries_it(tmp_path):
+    """(the simulated drives' TPDOs: stamped when a drive's hardware would have sent them)"""
+    path = str(tmp_path / "p2p.sock")
+    device = PeerSocketBus(path, listen=True)
+    master = PeerSocketBus(path)
+    try:
+        assert device.recv(0.2) is None  # takes the connection
+        stamped = frame(0x182, b"\x00" * 8)
+        stamped.timestamp = 1234.5
+        device.send(stamped)
+        got = master.recv(2.0)
+        assert got is not None and got.timestamp == 1234.5
+        device.send(frame(0x282, b"\x00" * 8))  # none: the kernel's
+        got = master.recv(2.0)
+        assert got is not None and abs(got.timestamp - time.time()) < 1.0
+    finally:
+        master.shutdown()
+        device.shutdown()
