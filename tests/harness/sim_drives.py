@@ -1,15 +1,17 @@
 """Starting ``sim_drives`` as the topic tests and benchmarks use it: the simulated drives in a
-process of their own on a point-to-point CAN link (``--p2p``), under SCHED_FIFO where permitted
-(``--realtime``: drives are hardware, a busy test machine must not delay their answers), and
-drive_node's parameters to join them."""
+process of their own on a point-to-point CAN link (``--p2p``), and drive_node's parameters to
+join them.
+
+Not under SCHED_FIFO: on the 2-core test machine the drives' 0.45 core next to drive_node's
+cyclic process (SCHED_FIFO, 0.4 core) starved the ROS processes (a DAQ link and drive/state
+silent for over a second). A late answer of theirs does no harm: they stamp their TPDOs with
+the time a drive's hardware would have sent them (``SimulatedDriveSet(stamp_tpdos=True)``)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-#: SCHED_FIFO of the simulated drives (below drive_node's cyclic process, 80)
-SIM_DRIVES_PRIORITY = 60
-SIM_DRIVES_ARGS = ("--p2p", "--realtime", str(SIM_DRIVES_PRIORITY))
+SIM_DRIVES_ARGS = ("--p2p",)
 DRIVE_INTERFACE = "unix-p2p"
 
 

@@ -8,8 +8,10 @@ time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig
 (with its cyclic process) and loadcell_node run in processes of their own, at the real 1 kHz
 SYNC: ``bringup sim --layout processes`` starts this graph.
 
-The drives' threads run under SCHED_FIFO ``--realtime`` where permitted (hardware answers
-whatever the host does); the ROS side of this process does not. The mechanical locks follow
+The drives' threads can run under SCHED_FIFO (``--realtime PRIORITY``, where permitted; off by
+default: see ``DEFAULT_PRIORITY``); their TPDOs are stamped with the time a drive's hardware
+sends them, right after the SYNC, so a late answer of this process is not taken for the answer
+to a later SYNC. The mechanical locks follow
 drive_node's confirmed locks (``drive/state`` ``locked``), as an operator fits and removes them:
 the plant is not in drive_node's process, so no call can reach it.
 """
@@ -28,7 +30,9 @@ from superb_drivers.drive.realtime import SWITCH_INTERVAL_S
 from superb_msgs.msg import DriveState
 
 JOINTS = ("actuator_1", "actuator_2")
-DEFAULT_PRIORITY = 60  # below drive_node's cyclic process (80)
+# 0: on a 2-core machine the drives' 0.5 core under SCHED_FIFO next to drive_node's cyclic
+# process starved the ROS processes; their TPDOs carry the hardware's send time anyway
+DEFAULT_PRIORITY = 0
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
