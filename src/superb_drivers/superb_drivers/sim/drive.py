@@ -82,6 +82,7 @@ class SimulatedDriveSet:
         self._stop = threading.Event()
         self._hooks: list[Callable[[], None]] = []
         self._syncs_done = 0  # SYNC frames handled
+        self._sync_time_base = 0.0  # SYNC stamp - plant time, for _follow_sync_time
         for axis, nid in enumerate(node_ids):
             drive = SimulatedDrive(nid, axis, plant, eds)
             self.network.add_node(drive.node)
@@ -185,13 +186,50 @@ class SimulatedDriveSet:
             sent = min(now, timestamp - (time.time() - now))
         with self._lock:
             self._last_sync_wall = now
+            step = self._follow_sync_time(timestamp, period, sent)
             self._run_cycle(period, new_setpoint=True, send_tpdos=True, host_time=sent,
                             tpdo_stamp=timestamp + self.TPDO_LATENCY
-                            if self.stamp_tpdos and timestamp > 0 else 0.0)
+                            if self.stamp_tpdos and timestamp > 0 else 0.0, step=step)
             self._last_step_wall = now
 
+    MAX_HOLD_STEP = 0.05  # s: a larger disagreement is a stall (the watchdog's business)
+
+    def _follow_sync_time(self, timestamp: float, period: float, host_time: float) -> float:
+        """Keep plant time on the SYNCs' time; returns how long to step after this SYNC.
+
+        Each SYNC steps the plant by one communication period. A SYNC that comes later (the
+        master's host was busy) means the drives held their targets meanwhile, as a drive does
+        once its interpolation has ended: that hold is simulated now, before the state at this
+        SYNC is sampled. A SYNC that comes early (the one after a late one, on the master's
+        schedule) finds the plant ahead: the next step is shorter by as much. Without this,
+        plant time fell behind the stamps of late SYNCs for good, and the recorded motion was
+        slower by its stamps than by its own velocities."""
+        if timestamp <= 0:
+            return period
+        behind = (timestamp - self._sync_time_base) - self.plant.t
+        if self._sync_time_base == 0.0 or abs(behind) > self.MAX_HOLD_STEP:
+            self._sync_time_base = timestamp - self.plant.t  # first SYNC, or after a stall
+            return period
+        if behind >= self.plant.substep:
+            self._step_plant(behind, host_time - behind)
+            return period
+        return max(self.plant.substep, period + min(0.0, behind))
+
+    def _step_plant(self, duration: float, host_time: float | None) -> None:
+        by_axis = {d.axis: d for d in self.drives}
+        dt = self.plant.substep
+        d0, d1 = by_axis.get(0), by_axis.get(1)
+
+        def torques(t: float) -> tuple[float, float]:
+            return (d0.torque(t, dt) if d0 else 0.0, d1.torque(t, dt) if d1 else 0.0)
+
+        self.plant.step(torques, duration, host_time)
+
     def _run_cycle(self, period: float, new_setpoint: bool, send_tpdos: bool,
-                   host_time: float | None = None, tpdo_stamp: float = 0.0) -> None:
+                   host_time: float | None = None, tpdo_stamp: float = 0.0,
+                   step: float | None = None) -> None:
+        """One cycle of ``period`` (the drives' interpolation); the plant is stepped by
+        ``step`` (default ``period``)."""
         drives = self.drives
         frames: list[tuple[int, bytes]] = []
         for d in drives:
@@ -214,14 +252,7 @@ class SimulatedDriveSet:
         for d in drives:
             with d.lock:
                 d.begin_cycle(period, new_setpoint)
-        by_axis = {d.axis: d for d in drives}
-        dt = self.plant.substep
-        d0, d1 = by_axis.get(0), by_axis.get(1)
-
-        def torques(t: float) -> tuple[float, float]:
-            return (d0.torque(t, dt) if d0 else 0.0, d1.torque(t, dt) if d1 else 0.0)
-
-        self.plant.step(torques, period, host_time)
+        self._step_plant(period if step is None else step, host_time)
         if send_tpdos:
             for d in drives:
                 with d.lock:
