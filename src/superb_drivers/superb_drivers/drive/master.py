@@ -269,7 +269,8 @@ class DriveMaster:
             return Snapshot(time.time(), state.armed, state.active_run() is not None,
                             [replace(a) for a in state.axes], mal, unexp, self.loop.lost_sync,
                             self.config.sync_period, self.loop.cycles, state.safety_message,
-                            int(getattr(self.bus, "rx_overruns", 0)))
+                            int(getattr(self.bus, "rx_overruns", 0))
+                            + int(getattr(self.bus, "overruns", 0)))
 
     def feedback_sample(self, at: int | None = None) -> FeedbackSample | None:
         """Feedback of one SYNC (``at``: its number, None for the newest complete one); see

@@ -15,6 +15,12 @@ SYNCs by these stamps, :mod:`.history`). A frame sent with a timestamp (> 0) car
 their TPDOs with the time their hardware would have sent them, right after the SYNC, whatever
 the Python process answering it was doing (``SimulatedDriveSet(stamp_tpdos=True)``).
 
+Sending never blocks, as on a bus, where a slow receiver loses frames in its own RX FIFO
+instead of holding up the sender: the socket buffer holds seconds of traffic
+(``SEND_BUFFER_BYTES``) and a frame that does not fit is dropped and counted
+(:attr:`PeerSocketBus.overruns`). Before, a starved simulated-drive process blocked the
+master's SYNC thread in ``send`` for milliseconds.
+
 Like a CAN bus with two nodes: the listening end serves one peer at a time (a second one waits
 in the backlog until the first is gone: a restarted drive_node finds the drives once its
 predecessor's process has ended); while it has no peer, what it sends reaches nobody and is
@@ -42,6 +48,20 @@ STAMP = struct.Struct("<d")
 MESSAGE_SIZE = STAMP.size + FRAME.size
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux value; Python 3.11 lacks it
 _TIMESPEC = struct.Struct("qq")
+# s of the link's traffic (about 3 messages a ms) a slow receiver may leave queued: a socket
+# buffer counts a message's kernel overhead (~1 kB each), the default 208 kB held 0.1 s
+SEND_BUFFER_BYTES = 8 * 1024 * 1024
+SO_SNDBUFFORCE = getattr(socket, "SO_SNDBUFFORCE", 32)
+
+
+def _open(sock: socket.socket) -> socket.socket:
+    """Receive stamps on, a send buffer for seconds of traffic (forced where permitted)."""
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_SNDBUFFORCE, SEND_BUFFER_BYTES)
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+    return sock
 _ANCILLARY = socket.CMSG_SPACE(_TIMESPEC.size)
 
 
@@ -64,6 +84,8 @@ class PeerSocketBus(can.BusABC):
         self._lock = threading.Lock()  # guards _peer (send from any thread, recv from one)
         self._peer: socket.socket | None = None
         self._server: socket.socket | None = None
+        #: frames the other end could not take (its socket full: it has not read for seconds)
+        self.overruns = 0
         if listen:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(channel)
@@ -88,8 +110,7 @@ class PeerSocketBus(can.BusABC):
                         f"no CAN peer listening on {path}") from None
                 time.sleep(0.05)
                 continue
-            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
-            return sock
+            return _open(sock)
 
     @property
     def connected(self) -> bool:
@@ -103,8 +124,12 @@ class PeerSocketBus(can.BusABC):
                 return  # nobody on the bus: the frame reaches nobody
             raise can.CanOperationError(f"CAN peer on {self.path} gone")
         try:
-            peer.sendall(STAMP.pack(msg.timestamp if msg.timestamp > 0 else 0.0)
-                         + pack_frame(msg))
+            # never blocks: a receiver that does not read is its own RX overrun, as on a bus
+            peer.send(STAMP.pack(msg.timestamp if msg.timestamp > 0 else 0.0)
+                      + pack_frame(msg), socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            self.overruns += 1
+            return
         except OSError as exc:
             self._drop(peer)
             if self._listen:
@@ -140,9 +165,8 @@ class PeerSocketBus(can.BusABC):
                         conn, _ = self._server.accept()
                     except OSError:  # closed meanwhile (shutdown)
                         return None, False
-                    conn.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
                     with self._lock:
-                        self._peer = conn
+                        self._peer = _open(conn)
                 continue
             try:
                 raw, ancillary, _flags, _addr = peer.recvmsg(MESSAGE_SIZE, _ANCILLARY)

@@ -106,3 +106,22 @@ def test_a_frame_sent_with_a_timestamp_carries_it(tmp_path):
     finally:
         master.shutdown()
         device.shutdown()
+
+
+def test_a_receiver_that_does_not_read_never_blocks_the_sender(tmp_path):
+    """Its frames beyond seconds of traffic are its own overrun, counted, as on a CAN bus."""
+    path = str(tmp_path / "p2p.sock")
+    device = PeerSocketBus(path, listen=True)
+    master = PeerSocketBus(path)
+    try:
+        assert device.recv(0.2) is None  # takes the connection, then reads no more
+        t0 = time.monotonic()
+        for _ in range(50_000):  # ~17 s of the link's traffic at 1 kHz
+            master.send(frame(0x80, b""))
+        assert time.monotonic() - t0 < 5.0
+        assert master.overruns > 0
+        got = device.recv(1.0)
+        assert got is not None and got.arbitration_id == 0x80  # what fitted is there
+    finally:
+        master.shutdown()
+        device.shutdown()
