@@ -16,7 +16,7 @@ their TPDOs with the time their hardware would have sent them, right after the S
 the Python process answering it was doing (``SimulatedDriveSet(stamp_tpdos=True)``).
 
 Sending never blocks, as on a bus, where a slow receiver loses frames in its own RX FIFO
-instead of holding up the sender: the socket buffer holds seconds of traffic
+instead of holding up the sender: the socket buffer holds about 0.1 s of traffic
 (``SEND_BUFFER_BYTES``) and a frame that does not fit is dropped and counted
 (:attr:`PeerSocketBus.overruns`). Before, a starved simulated-drive process blocked the
 master's SYNC thread in ``send`` for milliseconds.
@@ -48,14 +48,16 @@ STAMP = struct.Struct("<d")
 MESSAGE_SIZE = STAMP.size + FRAME.size
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux value; Python 3.11 lacks it
 _TIMESPEC = struct.Struct("qq")
-# s of the link's traffic (about 3 messages a ms) a slow receiver may leave queued: a socket
-# buffer counts a message's kernel overhead (~1 kB each), the default 208 kB held 0.1 s
-SEND_BUFFER_BYTES = 8 * 1024 * 1024
+# what a slow receiver may leave queued: about 0.1 s of the link's traffic (3 messages a ms;
+# the buffer counts each message's kernel overhead, ~380 bytes: 340 messages). A receiver
+# further behind loses frames, as a CAN controller's RX FIFO does, instead of answering an SDO
+# request seconds late (8 MB queued 7 s: the simulated drives' SDO answers timed out)
+SEND_BUFFER_BYTES = 128 * 1024
 SO_SNDBUFFORCE = getattr(socket, "SO_SNDBUFFORCE", 32)
 
 
 def _open(sock: socket.socket) -> socket.socket:
-    """Receive stamps on, a send buffer for seconds of traffic (forced where permitted)."""
+    """Receive stamps on, a send buffer of SEND_BUFFER_BYTES (forced where permitted)."""
     sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     try:
         sock.setsockopt(socket.SOL_SOCKET, SO_SNDBUFFORCE, SEND_BUFFER_BYTES)

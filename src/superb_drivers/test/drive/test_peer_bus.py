@@ -109,7 +109,8 @@ def test_a_frame_sent_with_a_timestamp_carries_it(tmp_path):
 
 
 def test_a_receiver_that_does_not_read_never_blocks_the_sender(tmp_path):
-    """Its frames beyond seconds of traffic are its own overrun, counted, as on a CAN bus."""
+    """Its frames beyond about 0.1 s of traffic are its own overrun, counted, as on a CAN
+    bus."""
     path = str(tmp_path / "p2p.sock")
     device = PeerSocketBus(path, listen=True)
     master = PeerSocketBus(path)
