@@ -12,6 +12,12 @@ from __future__ import annotations
 from typing import Any
 
 SIM_DRIVES_ARGS = ("--p2p",)
+#: drive_node's SYNC against them: 500 Hz, as sim_rig's. At 1 kHz the simulated drives need
+#: 0.45 core; next to the cyclic process (0.4) and the graph of a scenario they fell over 0.1 s
+#: behind, lost frames (their socket's overrun) and the axes their setpoints (following errors,
+#: SDO requests unanswered). The 1 kHz cycle is measured by benchmarks/drive_tracking.py and
+#: the processes layout of the simulated rig.
+SIM_SYNC_RATE = 500.0
 DRIVE_INTERFACE = "unix-p2p"
 
 
@@ -22,7 +28,8 @@ def sim_drives_args(sock: str, *extra: str) -> list[str]:
 
 def drive_bus_params(sock: str) -> list[str]:
     """drive_node's ``--ros-args`` to join those drives."""
-    return ["-p", f"interface:={DRIVE_INTERFACE}", "-p", f"channel:={sock}"]
+    return ["-p", f"interface:={DRIVE_INTERFACE}", "-p", f"channel:={sock}",
+            "-p", f"sync_rate:={SIM_SYNC_RATE}"]
 
 
 def start_sim_drives(ros_graph: Any, sock: str, *extra: str) -> Any:

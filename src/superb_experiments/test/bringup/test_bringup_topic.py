@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.harness.lifecycle import state
-from tests.harness.sim_drives import DRIVE_INTERFACE, start_sim_drives
+from tests.harness.sim_drives import DRIVE_INTERFACE, SIM_SYNC_RATE, start_sim_drives
 
 pytestmark = pytest.mark.topic
 
@@ -27,6 +27,7 @@ drive_node:
   ros__parameters:
     interface: {DRIVE_INTERFACE}
     channel: {drive_sock}
+    sync_rate: {SIM_SYNC_RATE}
     drive_heartbeat_timeout: 1.0
     drive_consumer_timeout: 1.0
     rpdo_deadline: 0.5
