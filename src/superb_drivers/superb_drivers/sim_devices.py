@@ -8,8 +8,8 @@ time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig
 (with its cyclic process) and loadcell_node run in processes of their own, at the real 1 kHz
 SYNC: ``bringup sim --layout processes`` starts this graph.
 
-The drives' threads can run under SCHED_FIFO (``--realtime PRIORITY``, where permitted; off by
-default: see ``DEFAULT_PRIORITY``); their TPDOs are stamped with the time a drive's hardware
+The drives' threads run under SCHED_FIFO (``--realtime PRIORITY``, 60 by default, where
+permitted: see ``DEFAULT_PRIORITY``); their TPDOs are stamped with the time a drive's hardware
 sends them, right after the SYNC, so a late answer of this process is not taken for the answer
 to a later SYNC. The mechanical locks follow
 drive_node's confirmed locks (``drive/state`` ``locked``), as an operator fits and removes them:
@@ -30,9 +30,10 @@ from superb_drivers.drive.realtime import SWITCH_INTERVAL_S
 from superb_msgs.msg import DriveState
 
 JOINTS = ("actuator_1", "actuator_2")
-# 0: on a 2-core machine the drives' 0.5 core under SCHED_FIFO next to drive_node's cyclic
-# process starved the ROS processes; their TPDOs carry the hardware's send time anyway
-DEFAULT_PRIORITY = 0
+# below drive_node's cyclic process (80). At 1 kHz the simulated drives need about 0.5 core:
+# under the default scheduler they fell over 0.1 s behind on 2 cores and lost frames (their
+# socket's overrun: following errors); under SCHED_FIFO the ROS processes get what is left
+DEFAULT_PRIORITY = 60
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:

@@ -15,6 +15,9 @@ from typing import Any
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.state import FeedbackSample, Snapshot
 
+STATS_TAIL = 1000  # cycles of SYNC statistics in a report
+STATS_EVERY_S = 1.0
+
 
 @dataclass(frozen=True)
 class BusSpec:
@@ -81,6 +84,10 @@ class Report:
     configured: bool = False
     active: bool = False
     realtime: str = ""  # make_realtime's summary
+    #: about once a second: the last STATS_TAIL SYNC periods and lateness (s), for the node's
+    #: diagnostics without a request (a request waited on a starved reader held up drive/state)
+    periods: list[float] | None = None
+    lateness: list[float] | None = None
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,16 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from superb_drivers.drive.bus import make_bus
-from superb_drivers.drive.cyclic_messages import Event, Reply, Report, Request, RunStatus, Start
+from superb_drivers.drive.cyclic_messages import (
+    STATS_EVERY_S,
+    STATS_TAIL,
+    Event,
+    Reply,
+    Report,
+    Request,
+    RunStatus,
+    Start,
+)
 from superb_drivers.drive.master import DriveMaster
 from superb_drivers.drive.profile import ProfileRun
 from superb_drivers.drive.realtime import make_realtime
@@ -63,6 +72,7 @@ class CyclicServer:
         # filled by the SYNC thread, drained by the reporter (deque: both ends are atomic)
         self._setpoints: deque[tuple[float, list[float], list[float]]] = deque()
         self._record: deque[tuple[float, ...]] = deque()
+        self._stats_sent = 0.0  # monotonic time of the last statistics in a report
         self._stop = threading.Event()
         self._reporter = threading.Thread(target=self._report_loop, name="cyclic-report",
                                           daemon=True)
@@ -182,6 +192,11 @@ class CyclicServer:
                     report.feedback.append(sample)
             report.feedback.append(newest)
             self._last_feedback = newest.sync
+        now = time.monotonic()
+        if now - self._stats_sent >= STATS_EVERY_S:
+            self._stats_sent = now
+            report.periods = master.sync_periods(STATS_TAIL).tolist()
+            report.lateness = master.sync_lateness(STATS_TAIL).tolist()
         report.setpoints = _drain(self._setpoints)
         report.record = _drain(self._record)
         for run_id, run in list(self._runs.items()):

@@ -38,6 +38,7 @@ import numpy as np
 
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.cyclic_messages import (
+    STATS_TAIL,
     BusSpec,
     Event,
     Reply,
@@ -108,6 +109,7 @@ class CyclicMaster:
         self._newest_feedback: FeedbackSample | None = None
         self._runs: dict[int, RemoteRun] = {}
         self._early: dict[int, RunStatus] = {}  # statuses of runs not yet returned
+        self._stats: tuple[np.ndarray, np.ndarray] | None = None  # the reports' SYNC tails
         self._configured = self._active = False
         self._closed = False
         self.realtime = ""  # the process' real-time set-up (make_realtime's summary)
@@ -173,6 +175,8 @@ class CyclicMaster:
                 self._snapshot = report.snapshot
             self._configured, self._active = report.configured, report.active
             self.realtime = report.realtime
+            if report.periods is not None and report.lateness is not None:
+                self._stats = (np.asarray(report.periods), np.asarray(report.lateness))
             for sample in report.feedback:
                 self._feedback[sample.sync] = sample
                 self._newest_feedback = sample
@@ -318,11 +322,20 @@ class CyclicMaster:
                 return self._newest_feedback
             return self._feedback.get(at)
 
+    def _tail(self, k: int, last: int | None) -> np.ndarray:
+        """The last ``last`` SYNC periods (k 0) or lateness (k 1): from the reports (at most
+        a second old) when they hold that many, else asked."""
+        stats = self._stats
+        if stats is not None and last is not None and 0 < last <= min(STATS_TAIL,
+                                                                     stats[k].size):
+            return stats[k][-last:]
+        return np.asarray(self._call("stats", last, timeout=CLOSE_TIMEOUT_S)[k])
+
     def sync_periods(self, last: int | None = None) -> np.ndarray:
-        return np.asarray(self._call("stats", last, timeout=CLOSE_TIMEOUT_S)[0])
+        return self._tail(0, last)
 
     def sync_lateness(self, last: int | None = None) -> np.ndarray:
-        return np.asarray(self._call("stats", last, timeout=CLOSE_TIMEOUT_S)[1])
+        return self._tail(1, last)
 
     @property
     def lost_sync_cycles(self) -> int:
