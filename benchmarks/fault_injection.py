@@ -46,7 +46,11 @@ import psutil
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tests.harness.sim_drives import drive_bus_params, sim_drives_args  # noqa: E402
+from tests.harness.sim_drives import (  # noqa: E402
+    cyclic_processes,
+    drive_bus_params,
+    sim_drives_args,
+)
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402  (after sys.path)
 
 SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect",
@@ -564,8 +568,7 @@ def sc_drive_node_sigkill(b: Bench) -> tuple[bool, str]:
         b.graph.spin_for(0.5)
         q_start = [a.position for a in b.drive[-1].axes]
         # drive_node's cyclic process (superb_drivers.drive.cyclic_process), mid-profile
-        node = psutil.Process(b.procs["drive_node"].popen.pid)
-        cyclic.extend(c for c in node.children() if "cyclic_process" in " ".join(c.cmdline()))
+        cyclic.extend(cyclic_processes(b.procs["drive_node"].popen.pid))
         b.procs["drive_node"].send_signal(signal.SIGKILL)
 
     res = b.run(b.experiment("drive-kill", kind="sweep", duration=6.0), kill)

@@ -111,9 +111,11 @@ def sync_figures(bag: Path, diagnostics: list[Any], period: float = SIM_PERIOD
 
 def _label(p: psutil.Process) -> str:
     """A process of the bring-up by what it runs (drive_node's cyclic process by its module)."""
-    cmd = p.cmdline()
-    if "superb_drivers.drive.cyclic_process" in cmd:
+    from tests.harness.sim_drives import is_cyclic_process
+
+    if is_cyclic_process(p):
         return "cyclic_process"
+    cmd = p.cmdline()
     return Path(next((a for a in cmd[1:2] if not a.startswith("-")), cmd[0])).name
 
 

@@ -32,6 +32,20 @@ def drive_bus_params(sock: str) -> list[str]:
             "-p", f"sync_rate:={SIM_SYNC_RATE}"]
 
 
+def cyclic_processes(pid: int) -> list[Any]:
+    """The cyclic process(es) of drive_node ``pid`` (psutil processes)."""
+    import psutil
+
+    return [p for p in psutil.Process(pid).children() if is_cyclic_process(p)]
+
+
+def is_cyclic_process(p: Any) -> bool:
+    """Whether psutil process ``p`` is a drive master's cyclic process."""
+    from superb_drivers.drive.remote import CYCLIC_MODULE
+
+    return CYCLIC_MODULE in p.cmdline()
+
+
 def start_sim_drives(ros_graph: Any, sock: str, *extra: str) -> Any:
     """``sim_drives`` in the graph (a ManagedProcess)."""
     return ros_graph.start("superb_drivers", "sim_drives", *sim_drives_args(sock, *extra))

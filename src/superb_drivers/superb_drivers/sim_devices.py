@@ -29,7 +29,6 @@ from superb_common import NodeRunner
 from superb_drivers.drive.realtime import SWITCH_INTERVAL_S
 from superb_msgs.msg import DriveState
 
-JOINTS = ("actuator_1", "actuator_2")
 # below drive_node's cyclic process (80). At 1 kHz the simulated drives need about 0.5 core:
 # under the default scheduler they fell over 0.1 s behind on 2 cores and lost frames (their
 # socket's overrun: following errors); under SCHED_FIFO the ROS processes get what is left
@@ -58,7 +57,7 @@ def main(args: Sequence[str] | None = None) -> int:
     from superb_drivers.drive.realtime import set_fifo
     from superb_drivers.sim.daq import SimulatedDaq
     from superb_drivers.sim.drive import SimulatedDriveSet
-    from superb_drivers.sim_rig import SimRigNode, make_rig_plant
+    from superb_drivers.sim_rig import SIM_JOINTS, SimRigNode, make_rig_plant
 
     argv = list(sys.argv if args is None else args)
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
@@ -93,8 +92,8 @@ def main(args: Sequence[str] | None = None) -> int:
         def follow_locks(msg: DriveState) -> None:
             """The operator fits or removes a lock once drive_node says it is confirmed."""
             for axis in msg.axes:
-                if axis.joint_name in JOINTS:
-                    k = JOINTS.index(axis.joint_name)
+                if axis.joint_name in SIM_JOINTS:
+                    k = SIM_JOINTS.index(axis.joint_name)
                     if plant.locked(k) != bool(axis.locked):
                         plant.set_locked(k, bool(axis.locked))
 

@@ -54,6 +54,7 @@ SIM_SYNC_RATE = 500.0  # Hz, see the sync_rate parameter
 SIM_SYNC_CATCH_UP = 0.1
 SIM_SYNC_CATCH_UP_IN_PROFILE = 0.5  # s, the same while a profile runs (see drive_node)
 assert SIM_SYNC_CATCH_UP_IN_PROFILE < SimulatedDriveSet.FREE_RUN_AFTER  # no free run mid-catch-up
+SIM_JOINTS = ["actuator_1", "actuator_2"]  # the simulated drives' joints, in axis order
 BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
 RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
@@ -148,7 +149,7 @@ class SimRigNode(Node):
         if self.drives is None or len(msg.name) != len(msg.position):
             self.get_logger().warning("sim/power_cycle_drive: need one off time per name")
             return
-        joints = ["actuator_1", "actuator_2"]
+        joints = SIM_JOINTS
         for name, off in zip(msg.name, msg.position, strict=True):
             if name not in joints or joints.index(name) >= len(self.drives.drives):
                 self.get_logger().warning(f"sim/power_cycle_drive: unknown joint {name}")
@@ -161,7 +162,7 @@ class SimRigNode(Node):
         if self.plant is None or len(msg.name) != len(msg.position):
             self.get_logger().warning("sim/force_lock_slip: need one position per name")
             return
-        joints = ["actuator_1", "actuator_2"]
+        joints = SIM_JOINTS
         for name, delta in zip(msg.name, msg.position, strict=True):
             if name not in joints:
                 self.get_logger().warning(f"sim/force_lock_slip: unknown joint {name}")
@@ -411,7 +412,7 @@ def sim_drives_main(args: list[str] | None = None) -> int:
                         help="SIGUSR1 power-cycles the last drive: off for S s, then it boots "
                         "with its power-on configuration (SIGUSR2: it reboots at once)")
     ns = parser.parse_args(sys.argv[1:] if args is None else args)
-    joints = ["actuator_1", "actuator_2"]
+    joints = SIM_JOINTS
     locked = [j for j in ns.locked.split(",") if j]
     if any(j not in joints for j in locked):
         parser.error(f"--locked: joints are {joints}")

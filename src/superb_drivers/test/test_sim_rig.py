@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.harness.sim_drives import drive_bus_params, start_sim_drives
+from tests.harness.sim_drives import cyclic_processes, drive_bus_params, start_sim_drives
 
 pytestmark = pytest.mark.topic
 
@@ -198,8 +198,7 @@ def _kill_mid_profile(ros_graph, tmp_path, with_cyclic_process: bool):
         trajectory=trajectory("actuator_2", q0, 0.8, 2.0)))
     ros_graph.wait_future(goal_future, 10.0, "goal accepted")
     ros_graph.wait_until(lambda: abs(c.joint_states[-1].velocity[1]) > 0.3, 10.0, "moving fast")
-    cyclic = [p for p in psutil.Process(drive.popen.pid).children()
-              if "cyclic_process" in " ".join(p.cmdline())]
+    cyclic = cyclic_processes(drive.popen.pid)
     assert len(cyclic) == 1, "drive_node runs its master in a cyclic process"
     ros_graph._expect_exit = True
     drive.send_signal(signal.SIGKILL)

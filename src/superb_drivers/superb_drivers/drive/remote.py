@@ -55,6 +55,7 @@ LOG = logging.getLogger(__name__)
 
 REQUEST_TIMEOUT_S = 60.0  # a configuration resets and configures every drive over SDO
 CLOSE_TIMEOUT_S = 5.0
+CYCLIC_MODULE = "superb_drivers.drive.cyclic_process"  # what the cyclic process runs
 DEFAULT_PRIORITY = 80  # SCHED_FIFO of the cyclic process (below the kernel's IRQ threads, 50+)
 
 
@@ -93,7 +94,7 @@ class CyclicMaster:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([p for p in sys.path if p])
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "superb_drivers.drive.cyclic_process",
+            [sys.executable, "-m", CYCLIC_MODULE,
              "--fd", str(theirs.fileno()), "--priority", str(priority)],
             # a session of its own: a signal to drive_node's process group (a SIGKILL of the
             # group, a terminal's Ctrl-C) leaves it to stop the drives in order
