@@ -9,7 +9,12 @@ from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.limits import TrajectoryRejected, resample
 
 
-def test_enable_run_profile_follows(rig, wait):
+def test_enable_run_profile_follows(rig_factory, wait):
+    """The tracking of master and servo on the nominal schedule: sim_rig's lock-step (the drives
+    pumped in the SYNC thread, late cycles caught up and stamped when due). On the free-running
+    rig the simulated drives follow the SYNCs' real time, so a SYNC made late by a loaded test
+    machine is a hold of the drives and shows in the tracking error (5.08 mrad once in CI)."""
+    rig = rig_factory(pumped=True, sync_catch_up=0.1)
     m = rig.master
     assert "enabled" in m.command(1)
     snap = m.snapshot()
