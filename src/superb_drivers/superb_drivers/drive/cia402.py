@@ -34,6 +34,7 @@ ERROR_CODE = 0x603F
 CONTROLWORD = 0x6040
 STATUSWORD = 0x6041
 QUICK_STOP_OPTION = 0x605A
+FAULT_REACTION_OPTION = 0x605E
 MODES_OF_OPERATION = 0x6060
 MODES_DISPLAY = 0x6061
 POSITION_DEMAND = 0x6062
@@ -52,6 +53,10 @@ TORQUE_OFFSET = 0x60B2
 INTERPOLATION_PERIOD = 0x60C2
 FOLLOWING_ERROR_ACTUAL = 0x60F4
 SUPPORTED_MODES = 0x6502
+
+# --- option codes (0x605A, 0x605E) --------------------------------------------------------------
+QUICK_STOP_OPTION_HOLD = 6  # 0x605A: quick-stop ramp (0x6085), then stay in QUICK STOP ACTIVE
+FAULT_REACTION_QUICK_STOP_RAMP = 2  # 0x605E: slow down on the quick-stop ramp, then FAULT
 
 # --- modes of operation (0x6060) ------------------------------------------------------------------
 MODE_NONE = 0

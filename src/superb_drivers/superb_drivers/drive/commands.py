@@ -4,6 +4,11 @@ drive walked with controlword writes over SDO (state changes are rare; the setpo
 ENABLE arms the master for profiles; locked axes are never enabled. It completes only with fresh
 feedback (both TPDOs) from every axis, and refuses an axis outside its actuator range (the hold
 at its position would be a setpoint out of range) or with an NMT fault (a rebooted drive).
+
+QUICK_STOP and DISABLE are the master's one stop (:mod:`.stops`), run by the SYNC cycle: every
+enabled axis on a planned ramp to rest (the quick-stop ramp for QUICK_STOP, the cancel ramp for
+DISABLE), held until at rest, then disabled; they return when it is done. A stop begun while an
+ENABLE is in progress makes that ENABLE fail instead of undoing the stop.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.sdo import SdoAccess
 from superb_drivers.drive.state import DriveError, MasterState
+from superb_drivers.drive.stops import StopCause, StopController
 
 COMMANDS = {1: "ENABLE", 2: "DISABLE", 3: "QUICK_STOP", 4: "FAULT_RESET"}
 
@@ -27,15 +33,20 @@ class StateCommands:
 
     def __init__(self, config: MasterConfig, state: MasterState, sdo: SdoAccess,
                  nodes: list[canopen.RemoteNode],
-                 wait_fresh: Callable[[float], None] | None = None) -> None:
+                 wait_fresh: Callable[[float], None] | None = None,
+                 stops: StopController | None = None,
+                 cycling: Callable[[], bool] | None = None) -> None:
         """``nodes``: the master's list of drive nodes (filled at start-up);
         ``wait_fresh(timeout)``: returns once every axis sent fresh feedback, DriveError
-        otherwise (the supervisor's)."""
+        otherwise (the supervisor's); ``stops``: the master's one stop, run by the SYNC cycle
+        while ``cycling()`` (without them, or with the cycle off, a stop is SDO writes)."""
         self.config = config
         self.state = state
         self.sdo = sdo
         self.nodes = nodes
         self.wait_fresh = wait_fresh or (lambda _timeout: None)
+        self.stops = stops
+        self.cycling = cycling or (lambda: False)
 
     def indices(self, names: list[str] | tuple[str, ...]) -> list[int]:
         """Axis indices of the joints ``names`` (every axis if empty); DriveError if unknown."""
@@ -83,18 +94,15 @@ class StateCommands:
             return self._enable(idx, explicit=bool(names))
         state, axes = self.state, self.state.axes
         if command in (2, 3):
-            with state.lock:
-                run = state.active_run()
-                if run is not None:
-                    state.finish_run(run, False, f"aborted: {name} requested")
+            how = self.stop(StopCause.OPERATOR if command == 3 else StopCause.DISABLE,
+                            f"{name} requested")
             errors = []
             for k in idx:
                 axis = axes[k]
                 try:
-                    if command == 3:
-                        if axis.enabled:
-                            self.sdo.write(self.nodes[k], c.CONTROLWORD, None, c.CMD_QUICK_STOP)
-                    elif not axis.fault:
+                    # (the stop disabled them; by SDO where no statusword confirmed it)
+                    moving = axis.enabled or axis.state == State.QUICK_STOP_ACTIVE
+                    if (command == 2 and not axis.fault) or (command == 3 and moving):
                         self.drive_to(k, State.SWITCH_ON_DISABLED)
                 except DriveError as exc:
                     errors.append(str(exc))
@@ -103,7 +111,8 @@ class StateCommands:
                     state.armed = False
             if errors:
                 raise DriveError("; ".join(errors))
-            return f"{name} done on {[axes[k].joint_name for k in idx]}"
+            return f"{name} done on {[axes[k].joint_name for k in idx]}" + (
+                f" ({how})" if how else "")
         # FAULT_RESET
         for k in idx:
             if axes[k].fault or axes[k].state == State.QUICK_STOP_ACTIVE:
@@ -111,6 +120,24 @@ class StateCommands:
         with state.lock:
             state.safety_message = ""
         return f"FAULT_RESET done on {[axes[k].joint_name for k in idx]}"
+
+    def stop(self, cause: StopCause, reason: str) -> str:
+        """The one stop for ``cause``, run by the cycle, waited for; returns how it stopped ("":
+        nothing was moving or enabled). Any running profile ends with it."""
+        stops = self.stops
+        if stops is None or not self.cycling():
+            with self.state.lock:
+                run = self.state.active_run()
+                if run is not None:
+                    self.state.finish_run(run, False, f"aborted: {reason}")
+            return ""
+        stop = stops.begin(cause, reason)
+        if stop is None:
+            return ""
+        if not stops.wait(stop, stops.longest()):
+            raise DriveError(f"{reason}: the stop did not end in {stops.longest():.1f} s "
+                             f"({stop.how})")
+        return f"{stop.how}; {stop.outcome}"
 
     def _enable(self, idx: list[int], explicit: bool) -> str:
         axes = self.state.axes
@@ -131,6 +158,10 @@ class StateCommands:
             targets.append(k)
         if not targets:
             raise DriveError("no unlocked axis to enable")
+        with self.state.lock:
+            if self.state.stop is not None:
+                raise DriveError("the drives are stopping: ENABLE after the stop ends")
+            generation = self.state.stop_generation
         self.wait_fresh(self.config.state_timeout)
         for k in targets:
             axis = axes[k]
@@ -144,8 +175,23 @@ class StateCommands:
             with self.state.lock:
                 axes[k].position_setpoint = axes[k].position
                 axes[k].torque_setpoint = 0.0
+            self._abandon_if_stopped(generation)
             self.drive_to(k, State.OPERATION_ENABLED)
         with self.state.lock:
+            if self.state.stop_generation != generation:
+                self._abandon_if_stopped(generation)
             self.state.armed = True
             self.state.safety_message = ""
         return f"enabled {[axes[k].joint_name for k in targets]}"
+
+    def _abandon_if_stopped(self, generation: int) -> None:
+        """An ENABLE in progress gives way to a stop begun meanwhile: the axes it enabled are
+        disabled again (at rest: they were just enabled) and DriveError says why."""
+        with self.state.lock:
+            if self.state.stop_generation == generation:
+                return
+            reason = self.state.safety_message or "a stop"
+        for k, axis in enumerate(self.state.axes):
+            if axis.enabled:
+                self.drive_to(k, State.SWITCH_ON_DISABLED)
+        raise DriveError(f"ENABLE abandoned: {reason} was requested meanwhile")

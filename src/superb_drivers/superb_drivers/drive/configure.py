@@ -2,8 +2,9 @@
 
 NMT reset node and boot-up, device type check (CiA 402), rated torque and encoder resolution
 read over SDO, configuration written over SDO (heartbeat producer/consumer, communication cycle
-period, CSP mode, following error window, software position limits, max torque, quick stop
-deceleration, abort connection option, optional servo gains), PDO mapping written over SDO with
+period, interpolation period, CSP mode, following error window, software position limits, max
+torque, quick stop deceleration and option code, fault reaction option code, abort connection
+option, optional servo gains), PDO mapping written over SDO with
 the canopen PDO API. The PDO layouts mapped here are packed and unpacked directly by the cyclic
 paths (:data:`RPDO1`, :data:`TPDO1`, :data:`TPDO2`).
 """
@@ -88,7 +89,15 @@ class DriveConfigurator:
         w(node, c.CONSUMER_HEARTBEAT, 1,
           (cfg.master_node_id << 16) | round(cfg.drive_consumer_timeout * 1000))
         w(node, c.COMM_CYCLE_PERIOD, None, round(cfg.sync_period * 1e6))
+        # 0x60C2: the CSP interpolation period, value x 10^index s (the SYNC period in ms)
+        w(node, c.INTERPOLATION_PERIOD, 1, round(cfg.sync_period * 1e3))
+        w(node, c.INTERPOLATION_PERIOD, 2, -3)
+        # a lost master heartbeat or RPDO deadline: the drive faults (0x6007 = 1), and its fault
+        # reaction (0x605E = 2) ramps down on the quick-stop ramp; a quick stop (0x605A = 6)
+        # ramps down on the same ramp and holds the axis in QUICK STOP ACTIVE until disabled
         w(node, c.ABORT_CONNECTION_OPTION, None, 1)
+        w(node, c.QUICK_STOP_OPTION, None, c.QUICK_STOP_OPTION_HOLD)
+        w(node, c.FAULT_REACTION_OPTION, None, c.FAULT_REACTION_QUICK_STOP_RAMP)
         w(node, c.MODES_OF_OPERATION, None, c.MODE_CSP)
         w(node, c.FOLLOWING_ERROR_WINDOW, None, round(cfg.drive_following_error_window * cpr))
         w(node, c.FOLLOWING_ERROR_TIMEOUT, None, round(cfg.drive_following_error_timeout * 1000))
@@ -115,7 +124,8 @@ class DriveConfigurator:
 
     def map_pdos(self, node: canopen.RemoteNode
                  ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:
-        """RPDO1 (setpoints), TPDO1 and TPDO2 (feedback), all synchronous; RPDO2 off."""
+        """RPDO1 (setpoints, every SYNC, with the RPDO deadline), RPDO2 (the controlword, sent
+        by the master's stop only: no deadline), TPDO1 and TPDO2 (feedback); all synchronous."""
         nid = node_id(node)
         node.rpdo.read(from_od=True)
         node.tpdo.read(from_od=True)
@@ -127,7 +137,9 @@ class DriveConfigurator:
         r1.event_timer = round(self.config.rpdo_deadline * 1000)
         r2 = node.rpdo[2]
         r2.clear()
-        r2.cob_id, r2.enabled = 0x300 + nid, False
+        r2.add_variable(c.CONTROLWORD)
+        r2.cob_id, r2.trans_type, r2.enabled = 0x300 + nid, 1, True
+        r2.event_timer = 0
         t1 = node.tpdo[1]
         t1.clear()
         t1.add_variable(c.STATUSWORD)

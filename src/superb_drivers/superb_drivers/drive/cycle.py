@@ -9,10 +9,14 @@ stamped with the time it was due; later ones are skipped and counted
 
 Every setpoint sent to an enabled axis passes the one limit check of the master
 (:func:`.limits.setpoint_violation`: range, velocity and acceleration from the two setpoints
-before it), whatever produced it (a profile, the controlled stop, the hold). A setpoint that
-would break a limit is not sent: the axis keeps the previous one and the drives are
-quick-stopped (profiles and stops are checked before, so this only catches a fault of the
-master itself).
+before it), whatever produced it (a profile, the stop, the hold). A setpoint that would break a
+limit is not sent: the axis keeps the previous one and the drive's own quick stop is asked for
+(profiles and stops are checked before, so this only catches a fault of the master itself).
+
+While a stop runs (:mod:`.stops`) its setpoints replace the profile's, and the controlwords it
+asks for go out in RPDO2 with the cycle's RPDO1s. The master's heartbeat is sent by this loop
+too (:class:`Heartbeat`): a cycle that hangs stops it, and the drives' heartbeat consumer
+(0x1016) stops them.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from superb_drivers.drive.history import SyncHistory
 from superb_drivers.drive.limits import setpoint_violation
 from superb_drivers.drive.profile import ProfileRunner
 from superb_drivers.drive.state import MasterState
+from superb_drivers.drive.stops import CONTROLWORD_RPDO, StopCause, StopController
 from superb_drivers.drive.supervision import Supervisor
 from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
 
@@ -52,12 +57,72 @@ def _tail(values: deque[float], last: int | None) -> np.ndarray:
     return np.fromiter(itertools.islice(reversed(snapshot), last), float, last)[::-1]
 
 
+NMT_OPERATIONAL_STATE = 0x05  # the master's own heartbeat payload
+
+
+class Heartbeat:
+    """The master's heartbeat (COB-ID 0x700 + master node id, NMT state operational), sent by
+    the master's own threads: by the SYNC loop while it runs, else by a thread of its own (from
+    configure to activate, and after deactivate). Never by the kernel (python-can's
+    ``send_periodic`` on SocketCAN is a kernel timer that outlives a hung process)."""
+
+    def __init__(self, config: MasterConfig, network: canopen.Network) -> None:
+        self.config = config
+        self.network = network
+        self._last = -float("inf")  # monotonic time of the last heartbeat sent
+        self._lock = threading.Lock()
+        self._idle = threading.Event()  # set: the idle thread sends (the loop does not run)
+        self._closed = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.sent = 0  # heartbeats sent
+
+    def due(self, now: float) -> tuple[int, bytes] | None:
+        """The heartbeat frame when one is due at ``now`` (monotonic), else None."""
+        with self._lock:
+            if now - self._last < self.config.master_heartbeat_period:
+                return None
+            self._last = now
+            self.sent += 1
+        return 0x700 + self.config.master_node_id, bytes([NMT_OPERATIONAL_STATE])
+
+    def start_idle(self) -> None:
+        """Send from the idle thread (the loop is not running)."""
+        self._idle.set()
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="drive-master-heartbeat",
+                                            daemon=True)
+            self._thread.start()
+
+    def stop_idle(self) -> None:
+        """The loop sends from now on."""
+        self._idle.clear()
+
+    def close(self) -> None:
+        self._closed.set()
+        self._idle.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+
+    def _run(self) -> None:
+        while not self._closed.is_set():
+            if not self._idle.wait(0.1) or self._closed.is_set():
+                continue
+            frame = self.due(time.monotonic())
+            if frame is not None:
+                try:
+                    self.network.send_message(*frame)
+                except (can.CanError, OSError) as exc:
+                    LOG.error("master heartbeat not sent: %s", exc)
+            self._closed.wait(min(0.01, self.config.master_heartbeat_period / 4))
+
+
 class SyncLoop:
     """The SYNC thread (see module docstring); ``pace()`` is called right after each SYNC."""
 
     def __init__(self, config: MasterConfig, network: canopen.Network, state: MasterState,
                  history: SyncHistory, supervisor: Supervisor, profiles: ProfileRunner,
-                 nodes: list[canopen.RemoteNode], pace: Callable[[], object] | None) -> None:
+                 nodes: list[canopen.RemoteNode], pace: Callable[[], object] | None,
+                 stops: StopController, heartbeat: Heartbeat) -> None:
         """``nodes``: the master's list of drive nodes (filled at start-up)."""
         self.config = config
         self.network = network
@@ -67,6 +132,8 @@ class SyncLoop:
         self.profiles = profiles
         self.nodes = nodes
         self.pace = pace
+        self.stops = stops
+        self.heartbeat = heartbeat
         self.cycles = 0  # SYNC cycles run
         self.lost_sync = 0  # cycles skipped because the loop was too late for them
         self.periods: deque[float] = deque(maxlen=STATS_DEPTH)  # s between SYNCs sent
@@ -80,12 +147,16 @@ class SyncLoop:
         self.last_sync_sent = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        # the two setpoints sent before, per enabled axis (None: not enabled, or just enabled)
-        self._sent: list[tuple[float, float] | None] = [None] * len(state.axes)
+
+    @property
+    def running(self) -> bool:
+        """Whether the SYNC thread runs."""
+        return self._thread is not None and self._thread.is_alive()
 
     def start(self) -> None:
         """Start the loop (again after :meth:`stop`: a deactivated master activated again)."""
         self._stop.clear()
+        self.heartbeat.stop_idle()
         self._thread = threading.Thread(target=self._loop, name="drive-master-sync", daemon=True)
         self._thread.start()
 
@@ -94,6 +165,7 @@ class SyncLoop:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        self.heartbeat.start_idle()
 
     def _loop(self) -> None:
         """Each cycle is computed ``sync_lead`` before it is due (supervision, profile sample,
@@ -139,7 +211,7 @@ class SyncLoop:
                     self.pace()
             except can.CanError as exc:
                 LOG.error("CAN send failed: %s", exc)
-                self.supervisor.safety_stop(f"CAN send failed: {exc}", quick_stop=False)
+                self.supervisor.safety_stop(f"CAN send failed: {exc}", StopCause.SAFETY)
             except Exception:
                 LOG.exception("setpoint cycle failed")
             sent = self._sync_sent_at
@@ -157,7 +229,8 @@ class SyncLoop:
         self._send_sync(stamp if self.config.sync_catch_up > 0 else None)
         self.last_sync_sent = self._sync_sent_at or time.monotonic()
         axes = self.state.axes
-        if self.on_setpoints is not None and any(a.enabled for a in axes):
+        if self.on_setpoints is not None and (self.state.stop is not None
+                                              or any(a.enabled for a in axes)):
             self.on_setpoints(stamp, setpoints, [a.torque_setpoint for a in axes])
         if self.record is not None:
             self.record.append((now, *setpoints, *(a.position for a in axes),
@@ -180,31 +253,47 @@ class SyncLoop:
 
     def _cycle(self, now: float) -> tuple[list[tuple[int, bytes]], list[float]]:
         """Compute one SYNC cycle: check feedback, the setpoints of every unlocked axis (RPDO1
-        frames to send before the SYNC) and the setpoints of all axes. ``now``: monotonic time
-        (timeouts)."""
+        frames to send before the SYNC; RPDO2 controlwords of a stop; the heartbeat when due)
+        and the setpoints of all axes. ``now``: monotonic time (timeouts)."""
         state = self.state
         axes = state.axes
-        run = state.run
+        stops = self.stops
         frames: list[tuple[int, bytes]] = []
         with state.lock:
             self.supervisor.check(now, self.cycles)
-            if run is not None and not run.done.is_set():
+            words: list[tuple[int, int]] = []
+            run = state.run
+            if state.stop is not None:
+                words = stops.advance(now)
+            elif run is not None and not run.done.is_set():
                 self.profiles.advance(run)
+                if state.stop is not None:  # the run was cancelled: its stop starts now
+                    words = stops.advance(now)
             for k, (axis, node) in enumerate(zip(axes, self.nodes, strict=True)):
                 if axis.locked or axis.lock_pending:
-                    self._sent[k] = None
+                    stops.sent[k] = None
                     continue
-                if not axis.enabled:
+                if stops.owns(k):
+                    if stops.following_position(k):
+                        stops.sent[k] = None
+                    else:
+                        self._guard(k)
+                elif not axis.enabled:
                     # track the actual position so that ENABLE is bumpless
                     axis.position_setpoint = axis.position
                     axis.torque_setpoint = 0.0
-                    self._sent[k] = None
+                    stops.sent[k] = None
                 else:
                     self._guard(k)
                 frames.append((node.rpdo[1].cob_id, RPDO1.pack(
                     max(INT32_MIN, min(INT32_MAX, round(
                         axis.position_setpoint * axis.counts_per_rad))),
                     nm_to_permille(axis.torque_setpoint, axis.rated_torque))))
+            for k, word in words:
+                frames.append((self.nodes[k].rpdo[2].cob_id, CONTROLWORD_RPDO.pack(word)))
+            beat = self.heartbeat.due(now)
+            if beat is not None:
+                frames.append(beat)
             return frames, [a.position_setpoint for a in axes]
 
     def _guard(self, k: int) -> None:
@@ -212,7 +301,7 @@ class SyncLoop:
         docstring)."""
         axis = self.state.axes[k]
         q = axis.position_setpoint
-        sent = self._sent[k]
+        sent = self.stops.sent[k]
         lim = self.config.limits.get(axis.joint_name)
         why = None
         if lim is not None:
@@ -225,11 +314,18 @@ class SyncLoop:
                     or abs(q - 2 * s1 + s0) > lim.acceleration * T * T):
                 why = setpoint_violation(axis.joint_name, lim, np.array([q]), T, sent)
         if why is not None:
-            held = sent[1] if sent is not None else axis.position
+            # refused: this cycle goes on at the velocity of the last step (no step in the
+            # setpoints), where that stays in range; the stop plans from there
+            if sent is None:
+                held = axis.position
+            else:
+                held = 2 * sent[1] - sent[0]
+                if lim is not None and not lim.position_min <= held <= lim.position_max:
+                    held = sent[1]
             axis.position_setpoint, axis.torque_setpoint = held, 0.0
             q = held
-            self.supervisor.safety_stop(f"setpoint refused: {why}", quick_stop=True)
-        self._sent[k] = (sent[1], q) if sent is not None else (q, q)
+            self.supervisor.safety_stop(f"setpoint refused: {why}", StopCause.DRIVE_REACTION)
+        self.stops.sent[k] = (sent[1], q) if sent is not None else (q, q)
 
     def quiet_delay(self, margin: float = 5e-5) -> float:
         """Seconds until just after the next SYNC goes out: work that starts then (a report)

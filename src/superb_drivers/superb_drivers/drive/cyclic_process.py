@@ -11,8 +11,8 @@ which in every report.
 Every guard of the master stays here (limits, following error, heartbeat and feedback
 supervision, quick stop): a profile goes in whole before it starts (it is checked here), and
 the node only sees batches of feedback and setpoints. When drive_node goes away (its end of the
-socket closes: a crash, a SIGKILL), this process stops a running profile on its controlled
-stop, disables the drives, releases the bus and exits: the drives end at rest, not driven by a
+socket closes: a crash, a SIGKILL), this process runs the master's one stop (a planned ramp to
+rest, then the drives disabled), releases the bus and exits: the drives end at rest, not driven by a
 master nobody commands. If this process itself dies, the drives' own watchdogs stop them (the
 master heartbeat and the RPDO deadline, docs/drives.md).
 
@@ -51,7 +51,6 @@ from superb_drivers.drive.realtime import make_realtime
 
 LOG = logging.getLogger("superb_drivers.cyclic_process")
 
-ORPHAN_STOP_TIMEOUT_S = 3.0  # for the controlled stop of a profile when drive_node is gone
 MAX_FEEDBACK_PER_REPORT = 512  # SYNCs (the master's history)
 #: requests answered in the receiving thread (quick, no bus traffic); the others get a thread
 QUICK = frozenset({"set_config", "stats", "stream", "cancel_profile", "snapshot"})
@@ -210,19 +209,13 @@ class CyclicServer:
 
     # --- drive_node gone -------------------------------------------------------------------------
     def _orphaned(self) -> None:
-        """drive_node's end closed: stop a running profile on its controlled stop, then disable
-        and release (serve's ``finally``). Nobody is left to tell: the log says it."""
+        """drive_node's end closed: the master's one stop (a running profile on a planned ramp
+        to rest, then disabled: :meth:`.master.DriveMaster.deactivate`), then the bus released
+        (serve's ``finally``). Nobody is left to tell: the log says it."""
         master = self.master
         LOG.error("drive_node gone: stopping the drives")
         if master is None or not master.active:
             return
-        state = master.state
-        with state.lock:
-            run = state.active_run()
-        if run is not None:
-            master.cancel_profile(run)
-            if not run.done.wait(ORPHAN_STOP_TIMEOUT_S):
-                LOG.error("controlled stop not done in %.1f s", ORPHAN_STOP_TIMEOUT_S)
         master.deactivate()
 
 

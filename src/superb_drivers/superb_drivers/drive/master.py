@@ -10,17 +10,20 @@ service, each in its own module:
 - :mod:`.feedback`: TPDOs attributed to their SYNC, coherent feedback samples;
 - :mod:`.supervision`: heartbeats, EMCYs, feedback timeout, following error, lock slips, the
   safety stop;
+- :mod:`.stops`: the one stop every way motion ends goes through (run by the SYNC cycle);
 - :mod:`.commands`: the CiA 402 state machine commands (ENABLE, DISABLE, ...);
 - :mod:`.locks`: the mechanical locks of the axes;
 - :mod:`.profile`: profile runs;
 - :mod:`.state`: the state they share (axes, arming, the running profile).
 
 Life cycle (drive_node's lifecycle transitions call these): :meth:`DriveMaster.configure`
-(every drive reset and configured, :mod:`.configure`; master heartbeat started),
+(every drive reset and configured, :mod:`.configure`; master heartbeat started, sent by the
+master's own threads),
 :meth:`DriveMaster.activate` (NMT start; one setpoint thread runs the cycle at the SYNC period:
 feedback checks, RPDO setpoints (target position + torque offset) for every enabled, unlocked
-axis, SYNC), :meth:`DriveMaster.deactivate` (motion stopped, axes disabled, SYNC off, drives
-PRE-OPERATIONAL), :meth:`DriveMaster.close` (the bus released). A master is configured once: a
+axis, SYNC), :meth:`DriveMaster.deactivate` (the one stop: motion on a planned ramp to rest,
+axes disabled; then SYNC off, drives PRE-OPERATIONAL), :meth:`DriveMaster.close` (the same stop
+when active, then the bus released). A master is configured once: a
 drive that rebooted lost its configuration, and recovery makes a new master.
 
 Safety, enforced here whatever the client asks:
@@ -28,7 +31,7 @@ Safety, enforced here whatever the client asks:
 - a trajectory is checked against the actuator ranges, velocity, acceleration and torque limits
   and must start at the current position (:mod:`.limits`), else refused with the reason;
 - following error beyond ``following_error_limit``, a heartbeat lost, an EMCY, a locked axis
-  moving beyond ``lock_tolerance``: the run is aborted and the enabled drives quick-stopped;
+  moving beyond ``lock_tolerance``: the run is aborted through the one stop (:mod:`.stops`);
 - the drives watch the master too (heartbeat consumer 0x1016, RPDO deadline): if this process
   dies they stop on their own;
 - malformed or unexpected frames are counted (:mod:`.frames`), never raised.
@@ -51,7 +54,7 @@ from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.commands import StateCommands
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.configure import DriveConfigurator, node_id
-from superb_drivers.drive.cycle import SyncLoop
+from superb_drivers.drive.cycle import Heartbeat, SyncLoop
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.feedback import FeedbackReceiver
 from superb_drivers.drive.frames import FrameMonitor
@@ -67,6 +70,7 @@ from superb_drivers.drive.state import (
     MasterState,
     Snapshot,
 )
+from superb_drivers.drive.stops import StopCause, StopController
 from superb_drivers.drive.supervision import Supervisor
 
 # the front's API: DriveMaster and the types of its arguments and results
@@ -99,17 +103,21 @@ class DriveMaster:
         self.history = SyncHistory(len(self.state.axes))
         self.configurator = DriveConfigurator(config, self.network, self.sdo, self.monitor)
         self.feedback = FeedbackReceiver(self.state, self.history)
+        event = on_event or (lambda msg: LOG.warning("%s", msg))
+        self.stops = StopController(config, self.state, event)
         self.supervisor = Supervisor(config, self.state, self.history, self.sdo, self.nodes,
-                                     on_event or (lambda msg: LOG.warning("%s", msg)))
-        self.commands = StateCommands(config, self.state, self.sdo, self.nodes,
-                                      self.supervisor.wait_fresh)
-        self.locks = AxisLocks(self.state, self.commands, lock_actuator)
-        self.profiles = ProfileRunner(
-            config, self.state, self.supervisor.stale,
-            lambda reason: self.supervisor.safety_stop(reason, quick_stop=True))
+                                     event, self.stops)
+        self.heartbeat = Heartbeat(config, self.network)
         self.loop = SyncLoop(config, self.network, self.state, self.history, self.supervisor,
-                             self.profiles, self.nodes, pace)
-        self._hb_task: canopen.network.PeriodicMessageTask | None = None
+                             ProfileRunner(config, self.state, self.supervisor.stale,
+                                           lambda reason: self.stops.begin(StopCause.CANCEL,
+                                                                           reason)),
+                             self.nodes, pace, self.stops, self.heartbeat)
+        self.profiles = self.loop.profiles
+        self.commands = StateCommands(config, self.state, self.sdo, self.nodes,
+                                      self.supervisor.wait_fresh, self.stops,
+                                      lambda: self.loop.running)
+        self.locks = AxisLocks(self.state, self.commands, lock_actuator)
         self._configured = False
         self._started = False
         self._closed = False
@@ -123,7 +131,8 @@ class DriveMaster:
         """A new configuration (run-time parameter changes, drive_node): every part holding the
         configuration gets it, and reads it from its next use (cycle, profile, state change)."""
         self._config = config
-        for part in ("configurator", "supervisor", "commands", "profiles", "loop"):
+        for part in ("configurator", "supervisor", "commands", "profiles", "loop", "stops",
+                     "heartbeat"):
             if hasattr(self, part):
                 getattr(self, part).config = config
         for node in getattr(self, "nodes", ()):  # the SDO clients: from their next request
@@ -179,9 +188,7 @@ class DriveMaster:
             tpdo1, tpdo2 = self.configurator.configure(axis, node)
             tpdo1.add_callback(self.feedback.tpdo1_callback(k))
             tpdo2.add_callback(self.feedback.tpdo2_callback(k))
-        mid = self.config.master_node_id
-        self._hb_task = self.network.send_periodic(0x700 + mid, bytes([5]),
-                                                   self.config.master_heartbeat_period)
+        self.heartbeat.start_idle()  # the SYNC loop sends it while it runs
         self.supervisor.watch_nmt()  # from now on a boot-up means the drive lost all this
         self._configured = True
         return self
@@ -205,23 +212,25 @@ class DriveMaster:
         return self
 
     def deactivate(self) -> None:
-        """Stop motion and disable: a running profile ends as aborted, enabled axes are
-        disabled (quick-stopped when that fails), the SYNC loop stops, the drives go
-        PRE-OPERATIONAL. The configuration stays: :meth:`activate` starts again."""
+        """Stop motion and disable through the one stop (:mod:`.stops`, cause "deactivate": a
+        planned ramp to rest, then disabled; a running profile ends as aborted), then the SYNC
+        loop stops and the drives go PRE-OPERATIONAL. The configuration stays: :meth:`activate`
+        starts again."""
         if not self._started:
             return
         state = self.state
+        try:
+            self.commands.stop(StopCause.DEACTIVATE, "drive_node deactivated")
+        except DriveError as exc:
+            LOG.error("stop at deactivation: %s", exc)
         with state.lock:
-            run = state.active_run()
-            if run is not None:
-                state.finish_run(run, False, "aborted: drive_node deactivated")
-            enabled = [a.joint_name for a in state.axes if a.enabled and not a.fault]
-        if enabled:
+            enabled = [a.joint_name for a in state.axes
+                       if (a.enabled or a.state == c.State.QUICK_STOP_ACTIVE) and not a.fault]
+        if enabled:  # the stop did not disable them (no statusword confirmed it): by SDO
             try:
                 self.commands.command(2, enabled)  # DISABLE
             except DriveError as exc:
-                LOG.error("disable at deactivation failed (%s): quick stop", exc)
-                self.supervisor.safety_stop(f"deactivated: {exc}", quick_stop=True)
+                LOG.error("disable at deactivation failed: %s", exc)
         with state.lock:
             state.armed = False
         self.supervisor.stop_watching_operational()
@@ -295,11 +304,13 @@ class DriveMaster:
         return self.loop.wait_cycles(n, timeout)
 
     def close(self) -> None:
-        """Release the bus: stop the loop and the heartbeat, leave enabled drives quick-stopped
-        (best effort); a running profile ends as aborted. Idempotent; the master is not used
-        again (configure a new one)."""
+        """Release the bus: when active, first the one stop (:meth:`deactivate`: a planned ramp
+        to rest, then disabled); then the loop and the heartbeat end. A running profile ends as
+        aborted. Idempotent; the master is not used again (configure a new one)."""
         if self._closed:
             return
+        if self._started:
+            self.deactivate()
         self._closed = True
         self.loop.stop()
         state = self.state
@@ -307,13 +318,11 @@ class DriveMaster:
             run = state.active_run()
             if run is not None:
                 state.finish_run(run, False, "aborted: drive master closed")
-        if self._configured:
+        if self._configured:  # only when the stop could not disable them (best effort)
             for k, axis in enumerate(state.axes):
                 if axis.enabled:
                     with contextlib.suppress(DriveError):
                         self.sdo.write(self.nodes[k], c.CONTROLWORD, None, c.CMD_QUICK_STOP)
-        self.supervisor.close()
-        if self._hb_task is not None:
-            self._hb_task.stop()
+        self.heartbeat.close()
         with contextlib.suppress(Exception):
             self.network.disconnect()

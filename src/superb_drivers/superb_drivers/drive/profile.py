@@ -2,9 +2,9 @@
 sample per SYNC cycle, with the tracking error, a controlled stop on cancel, and the end.
 
 A run starts only with fresh feedback from every axis (:meth:`.supervision.Supervisor.stale`).
-A cancel stops the setpoints on a ramp planned to end inside the actuator ranges
-(:mod:`.stopping`); when no ramp up to the quick-stop one can, the drives are quick-stopped at
-once and the run says so.
+A cancel hands the setpoints to the master's one stop (:mod:`.stops`, cause "cancel"): a ramp
+planned to end inside the actuator ranges, the axes then held enabled; the run ends when the
+stop does and says how it stopped.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ import numpy as np
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.limits import SampledTrajectory, TrajectoryRejected, check_trajectory
 from superb_drivers.drive.state import MasterState
-from superb_drivers.drive.stopping import plan_stop
 
 SETTLE_CYCLES = 2  # after the last sample: CSP reaches a setpoint two cycles after it is sent
 
@@ -34,12 +33,9 @@ class ProfileRun:
     tracking_error: float = 0.0
     samples_sent: int = 0
     cancel_requested: bool = False
-    stopping: bool = False
     done: threading.Event = field(default_factory=threading.Event)
     success: bool = False
     message: str = ""
-    stop_plan: np.ndarray | None = None  # (N, J) setpoints of the controlled stop
-    stop_index: int = 0
     before: list[float] = field(default_factory=list)  # setpoints sent before the last ones
     errors: list[float] = field(default_factory=list)
 
@@ -53,13 +49,13 @@ class ProfileRunner:
 
     def __init__(self, config: MasterConfig, state: MasterState,
                  stale: Callable[[int], str | None] | None = None,
-                 safety_stop: Callable[[str], None] | None = None) -> None:
-        """``stale(k)``: why axis k's feedback is not fresh (None: fresh); ``safety_stop(reason)``:
-        abort, disarm and quick-stop (the supervisor's)."""
+                 stop: Callable[[str], object] | None = None) -> None:
+        """``stale(k)``: why axis k's feedback is not fresh (None: fresh); ``stop(reason)``:
+        begin the master's stop for a cancel (:meth:`.stops.StopController.begin`)."""
         self.config = config
         self.state = state
         self.stale = stale or (lambda _k: None)
-        self.safety_stop = safety_stop or (lambda _reason: None)
+        self.stop = stop or (lambda _reason: None)
 
     def start(self, traj: SampledTrajectory) -> ProfileRun:
         """Check ``traj`` and start it; raises TrajectoryRejected (nothing moved) when refused."""
@@ -70,6 +66,8 @@ class ProfileRunner:
         with state.lock:
             if state.active_run() is not None:
                 raise TrajectoryRejected("another profile is running")
+            if state.stop is not None:
+                raise TrajectoryRejected("the drives are stopping: wait for the stop to end")
             if not state.armed:
                 raise TrajectoryRejected("drives not armed: send ENABLE first"
                                          + (f" (last stop: {state.safety_message})"
@@ -100,7 +98,8 @@ class ProfileRunner:
 
     @staticmethod
     def cancel(run: ProfileRun) -> None:
-        """Controlled stop: decelerate the setpoints to rest, then finish the run."""
+        """Controlled stop: decelerate the setpoints to rest (from the next cycle), then finish
+        the run."""
         run.cancel_requested = True
 
     def advance(self, run: ProfileRun) -> None:
@@ -118,17 +117,9 @@ class ProfileRunner:
         if run.index >= SETTLE_CYCLES:
             run.max_tracking_error = max(run.max_tracking_error, run.tracking_error)
             run.errors.append(run.tracking_error)
-        if run.cancel_requested and not run.stopping:
-            run.stopping = True
-            if not self._plan_stop(run):
-                return
-        if run.stopping:
-            plan = run.stop_plan
-            if plan is None or run.stop_index >= plan.shape[0]:
-                state.finish_run(run, False, "cancelled: controlled stop done")
-                return
-            self._send(run, plan[run.stop_index], None)
-            run.stop_index += 1
+        if run.cancel_requested:
+            # the stop takes the setpoints over from this cycle and ends the run
+            self.stop("profile cancelled")
             return
         if run.index >= traj.samples:
             # wait for the last setpoints to be reached (2 cycles of CSP latency)
@@ -154,19 +145,3 @@ class ProfileRunner:
         for j, k in enumerate(run.axis_indices):
             axes[k].position_setpoint = float(positions[j])
             axes[k].torque_setpoint = 0.0 if torques is None else float(torques[j])
-
-    def _plan_stop(self, run: ProfileRun) -> bool:
-        """Plan the controlled stop of a cancelled run; False (and a quick stop, the run ended)
-        when no ramp keeps the axes inside their ranges."""
-        cfg, axes = self.config, self.state.axes
-        names = [axes[k].joint_name for k in run.axis_indices]
-        last = [axes[k].position_setpoint for k in run.axis_indices]
-        before = run.before if len(run.before) == len(last) else last
-        plan = plan_stop(names, cfg.limits, before, last, run.trajectory.period,
-                         cfg.cancel_deceleration,
-                         max(cfg.cancel_deceleration, cfg.quick_stop_deceleration))
-        if isinstance(plan, str):
-            self.safety_stop(f"cancel: {plan}: quick stop")
-            return False
-        run.stop_plan = plan.positions
-        return True

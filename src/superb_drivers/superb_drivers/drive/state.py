@@ -18,6 +18,7 @@ from superb_drivers.drive.config import MasterConfig
 
 if TYPE_CHECKING:
     from superb_drivers.drive.profile import ProfileRun
+    from superb_drivers.drive.stops import ActiveStop
 
 
 class DriveError(RuntimeError):
@@ -97,8 +98,9 @@ class FeedbackSample:
 
 
 class MasterState:
-    """Axes, arming, the running profile and the last safety stop; guarded by :attr:`lock`
-    (re-entrant: a safety stop may come from inside the cycle that holds it)."""
+    """Axes, arming, the running profile, the stop in progress and the last safety stop;
+    guarded by :attr:`lock` (re-entrant: a safety stop may come from inside the cycle that holds
+    it)."""
 
     def __init__(self, config: MasterConfig) -> None:
         self.axes = [AxisStatus(n, i) for n, i in zip(config.joint_names, config.node_ids,
@@ -106,6 +108,8 @@ class MasterState:
         self.lock = threading.RLock()
         self.armed = False
         self.run: ProfileRun | None = None
+        self.stop: ActiveStop | None = None  # the stop in progress (.stops)
+        self.stop_generation = 0  # stops begun so far (an ENABLE in progress watches it)
         self.safety_message = ""
 
     def active_run(self) -> ProfileRun | None:

@@ -1,11 +1,12 @@
 """Supervision of the axes: heartbeats, EMCYs, feedback timeouts, following error, lock slips,
 and the safety stop they trigger (see docs/drives.md, "Safety and limits").
 
-A safety stop aborts any run, disarms, and quick-stops the enabled drives. The quick stop is an
-SDO write per drive, done by a worker thread of its own: a stop is often decided in the SYNC
-thread or the bus thread, which must not wait for SDO answers. The first reason of a stop is
-kept (the later ones it causes, e.g. a rebooted drive's lost heartbeat, are only logged) until
-the next ENABLE.
+A safety stop disarms and begins the master's one stop (:mod:`.stops`), which the SYNC cycle
+runs: a planned ramp to rest, or the drive's own quick stop (controlword in RPDO2 with the next
+SYNC) for the faults that need the drive's reaction (following error, lost feedback, a lost
+heartbeat); a running profile ends when the stop does. The first reason of a stop is kept (the
+later ones it causes, e.g. a rebooted drive's lost heartbeat, are only logged) until the next
+ENABLE.
 
 Feedback is supervised from the start: while armed, every axis (locked ones too: their slip is
 watched) must send both TPDOs, and a silence counts from the master's start-up if no TPDO ever
@@ -23,8 +24,6 @@ that reboots while drive_node is inactive is seen too (activation then refuses).
 from __future__ import annotations
 
 import logging
-import queue
-import threading
 import time
 from collections.abc import Callable
 
@@ -35,6 +34,7 @@ from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.history import SyncHistory
 from superb_drivers.drive.sdo import SdoAccess
 from superb_drivers.drive.state import AxisStatus, DriveError, MasterState
+from superb_drivers.drive.stops import StopCause, StopController
 
 LOG = logging.getLogger(__name__)
 
@@ -52,21 +52,20 @@ class Supervisor:
 
     def __init__(self, config: MasterConfig, state: MasterState, history: SyncHistory,
                  sdo: SdoAccess, nodes: list[canopen.RemoteNode],
-                 on_event: Callable[[str], None]) -> None:
-        """``nodes``: the master's list of drive nodes (filled at start-up)."""
+                 on_event: Callable[[str], None], stops: StopController) -> None:
+        """``nodes``: the master's list of drive nodes (filled at start-up); ``stops``: the
+        master's one stop."""
         self.config = config
         self.state = state
         self.history = history
         self.sdo = sdo
         self.nodes = nodes
         self.on_event = on_event
+        self.stops = stops
         n = len(state.axes)
         self._checked = [0] * n  # feedback_count of each axis at the previous check
         self._hb_late_since: list[tuple[float, int] | None] = [None] * n
         self._fb_late_since: list[tuple[float, int] | None] = [None] * n
-        self._worker = threading.Thread(target=self._work, name="drive-master-worker",
-                                        daemon=True)
-        self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._since: float | None = None  # monotonic time supervision started (activation)
         self._watch_nmt = False  # heartbeats decoded (after configuration)
         self._operational = False  # the drives are meant to be OPERATIONAL (active)
@@ -80,15 +79,10 @@ class Supervisor:
         deactivation)."""
         self._since = time.monotonic()
         self._operational = True
-        if self._worker.ident is None:
-            self._worker.start()
 
     def stop_watching_operational(self) -> None:
         """Deactivation: the master itself sends the drives PRE-OPERATIONAL next."""
         self._operational = False
-
-    def close(self) -> None:
-        self._jobs.put(None)
 
     # --- bus callbacks (notifier thread) ---------------------------------------------------------
     def heartbeat_callback(self, k: int) -> Callable[[int, bytearray, float], None]:
@@ -120,7 +114,7 @@ class Supervisor:
             later = bool(self.state.safety_message) and not self.state.armed
         if later:  # (a boot-up after the lost heartbeat of a power cut): worth a warning too
             LOG.warning("%s", reason)
-        self.safety_stop(reason, quick_stop=True)
+        self.safety_stop(reason, StopCause.SAFETY)
 
     # --- fresh feedback (any thread) -------------------------------------------------------------
     def stale(self, k: int, now: float | None = None) -> str | None:
@@ -166,7 +160,7 @@ class Supervisor:
             axis.last_emcy_code = err.code
             if err.code & 0xFF00:
                 self.safety_stop(f"EMCY 0x{err.code:04X} ({c.emcy_name(err.code)}) from "
-                                 f"{axis.joint_name}", quick_stop=True)
+                                 f"{axis.joint_name}", StopCause.SAFETY)
         return cb
 
     # --- every SYNC cycle (SYNC thread, state lock held) -----------------------------------------
@@ -197,7 +191,7 @@ class Supervisor:
                     and axis.heartbeat_ok):
                 axis.heartbeat_ok = False
                 self.safety_stop(f"heartbeat of {axis.joint_name} (node {axis.node_id}) "
-                                 "lost", quick_stop=True)
+                                 "lost", StopCause.DRIVE_REACTION)
             elif ok:
                 axis.heartbeat_ok = True
             # no TPDO1 or TPDO2 for feedback_timeout while armed, from any axis (a locked one's
@@ -210,12 +204,12 @@ class Supervisor:
                                 and silent > cfg.feedback_timeout, now, cycles):
                 self._fb_late_since[k] = None
                 self.safety_stop(f"no feedback (TPDO) from {axis.joint_name} for "
-                                 f"{silent:.3f} s", quick_stop=True)
+                                 f"{silent:.3f} s", StopCause.DRIVE_REACTION)
             if axis.locked and abs(axis.position - axis.lock_reference) > cfg.lock_tolerance:
                 self.safety_stop(
                     f"locked axis {axis.joint_name} moved "
                     f"{axis.position - axis.lock_reference:+.4f} rad (tolerance "
-                    f"{cfg.lock_tolerance} rad)", quick_stop=True)
+                    f"{cfg.lock_tolerance} rad)", StopCause.SAFETY)
                 axis.lock_reference = axis.position  # report once
             # the position at SYNC n is the target sent with SYNC n-1 (CSP interpolation)
             target = self.history.setpoint(n - 1, k) if axis.enabled and fresh else None
@@ -225,43 +219,25 @@ class Supervisor:
                     self.safety_stop(
                         f"following error {axis.following_error:+.4f} rad on "
                         f"{axis.joint_name} beyond {cfg.following_error_limit} rad",
-                        quick_stop=True)
+                        StopCause.DRIVE_REACTION)
             elif not axis.enabled:
                 axis.following_error = 0.0
 
     # --- safety stop (any thread) ----------------------------------------------------------------
-    def safety_stop(self, reason: str, quick_stop: bool) -> None:
-        """Abort any run, disarm, and quick-stop the enabled drives (from any thread)."""
+    def safety_stop(self, reason: str, cause: StopCause = StopCause.SAFETY) -> None:
+        """Disarm and begin the one stop for ``cause`` (from any thread); a running profile ends
+        with the stop (at once when no axis is enabled)."""
         state = self.state
         with state.lock:
-            run = state.active_run()
-            if run is not None:
-                state.finish_run(run, False, f"aborted: {reason}")
             first = not state.safety_message or state.armed
             state.armed = False
             if first:
                 state.safety_message = reason
-            targets = [k for k, a in enumerate(state.axes) if a.enabled]
+            stop = self.stops.begin(cause, reason)
+            run = state.active_run()
+            if stop is None and run is not None:
+                state.finish_run(run, False, f"aborted: {reason}")
         if first:
             self.on_event(reason)
         else:
             LOG.info("after the safety stop: %s", reason)
-        if quick_stop and targets:
-            self._jobs.put(lambda: self._quick_stop(targets))
-
-    def _quick_stop(self, targets: list[int]) -> None:
-        for k in targets:
-            try:
-                self.sdo.write(self.nodes[k], c.CONTROLWORD, None, c.CMD_QUICK_STOP)
-            except DriveError as exc:
-                LOG.error("quick stop of %s failed: %s", self.state.axes[k].joint_name, exc)
-
-    def _work(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            try:
-                job()
-            except Exception:
-                LOG.exception("drive job failed")

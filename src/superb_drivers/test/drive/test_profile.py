@@ -131,7 +131,7 @@ def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait
     0.0625 rad) would run past it: a harder ramp (up to the quick-stop one) stops inside."""
     rig = rig_factory(quick_stop_deceleration=1000.0)
     run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.05)
-    assert not run.success and run.message == "cancelled: controlled stop done", run.message
+    assert not run.success and run.message.startswith("cancelled: controlled stop done ("), run.message
     assert max(sent) <= lim.position_max
     assert max(sent) > lim.position_max - 0.05  # it did brake from the cancel point
     assert rig.master.snapshot().armed  # a controlled stop: still enabled

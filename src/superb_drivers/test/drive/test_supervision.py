@@ -50,7 +50,7 @@ def test_master_loss_stops_the_drives(rig, wait):
     assert not run.done.is_set(), run.message
     assert abs(rig.plant.velocity(1)) > 0.3
     m.loop.stop()
-    m._hb_task.stop()
+    m.heartbeat.close()
     d = rig.sim.drives[1]
     wait(lambda: d.state == State.FAULT, 3.0, "drive fault after master loss")
     assert d.stats.emcys and d.stats.emcys[0] in (0x8130, 0x8250)
