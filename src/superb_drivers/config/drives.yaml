@@ -27,8 +27,8 @@ drive_node:
     master_heartbeat_period: 0.02
     drive_consumer_timeout: 0.2   # drives stop 200 ms after our last heartbeat
     rpdo_deadline: 0.05           # drives stop 50 ms after the last setpoint
-    quick_stop_deceleration: 100.0
-    cancel_deceleration: 200.0
+    quick_stop_deceleration: 1000.0  # rad/s^2, 0x6085 and the stop's hardest ramp
+    cancel_deceleration: 200.0    # rad/s^2, the stop's gentlest ramp (cancel, DISABLE)
     servo_gains: [0.0]            # [0] = keep the drive's own PID gains
     auto_confirm_lock: false      # real hardware: the operator confirms the lock
     setpoint_batch: 50            # cycles per drive/setpoints burst

@@ -78,9 +78,12 @@ PARAMETERS: dict[str, Param] = {
     "sdo_timeout": Param(0.5, "s to wait for an SDO response", (0.01, 10.0)),
     "state_timeout": Param(1.0, "s for a drive to reach a requested CiA 402 state",
                            (0.05, 30.0)),
-    "quick_stop_deceleration": Param(100.0, "rad/s^2, drive quick stop ramp (0x6085)",
+    "quick_stop_deceleration": Param(1000.0, "rad/s^2, the hardest ramp of the master's stop "
+                                     "and the drives' own quick stop (0x6085); at least "
+                                     "cancel_deceleration, at most acceleration_limit",
                                      (1.0, 1e5), read_only=True),
-    "cancel_deceleration": Param(200.0, "rad/s^2, controlled stop of a cancelled profile",
+    "cancel_deceleration": Param(200.0, "rad/s^2, the gentlest ramp of the master's stop (a "
+                                 "cancel, DISABLE, deactivate); at most quick_stop_deceleration",
                                  (1.0, 1e5)),
     "servo_gains": Param([0.0], "[kp Nm/rad, kd Nm s/rad, ki Nm/(rad s)] written to "
                          "0x2000-0x2002; [0] = keep the drive's own", read_only=True),

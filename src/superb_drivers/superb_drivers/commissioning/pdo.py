@@ -48,7 +48,8 @@ class PdoSpec:
 DRIVE_NODE_PDOS: tuple[PdoSpec, ...] = (
     PdoSpec("RPDO1", True, 1, 0x200, True, 1, True,
             ((0x607A, 0, 32), (0x60B2, 0, 16))),  # target position, torque offset
-    PdoSpec("RPDO2", True, 2, 0x300, False, None, False, ()),
+    PdoSpec("RPDO2", True, 2, 0x300, True, 1, False,
+            ((0x6040, 0, 16),)),  # controlword (sent by a stop only)
     PdoSpec("TPDO1", False, 1, 0x180, True, 1, False,
             ((0x6041, 0, 16), (0x6064, 0, 32), (0x6077, 0, 16))),  # status, position, torque
     PdoSpec("TPDO2", False, 2, 0x280, True, 1, False,

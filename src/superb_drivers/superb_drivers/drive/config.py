@@ -42,8 +42,9 @@ class MasterConfig:
     drive_following_error_timeout: float = 0.01  # s, 0x6066
     lock_tolerance: float = 0.002  # rad
     start_tolerance: float = 0.01  # rad
-    quick_stop_deceleration: float = 100.0  # rad/s^2, 0x6085
-    cancel_deceleration: float = 200.0  # rad/s^2, controlled stop of a cancelled profile
+    # rad/s^2, 0x6085: the hardest ramp of the master's stop and the drive's own quick stop
+    quick_stop_deceleration: float = 1000.0
+    cancel_deceleration: float = 200.0  # rad/s^2, the gentlest ramp of a stop (a cancel)
     max_torque: float = 131.0  # Nm, 0x6072
     servo_gains: tuple[float, float, float] | None = None  # (kp, kd, ki) to 0x2000-0x2002
     sdo_timeout: float = 0.5
@@ -68,4 +69,25 @@ class MasterConfig:
         if not (0.0 <= self.sync_catch_up <= 1.0 and 0.0 <= self.sync_catch_up_in_profile <= 2.0):
             raise ValueError("sync_catch_up must be in [0, 1] s, sync_catch_up_in_profile in "
                              "[0, 2] s")
+        self._check_stop_ramps()
+
+    def _check_stop_ramps(self) -> None:
+        """The quick-stop ramp is the harder one, within each axis's acceleration limit, and
+        stops the axis from its velocity limit within the length of its range (ValueError)."""
+        qs, cancel = self.quick_stop_deceleration, self.cancel_deceleration
+        if not 0.0 < cancel <= qs:
+            raise ValueError(f"cancel_deceleration ({cancel:g}) must be in (0, "
+                             f"quick_stop_deceleration ({qs:g})]: the quick stop is the "
+                             "harder ramp of a stop")
+        for name, lim in self.limits.items():
+            if qs > lim.acceleration:
+                raise ValueError(f"quick_stop_deceleration ({qs:g} rad/s^2) exceeds the "
+                                 f"acceleration limit of {name} ({lim.acceleration:g} rad/s^2)")
+            span = lim.position_max - lim.position_min
+            needed = lim.velocity ** 2 / (2.0 * span)
+            if qs < needed:
+                raise ValueError(f"quick_stop_deceleration ({qs:g} rad/s^2) is too gentle for "
+                                 f"{name}: from its velocity limit ({lim.velocity:g} rad/s) a "
+                                 f"stop needs {lim.velocity ** 2 / (2 * qs):.3f} rad, more than "
+                                 f"its range ({span:.3f} rad); at least {needed:.0f} rad/s^2")
 

@@ -131,7 +131,8 @@ def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait
     0.0625 rad) would run past it: a harder ramp (up to the quick-stop one) stops inside."""
     rig = rig_factory(quick_stop_deceleration=1000.0)
     run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.05)
-    assert not run.success and run.message.startswith("cancelled: controlled stop done ("), run.message
+    assert not run.success, run.message
+    assert run.message.startswith("cancelled: controlled stop done ("), run.message
     assert max(sent) <= lim.position_max
     assert max(sent) > lim.position_max - 0.05  # it did brake from the cancel point
     assert rig.master.snapshot().armed  # a controlled stop: still enabled
@@ -139,10 +140,11 @@ def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait
     assert rig.plant.position(1) <= lim.position_max
 
 
-def test_cancel_that_no_ramp_can_stop_in_range_quick_stops_and_says_so(rig, wait):
-    """With the default ramps (cancel 200, quick stop 100 rad/s^2) nothing stops within 0.025
-    rad at 5 rad/s: the drives are quick-stopped at once and the run says why."""
-    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.025)
+def test_cancel_that_no_ramp_can_stop_in_range_quick_stops_and_says_so(rig_factory, wait):
+    """At 5 rad/s even the quick-stop ramp (500 rad/s^2: 0.025 rad) does not stop within 0.02
+    rad: the drive's own quick stop goes out with the next SYNC, and the run says why."""
+    rig = rig_factory(quick_stop_deceleration=500.0)
+    run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.02)
     assert not run.success
     assert "no controlled stop of actuator_2" in run.message and "quick stop" in run.message
     assert max(sent) <= lim.position_max
