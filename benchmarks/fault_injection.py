@@ -53,6 +53,12 @@ from tests.harness.sim_drives import (  # noqa: E402
 )
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402  (after sys.path)
 
+#: fault_scenarios_stops.py's scenarios (its module imports this one: the names are repeated
+#: here, and fault_scenarios_stops checks they match)
+STOP_SCENARIOS = ("safety_stop_at_speed", "abort_at_speed", "disable_at_speed",
+                  "deactivate_mid_profile", "recovery_with_lock_fitted", "sigterm_mid_profile",
+                  "cyclic_process_hang", "cyclic_process_death")
+
 SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect",
              "malformed_can_frames", "disk_full", "recorder_sigkill", "truncated_bag",
              "cancel_near_limit",
@@ -60,10 +66,12 @@ SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect"
              "drive_reboot_mid_run",
              # each on a graph of its own
              "operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill",
-             "drive_power_cycle", "late_hardware")
+             "drive_power_cycle", "late_hardware",
+             # the ways motion ends, on the rig's layout (fault_scenarios_stops.py)
+             *STOP_SCENARIOS)
 #: the scenarios that do not use the shared rig graph (each opens its own)
 OWN_GRAPH = ("operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill",
-             "drive_power_cycle", "late_hardware")
+             "drive_power_cycle", "late_hardware", *STOP_SCENARIOS)
 
 
 # =============================================================================== rig host mode
@@ -806,7 +814,15 @@ FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "cancel_near_limit": sc_cancel_near_limit, "operator_lock_workflow": sc_operator_lock_workflow,
     "feedback_never_starts": sc_feedback_never_starts,
     "drive_power_cycle": sc_drive_power_cycle, "late_hardware": sc_late_hardware,
+    **{name: (lambda b, name=name: _stop_scenario(b, name)) for name in STOP_SCENARIOS},
 }
+
+
+def _stop_scenario(b: Bench, name: str) -> tuple[bool, str]:
+    """A scenario of fault_scenarios_stops.py."""
+    from fault_scenarios_stops import run_stop_scenario
+
+    return run_stop_scenario(b, name)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -55,7 +55,7 @@ from superb_drivers.drive.limits import (
     resample,
 )
 from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
-from superb_drivers.drive.remote import CyclicMaster
+from superb_drivers.drive.remote import MASTER_LOST, CyclicMaster
 from superb_drivers.drive_parameters import (
     PARAMETERS,
     SIMULATED_BUS,
@@ -115,6 +115,9 @@ class DriveNode(ManagedDriver):
         self.master: DriveMaster | CyclicMaster | None = None  # one per configuration
         self._topics: DriveTopics | None = None  # one per activation
         self._recovering = threading.Event()  # auto-recovery requested for this master
+        #: the locks the operator confirmed or was asked about ({joint: (locked, pending)}),
+        #: kept across masters: a recovery's new master starts with them, not unlocked
+        self._locks: dict[str, tuple[bool, bool]] = {}
         if p["interface"] == SIMULATED_BUS:
             self.get_logger().info("simulated bus: simulation-only parameters allowed ("
                                    + ", ".join(f"{n}={p[n]!r}" for n in SIMULATION_ONLY) + ")")
@@ -166,6 +169,13 @@ class DriveNode(ManagedDriver):
             self.get_logger().info(f"cyclic process {master.process.pid}: "
                                    f"{master.realtime or 'real-time set-up not reported yet'}")
         self._recovering.clear()
+        held = {n: v for n, v in self._locks.items() if v[0] or v[1]}
+        if held:
+            try:
+                self.get_logger().warning(f"locks kept from the previous master: "
+                                          f"{master.restore_locks(held)}")
+            except (RuntimeError, OSError) as exc:
+                return f"the locks known before ({held}) could not be restored: {exc}"
         self.get_logger().info(
             f"drives {list(cfg.node_ids)} on {interface}:{channel} configured, SYNC "
             f"{1 / self.period:.0f} Hz; ranges "
@@ -200,8 +210,27 @@ class DriveNode(ManagedDriver):
             self._topics.stop()
             self._topics = None
 
+    def _remember_locks(self) -> None:
+        """Keep what the master knows of the locks (for the next master)."""
+        master = self.master
+        if master is None:
+            return
+        try:
+            snap = master.snapshot()
+        except (RuntimeError, OSError):  # no state ever reported: nothing learnt
+            return
+        self._locks = {a.joint_name: (a.locked, a.lock_pending) for a in snap.axes}
+
     def release_hardware(self) -> None:
-        """The bus released (the drives left quick-stopped if enabled, best effort)."""
+        """The bus released; an active master first runs its one stop (a planned ramp to rest,
+        then disabled) while the topics still publish, so drive/setpoints records it. The locks
+        it knew are kept for the next master."""
+        self._remember_locks()
+        if self.master is not None and self.master.active:
+            try:
+                self.master.deactivate()
+            except (RuntimeError, OSError) as exc:  # DriveError, a process gone
+                self.get_logger().error(f"stop at release: {exc}")
         if self._topics is not None:
             self._topics.stop()
             self._topics = None
@@ -213,8 +242,14 @@ class DriveNode(ManagedDriver):
         """A safety stop of the master (from its threads): logged; a rebooted drive or a lost
         heartbeat (an E-stop cut the drives' power) starts a recovery when auto_recover allows
         it, else says how to recover."""
-        self.get_logger().warning(message)
         master = self.master
+        if message.startswith(MASTER_LOST):
+            self.get_logger().error(
+                f"{message}: drive/state reports every axis faulted; recover drive_node "
+                "(ros2 run superb_experiments bringup recover drive_node)"
+                + (" - recovering now (auto_recover)" if self.auto_recover else ""))
+        else:
+            self.get_logger().warning(message)
         if master is None or self.lifecycle_state != "active":
             return
         snap = master.snapshot()
@@ -327,6 +362,7 @@ class DriveNode(ManagedDriver):
             res.success = True
         except DriveError as exc:
             res.success, res.message = False, str(exc)
+        self._remember_locks()
         self.get_logger().info(f"drive/set_lock {req.joint_name} {req.lock}: {res.message}")
         return res
 

@@ -156,7 +156,7 @@ class CyclicServer:
         if method in ("activate", "deactivate", "close"):
             getattr(master, method)()
             return None
-        if method in ("command", "set_lock"):
+        if method in ("command", "set_lock", "restore_locks"):
             return getattr(master, method)(*args)
         raise ValueError(f"unknown request {method!r}")
 

@@ -121,3 +121,20 @@ class AxisLocks:
         if change.actuate is True:
             return f"{change.message} at {reference:.4f} rad"
         return change.message
+
+    def restore(self, name: str, locked: bool, pending: bool) -> str:
+        """Take over what a previous master of this drive_node knew of axis ``name``'s lock (a
+        recovery makes a new master; the lock is still fitted): ``locked`` confirmed fitted,
+        ``pending`` a change the operator was asked for and has not confirmed. Nothing is
+        actuated; the axis is held from now on. Returns what was restored."""
+        (k,) = self.commands.indices([name])
+        state = self.state
+        axis = state.axes[k]
+        with state.lock:
+            rule = self.rules[k]
+            rule.locked = locked
+            rule.pending = ("remove" if locked else "fit") if pending else ""
+            axis.locked, axis.lock_pending = rule.locked, bool(rule.pending)
+            axis.lock_reference = axis.position
+        what = "locked" if locked else "unlocked"
+        return f"{name} {what}" + (f", {rule.pending} pending" if pending else "")

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -78,6 +79,7 @@ __all__ = ["HIST", "AxisStatus", "DriveError", "DriveMaster", "FeedbackSample", 
            "ProfileRun", "Snapshot"]
 
 LOG = logging.getLogger(__name__)
+STOP_COMMANDS = frozenset({2, 3})  # DISABLE, QUICK_STOP: the one stop, never queued
 
 
 class DriveMaster:
@@ -118,6 +120,7 @@ class DriveMaster:
                                       self.supervisor.wait_fresh, self.stops,
                                       lambda: self.loop.running)
         self.locks = AxisLocks(self.state, self.commands, lock_actuator)
+        self._serial = threading.Lock()  # requests that change the drives, one at a time
         self._configured = False
         self._started = False
         self._closed = False
@@ -255,12 +258,25 @@ class DriveMaster:
     # --- commands, locks, profiles ---------------------------------------------------------------
     def command(self, command: int, names: list[str] | tuple[str, ...] = ()) -> str:
         """Run a DriveCommand (1 ENABLE, 2 DISABLE, 3 QUICK_STOP, 4 FAULT_RESET); returns a message,
-        raises DriveError when refused or failed."""
-        return self.commands.command(command, names)
+        raises DriveError when refused or failed. Requests run one at a time in the order they
+        come, except the stops (DISABLE, QUICK_STOP), which never wait: an ENABLE in flight
+        gives way to them (:mod:`.commands`)."""
+        if command in STOP_COMMANDS:
+            return self.commands.command(command, names)
+        with self._serial:
+            return self.commands.command(command, names)
 
     def set_lock(self, name: str, lock: bool, confirmed: bool) -> str:
-        """Lock (disable, then locked once confirmed) or unlock an axis."""
-        return self.locks.set_lock(name, lock, confirmed)
+        """Lock (disable, then locked once confirmed) or unlock an axis (one request at a
+        time, as :meth:`command`)."""
+        with self._serial:
+            return self.locks.set_lock(name, lock, confirmed)
+
+    def restore_locks(self, locks: dict[str, tuple[bool, bool]]) -> str:
+        """The locks a previous master knew ({joint: (locked, pending)}), taken over by this one
+        (drive_node after a recovery): those axes are held as before; nothing is actuated."""
+        return "; ".join(self.locks.restore(name, locked, pending)
+                         for name, (locked, pending) in locks.items())
 
     def start_profile(self, traj: SampledTrajectory) -> ProfileRun:
         """Check ``traj`` and start it; raises TrajectoryRejected (nothing moved) when refused."""

@@ -14,6 +14,12 @@ differs is where it runs:
 
 Nothing in this process can delay a SYNC; if this process dies, the cyclic process stops the
 drives on its own (:mod:`.cyclic_process`).
+
+A master that is gone is seen: when the cyclic process ends, or sends no report for
+``watchdog`` s (it hangs: its SYNC, setpoints and heartbeat stop with it, and the drives' own
+heartbeat consumer stops them), :attr:`CyclicMaster.lost` says why, ``on_event`` is told once
+(a message beginning with :data:`MASTER_LOST`), and every snapshot from then on is the last one
+with the master disarmed and every axis faulted with that reason, stamped when it was taken.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -57,6 +63,8 @@ REQUEST_TIMEOUT_S = 60.0  # a configuration resets and configures every drive ov
 CLOSE_TIMEOUT_S = 5.0
 CYCLIC_MODULE = "superb_drivers.drive.cyclic_process"  # what the cyclic process runs
 DEFAULT_PRIORITY = 80  # SCHED_FIFO of the cyclic process (below the kernel's IRQ threads, 50+)
+DEFAULT_WATCHDOG_S = 0.2  # s without a report from the cyclic process: it is lost
+MASTER_LOST = "drive master lost"  # how the reason of a lost master begins
 
 
 @dataclass
@@ -87,8 +95,13 @@ class CyclicMaster:
 
     def __init__(self, config: MasterConfig, bus: BusSpec, priority: int = DEFAULT_PRIORITY,
                  on_event: Callable[[str], None] | None = None,
-                 report_period: float = 0.005) -> None:
+                 report_period: float = 0.005, watchdog: float = DEFAULT_WATCHDOG_S) -> None:
+        """``watchdog``: s without a report after which the cyclic process counts as lost
+        (hung); at least ten report periods."""
         self._config = config
+        self.watchdog = max(watchdog, 10 * report_period)
+        self.lost = ""  # why the cyclic process is lost ('' while it reports)
+        self._last_report = time.monotonic()
         self.on_event = on_event or (lambda msg: LOG.warning("%s", msg))
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         env = dict(os.environ)
@@ -125,6 +138,10 @@ class CyclicMaster:
         self._event_thread = threading.Thread(target=self._dispatch_events, daemon=True,
                                               name="cyclic-master-events")
         self._event_thread.start()
+        self._watch_stop = threading.Event()
+        self._watcher = threading.Thread(target=self._watch, name="cyclic-master-watchdog",
+                                         daemon=True)
+        self._watcher.start()
 
     # --- the channel -----------------------------------------------------------------------------
     def _read(self) -> None:
@@ -156,12 +173,36 @@ class CyclicMaster:
             event.set()
         with self._lock:
             runs = list(self._runs.values())
+        if not self._closed:
+            self._lose(f"cyclic process ended ({self._exit_text()})")
         for run in runs:
             if not run.done.is_set():
                 run.message = f"aborted: cyclic process ended ({self._exit_text()})"
                 run.done.set()
         self._active = False
         self._events.put(None)
+
+    def _watch(self) -> None:
+        """The cyclic process is lost when it sends no report for :attr:`watchdog` s."""
+        period = self.watchdog / 4
+        while not self._watch_stop.wait(period):
+            if self._closed or self.lost:
+                return
+            silent = time.monotonic() - self._last_report
+            if silent > self.watchdog:
+                self._lose(f"cyclic process {self.process.pid} sent no report for "
+                           f"{silent:.2f} s (hung)")
+                return
+
+    def _lose(self, why: str) -> None:
+        """The master is gone: say so once (``on_event``), fault the mirror."""
+        with self._lock:
+            if self.lost:
+                return
+            self.lost = f"{MASTER_LOST}: {why}; the drives' own guards stop them"
+            reason = self.lost
+        LOG.error("%s", reason)
+        self._events.put(reason)
 
     def _dispatch_events(self) -> None:
         while (message := self._events.get()) is not None:
@@ -171,6 +212,7 @@ class CyclicMaster:
                 LOG.exception("on_event failed")
 
     def _take(self, report: Report) -> None:
+        self._last_report = time.monotonic()
         with self._lock:
             if report.snapshot is not None:
                 self._snapshot = report.snapshot
@@ -205,7 +247,10 @@ class CyclicMaster:
         return "running" if code is None else f"exit code {code}"
 
     def _call(self, method: str, *args: Any, timeout: float = REQUEST_TIMEOUT_S) -> Any:
-        """Send a request and wait for its reply; raises what the process raised."""
+        """Send a request and wait for its reply; raises what the process raised (DriveError
+        at once when the process is lost)."""
+        if self.lost and method not in ("close", "deactivate"):
+            raise DriveError(self.lost)
         rid = next(self._ids)
         waiter: tuple[threading.Event, list[Reply]] = (threading.Event(), [])
         with self._pending_lock:
@@ -240,7 +285,10 @@ class CyclicMaster:
         return self
 
     def deactivate(self) -> None:
-        self._call("deactivate")
+        """The process' master stops the drives (its one stop) and deactivates; nothing to ask
+        a lost process (the drives' own guards stopped them)."""
+        if not self.lost:
+            self._call("deactivate")
         self._active = False
 
     def start(self) -> CyclicMaster:
@@ -259,6 +307,7 @@ class CyclicMaster:
         if self._closed:
             return
         self._closed = True
+        self._watch_stop.set()
         with contextlib.suppress(DriveError, OSError):
             self._call("close", timeout=CLOSE_TIMEOUT_S)
         try:
@@ -290,6 +339,9 @@ class CyclicMaster:
     def set_lock(self, name: str, lock: bool, confirmed: bool) -> str:
         return str(self._call("set_lock", name, lock, confirmed))
 
+    def restore_locks(self, locks: dict[str, tuple[bool, bool]]) -> str:
+        return str(self._call("restore_locks", locks))
+
     def start_profile(self, traj: SampledTrajectory) -> RemoteRun:
         """Send the whole trajectory; the process checks it (TrajectoryRejected) and runs it."""
         run_id = int(self._call("start_profile", traj))
@@ -307,10 +359,19 @@ class CyclicMaster:
 
     # --- inspection (from the reports) -----------------------------------------------------------
     def snapshot(self) -> Snapshot:
+        """The newest state the process reported; once it is lost, that state disarmed with
+        every axis faulted by :attr:`lost` (never a stale state passed off as live)."""
         with self._lock:
             snap = self._snapshot
+            lost = self.lost
         if snap is None:
+            if lost:
+                raise DriveError(lost)
             snap = self._call("snapshot", timeout=CLOSE_TIMEOUT_S)
+        if lost:
+            axes = [replace(a, nmt_fault=a.nmt_fault or lost) for a in snap.axes]
+            snap = replace(snap, armed=False, running_profile=False, axes=axes,
+                           safety_message=lost, master_lost=lost)
         return snap
 
     @property

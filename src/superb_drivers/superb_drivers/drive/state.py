@@ -84,6 +84,9 @@ class Snapshot:
     cycles: int
     safety_message: str
     rx_overruns: int = 0  # frames lost by a full receive FIFO (simulated bus), since start
+    #: why the master itself is lost (its cyclic process died or hangs; '' while it runs): the
+    #: drives' own guards stop them, and every axis counts as faulted
+    master_lost: str = ""
 
 
 @dataclass(frozen=True)

@@ -174,6 +174,12 @@ class Aborted(Exception):
 
 #: Feedback while the sequencer waits for the operator (the scripts parse it to prompt, with
 #: OPERATOR_RE); repeated every OPERATOR_FEEDBACK_PERIOD s with the time left.
+#: s an abort waits for the drive master's controlled stop of a cancelled profile (a ramp from
+#: 30 rad/s at 200 rad/s^2 takes 0.15 s) before it asks for a quick stop instead
+STOP_WAIT_S = 3.0
+#: how drive_node's fault reason begins when its drive master (the cyclic process) is lost
+#: (superb_drivers.drive.remote.MASTER_LOST)
+MASTER_LOST = "drive master lost"
 OPERATOR_WAIT = ("waiting for the operator to confirm the mechanical lock on {joint} {what} "
                  "(drive/set_lock confirmed=true)")
 OPERATOR_RE = re.compile(r"waiting for the operator to confirm the mechanical lock on "
@@ -230,6 +236,10 @@ class ExperimentRunner:
         age = now - snap.received
         if age > self.cfg.drive_timeout:
             raise Aborted(f"drive_node lost: no drive/state for {age:.2f} s")
+        lost = [a.fault_reason for a in snap.axes.values()
+                if a.fault_reason.startswith(MASTER_LOST)]
+        if lost:
+            raise Aborted(lost[0])
         for name in JOINTS:
             ax = snap.axes.get(name)
             if ax is None:
@@ -589,21 +599,33 @@ class ExperimentRunner:
                        list(self.bag_paths), done, State.DONE)
 
     def _abort(self, reason: str, done: int) -> Outcome:
-        """Safe stop: cancel the motion, quick stop, close the bag with the reason."""
+        """Safe stop: cancel the motion and wait for the drive master's controlled stop to end
+        it (a planned ramp to rest), then disable; a quick stop only when the cancel could not
+        be sent or did not end in :data:`STOP_WAIT_S`. Then the bag is closed with the
+        reason."""
         notes = []
+        stopped = True
         if self._profile is not None:
+            handle, self._profile = self._profile, None
             try:
-                self._profile.cancel()
+                handle.cancel()
+                until = self.rig.now() + STOP_WAIT_S
+                while not handle.done() and self.rig.now() < until:
+                    self.rig.wait(self.cfg.poll_period)
+                stopped = handle.done()
+                if not stopped:
+                    notes.append(f"the controlled stop did not end in {STOP_WAIT_S:g} s")
             except Exception as exc:
                 notes.append(f"profile cancel failed: {exc}")
-            self._profile = None
+                stopped = False
         if self._moved:
+            command = "disable" if stopped else "quick_stop"
             try:
-                reply = self.rig.drive_command("quick_stop", list(JOINTS))
+                reply = self.rig.drive_command(command, list(JOINTS))
                 if not reply.ok:
-                    notes.append(f"quick stop failed: {reply.message}")
+                    notes.append(f"{command.replace('_', ' ')} failed: {reply.message}")
             except Exception as exc:
-                notes.append(f"quick stop failed: {exc}")
+                notes.append(f"{command.replace('_', ' ')} failed: {exc}")
         if self._recording is not None:
             bag, self._recording = self._recording, None
             try:

@@ -30,27 +30,40 @@ from superb_experiments.sequencing.spec import (
     Experiment,
 )
 
+STOP_TIME = 0.15  # s the drive master's controlled stop of a cancelled profile takes
+
 
 class FakeProfile:
+    """A profile run; a cancel ends it STOP_TIME later (the master's controlled stop), a quick
+    stop at once."""
+
     def __init__(self, rig: FakeRig, motion: Motion) -> None:
         self.rig, self.motion = rig, motion
         self.t0 = rig.t
         self.cancelled = False
+        self.cancelled_at: float | None = None
+        self.stuck = False  # cancelled, and its result never comes
         self.fail_with: str | None = None
 
     def done(self) -> bool:
-        return self.cancelled or self.rig.t - self.t0 >= self.motion.duration
+        if self.stuck and not self.cancelled:
+            return False
+        stopped = self.cancelled_at is not None and self.rig.t - self.cancelled_at >= STOP_TIME
+        return stopped or self.cancelled or self.rig.t - self.t0 >= self.motion.duration
 
     def result(self) -> tuple[bool, str]:
         if self.fail_with:
             return False, self.fail_with
-        return (not self.cancelled), "cancelled" if self.cancelled else "ok"
+        cancelled = self.cancelled or self.cancelled_at is not None
+        return (not cancelled), "cancelled" if cancelled else "ok"
 
     def progress(self) -> float:
         return min(1.0, (self.rig.t - self.t0) / max(self.motion.duration, 1e-9))
 
     def cancel(self) -> None:
-        self.cancelled = True
+        self.stuck = self.rig.stop_never_ends
+        if not self.stuck:
+            self.cancelled_at = self.rig.t
         self.rig.log.append("profile_cancel")
 
 
@@ -58,6 +71,7 @@ class FakeRig:
     """Simulated time; the drive follows motions exactly; hooks inject faults at given times."""
 
     def __init__(self, planner: Planner, start_theta_deg: Sequence[float] = CENTRE_DEG) -> None:
+        self.stop_never_ends = False  # a cancel that the master never ends (drive_node gone)
         self.t = 0.0
         self.planner = planner
         self.q = list(planner.q_of(np.radians(start_theta_deg)))
@@ -137,7 +151,10 @@ class FakeRig:
             for j in joints:
                 if not self.locks[j].held:
                     self.enabled[j] = True
-        elif command == "quick_stop":
+        elif command in ("quick_stop", "disable"):
+            moving = [p for p in self.profiles if not p.done()]
+            if command == "disable" and moving:
+                self.log.append("disabled while moving")
             for p in self.profiles:
                 p.cancelled = True
             self.enabled = {j: False for j in JOINTS}
@@ -337,6 +354,15 @@ def state_times(planner: Planner) -> dict[str, float]:
     return times
 
 
+def _stopped_then_disabled(rig: FakeRig) -> None:
+    """The abort cancelled the profile, waited for its controlled stop, then disabled (no quick
+    stop cutting the ramp short)."""
+    log = rig.log
+    assert "profile_cancel" in log and "drive_command disable" in log
+    assert log.index("profile_cancel") < log.index("drive_command disable")
+    assert "disabled while moving" not in log and "drive_command quick_stop" not in log
+
+
 def fault_during_run(planner: Planner, inject: Callable[[FakeRig], None]):
     """Run once to learn when the profile runs, then again injecting the fault mid-profile."""
     times = state_times(planner)
@@ -359,8 +385,7 @@ def test_fault_mid_profile_aborts_safely(planner: Planner, inject, needle: str) 
     rig, out, fb = fault_during_run(planner, inject)
     assert not out.success and not out.refused
     assert needle in out.message
-    assert "drive_command quick_stop" in rig.log
-    assert "profile_cancel" in rig.log
+    _stopped_then_disabled(rig)
     assert rig.stops == [f"aborted: {out.message.removeprefix('aborted: ')}"]
     assert rig.stops[0].startswith("aborted: ") and needle in rig.stops[0]
     assert out.bag_paths == ["/bags/unit/dof2-1.6g"]
@@ -377,7 +402,7 @@ def test_recorder_self_stop_aborts_without_second_stop(planner: Planner) -> None
     assert not out.success and "recorder stopped the run: disk full" in out.message
     assert rig.stops == []                       # the recorder had closed the bag itself
     assert out.bag_paths == ["/bags/unit/dof2-1.6g"]
-    assert "drive_command quick_stop" in rig.log
+    _stopped_then_disabled(rig)
 
 
 def test_cancel_mid_profile(planner: Planner) -> None:
@@ -386,8 +411,21 @@ def test_cancel_mid_profile(planner: Planner) -> None:
     out, fb = run(rig, planner, profile_exp(), cancel_at=times["RUNNING"] + 0.05)
     assert not out.success and out.message == "aborted: cancelled"
     assert rig.stops == ["aborted: cancelled"]
-    assert "profile_cancel" in rig.log and "drive_command quick_stop" in rig.log
+    _stopped_then_disabled(rig)
     assert fb[-1].state == State.ABORTED
+
+
+def test_an_abort_whose_stop_does_not_end_quick_stops(planner: Planner) -> None:
+    """A cancel that the drive master does not end (drive_node gone, say) is followed by a
+    quick stop after STOP_WAIT_S."""
+    from superb_experiments.sequencing.core import STOP_WAIT_S
+
+    times = state_times(planner)
+    rig = FakeRig(planner)
+    rig.stop_never_ends = True
+    out, _fb = run(rig, planner, profile_exp(), cancel_at=times["RUNNING"] + 0.05)
+    assert "drive_command quick_stop" in rig.log and "drive_command disable" not in rig.log
+    assert f"the controlled stop did not end in {STOP_WAIT_S:g} s" in out.message
 
 
 def test_drive_refuses_profile(planner: Planner) -> None:

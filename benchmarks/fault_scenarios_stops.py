@@ -1,0 +1,346 @@
+#!/usr/bin/env python3
+"""Fault scenarios of the ways motion ends, for benchmarks/fault_injection.py (issue 21).
+
+Every scenario runs on the rig's layout: drive_node with its cyclic process against
+``sim_drives`` on the point-to-point link, the load cells from ``sim_daq``, the recorder and the
+sequencer (one graph for all of them, opened again after a scenario that ends drive_node). Each
+stops a profile at speed in its own way and then reads ``drive/setpoints`` from the run's bag:
+every setpoint is checked against the actuator ranges, the velocity and the acceleration limits
+(:func:`check_bag_setpoints`).
+
+- ``safety_stop_at_speed``: following_error_limit lowered under the profile's own tracking error
+  at speed: the trip is the drive's own quick stop, the setpoints on the same ramp;
+- ``abort_at_speed``: the operator cancels the experiment (the sequencer's cancel and stop);
+- ``sigterm_mid_profile``: SIGTERM to drive_node: it stops the drives before it exits;
+- ``deactivate_mid_profile``: the lifecycle transition deactivate;
+- ``disable_at_speed``: DriveCommand DISABLE;
+- ``cyclic_process_hang``: SIGSTOP of the cyclic process: the drives' heartbeat consumer stops
+  them, drive_node reports the master lost, the sequencer aborts "drive master lost";
+- ``cyclic_process_death``: SIGKILL of the cyclic process: the same, from the process' end;
+- ``recovery_with_lock_fitted``: actuator_2 locked (confirmed), drive_node recovered by its
+  lifecycle transitions: the new master still holds it locked, ENABLE leaves it disabled and it
+  does not move.
+
+The timeouts are those of the other bridge scenarios (``tests.harness.sim_graph.SIM_SLACK``:
+heartbeat and consumer 0.5 s, RPDO deadline 0.2 s; SYNC at 500 Hz), not yet the real rig's: the
+simulation runs on the wall clock (see the simulated-time issue).
+
+Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_stops.py [--json]
+[NAME ...]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from fault_injection import STOP_SCENARIOS, Bench, expect_abort  # noqa: E402  (after sys.path)
+
+from tests.harness.lifecycle import state, transition  # noqa: E402
+from tests.harness.sim_drives import (  # noqa: E402
+    cyclic_processes,
+    drive_bus_params,
+    sim_drives_args,
+)
+from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402
+
+AT_SPEED = 1.0  # rad/s: a setpoint velocity past this, then falling, is "the peak"
+
+
+def stops_graph(b: Bench, name: str = "stops") -> None:
+    """The rig's layout (module docstring) on a private domain."""
+    from tests.harness.ros_graph import resolve_executable
+
+    b.open_graph(name)
+    sock = str(b.workdir / f"{name}.sock")
+    b.start_cmd("sim_drives", [str(resolve_executable("superb_drivers", "sim_drives")),
+                               *sim_drives_args(sock)])
+    b.graph.wait_until(lambda: Path(sock).exists(), 30, "the sim_drives socket")
+    b.drive_args = [*drive_bus_params(sock), *SIM_SLACK]  # type: ignore[attr-defined]
+    b.start("drive_node", "superb_drivers", "drive_node", ros_args=b.drive_args)  # type: ignore[attr-defined]
+    b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
+    b.start_recorder()
+    b.start("sequencer", "superb_experiments", "sequencer",
+            ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={b.bags}",
+                      *SEQ_SLACK])
+    b.setup_clients()
+    _watch_setpoints(b)
+    b.stops_graph = b.graph  # type: ignore[attr-defined]
+
+
+def _watch_setpoints(b: Bench) -> None:
+    """b.speed: the newest setpoint velocity of the moving axis; b.peaked: set once it passed
+    AT_SPEED and began to fall (the peak of the profile)."""
+    from sensor_msgs.msg import JointState
+
+    b.last_sp = None  # type: ignore[attr-defined]
+    b.speed = 0.0  # type: ignore[attr-defined]
+    b.top = 0.0  # type: ignore[attr-defined]
+
+    def on_sp(msg: Any) -> None:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        q = np.asarray(msg.position, dtype=float)
+        last = b.last_sp  # type: ignore[attr-defined]
+        b.last_sp = (t, q)  # type: ignore[attr-defined]
+        if last is None or t <= last[0]:
+            return
+        v = float(np.max(np.abs(q - last[1]))) / (t - last[0])
+        b.speed = v  # type: ignore[attr-defined]
+        b.top = max(b.top, v)  # type: ignore[attr-defined]
+
+    b.graph.node.create_subscription(JointState, "drive/setpoints", on_sp, 5000)
+
+
+def _arm_peak(b: Bench) -> Callable[[], bool]:
+    b.top = 0.0  # type: ignore[attr-defined]
+    return lambda: (b.top > AT_SPEED  # type: ignore[attr-defined]
+                    and b.speed < 0.98 * b.top)  # type: ignore[attr-defined]
+
+
+def _at_peak(b: Bench, action: Callable[[], None]) -> Callable[[], None]:
+    """A ``during`` for :meth:`Bench.run`: wait for the peak velocity, then ``action``."""
+    def during() -> None:
+        peaked = _arm_peak(b)
+        b.graph.wait_until(peaked, 30, "the profile's peak velocity")
+        b.speed_at_fault = b.speed  # type: ignore[attr-defined]
+        action()
+    return during
+
+
+def check_bag_setpoints(bag: str | Path, margin: float = 0.0, acceleration: float = 3000.0
+                        ) -> tuple[bool, str]:
+    """Every drive/setpoints sample of the run's bag within the actuator ranges (the model's,
+    shrunk by ``margin``), the velocity and the acceleration limits; checked per stretch of
+    consecutive SYNC cycles (between them the axes were disabled: none was sent)."""
+    from superb_drivers.drive.limits import model_axis_limits, setpoint_violation
+    from superb_experiments.analysis.bagsource import open_run
+    from superb_kinematics.params import load_params
+
+    lims = model_axis_limits(load_params("superb"), acceleration=acceleration, margin=margin)
+    src = open_run(bag)
+    rows: list[tuple[float, list[float]]] = []
+    for _rel, _t, msg in src.messages(["drive/setpoints"]):
+        st = msg.header.stamp
+        rows.append((st.sec + st.nanosec * 1e-9, list(msg.position)))
+    if len(rows) < 10:
+        return False, f"{len(rows)} setpoints in the bag"
+    t = np.array([r[0] for r in rows])
+    q = np.array([r[1] for r in rows])
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    breaks = np.flatnonzero(dt > 1.5 * period) + 1
+    worst_v = worst_a = 0.0
+    for seg_t, seg in zip(np.split(t, breaks), np.split(q, breaks), strict=True):
+        if seg_t.size < 3:
+            continue
+        for j, lim in enumerate(lims):
+            why = setpoint_violation(f"actuator_{j + 1}", lim, seg[:, j], period)
+            if why is not None:
+                return False, f"{why} ({len(rows)} setpoints, period {period * 1e3:.1f} ms)"
+            v = np.diff(seg[:, j]) / period
+            worst_v = max(worst_v, float(np.max(np.abs(v))))
+            if v.size > 1:
+                worst_a = max(worst_a, float(np.max(np.abs(np.diff(v)))) / period)
+    return True, (f"{len(rows)} setpoints within the limits (max {worst_v:.2f} rad/s, "
+                  f"{worst_a:.0f} rad/s^2)")
+
+
+def _stopped(b: Bench, res: Any, needle: str) -> tuple[bool, str]:
+    """The run aborted with ``needle``, its bag's setpoints within the limits, at rest after."""
+    ok, detail = expect_abort(res, needle, b)
+    speed = getattr(b, "speed_at_fault", float("nan"))
+    detail = f"fault at {speed:.2f} rad/s; {detail}"
+    if not res.bag_paths:
+        return False, detail
+    ok_sp, sp = check_bag_setpoints(res.bag_paths[-1])
+    return ok and ok_sp, f"{detail}; {sp}"
+
+
+def _profile(b: Bench, run_id: str) -> Any:
+    return b.experiment(run_id, dof=2, g=3.1)
+
+
+# --- the scenarios -------------------------------------------------------------------------------
+def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
+    def trip() -> None:
+        b.set_parameter("drive_node", "following_error_limit", 1e-5)
+
+    try:
+        res = b.run(_profile(b, "fe-trip"), _at_peak(b, trip))
+    finally:
+        b.set_parameter("drive_node", "following_error_limit", 0.05)
+    ok, detail = _stopped(b, res, "following error")
+    quick = "drive quick stop" in res.message
+    b.drive_command(4)  # FAULT_RESET: the next scenario enables again
+    return ok and quick, detail + ("" if quick else "; not the drive's own quick stop")
+
+
+def sc_abort_at_speed(b: Bench) -> tuple[bool, str]:
+    res = b.run(_profile(b, "abort"),
+                _at_peak(b, lambda: b.handle.cancel_goal_async()))  # noqa: PLW0108 (set by run)
+    return _stopped(b, res, "cancel")
+
+
+def sc_disable_at_speed(b: Bench) -> tuple[bool, str]:
+    box: dict[str, Any] = {}
+
+    def disable() -> None:
+        box["reply"] = b.drive_command(2)
+
+    res = b.run(_profile(b, "disable"), _at_peak(b, disable))
+    ok, detail = _stopped(b, res, "DISABLE")
+    reply = box.get("reply")
+    said = reply is not None and reply.success and "planned ramp" in reply.message
+    return ok and said, f"{detail}; DISABLE said: {getattr(reply, 'message', None)!r}"
+
+
+def sc_deactivate_mid_profile(b: Bench) -> tuple[bool, str]:
+    def deactivate() -> None:
+        transition(b.graph, "drive_node", "deactivate", timeout=20)
+
+    res = b.run(_profile(b, "deactivate"), _at_peak(b, deactivate))
+    ok, detail = _stopped(b, res, "drive_node")
+    transition(b.graph, "drive_node", "activate", timeout=20)
+    return ok, detail
+
+
+def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
+    from superb_msgs.srv import SetAxisLock
+
+    lock = b.trigger("drive/set_lock", SetAxisLock,
+                     SetAxisLock.Request(joint_name="actuator_2", lock=True, confirmed=True))
+    if not lock.success:
+        return False, f"lock refused: {lock.message}"
+    for label in ("deactivate", "cleanup", "configure", "activate"):
+        transition(b.graph, "drive_node", label, timeout=30)
+    now = state(b.graph, "drive_node", timeout=10)
+    if now != "active":
+        return False, f"drive_node {now} after the recovery"
+    axis2 = next(a for a in b.fresh_drive_state().axes if a.joint_name == "actuator_2")
+    if not axis2.locked:
+        return False, "the new master forgot the lock on actuator_2"
+    enable = b.drive_command(1)
+    snap = b.fresh_drive_state()
+    axis2 = next(a for a in snap.axes if a.joint_name == "actuator_2")
+    ok_rest, rest = b.still_at_rest(0.5)
+    ok = enable.success and axis2.locked and not axis2.enabled and ok_rest
+    b.drive_command(2)
+    unlock = b.trigger("drive/set_lock", SetAxisLock,
+                       SetAxisLock.Request(joint_name="actuator_2", lock=False, confirmed=True))
+    return ok and unlock.success, (f"after the recovery actuator_2 locked={axis2.locked} "
+                                   f"enabled={axis2.enabled}; ENABLE: {enable.message}; {rest}")
+
+
+def sc_sigterm_mid_profile(b: Bench) -> tuple[bool, str]:
+    b.graph._expect_exit = True  # drive_node exits on its SIGTERM
+    res = b.run(_profile(b, "sigterm"), _at_peak(
+        b, lambda: b.procs["drive_node"].send_signal(signal.SIGTERM)))
+    ok, detail = _stopped(b, res, "drive_node lost")
+    log = b.procs["drive_node"].log_text()
+    said = "stop (deactivate)" in log or "drive_node deactivated" in log
+    return ok and said, detail + ("" if said else "; drive_node's log shows no stop")
+
+
+def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
+    stops_graph(b, f"cyclic_{int(sig)}")
+    b.graph._expect_exit = True
+    procs: list[Any] = []
+
+    def hit() -> None:
+        procs.extend(cyclic_processes(b.procs["drive_node"].popen.pid))
+        for p in procs:
+            p.send_signal(sig)
+
+    try:
+        res = b.run(_profile(b, f"cyclic-{int(sig)}"), _at_peak(b, hit))
+        ok, detail = expect_abort(res, "drive master lost", b)
+        detail = f"fault at {getattr(b, 'speed_at_fault', math.nan):.2f} rad/s; {detail}"
+        lost_said = needle in b.procs["drive_node"].log_text()
+
+        def consumer_fired() -> bool:
+            return "heartbeat of node 127 lost" in b.procs["sim_drives"].log_text()
+
+        b.graph.wait_until(consumer_fired, 10, "the drives' heartbeat consumer")
+        consumer = consumer_fired()
+        return (ok and bool(procs) and consumer and lost_said,
+                f"{detail}; drives' heartbeat consumer fired: {consumer}; drive_node said "
+                f"{needle!r}: {lost_said}")
+    finally:
+        for p in procs:
+            if p.is_running():
+                p.send_signal(signal.SIGKILL)
+
+
+def sc_cyclic_process_hang(b: Bench) -> tuple[bool, str]:
+    return _cyclic_fault(b, signal.SIGSTOP, "(hung)")
+
+
+def sc_cyclic_process_death(b: Bench) -> tuple[bool, str]:
+    return _cyclic_fault(b, signal.SIGKILL, "cyclic process ended")
+
+
+SCENARIO_FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {  # (STOP_SCENARIOS' order)
+    "safety_stop_at_speed": sc_safety_stop_at_speed,
+    "abort_at_speed": sc_abort_at_speed,
+    "disable_at_speed": sc_disable_at_speed,
+    "deactivate_mid_profile": sc_deactivate_mid_profile,
+    "recovery_with_lock_fitted": sc_recovery_with_lock_fitted,
+    "sigterm_mid_profile": sc_sigterm_mid_profile,
+    "cyclic_process_hang": sc_cyclic_process_hang,
+    "cyclic_process_death": sc_cyclic_process_death,
+}
+
+
+def run_stop_scenario(b: Bench, name: str) -> tuple[bool, str]:
+    """One stop scenario, on the stop scenarios' graph (opened unless it is the bench's graph
+    now and still has its drive_node; the cyclic_* scenarios open their own)."""
+    if not name.startswith("cyclic_") and getattr(b, "stops_graph", None) is not b.graph:
+        stops_graph(b)
+    try:
+        return SCENARIO_FUNCS[name](b)
+    finally:
+        if name == "sigterm_mid_profile" or name.startswith("cyclic_"):
+            b.stops_graph = None  # type: ignore[attr-defined]  (drive_node ended)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import shutil
+    import tempfile
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    as_json = "--json" in args
+    names = [a for a in args if not a.startswith("-")] or list(STOP_SCENARIOS)
+    workdir = Path(tempfile.mkdtemp(prefix="superb_stops_", dir=ROOT / "log"))
+    bench = Bench(workdir, "-v" in args)
+    results = []
+    try:
+        for name in [n for n in STOP_SCENARIOS if n in names]:
+            try:
+                passed, detail = run_stop_scenario(bench, name)
+            except Exception as exc:
+                passed, detail = False, f"{type(exc).__name__}: {exc}"
+            results.append({"name": name, "passed": bool(passed), "detail": detail})
+    finally:
+        bench.close_graph()
+        shutil.rmtree(workdir, ignore_errors=True)
+    if as_json:
+        print(json.dumps({"scenarios": results}, indent=1))
+    else:
+        for r in results:
+            print(f"{'PASS' if r['passed'] else 'FAIL'}  {r['name']:<26} {r['detail']}")
+    return 0 if all(r["passed"] for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
