@@ -16,7 +16,7 @@ Nothing in this process can delay a SYNC; if this process dies, the cyclic proce
 drives on its own (:mod:`.cyclic_process`).
 
 A master that is gone is seen: when the cyclic process ends, or sends no report for
-``watchdog`` s (it hangs: its SYNC, setpoints and heartbeat stop with it, and the drives' own
+``watchdog`` s (by default the drives' consumer time ``drive_consumer_timeout``; it hangs: its SYNC, setpoints and heartbeat stop with it, and the drives' own
 heartbeat consumer stops them), :attr:`CyclicMaster.lost` says why, ``on_event`` is told once
 (a message beginning with :data:`MASTER_LOST`), and every snapshot from then on is the last one
 with the master disarmed and every axis faulted with that reason, stamped when it was taken.
@@ -63,7 +63,6 @@ REQUEST_TIMEOUT_S = 60.0  # a configuration resets and configures every drive ov
 CLOSE_TIMEOUT_S = 5.0
 CYCLIC_MODULE = "superb_drivers.drive.cyclic_process"  # what the cyclic process runs
 DEFAULT_PRIORITY = 80  # SCHED_FIFO of the cyclic process (below the kernel's IRQ threads, 50+)
-DEFAULT_WATCHDOG_S = 0.2  # s without a report from the cyclic process: it is lost
 MASTER_LOST = "drive master lost"  # how the reason of a lost master begins
 
 
@@ -95,13 +94,16 @@ class CyclicMaster:
 
     def __init__(self, config: MasterConfig, bus: BusSpec, priority: int = DEFAULT_PRIORITY,
                  on_event: Callable[[str], None] | None = None,
-                 report_period: float = 0.005, watchdog: float = DEFAULT_WATCHDOG_S) -> None:
-        """``watchdog``: s without a report after which the cyclic process counts as lost
-        (hung); at least ten report periods."""
+                 report_period: float = 0.005, watchdog: float | None = None) -> None:
+        """``watchdog``: s without a report, once reports have begun, after which the cyclic
+        process counts as lost (hung); by default the drives' consumer time for the master's
+        heartbeat (``drive_consumer_timeout``: by then a hung process' drives have stopped),
+        at least ten report periods."""
         self._config = config
-        self.watchdog = max(watchdog, 10 * report_period)
+        self.watchdog = max(config.drive_consumer_timeout if watchdog is None else watchdog,
+                            10 * report_period)
         self.lost = ""  # why the cyclic process is lost ('' while it reports)
-        self._last_report = time.monotonic()
+        self._last_report: float | None = None  # monotonic time of the newest report
         self.on_event = on_event or (lambda msg: LOG.warning("%s", msg))
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         env = dict(os.environ)
@@ -188,7 +190,10 @@ class CyclicMaster:
         while not self._watch_stop.wait(period):
             if self._closed or self.lost:
                 return
-            silent = time.monotonic() - self._last_report
+            last = self._last_report
+            if last is None:  # the process is still starting
+                continue
+            silent = time.monotonic() - last
             if silent > self.watchdog:
                 self._lose(f"cyclic process {self.process.pid} sent no report for "
                            f"{silent:.2f} s (hung)")
