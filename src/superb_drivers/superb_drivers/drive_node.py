@@ -46,7 +46,8 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
 from superb_common import NodeParameters, NodeRunner, ParameterError
-from superb_drivers.drive.bus import make_bus
+from superb_drivers.drive.bus import is_simulated_bus, make_bus
+from superb_drivers.drive.confirmation import SIMULATION_CONFIRMER, lock_refusal
 from superb_drivers.drive.cyclic_messages import BusSpec
 from superb_drivers.drive.limits import (
     AxisLimits,
@@ -61,6 +62,8 @@ from superb_drivers.drive_parameters import (
     SIMULATED_BUS,
     SIMULATION_ONLY,
     check_parameters,
+    hardware_caps,
+    parameter_table,
 )
 from superb_drivers.drive_topics import DriveTopics
 from superb_drivers.managed import ManagedDriver
@@ -80,6 +83,7 @@ NODE_NAME = "drive_node"
 OUTAGE_HISTORY_S = 2.0
 BUS_CONNECT_TIMEOUT_S = 1.0  # a configure attempt waits this long for a bridge (interface unix)
 
+
 # (the parameter table lives in drive_parameters; re-exported here)
 __all__ = ["PARAMETERS", "SIMULATED_BUS", "SIMULATION_ONLY", "DriveNode", "check_parameters",
            "main"]
@@ -95,10 +99,15 @@ class DriveNode(ManagedDriver):
         super().__init__(name, **kwargs)
         try:
             self.params = NodeParameters(self)
-            p = self.params.declare_all(PARAMETERS)
+            # the model first: its actuator hardware caps the ranges of the limits
+            params_set = self.params.declare_all({"params_set": PARAMETERS["params_set"]})
             from superb_kinematics.params import load_params
 
-            self._model = load_params(p["params_set"])
+            self._model = load_params(params_set["params_set"])
+            self.caps = hardware_caps(self._model)
+            table = parameter_table(self.caps)
+            p = {**params_set, **self.params.declare_all(
+                {n: v for n, v in table.items() if n != "params_set"})}
             # refuses bad start-up values before the bus is opened (the node does not start)
             self.params.on_change(self._apply_parameters, self._check_parameters)
         except BaseException:
@@ -107,6 +116,11 @@ class DriveNode(ManagedDriver):
         self.period = 1.0 / float(p["sync_rate"])
         self.auto_confirm = bool(p["auto_confirm_lock"])
         self.auto_recover = bool(p["auto_recover"])
+        #: the drives behind the bus are simulated (drive/state simulated_bus): only then is a
+        #: lock confirmed without an operator
+        self.simulated_bus = is_simulated_bus(str(p["interface"]))
+        #: joint -> who confirmed its last lock fit or removal (drive/state lock_confirmed_by)
+        self.lock_confirmed_by: dict[str, str] = {}
         self._custom_bus = bus_factory is not None
         self._bus_factory = bus_factory or (lambda i, c, b: make_bus(
             i, c, b, connect_timeout=BUS_CONNECT_TIMEOUT_S))
@@ -139,6 +153,9 @@ class DriveNode(ManagedDriver):
         """Open the bus, reset and configure every drive (SDO, PDO mapping): a new master."""
         p = self._values()
         interface, channel = p["interface"], p["channel"]
+        refusal = check_parameters(p)  # (auto_confirm_lock on a real bus, ...)
+        if refusal is not None:
+            return refusal
         cfg = self._master_config(p)
         bus = None
         if self._in_process(p):
@@ -321,13 +338,27 @@ class DriveNode(ManagedDriver):
             res.success, res.message = False, refusal
             self.get_logger().warning(f"drive/set_lock {req.joint_name} {refusal}")
             return res
+        confirmed = bool(req.confirmed) or self.auto_confirm
+        who = str(req.confirmed_by).strip() if req.confirmed else (
+            SIMULATION_CONFIRMER if confirmed else "")
+        refusal = lock_refusal(self.simulated_bus, confirmed, who)
+        if refusal is not None:
+            res.success, res.message = False, refusal
+            self.get_logger().warning(f"drive/set_lock {req.joint_name} {req.lock}: {refusal}")
+            return res
+        who = who or ("(not named)" if confirmed else "")  # (a simulated bus)
         try:
-            res.message = master.set_lock(req.joint_name, bool(req.lock),
-                                               bool(req.confirmed) or self.auto_confirm)
+            res.message = master.set_lock(req.joint_name, bool(req.lock), confirmed)
             res.success = True
         except DriveError as exc:
             res.success, res.message = False, str(exc)
-        self.get_logger().info(f"drive/set_lock {req.joint_name} {req.lock}: {res.message}")
+        what = "lock" if req.lock else "unlock"
+        if res.success and confirmed:
+            self.lock_confirmed_by[req.joint_name] = who
+            self.get_logger().info(f"drive/set_lock {req.joint_name} {what} confirmed by "
+                                   f"{who}: {res.message}")
+        else:
+            self.get_logger().info(f"drive/set_lock {req.joint_name} {what}: {res.message}")
         return res
 
     def _execute(self, goal_handle) -> RunProfile.Result:

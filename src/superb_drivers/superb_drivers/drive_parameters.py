@@ -1,16 +1,26 @@
 """drive_node's parameters: the table (description, range, read-only or run time) and the
 checks a range cannot express, at start-up and for every run-time change (docs/drives.md,
-"Parameters: read-only or applied at run time")."""
+"Parameters: read-only or applied at run time").
+
+The limits that reach the drives (``velocity_limit``, ``torque_limit``, ``acceleration_limit``,
+``quick_stop_deceleration``, ``cancel_deceleration``) have ranges capped by the actuator
+hardware of the model in use (:func:`parameter_table` with :func:`hardware_caps`): drive_node
+declares them so, and rclpy refuses a value beyond the cap at start-up and at run time."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Mapping
+from dataclasses import dataclass, replace
 from typing import Any
 
 from superb_common import Param
+from superb_drivers.drive.bus import SIMULATED_INTERFACES
 
 #: the python-can interface of the simulated rig's bus (sim_rig composes drive_node on it)
 SIMULATED_BUS = "virtual"
+__all__ = ["PARAMETERS", "SIMULATED_BUS", "SIMULATED_INTERFACES", "SIMULATION_ONLY",
+           "HardwareCaps", "check_parameters", "hardware_caps", "parameter_table"]
 #: parameters that only make sense against the simulated drives: on any other interface they
 #: must keep their defaults (refused at start-up and at run time)
 SIMULATION_ONLY = ("sync_catch_up", "sync_catch_up_in_profile", "auto_confirm_lock")
@@ -48,11 +58,13 @@ PARAMETERS: dict[str, Param] = {
     "range_margin": Param(0.0, "rad removed from both ends of each actuator range (the ranges "
                           "are written to the drives, 0x607D)", (0.0, 0.5), read_only=True),
     "velocity_limit": Param(0.0, "rad/s; 0 = model actuator limit (checked on the next "
-                            "profile)", (0.0, 1000.0)),
+                            "profile); at most the actuator's velocity limit", (0.0, 1000.0)),
     "acceleration_limit": Param(3000.0, "rad/s^2 actuator acceleration limit (checked on the "
-                                "next profile)", (1.0, 1e6)),
+                                "next profile); at most the actuator's peak torque over its "
+                                "rotor inertia", (1.0, 1e6)),
     "torque_limit": Param(0.0, "Nm feedforward / drive max torque (written to the drives, "
-                          "0x6072); 0 = model limit", (0.0, 1000.0), read_only=True),
+                          "0x6072); 0 = model limit; at most the actuator's torque limit",
+                          (0.0, 1000.0), read_only=True),
     "following_error_limit": Param(0.05, "rad; beyond it the drives are quick-stopped (below "
                                    "drive_following_error_window)", (1e-5, 1.0)),
     "drive_following_error_window": Param(0.2, "rad, 0x6065: the drive faults beyond it",
@@ -78,14 +90,18 @@ PARAMETERS: dict[str, Param] = {
     "sdo_timeout": Param(0.5, "s to wait for an SDO response", (0.01, 10.0)),
     "state_timeout": Param(1.0, "s for a drive to reach a requested CiA 402 state",
                            (0.05, 30.0)),
-    "quick_stop_deceleration": Param(100.0, "rad/s^2, drive quick stop ramp (0x6085)",
+    "quick_stop_deceleration": Param(100.0, "rad/s^2, drive quick stop ramp (0x6085); at most "
+                                     "the actuator's peak torque over its rotor inertia",
                                      (1.0, 1e5), read_only=True),
-    "cancel_deceleration": Param(200.0, "rad/s^2, controlled stop of a cancelled profile",
+    "cancel_deceleration": Param(200.0, "rad/s^2, controlled stop of a cancelled profile; at "
+                                 "most the actuator's peak torque over its rotor inertia",
                                  (1.0, 1e5)),
     "servo_gains": Param([0.0], "[kp Nm/rad, kd Nm s/rad, ki Nm/(rad s)] written to "
-                         "0x2000-0x2002; [0] = keep the drive's own", read_only=True),
+                         "0x2000-0x2002 (manufacturer objects: the EDS must declare them, else "
+                         "configure fails); [0] = keep the drive's own", read_only=True),
     "auto_confirm_lock": Param(False, "simulation only (interface virtual): treat every lock "
-                               "request as confirmed"),
+                               "request as confirmed, by \"simulation\" (on a real bus only "
+                               "the operator confirms a lock)"),
     "auto_recover": Param(False, "after a drive reboot or a lost heartbeat (E-stop), recover "
                           "on our own: deactivate, cleanup, configure (retried), activate; the "
                           "axes come back disabled (false on the real rig: the operator "
@@ -103,6 +119,42 @@ PARAMETERS: dict[str, Param] = {
     "setpoint_batch": Param(50, "SYNC cycles collected per drive/setpoints burst (each cycle "
                             "is one JointState message)", (1, 1000), read_only=True),
 }
+
+
+@dataclass(frozen=True)
+class HardwareCaps:
+    """The actuator hardware's own limits: no parameter sent to the drives may exceed them."""
+
+    velocity: float  # rad/s
+    torque: float  # Nm
+    acceleration: float  # rad/s^2 (peak torque on the rotor alone: nothing accelerates faster)
+
+
+def hardware_caps(params: Any) -> HardwareCaps:
+    """The caps of a superb_kinematics model (``params.actuators``: velocity and torque limits,
+    rotor inertia)."""
+    act = params.actuators
+    inertia = float(act.rotor_inertia)
+    accel = float(act.torque_limit) / inertia if inertia > 0 else math.inf
+    return HardwareCaps(float(act.velocity_limit), float(act.torque_limit), accel)
+
+
+#: parameter -> the cap of its upper bound
+_CAPPED = {"velocity_limit": "velocity", "torque_limit": "torque",
+           "acceleration_limit": "acceleration", "quick_stop_deceleration": "acceleration",
+           "cancel_deceleration": "acceleration"}
+
+
+def parameter_table(caps: HardwareCaps) -> dict[str, Param]:
+    """:data:`PARAMETERS` with the ranges of the limits sent to the drives capped by ``caps``
+    (each upper bound the smaller of the table's and the hardware's)."""
+    table = dict(PARAMETERS)
+    for name, cap in _CAPPED.items():
+        param = table[name]
+        assert param.bounds is not None
+        lo, hi = param.bounds
+        table[name] = replace(param, bounds=(lo, min(hi, float(getattr(caps, cap)))))
+    return table
 
 
 def check_parameters(values: Mapping[str, Any], _changed: Collection[str] = ()) -> str | None:

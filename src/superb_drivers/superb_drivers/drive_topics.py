@@ -35,7 +35,8 @@ class DriveTopics:
     def __init__(self, node: Any, master: DriveMaster | CyclicMaster,
                  params: dict[str, Any]) -> None:
         """``node``: the DriveNode (publishers pub_js, pub_state, pub_sp, pub_diag; clock,
-        logger, name); ``params``: its parameter values."""
+        logger, name; ``simulated_bus`` and ``lock_confirmed_by`` for drive/state); ``params``:
+        its parameter values."""
         self.node = node
         self.master = master
         self.period = 1.0 / float(params["sync_rate"])
@@ -154,6 +155,7 @@ class DriveTopics:
             s.enabled = a.enabled
             s.locked = a.locked
             s.lock_pending = a.lock_pending
+            s.lock_confirmed_by = self.node.lock_confirmed_by.get(a.joint_name, "")
             s.fault = a.fault
             s.fault_reason = a.nmt_fault
             s.last_emcy_code = int(a.last_emcy_code)
@@ -168,6 +170,7 @@ class DriveTopics:
         msg.unexpected_frames = snap.unexpected_frames
         msg.lost_sync_cycles = snap.lost_sync_cycles
         msg.sync_period = snap.sync_period
+        msg.simulated_bus = bool(self.node.simulated_bus)
         self.node.pub_state.publish(msg)
 
     def _publish_diagnostics(self) -> None:

@@ -315,6 +315,18 @@ LOCAL_INTERFACES: dict[str, Any] = {
 }
 
 
+#: interfaces whose other end is the project's simulated drives, never a real drive: python-can's
+#: in-process ``virtual`` bus (sim_rig) and our links to ``sim_drives`` / ``sim_devices``; every
+#: other interface (socketcan, pcan, kvaser, udp_multicast, ...) counts as a real bus, where
+#: only an operator confirms a mechanical lock (docs/experiments.md, "The operator's locks")
+SIMULATED_INTERFACES = tuple(sorted(LOCAL_INTERFACES))
+
+
+def is_simulated_bus(interface: str) -> bool:
+    """Whether a bus of ``interface`` leads to simulated drives only."""
+    return interface in SIMULATED_INTERFACES
+
+
 def make_bus(interface: str, channel: str, bitrate: int = 1_000_000,
              rx_depth: int | None = None, connect_timeout: float = 5.0) -> can.BusABC:
     """A python-can bus. Beside python-can's interfaces (``socketcan``, ``pcan``, ...):

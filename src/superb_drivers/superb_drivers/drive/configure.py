@@ -4,8 +4,10 @@ NMT reset node and boot-up, device type check (CiA 402), rated torque and encode
 read over SDO, configuration written over SDO (heartbeat producer/consumer, communication cycle
 period, CSP mode, following error window, software position limits, max torque, quick stop
 deceleration, abort connection option, optional servo gains), PDO mapping written over SDO with
-the canopen PDO API. The PDO layouts mapped here are packed and unpacked directly by the cyclic
-paths (:data:`RPDO1`, :data:`TPDO1`, :data:`TPDO2`).
+the canopen PDO API. Before anything is written: the servo gains only with an EDS that declares
+their manufacturer objects (0x2000-0x2002), and the velocity limit only up to the drive's max
+motor speed (0x6080, read when the EDS has it). The PDO layouts mapped here are packed and
+unpacked directly by the cyclic paths (:data:`RPDO1`, :data:`TPDO1`, :data:`TPDO2`).
 """
 
 from __future__ import annotations
@@ -20,12 +22,17 @@ import canopen
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.frames import FrameMonitor
 from superb_drivers.drive.sdo import SdoAccess
 from superb_drivers.drive.state import AxisStatus, DriveError
 from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
 
 LOG = logging.getLogger(__name__)
+
+#: the manufacturer objects ``servo_gains`` writes (REAL32 Kp, Kd, Ki of the project's EDS)
+SERVO_GAIN_OBJECTS = (c.SERVO_KP, c.SERVO_KD, c.SERVO_KI)
+MAX_MOTOR_SPEED = 0x6080  # rpm (CiA 402), optional: read when the EDS declares it
 
 # the PDO layouts mapped by map_pdos, packed/unpacked directly in the 1 kHz paths (the generic
 # canopen variable access per object costs more than the rest of the cycle)
@@ -74,6 +81,7 @@ class DriveConfigurator:
         """Write the configuration and the PDO mapping; fill ``axis`` with what the drive
         reports. Returns TPDO1 and TPDO2 as mapped, for the caller's feedback callbacks."""
         cfg = self.config
+        self.check_servo_gains(node)
         r = self.sdo.read
         dtype = int(r(node, c.DEVICE_TYPE))
         if dtype & 0xFFFF != 402:
@@ -83,6 +91,7 @@ class DriveConfigurator:
         rev = int(r(node, c.ENCODER_RESOLUTION, 2))
         axis.counts_per_rad = inc / rev / (2 * math.pi)
         cpr = axis.counts_per_rad
+        self.check_max_motor_speed(axis, node)
         w = self.sdo.write
         w(node, c.PRODUCER_HEARTBEAT, None, round(cfg.drive_heartbeat_period * 1000))
         w(node, c.CONSUMER_HEARTBEAT, 1,
@@ -112,6 +121,39 @@ class DriveConfigurator:
         axis.heartbeat_time = time.monotonic()
         axis.heartbeat_ok = True
         return tpdos
+
+    def eds_name(self) -> str:
+        """The EDS the drives' object dictionary comes from (``MasterConfig.eds`` or the
+        package's)."""
+        return str(self.config.eds or default_eds_path())
+
+    def check_servo_gains(self, node: canopen.RemoteNode) -> None:
+        """Refuse ``servo_gains`` unless the EDS in use declares 0x2000-0x2002: they are the
+        project's own manufacturer objects, another vendor's drive may have nothing (an SDO
+        abort half-way through the configuration) or something else at those indices."""
+        if self.config.servo_gains is None:
+            return
+        od = node.object_dictionary
+        missing = [f"0x{i:04X}" for i in SERVO_GAIN_OBJECTS if i not in od]
+        if missing:
+            raise DriveError(
+                f"node {node.id}: servo_gains write the manufacturer objects 0x2000-0x2002 "
+                f"(position loop Kp, Kd, Ki, REAL32), which the EDS {self.eds_name()} does not "
+                f"declare ({', '.join(missing)} missing): set servo_gains to [0] (the drive "
+                "keeps its own gains) or use an EDS that declares them")
+
+    def check_max_motor_speed(self, axis: AxisStatus, node: canopen.RemoteNode) -> None:
+        """Refuse a velocity limit above the drive's max motor speed (0x6080, when the EDS has
+        it): the drive would clip a profile the master checked against the higher limit."""
+        lim = self.config.limits.get(axis.joint_name)
+        if lim is None or MAX_MOTOR_SPEED not in node.object_dictionary:
+            return
+        rpm = float(self.sdo.read(node, MAX_MOTOR_SPEED))
+        cap = rpm * 2 * math.pi / 60.0
+        if lim.velocity > cap:
+            raise DriveError(
+                f"node {node.id}: velocity_limit {lim.velocity:g} rad/s is above the drive's "
+                f"max motor speed (0x6080: {rpm:g} rpm = {cap:.2f} rad/s): lower velocity_limit")
 
     def map_pdos(self, node: canopen.RemoteNode
                  ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:

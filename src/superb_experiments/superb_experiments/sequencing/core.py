@@ -66,6 +66,7 @@ class DriveSnapshot:
     running_profile: bool
     axes: dict[str, AxisSnapshot]
     malformed_frames: int = 0
+    simulated_bus: bool = False  # drive_node's bus leads to simulated drives (DriveState)
 
 
 @dataclass(frozen=True)
@@ -162,6 +163,19 @@ class Outcome:
     repetitions_done: int
     state: State
     refused: bool = False  # failed before any motion
+
+
+def auto_confirm_refusal(snap: DriveSnapshot | None) -> str | None:
+    """Why ``auto_confirm_locks`` is refused with this drive/state (None: allowed): only on a
+    simulated drive bus; on a real one (or before drive_node has said which) the operator
+    confirms every lock."""
+    if snap is not None and snap.simulated_bus:
+        return None
+    why = ("no drive/state received yet, so the drive bus is not known to be simulated"
+           if snap is None else "drive_node's bus is not simulated (drive/state simulated_bus "
+           "false)")
+    return (f"auto_confirm_locks is simulation only: {why}; on a real bus the operator "
+            "confirms every lock (auto_confirm_locks:=false)")
 
 
 class Aborted(Exception):
@@ -329,6 +343,10 @@ class ExperimentRunner:
                 raise Aborted("cancelled")
             self.rig.wait(self.cfg.poll_period)
         snap = self._drive()
+        if self.cfg.auto_confirm_locks:
+            refusal = auto_confirm_refusal(snap)
+            if refusal is not None:
+                raise Aborted(f"refused: {refusal}")
         deadline = self.rig.now() + self.cfg.settle_timeout
         while snap.running_profile and self.rig.now() < deadline:  # e.g. ending a stopped run
             self.rig.wait(self.cfg.poll_period)
@@ -375,11 +393,16 @@ class ExperimentRunner:
         return [snap.axes[j].position for j in JOINTS]
 
     def _set_lock(self, joint: str, lock: bool) -> None:
-        """Lock or unlock ``joint``: with ``auto_confirm_locks`` (simulation) at once; otherwise
-        the drive is asked (it disables the axis for a lock), then the operator fits or removes
-        the lock and confirms it with ``drive/set_lock confirmed=true``. The wait is bounded by
-        ``operator_timeout``, cancellable, and repeated in the feedback with the time left."""
+        """Lock or unlock ``joint``: with ``auto_confirm_locks`` (a simulated bus only, else
+        aborted with the reason) at once; otherwise the drive is asked (it disables the axis
+        for a lock), then the operator fits or removes the lock and confirms it with
+        ``drive/set_lock confirmed=true``. The wait is bounded by ``operator_timeout``,
+        cancellable, and repeated in the feedback with the time left."""
         auto = self.cfg.auto_confirm_locks
+        if auto:  # (checked in the preflight too: a drive_node restarted on a real bus since)
+            refusal = auto_confirm_refusal(self._drive())
+            if refusal is not None:
+                raise Aborted(refusal)
         verb = "lock" if lock else "unlock"
         self._call(self.rig.set_lock(joint, lock, auto), f"{verb} {joint}")
 

@@ -44,6 +44,7 @@ from superb_experiments.sequencing.core import (
     Reply,
     SequencerConfig,
     State,
+    auto_confirm_refusal,
 )
 from superb_experiments.sequencing.planner import Motion, Planner, SlowMoveLimits
 from superb_experiments.sequencing.spec import Experiment
@@ -67,6 +68,9 @@ METADATA_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 BLOCK_QOS = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
 SERVICE_TIMEOUT = 10.0  # s for a service answer (tare: plus its duration)
+#: who an automatic lock confirmation names (SetAxisLock confirmed_by; drive_node refuses it on
+#: a bus that is not simulated)
+AUTO_CONFIRMER = "simulation"
 
 
 def experiment_from_msg(spec: ExperimentSpec) -> Experiment:
@@ -228,7 +232,8 @@ class RosRig:
             for a in msg.axes}
         snap = DriveSnapshot(received=time.monotonic(), armed=msg.armed,
                              running_profile=msg.running_profile, axes=axes,
-                             malformed_frames=msg.malformed_frames)
+                             malformed_frames=msg.malformed_frames,
+                             simulated_bus=msg.simulated_bus)
         with self._lock:
             self._drive = snap
 
@@ -317,8 +322,11 @@ class RosRig:
         return Reply(False, res) if isinstance(res, str) else Reply(res.success, res.message)
 
     def set_lock(self, joint: str, lock: bool, confirmed: bool) -> Reply:
-        res = self._call(self.lock_cli, SetAxisLock.Request(joint_name=joint, lock=lock,
-                                                            confirmed=confirmed))
+        """drive/set_lock; the sequencer confirms only automatically (``auto_confirm_locks``,
+        a simulated bus), so a confirmation it sends names :data:`AUTO_CONFIRMER`."""
+        res = self._call(self.lock_cli, SetAxisLock.Request(
+            joint_name=joint, lock=lock, confirmed=confirmed,
+            confirmed_by=AUTO_CONFIRMER if confirmed else ""))
         return Reply(False, res) if isinstance(res, str) else Reply(res.success, res.message)
 
     def tare(self, duration: float) -> Reply:
@@ -353,9 +361,10 @@ def parameter_table(bags_root: Path) -> dict[str, Param]:
     configuration it started with)."""
     d, s = SequencerConfig(), SlowMoveLimits()
     return {
-        "auto_confirm_locks": Param(False, "confirm mechanical locks automatically "
-                                    "(simulation); false = wait for the operator's "
-                                    "drive/set_lock confirmed=true"),
+        "auto_confirm_locks": Param(False, "confirm mechanical locks automatically, simulated "
+                                    "drive bus only (drive/state simulated_bus: a change to "
+                                    "true is refused otherwise, and so is a run); false = wait "
+                                    "for the operator's drive/set_lock confirmed=true"),
         "model_params": Param("superb", "superb_kinematics parameter set (superb | ds4 | YAML "
                               "path)", read_only=True),
         "bags_root": Param(str(bags_root), "folder the recorder writes to (for the free-space "
@@ -437,10 +446,14 @@ class Sequencer(Node):
         p = self.params.declare_all(parameter_table(root))
         self.config = sequencer_config(p)
         self.planner = Planner(str(p["model_params"]), slow_move_limits(p))
-        self.params.on_change(self._apply_parameters)
         bags_root = p["bags_root"]
         self.group = ReentrantCallbackGroup()
         self.rig = RosRig(self, self.group, Path(str(bags_root)), monitor)
+        # (start-up values pass: drive/state says later whether the bus is simulated, and a run
+        # with auto_confirm_locks is refused in its preflight when it is not)
+        self._started = False
+        self.params.on_change(self._apply_parameters, self._check_parameters)
+        self._started = True
         self.status_pub = self.create_publisher(ExperimentStatus, "experiment/status", 10)
         self._busy = threading.Lock()
         self.shutting_down = False
@@ -453,6 +466,13 @@ class Sequencer(Node):
         self.get_logger().info(
             f"sequencer ready (auto_confirm_locks={self.config.auto_confirm_locks}, "
             f"model {self.planner.params.name})")
+
+    def _check_parameters(self, values: Mapping[str, Any], changed: Any) -> str | None:
+        """A run-time change of ``auto_confirm_locks`` to true is refused unless the newest
+        drive/state says the drive bus is simulated."""
+        if self._started and "auto_confirm_locks" in changed and values["auto_confirm_locks"]:
+            return auto_confirm_refusal(self.rig.drive_state())
+        return None
 
     def _apply_parameters(self, values: Mapping[str, Any], _changed: Any) -> None:
         """From the next experiment on: each run takes ``self.config`` and ``self.planner`` when

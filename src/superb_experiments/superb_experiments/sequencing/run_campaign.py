@@ -4,7 +4,10 @@ Runs are grouped by build (plans). Before each build, on real hardware the opera
 to fit or remove the counter-masses (stdin; ``--yes`` skips the prompt); with ``--sim`` the
 simulated plant is reconfigured instead by setting the ``build`` parameter of the sim_rig node
 (rcl_interfaces/SetParameters). When the sequencer waits for a lock confirmation (parameter
-``auto_confirm_locks`` false) the operator is asked too and confirmed with drive/set_lock.
+``auto_confirm_locks`` false) the operator is asked too and confirmed with drive/set_lock,
+naming who confirmed. ``--yes`` does not confirm locks: without a terminal to ask on, the
+campaign stops with the reason. Only ``--sim`` confirms them automatically, and only when
+drive/state says the drive bus is simulated (else it is refused, exit 2).
 A summary is written to ``<bags>/<campaign>/campaign.yaml``. Exit code 0 when every run
 succeeded, 1 otherwise, 2 on a bad plan, 3 without a sequencer.
 """
@@ -49,12 +52,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--campaign", help="campaign name = bags/<campaign>/ (default: the plan's)")
     ap.add_argument("--sim", action="store_true",
                     help="simulation: reconfigure the plant's build instead of asking the "
-                    "operator to swap counter-masses; confirm locks automatically")
+                    "operator to swap counter-masses; confirm locks automatically (refused "
+                    "unless drive/state says the drive bus is simulated)")
     ap.add_argument("--sim-node", default="sim_rig",
                     help="node whose parameter selects the simulated build (default sim_rig)")
     ap.add_argument("--sim-build-param", default="build",
                     help="name of that parameter (default build)")
-    ap.add_argument("--yes", action="store_true", help="never prompt (scripts)")
+    ap.add_argument("--yes", action="store_true",
+                    help="do not prompt for the counter-masses (scripts); a mechanical lock is "
+                    "still confirmed by the operator at the terminal, and without a terminal "
+                    "the campaign stops when one is asked for")
     ap.add_argument("--keep-going", action="store_true",
                     help="continue after a failed run (default: stop at the first failure)")
     ap.add_argument("--only", nargs="+", metavar="RUN_ID", help="run only these run ids")
@@ -210,7 +217,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("campaign: note: sim_rig builds its plant at start-up; unless it applies "
                   f"'{args.sim_build_param}' at run time, run one build per sim_rig start "
                   "(--builds; scripts/demo_campaign.sh does)", file=sys.stderr)
-        operator = operator_console(client, auto=args.sim or args.yes)
+        if args.sim:
+            refusal = client.auto_confirm_refusal("--sim")
+            if refusal is not None:
+                print(f"campaign: refused: {refusal}", file=sys.stderr)
+                return EXIT_REFUSED
+        operator = operator_console(
+            client, auto=args.sim, require_terminal=None if not args.yes else (
+                "--yes does not confirm locks and standard input is not a terminal: run the "
+                "campaign from a terminal (the operator confirms each lock at the prompt)"))
         build = None
         failed = 0
         for i, exp in enumerate(runs, start=1):
@@ -257,10 +272,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "duration_s": round(time.monotonic() - t0, 2)})
                 pointless = (code == EXIT_NO_SEQUENCER
                              or result.message.startswith("refused: profile"))
-                if ok or pointless:
+                if ok or pointless or operator.stop_reason is not None:
                     break
             if not ok:
                 failed += 1
+                if operator.stop_reason is not None:
+                    print(f"campaign: stopped: {operator.stop_reason}", file=sys.stderr)
+                    break
                 if code == EXIT_NO_SEQUENCER or not args.keep_going:
                     break
         done = len({r["run_id"].split("-retry")[0] for r in rows if r["success"]})

@@ -33,10 +33,11 @@ from superb_experiments.sequencing.spec import (
     validate,
 )
 from superb_msgs.action import RunExperiment
-from superb_msgs.msg import ExperimentSpec, ProfileSpec
+from superb_msgs.msg import DriveState, ExperimentSpec, ProfileSpec
 from superb_msgs.srv import SetAxisLock
 
 EXIT_OK, EXIT_ABORTED, EXIT_REFUSED, EXIT_NO_SEQUENCER = 0, 1, 2, 3
+DRIVE_STATE_WAIT = 10.0  # s to wait for drive/state before automatic lock confirmations
 
 
 def spec_msg(exp: Experiment) -> ExperimentSpec:
@@ -101,6 +102,23 @@ class ExperimentClient:
         self.node = node
         self.client = ActionClient(node, RunExperiment, "experiment/run")
         self.lock_client = node.create_client(SetAxisLock, "drive/set_lock")
+        self._simulated_bus: bool | None = None  # of the newest drive/state (None: none yet)
+        node.create_subscription(DriveState, "drive/state", self._on_drive_state, 5)
+
+    def _on_drive_state(self, msg: DriveState) -> None:
+        self._simulated_bus = bool(msg.simulated_bus)
+
+    def auto_confirm_refusal(self, what: str, timeout: float = DRIVE_STATE_WAIT) -> str | None:
+        """Why ``what`` (an option that confirms locks without asking) is refused: unless
+        drive/state (waited for up to ``timeout`` s) says the drive bus is simulated."""
+        self.spin_until(lambda: self._simulated_bus is not None, timeout)
+        if self._simulated_bus:
+            return None
+        why = (f"no drive/state within {timeout:g} s, so the drive bus is not known to be "
+               "simulated" if self._simulated_bus is None else
+               "drive_node's bus is not simulated (drive/state simulated_bus false)")
+        return (f"{what} confirms locks without asking, which only the simulation may: {why}; "
+                "on a real bus the operator confirms every lock at the prompt")
 
     @property
     def interrupted(self) -> bool:
@@ -117,12 +135,13 @@ class ExperimentClient:
     def wait_for_sequencer(self, timeout: float) -> bool:
         return self.spin_until(self.client.server_is_ready, timeout)
 
-    def confirm_lock(self, joint: str, lock: bool) -> tuple[bool, str]:
-        """The operator's confirmation: drive/set_lock with confirmed=true."""
+    def confirm_lock(self, joint: str, lock: bool, confirmed_by: str) -> tuple[bool, str]:
+        """The operator's confirmation: drive/set_lock with confirmed=true, naming who gave
+        it."""
         if not self.spin_until(self.lock_client.service_is_ready, 10.0):
             return False, "drive/set_lock not available"
-        fut = self.lock_client.call_async(SetAxisLock.Request(joint_name=joint, lock=lock,
-                                                              confirmed=True))
+        fut = self.lock_client.call_async(SetAxisLock.Request(
+            joint_name=joint, lock=lock, confirmed=True, confirmed_by=confirmed_by))
         if not self.spin_until(fut.done, 10.0):
             return False, "no answer from drive/set_lock"
         res = fut.result()
@@ -230,8 +249,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="s to wait for the sequencer to appear")
     ap.add_argument("--confirm-locks", action="store_true",
                     help="when the sequencer waits for the operator's lock confirmation, "
-                    "confirm without asking (simulation / scripts); without it the operator "
-                    "is prompted on the terminal, and a closed stdin cancels the run")
+                    "confirm without asking, as \"simulation\": refused (exit 2) unless "
+                    "drive/state says the drive bus is simulated; without it the operator is "
+                    "prompted on the terminal (and named in the confirmation), and a closed "
+                    "stdin cancels the run")
     return ap
 
 
@@ -258,9 +279,10 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
     return validate(exp)
 
 
-def operator_console(client: ExperimentClient, auto: bool) -> OperatorConsole:
+def operator_console(client: ExperimentClient, auto: bool,
+                     require_terminal: str | None = None) -> OperatorConsole:
     """The operator's prompts for this client: confirmed over ``drive/set_lock``."""
-    return OperatorConsole(client.confirm_lock, auto=auto)
+    return OperatorConsole(client.confirm_lock, auto=auto, require_terminal=require_terminal)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -279,6 +301,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("run_experiment: no sequencer (experiment/run) on this ROS domain",
                   file=sys.stderr)
             return EXIT_NO_SEQUENCER
+        if args.confirm_locks:
+            refusal = client.auto_confirm_refusal("--confirm-locks")
+            if refusal is not None:
+                print(f"run_experiment: refused: {refusal}", file=sys.stderr)
+                return EXIT_REFUSED
         line = ProgressLine(prefix=f"{exp.run_id} ")
 
         def on_fb(fb: Any) -> None:

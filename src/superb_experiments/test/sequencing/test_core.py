@@ -20,6 +20,7 @@ from superb_experiments.sequencing.core import (
     Reply,
     SequencerConfig,
     State,
+    auto_confirm_refusal,
 )
 from superb_experiments.sequencing.planner import Motion, PlanError, Planner
 from superb_experiments.sequencing.spec import (
@@ -80,6 +81,7 @@ class FakeRig:
         self.profiles: list[FakeProfile] = []
         self.profile_refusal: str | None = None
         self.operator_confirms = True
+        self.simulated_bus = True  # drive/state simulated_bus
         self.hooks: list[tuple[float, Callable[[FakeRig], None]]] = []
         self.recordings: list[tuple[str, str, dict]] = []
         self.stops: list[str] = []
@@ -113,7 +115,8 @@ class FakeRig:
                                 last_emcy_code=self.fault.get(j, 0),
                                 position=self.q[i]) for i, j in enumerate(JOINTS)}
         running = any(not p.done() for p in self.profiles)
-        return DriveSnapshot(received=self.t, armed=True, running_profile=running, axes=axes)
+        return DriveSnapshot(received=self.t, armed=True, running_profile=running, axes=axes,
+                             simulated_bus=self.simulated_bus)
 
     def loadcells(self) -> LoadCellSnapshot:
         n = int((self.t - self.blocks_t0) * 100)
@@ -426,6 +429,29 @@ def test_operator_lock_confirmation(planner: Planner) -> None:
     out = runner.run(profile_exp())
     assert out.success, out.message
     assert "set_lock actuator_1 True False" in rig.log
+
+
+def test_auto_confirm_locks_is_refused_on_a_real_bus(planner: Planner) -> None:
+    """drive/state says the bus is not simulated: a run with auto_confirm_locks is refused
+    before anything moves or locks; without it the operator confirms as usual."""
+    rig = FakeRig(planner)
+    rig.simulated_bus = False
+    out, _ = run(rig, planner, profile_exp(), SequencerConfig(auto_confirm_locks=True))
+    assert out.refused and not out.success
+    assert out.message.startswith("refused: auto_confirm_locks is simulation only")
+    assert "drive_node's bus is not simulated" in out.message
+    assert not any(e.startswith(("set_lock", "drive_command", "start_recording"))
+                   for e in rig.log), rig.log
+    out, _ = run(rig, planner, profile_exp(), SequencerConfig(auto_confirm_locks=False))
+    assert out.success, out.message  # (rig.operator_confirms: the operator at the drive)
+
+
+def test_auto_confirm_refusal_needs_a_simulated_drive_state() -> None:
+    assert auto_confirm_refusal(None) is not None and "no drive/state" in str(
+        auto_confirm_refusal(None))
+    snap = DriveSnapshot(received=0.0, armed=False, running_profile=False, axes={})
+    assert "not simulated" in str(auto_confirm_refusal(snap))  # the default: a real bus
+    assert auto_confirm_refusal(replace(snap, simulated_bus=True)) is None
 
 
 def test_locked_axis_released_before_move(planner: Planner) -> None:

@@ -8,7 +8,12 @@ from collections.abc import Iterator
 
 import pytest
 from superb_experiments.sequencing.core import OPERATOR_WAIT
-from superb_experiments.sequencing.operator import OperatorConsole, parse_lock_request
+from superb_experiments.sequencing.operator import (
+    AUTO_CONFIRMER,
+    OperatorConsole,
+    default_operator,
+    parse_lock_request,
+)
 
 FIT = OPERATOR_WAIT.format(joint="actuator_2", what="fitted") + ": 299 s left"
 REMOVE = OPERATOR_WAIT.format(joint="actuator_2", what="removed") + ": 12 s left"
@@ -17,10 +22,12 @@ REMOVE = OPERATOR_WAIT.format(joint="actuator_2", what="removed") + ": 12 s left
 class Confirmations:
     def __init__(self, answer: tuple[bool, str] = (True, "ok")) -> None:
         self.calls: list[tuple[str, bool]] = []
+        self.who: list[str] = []
         self.answer = answer
 
-    def __call__(self, joint: str, lock: bool) -> tuple[bool, str]:
+    def __call__(self, joint: str, lock: bool, confirmed_by: str) -> tuple[bool, str]:
         self.calls.append((joint, lock))
+        self.who.append(confirmed_by)
         return self.answer
 
 
@@ -52,6 +59,7 @@ def test_auto_confirms_once_per_wait() -> None:
     console.on_feedback(REMOVE)
     assert console.poll() is None
     assert confirm.calls == [("actuator_2", True), ("actuator_2", False)]
+    assert confirm.who == [AUTO_CONFIRMER, AUTO_CONFIRMER]  # "simulation"
 
 
 def test_prompts_and_confirms_when_the_operator_presses_enter(pipe) -> None:  # type: ignore[no-untyped-def]
@@ -66,8 +74,39 @@ def test_prompts_and_confirms_when_the_operator_presses_enter(pipe) -> None:  # 
     writer.flush()
     assert console.poll(1.0) is None
     assert confirm.calls == [("actuator_2", True)]
+    assert confirm.who == [default_operator()]  # Enter alone: the login, user@host
     console.on_feedback(FIT)  # a late repetition of the same wait: no second prompt
     assert out.getvalue().count(">>>") == 1
+
+
+def test_the_confirmation_names_the_operator_who_typed_a_name(pipe) -> None:  # type: ignore[no-untyped-def]
+    reader, writer = pipe
+    confirm = Confirmations()
+    console = OperatorConsole(confirm, auto=False, stdin=reader, out=io.StringIO())
+    console.on_feedback(REMOVE)
+    writer.write("  Ada Lovelace \n")
+    writer.flush()
+    assert console.poll(1.0) is None
+    assert confirm.calls == [("actuator_2", False)] and confirm.who == ["Ada Lovelace"]
+    assert "@" in default_operator()
+
+
+def test_require_terminal_stops_without_a_terminal(pipe) -> None:  # type: ignore[no-untyped-def]
+    """campaign --yes: no other prompt, and a lock with no terminal to ask on stops the
+    campaign (a pipe is not a terminal, even with an answer waiting in it)."""
+    reader, writer = pipe
+    writer.write("\n")
+    writer.flush()
+    confirm = Confirmations()
+    out = io.StringIO()
+    console = OperatorConsole(confirm, auto=False, stdin=reader, out=out,
+                              require_terminal="--yes does not confirm locks")
+    console.on_feedback(FIT)
+    reason = console.poll(1.0)
+    assert reason is not None and "--yes does not confirm locks" in reason
+    assert "nobody can confirm the lock on actuator_2" in reason
+    assert console.stop_reason == reason and confirm.calls == []
+    assert reason in out.getvalue()
 
 
 def test_a_closed_stdin_refuses_and_asks_for_a_cancel(pipe) -> None:  # type: ignore[no-untyped-def]
