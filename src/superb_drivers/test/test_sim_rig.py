@@ -158,6 +158,8 @@ def test_locked_axis_holds_and_a_slip_faults_the_run(ros_graph):
     ros_graph.wait_until(lambda: c.states and c.states[-1].axes[0].locked
                          and not c.states[-1].axes[0].enabled
                          and c.states[-1].axes[1].enabled, 5.0, "axis 1 locked, axis 2 enabled")
+    # the simulation says who confirmed: nobody but the simulation
+    assert c.states[-1].simulated_bus and c.states[-1].axes[0].lock_confirmed_by == "simulation"
     q1_locked = c.position("actuator_1")
     _goal, result = c.run(trajectory("actuator_2", c.position("actuator_2"), 0.3, 0.5))
     assert result.success, result.message

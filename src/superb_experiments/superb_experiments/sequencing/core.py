@@ -341,9 +341,10 @@ class ExperimentRunner:
                 and self.rig.now() < deadline:  # a rig just started: wait for its first data
             if self._cancelled():
                 raise Aborted("cancelled")
+            self._refuse_auto_confirm(self.rig.drive_state())  # (no need to wait for the DAQ)
             self.rig.wait(self.cfg.poll_period)
         snap = self._drive()
-        if self.cfg.auto_confirm_locks:
+        if self.cfg.auto_confirm_locks:  # (also with no drive/state: not known to be simulated)
             refusal = auto_confirm_refusal(snap)
             if refusal is not None:
                 raise Aborted(f"refused: {refusal}")
@@ -369,6 +370,14 @@ class ExperimentRunner:
                 raise Aborted("refused: load cells not streaming")
             self.rig.wait(self.cfg.poll_period)
         return motion
+
+    def _refuse_auto_confirm(self, snap: DriveSnapshot | None) -> None:
+        """Refuse the run (before any motion) if ``auto_confirm_locks`` is set and ``snap``
+        says the drive bus is not simulated."""
+        if self.cfg.auto_confirm_locks and snap is not None:
+            refusal = auto_confirm_refusal(snap)
+            if refusal is not None:
+                raise Aborted(f"refused: {refusal}")
 
     def _run_motion(self, motion: Motion, what: str, p0: float, p1: float) -> None:
         self._moved = True

@@ -36,6 +36,7 @@ class StandIns:
         self.block_pub = node.create_publisher(LoadCellBlock, "loadcell/blocks", 100)
         node.create_service(StartRecording, "recorder/start", lambda _req, res: res)
         self.blocks = 0
+        self.simulated_bus = True  # drive/state simulated_bus
         node.create_timer(DRIVE_STATE_PERIOD, self._drive_state)
         node.create_timer(0.05, self._block)
         self._drive_state()
@@ -44,7 +45,8 @@ class StandIns:
         msg = DriveState(armed=True, axes=[
             DriveAxisState(joint_name=n, node_id=k, state="OPERATION_ENABLED", enabled=True,
                            heartbeat_ok=True) for k, n in enumerate(("actuator_1", "actuator_2"),
-                                                                    start=1)])
+                                                                    start=1)],
+                         simulated_bus=self.simulated_bus)
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.drive_pub.publish(msg)
 
@@ -104,3 +106,33 @@ def test_a_timeout_changed_at_run_time_is_used_by_the_next_preflight(ros_graph: 
     result, states = run(ros_graph, client, experiment("patient"), cancel_when="MOVING_TO_START")
     assert "MOVING_TO_START" in states, (states, result.message)
     assert not result.success and "drive_node lost" not in result.message, result.message
+
+
+def test_auto_confirm_locks_only_on_a_simulated_bus(ros_graph: Any, tmp_bags: Path) -> None:
+    """drive/state says the drive bus is not simulated: a run with auto_confirm_locks (set at
+    start-up) is refused in its preflight, and a change to true at run time is refused, both
+    with the reason; once drive/state says simulated, the change is accepted."""
+    ros_graph.start("superb_experiments", "sequencer", ros_args=[
+        "-p", f"bags_root:={tmp_bags}", "-p", "min_free_mb:=0.0", "-p", "auto_confirm_locks:=true",
+        "-p", f"drive_timeout:={DRIVE_STATE_PERIOD + 3.0}", "-p", "loadcell_timeout:=3.0"])
+    stand_ins = StandIns(ros_graph.node)
+    stand_ins.simulated_bus = False
+    stand_ins._drive_state()
+    client = ActionClient(ros_graph.node, RunExperiment, "experiment/run")
+    ros_graph.wait_for_action_server(client, timeout=60)
+    result, states = run(ros_graph, client, experiment("auto-confirm-real-bus"))
+    assert not result.success
+    assert result.message.startswith("refused: auto_confirm_locks is simulation only"), \
+        result.message
+    assert "MOVING_TO_START" not in states and "LOCKING" not in states
+    assert set_parameter(ros_graph, "sequencer", "auto_confirm_locks", False).successful
+    refused = set_parameter(ros_graph, "sequencer", "auto_confirm_locks", True)
+    assert not refused.successful
+    assert "auto_confirm_locks is simulation only" in refused.reason, refused.reason
+    assert "not simulated" in refused.reason
+    assert get_parameter(ros_graph, "sequencer", "auto_confirm_locks") is False
+    stand_ins.simulated_bus = True
+    stand_ins._drive_state()
+    ros_graph.wait_until(lambda: set_parameter(ros_graph, "sequencer", "auto_confirm_locks",
+                                               True).successful, 10.0,
+                         "auto_confirm_locks accepted once drive/state says simulated")
