@@ -7,7 +7,8 @@ Prints {"scenarios": [{"name", "passed", "detail"}]} with --json. Scenarios (doc
 limit_violation, operator_abort, sample_gap, daq_disconnect, malformed_can_frames, disk_full,
 recorder_sigkill, truncated_bag, cancel_near_limit, drive_reboot_mid_run,
 operator_lock_workflow, feedback_never_starts, drive_node_sigkill, drive_power_cycle,
-late_hardware (the last two in fault_scenarios_lifecycle.py).
+late_hardware (those two in fault_scenarios_lifecycle.py), auto_confirm_on_real_bus
+(fault_scenarios_locks.py).
 
 The rig is sim_rig's own composition (``superb_drivers.sim_rig.build_sim_rig``) hosted by this
 script in a child process (``--host-rig``), which adds fault services on top of it:
@@ -60,10 +61,10 @@ SCENARIOS = ("limit_violation", "operator_abort", "sample_gap", "daq_disconnect"
              "drive_reboot_mid_run",
              # each on a graph of its own
              "operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill",
-             "drive_power_cycle", "late_hardware")
+             "drive_power_cycle", "late_hardware", "auto_confirm_on_real_bus")
 #: the scenarios that do not use the shared rig graph (each opens its own)
 OWN_GRAPH = ("operator_lock_workflow", "feedback_never_starts", "drive_node_sigkill",
-             "drive_power_cycle", "late_hardware")
+             "drive_power_cycle", "late_hardware", "auto_confirm_on_real_bus")
 
 
 # =============================================================================== rig host mode
@@ -797,6 +798,13 @@ def sc_late_hardware(b: Bench) -> tuple[bool, str]:
     return scenario(b)
 
 
+def sc_auto_confirm_on_real_bus(b: Bench) -> tuple[bool, str]:
+    """Nothing but an operator confirms a lock on a real bus (fault_scenarios_locks)."""
+    from fault_scenarios_locks import sc_auto_confirm_on_real_bus as scenario
+
+    return scenario(b)
+
+
 FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "limit_violation": sc_limit_violation, "operator_abort": sc_operator_abort,
     "sample_gap": sc_sample_gap, "daq_disconnect": sc_daq_disconnect,
@@ -806,6 +814,7 @@ FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {
     "cancel_near_limit": sc_cancel_near_limit, "operator_lock_workflow": sc_operator_lock_workflow,
     "feedback_never_starts": sc_feedback_never_starts,
     "drive_power_cycle": sc_drive_power_cycle, "late_hardware": sc_late_hardware,
+    "auto_confirm_on_real_bus": sc_auto_confirm_on_real_bus,
 }
 
 

@@ -1,0 +1,142 @@
+#!/usr/bin/env python3
+"""Fault scenario of the operator's locks on a real bus, for benchmarks/fault_injection.py.
+
+``sc_auto_confirm_on_real_bus``: every way of confirming a lock without a person is refused,
+with a reason, when drive_node's bus is not simulated. There is no CAN hardware nor vcan kernel
+module here, so the bus is python-can's ``socketcand`` interface (what a CAN adapter behind a
+socketcand host is), its far end a socketcand daemon with the simulated drives behind it
+(tests/harness/socketcand.py): drive_node, the sequencer and the scripts see a real bus
+(drive/state ``simulated_bus`` false) while nothing but the link differs from the simulated rig.
+Checked, each by the process that decides:
+
+1. drive_node started with ``auto_confirm_lock:=true``: refuses to start (exit 2);
+2. drive_node running: ``auto_confirm_lock`` set to true refused; drive/set_lock
+   ``confirmed=true`` without ``confirmed_by``, and with ``confirmed_by: simulation``, refused;
+3. sequencer started with ``auto_confirm_locks:=true``: the run is refused in its preflight;
+   a change of ``auto_confirm_locks`` to true at run time refused;
+4. ``run_experiment --confirm-locks`` and ``campaign --sim``: refused (exit 2);
+5. ``campaign --yes`` (no terminal): the run reaches its lock, nobody confirms it, the campaign
+   stops with the reason; actuator_1 was never confirmed as locked.
+
+To wire it in, fault_injection.py imports it as it does fault_scenarios_lifecycle.py: the name
+in SCENARIOS and OWN_GRAPH, a wrapper in FUNCS.
+
+Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_locks.py [--json]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from fault_injection import Bench  # noqa: E402  (after sys.path)
+
+from tests.harness.parameters import set_parameter  # noqa: E402
+from tests.harness.sim_graph import SEQ_SLACK  # noqa: E402
+from tests.harness.socketcand import (  # noqa: E402
+    drive_node_bus_params,
+    drive_node_environment,
+    start_daemon,
+)
+
+#: drive_node on the socketcand link: sim_rig's relaxed timeouts (a shared, loaded CPU) and a
+#: 100 Hz SYNC (a text protocol over TCP)
+DRIVE_PARAMS = [*drive_node_bus_params(), "-p", "sync_rate:=100.0",
+                "-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
+                "-p", "rpdo_deadline:=0.5", "-p", "feedback_timeout:=0.5",
+                "-p", "sdo_timeout:=2.0", "-p", "state_timeout:=5.0",
+                "-p", "configure_retry_period:=0.5"]
+
+
+def _refused(done: object, expect: str) -> tuple[bool, str]:
+    """(exit code 2 and ``expect`` in stderr, the reason's last line) of a completed process."""
+    out = f"{getattr(done, 'stdout', '')}{getattr(done, 'stderr', '')}"
+    lines = [line for line in str(getattr(done, "stderr", "")).splitlines() if line.strip()]
+    return getattr(done, "returncode", None) == 2 and expect in out, (lines[-1] if lines
+                                                                      else out[-200:])
+
+
+def sc_auto_confirm_on_real_bus(b: Bench) -> tuple[bool, str]:
+    from superb_msgs.srv import SetAxisLock
+
+    g = b.open_graph("auto_confirm_on_real_bus")
+    checks: list[tuple[str, bool, str]] = []
+    # 1. drive_node refuses to start with auto_confirm_lock on a real bus
+    done = g.run("superb_drivers", "drive_node", "--ros-args", *DRIVE_PARAMS,
+                 "-p", "auto_confirm_lock:=true", timeout=120)
+    checks.append(("drive_node auto_confirm_lock:=true",
+                   *_refused(done, "auto_confirm_lock is simulation only")))
+    # 2. the running drive_node
+    _daemon, port = start_daemon(g, b.workdir)
+    drive = g.start("superb_drivers", "drive_node", ros_args=DRIVE_PARAMS, name="drive_node",
+                    extra_env=drive_node_environment(port))
+    b.procs["drive_node"] = drive  # (Bench.start without the environment)
+    b.start("sim_daq", "superb_drivers", "sim_daq", "--no-drive-state")
+    b.start_recorder()
+    b.start("sequencer", "superb_experiments", "sequencer", ros_args=[
+        "-p", "auto_confirm_locks:=true", "-p", f"bags_root:={b.bags}",
+        "-p", "operator_timeout:=60.0", *SEQ_SLACK])
+    b.setup_clients()
+    state = b.fresh_drive_state()
+    checks.append(("drive/state simulated_bus false", not state.simulated_bus,
+                   f"simulated_bus {state.simulated_bus}"))
+    res = set_parameter(g, "drive_node", "auto_confirm_lock", True)
+    checks.append(("drive_node auto_confirm_lock set to true", not res.successful, res.reason))
+    lock_cli = b.client("drive/set_lock", SetAxisLock)
+    for who in ("", "simulation"):
+        ans = g.call(lock_cli, SetAxisLock.Request(joint_name="actuator_1", lock=True,
+                                                   confirmed=True, confirmed_by=who), 20)
+        checks.append((f"drive/set_lock confirmed=true confirmed_by={who!r}",
+                       not ans.success and ans.message.startswith("refused"), ans.message))
+    # 3. the sequencer
+    res = b.run(b.experiment("auto-confirm", kind="sweep", duration=2.0))
+    checks.append(("sequencer auto_confirm_locks:=true: the run",
+                   not res.success and "auto_confirm_locks is simulation only" in res.message,
+                   res.message))
+    off = set_parameter(g, "sequencer", "auto_confirm_locks", False)
+    res = set_parameter(g, "sequencer", "auto_confirm_locks", True)
+    checks.append(("sequencer auto_confirm_locks set to true",
+                   off.successful and not res.successful
+                   and "auto_confirm_locks is simulation only" in res.reason, res.reason))
+    # 4. the scripts' automatic confirmations
+    done = g.run("superb_experiments", "run_experiment", "--dof", "2", "--sweep",
+                 "--confirm-locks", timeout=120)
+    checks.append(("run_experiment --confirm-locks", *_refused(done, "not simulated")))
+    done = g.run("superb_experiments", "campaign", "demo", "--sim", "--yes", "--only",
+                 "sweep-dof2-balanced", timeout=120)
+    checks.append(("campaign --sim", *_refused(done, "not simulated")))
+    # 5. campaign --yes: the lock is asked for, nobody at a terminal confirms it
+    done = g.run("superb_experiments", "campaign", "demo", "--yes", "--only",
+                 "sweep-dof2-balanced", "--timeout", "180", timeout=300)
+    out = f"{done.stdout}{done.stderr}"
+    stopped = [line for line in done.stderr.splitlines() if "campaign: stopped:" in line]
+    confirmed = [a.lock_confirmed_by for s in b.drive for a in s.axes if a.lock_confirmed_by]
+    checks.append(("campaign --yes without a terminal",
+                   done.returncode != 0 and bool(stopped) and "--yes does not confirm locks"
+                   in out and not confirmed,
+                   (stopped[0] if stopped else out[-300:]) + f"; confirmed by {confirmed}"))
+    failed = [name for name, ok, _ in checks if not ok]
+    detail = "; ".join(f"{name}: {'ok' if ok else 'FAILED'} ({why})" for name, ok, why in checks)
+    return not failed, (f"{len(checks) - len(failed)}/{len(checks)} checks hold on interface "
+                        f"socketcand (refused with a reason, nothing confirmed): {detail}")
+
+
+FUNCS = {"auto_confirm_on_real_bus": sc_auto_confirm_on_real_bus}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """This scenario alone, through fault_injection's runner (same options and output)."""
+    import fault_injection
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    names = [a for a in args if a in FUNCS] or list(FUNCS)
+    rest = [a for a in args if a not in FUNCS]
+    return fault_injection.main([*rest, "--only", *names])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
