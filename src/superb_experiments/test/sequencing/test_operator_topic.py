@@ -1,6 +1,7 @@
 """The operator workflow on the simulated rig with the real rig's defaults: nothing
 auto-confirmed (drive_node nor sequencer), the ``run_experiment`` script prompting on its
-standard input, a scripted operator typing Enter (docs/experiments.md, "The operator").
+standard input, a scripted operator typing Enter (docs/experiments.md, "The operator"), named
+in the confirmation by their login (in the bag's drive/state).
 
 One graph for all cases (CPU is scarce): lock, run and unlock confirmed by the operator; an
 operator who never answers (the wait times out, the run ends cleanly before any recording; the
@@ -16,6 +17,7 @@ from typing import Any
 
 import pytest
 from superb_experiments.recording.reader import open_run
+from superb_experiments.sequencing.operator import default_operator
 
 from superb_msgs.msg import DriveState
 from tests.harness.sim_graph import start_sim_graph
@@ -64,6 +66,10 @@ def test_operator_workflow(ros_graph: Any, tmp_bags: Path) -> None:
     assert [b.name for b in bags] == ["confirmed"]
     with open_run(bags[0]) as reader:
         assert reader.run_metadata["stop_reason"] == "completed"
+        # who confirmed the lock is in the bag (drive/state): the operator, by their login
+        who = {a.lock_confirmed_by for _t, m in reader.read("drive/state") for a in m.axes
+               if a.joint_name == "actuator_2"}
+    assert who == {default_operator()}, who
 
     # 2. the operator never answers: the wait times out, the run ends before any recording
     proc = run_experiment(ros_graph, "unanswered")
