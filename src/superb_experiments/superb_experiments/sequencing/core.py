@@ -344,10 +344,7 @@ class ExperimentRunner:
             self._refuse_auto_confirm(self.rig.drive_state())  # (no need to wait for the DAQ)
             self.rig.wait(self.cfg.poll_period)
         snap = self._drive()
-        if self.cfg.auto_confirm_locks:  # (also with no drive/state: not known to be simulated)
-            refusal = auto_confirm_refusal(snap)
-            if refusal is not None:
-                raise Aborted(f"refused: {refusal}")
+        self._refuse_auto_confirm(snap)
         deadline = self.rig.now() + self.cfg.settle_timeout
         while snap.running_profile and self.rig.now() < deadline:  # e.g. ending a stopped run
             self.rig.wait(self.cfg.poll_period)
