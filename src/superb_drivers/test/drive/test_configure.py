@@ -18,3 +18,34 @@ def test_start_up_configures_the_drives(rig):
     assert d.get(0x1016, 1) == (127 << 16) | 500
     assert d.get(0x1A00, 0) == 3 and d.get(0x1A00, 1) == 0x60410010
     assert abs(snap.axes[0].position - rig.plant.position(0)) < 1e-5
+
+
+def test_servo_gains_are_refused_unless_the_eds_declares_them(tmp_path):
+    """0x2000-0x2002 are the project's own manufacturer objects: with an EDS without them the
+    configuration fails before anything is written, naming the EDS and the objects."""
+    import can
+    import pytest
+    from superb_drivers.drive.eds import default_eds_path
+    from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
+    from superb_drivers.sim.drive import SimulatedDriveSet
+    from superb_drivers.sim.plant import make_plant
+
+    eds = tmp_path / "vendor.eds"
+    sections = default_eds_path().read_text().split("\n[")
+    eds.write_text("\n[".join(s for s in sections
+                              if not s.startswith(("2000]", "2001]", "2002]"))))
+    channel = f"servo-gains-{tmp_path.name}"
+    sim = SimulatedDriveSet(make_plant("superb", "balanced"),
+                            can.Bus(interface="virtual", channel=channel), (1, 2)).start()
+    before = sim.drives[0].get(0x1006)
+    master = DriveMaster(MasterConfig(eds=str(eds), servo_gains=(50.0, 1.0, 0.0)),
+                         can.Bus(interface="virtual", channel=channel))
+    try:
+        with pytest.raises(DriveError) as refused:
+            master.start()
+    finally:
+        master.close()
+        sim.stop()
+    assert f"the EDS {eds} does not declare (0x2000, 0x2001, 0x2002 missing)" in str(
+        refused.value)
+    assert sim.drives[0].get(0x1006) == before  # nothing written (the SYNC period: default)
