@@ -16,10 +16,11 @@ Nothing in this process can delay a SYNC; if this process dies, the cyclic proce
 drives on its own (:mod:`.cyclic_process`).
 
 A master that is gone is seen: when the cyclic process ends, or sends no report for
-``watchdog`` s (by default the drives' consumer time ``drive_consumer_timeout``; it hangs: its SYNC, setpoints and heartbeat stop with it, and the drives' own
-heartbeat consumer stops them), :attr:`CyclicMaster.lost` says why, ``on_event`` is told once
-(a message beginning with :data:`MASTER_LOST`), and every snapshot from then on is the last one
-with the master disarmed and every axis faulted with that reason, stamped when it was taken.
+``watchdog`` s (by default the drives' consumer time ``drive_consumer_timeout``: it hangs, its
+SYNC, setpoints and heartbeat stop with it, and the drives' own heartbeat consumer stops them),
+:attr:`CyclicMaster.lost` says why, ``on_event`` is told once (a message beginning with
+:data:`MASTER_LOST`), and every snapshot from then on is the last one with the master disarmed
+and every axis faulted with that reason.
 """
 
 from __future__ import annotations
