@@ -567,7 +567,7 @@ def sc_drive_node_sigkill(b: Bench) -> tuple[bool, str]:
             ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={b.bags}",
                       *SEQ_SLACK])
     b.setup_clients()
-    b.graph._expect_exit = True
+    b.procs["drive_node"].expected_exit = True
     q_start = None
 
     cyclic: list[psutil.Process] = []

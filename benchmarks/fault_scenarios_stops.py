@@ -55,7 +55,8 @@ from tests.harness.sim_drives import (  # noqa: E402
 )
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402
 
-AT_SPEED = 1.0  # rad/s: a setpoint velocity past this, then falling, is "the peak"
+AT_SPEED = 1.0  # rad/s: a joint speed past this, then falling, is "the peak"
+OPERATOR = "fault_injection"  # who confirms the locks of recovery_with_lock_fitted
 
 
 def stops_graph(b: Bench, name: str = "stops") -> None:
@@ -75,41 +76,37 @@ def stops_graph(b: Bench, name: str = "stops") -> None:
             ros_args=["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={b.bags}",
                       *SEQ_SLACK])
     b.setup_clients()
-    _watch_setpoints(b)
+    _watch_speed(b)
     b.stops_graph = b.graph  # type: ignore[attr-defined]
 
 
-def _watch_setpoints(b: Bench) -> None:
-    """b.speed: the newest setpoint velocity of the moving axis; b.peaked: set once it passed
-    AT_SPEED and began to fall (the peak of the profile)."""
+def _watch_speed(b: Bench) -> None:
+    """b.speed: the fastest joint speed of the newest joint_states (250 Hz, one message per
+    sample); b.top: the fastest since :func:`_arm_peak`."""
     from sensor_msgs.msg import JointState
 
-    b.last_sp = None  # type: ignore[attr-defined]
     b.speed = 0.0  # type: ignore[attr-defined]
     b.top = 0.0  # type: ignore[attr-defined]
 
-    def on_sp(msg: Any) -> None:
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        q = np.asarray(msg.position, dtype=float)
-        last = b.last_sp  # type: ignore[attr-defined]
-        b.last_sp = (t, q)  # type: ignore[attr-defined]
-        if last is None or t <= last[0]:
-            return
-        v = float(np.max(np.abs(q - last[1]))) / (t - last[0])
+    def on_js(msg: Any) -> None:
+        v = max((abs(x) for x in msg.velocity), default=0.0)
         b.speed = v  # type: ignore[attr-defined]
         b.top = max(b.top, v)  # type: ignore[attr-defined]
 
-    b.graph.node.create_subscription(JointState, "drive/setpoints", on_sp, 5000)
+    b.graph.node.create_subscription(JointState, "joint_states", on_js, 1000)
 
 
 def _arm_peak(b: Bench) -> Callable[[], bool]:
+    """True once the joint speed passed AT_SPEED and fell 2 % below its top: just past the
+    peak of the profile."""
     b.top = 0.0  # type: ignore[attr-defined]
     return lambda: (b.top > AT_SPEED  # type: ignore[attr-defined]
                     and b.speed < 0.98 * b.top)  # type: ignore[attr-defined]
 
 
 def _at_peak(b: Bench, action: Callable[[], None]) -> Callable[[], None]:
-    """A ``during`` for :meth:`Bench.run`: wait for the peak velocity, then ``action``."""
+    """A ``during`` for :meth:`Bench.run` (called once the sequencer runs the profile): wait
+    for the peak velocity, then ``action``."""
     def during() -> None:
         peaked = _arm_peak(b)
         b.graph.wait_until(peaked, 30, "the profile's peak velocity")
@@ -168,7 +165,8 @@ def _stopped(b: Bench, res: Any, needle: str) -> tuple[bool, str]:
 
 
 def _profile(b: Bench, run_id: str) -> Any:
-    return b.experiment(run_id, dof=2, g=3.1)
+    """The thesis' DoF 2 profile at 1.6 G (peak about 3.5 rad/s, 0.25 s)."""
+    return b.experiment(run_id, dof=2, g=1.6)
 
 
 # --- the scenarios -------------------------------------------------------------------------------
@@ -219,7 +217,8 @@ def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
     from superb_msgs.srv import SetAxisLock
 
     lock = b.trigger("drive/set_lock", SetAxisLock,
-                     SetAxisLock.Request(joint_name="actuator_2", lock=True, confirmed=True))
+                     SetAxisLock.Request(joint_name="actuator_2", lock=True, confirmed=True,
+                                         confirmed_by=OPERATOR))
     if not lock.success:
         return False, f"lock refused: {lock.message}"
     for label in ("deactivate", "cleanup", "configure", "activate"):
@@ -230,20 +229,31 @@ def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
     axis2 = next(a for a in b.fresh_drive_state().axes if a.joint_name == "actuator_2")
     if not axis2.locked:
         return False, "the new master forgot the lock on actuator_2"
-    enable = b.drive_command(1)
+    from tests.harness.ros_graph import WaitTimeout
+
+    try:  # (judged by drive/state below: a lost answer of the service does not decide it)
+        said = b.drive_command(1).message
+    except WaitTimeout:
+        said = "no answer"
+    b.graph.wait_until(lambda: any(a.enabled for a in b.drive[-1].axes), 10,
+                       "an axis enabled")
     snap = b.fresh_drive_state()
-    axis2 = next(a for a in snap.axes if a.joint_name == "actuator_2")
+    axes = {a.joint_name: a for a in snap.axes}
     ok_rest, rest = b.still_at_rest(0.5)
-    ok = enable.success and axis2.locked and not axis2.enabled and ok_rest
+    ok = (axes["actuator_1"].enabled and axes["actuator_2"].locked
+          and not axes["actuator_2"].enabled and ok_rest)
     b.drive_command(2)
     unlock = b.trigger("drive/set_lock", SetAxisLock,
-                       SetAxisLock.Request(joint_name="actuator_2", lock=False, confirmed=True))
-    return ok and unlock.success, (f"after the recovery actuator_2 locked={axis2.locked} "
-                                   f"enabled={axis2.enabled}; ENABLE: {enable.message}; {rest}")
+                       SetAxisLock.Request(joint_name="actuator_2", lock=False, confirmed=True,
+                                           confirmed_by=OPERATOR))
+    return ok and unlock.success, (
+        f"after the recovery actuator_2 locked={axes['actuator_2'].locked} "
+        f"enabled={axes['actuator_2'].enabled}, actuator_1 enabled="
+        f"{axes['actuator_1'].enabled}; ENABLE: {said}; {rest}")
 
 
 def sc_sigterm_mid_profile(b: Bench) -> tuple[bool, str]:
-    b.graph._expect_exit = True  # drive_node exits on its SIGTERM
+    b.procs["drive_node"].expected_exit = True  # it exits on its SIGTERM
     res = b.run(_profile(b, "sigterm"), _at_peak(
         b, lambda: b.procs["drive_node"].send_signal(signal.SIGTERM)))
     ok, detail = _stopped(b, res, "drive_node lost")
@@ -254,7 +264,6 @@ def sc_sigterm_mid_profile(b: Bench) -> tuple[bool, str]:
 
 def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
     stops_graph(b, f"cyclic_{int(sig)}")
-    b.graph._expect_exit = True
     procs: list[Any] = []
 
     def hit() -> None:
@@ -265,6 +274,9 @@ def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
     try:
         res = b.run(_profile(b, f"cyclic-{int(sig)}"), _at_peak(b, hit))
         ok, detail = expect_abort(res, "drive master lost", b)
+        reason = res.message.split(" (")[0]
+        if "drive master lost" not in reason:
+            ok, detail = False, f"the run's reason does not name the lost master: {detail}"
         detail = f"fault at {getattr(b, 'speed_at_fault', math.nan):.2f} rad/s; {detail}"
         lost_said = needle in b.procs["drive_node"].log_text()
 
@@ -305,7 +317,8 @@ SCENARIO_FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {  # (STOP_SCEN
 def run_stop_scenario(b: Bench, name: str) -> tuple[bool, str]:
     """One stop scenario, on the stop scenarios' graph (opened unless it is the bench's graph
     now and still has its drive_node; the cyclic_* scenarios open their own)."""
-    if not name.startswith("cyclic_") and getattr(b, "stops_graph", None) is not b.graph:
+    if not name.startswith("cyclic_") and (b.graph is None
+                                            or getattr(b, "stops_graph", None) is not b.graph):
         stops_graph(b)
     try:
         return SCENARIO_FUNCS[name](b)

@@ -27,9 +27,10 @@ _DOMAIN_COUNTER = itertools.count()
 
 
 def allocate_domain_id() -> int:
-    """A domain id in 1..200 that differs between tests of one run and, likely, between runs."""
+    """A domain id in 1..101 (the ids whose ports Linux's default ephemeral range leaves free)
+    that differs between tests of one run and, likely, between runs."""
     base = os.getpid() % 97
-    return 1 + (base + 7 * next(_DOMAIN_COUNTER)) % 200
+    return 1 + (base + 7 * next(_DOMAIN_COUNTER)) % 101
 
 
 def resolve_executable(package: str, executable: str) -> Path:
@@ -190,7 +191,7 @@ class RosGraph:
         def check() -> Any:
             dead = [p for p in self.processes if not p.alive() and not p.expected_exit
                     and p.popen.returncode not in (0,)]
-            if dead and not getattr(self, "_expect_exit", False):
+            if dead:
                 p = dead[0]
                 raise AssertionError(
                     f"process {p.name} exited with {p.popen.returncode} while waiting for {what}:\n"

@@ -137,7 +137,7 @@ def test_an_executable_exits_cleanly_on_a_signal(ros_graph: Any, sig: int) -> No
     proc = ros_graph.start("superb_kinematics", "kinematics_node")
     client = ros_graph.node.create_client(ForwardKinematics, "kinematics/forward")
     ros_graph.wait_for_service(client, timeout=30.0)
-    ros_graph._expect_exit = True
+    proc.expected_exit = True
     proc.send_signal(sig)
     assert proc.wait(timeout=15.0) == 0
     log = proc.log_text()

@@ -202,7 +202,7 @@ def _kill_mid_profile(ros_graph, tmp_path, with_cyclic_process: bool):
     ros_graph.wait_until(lambda: abs(c.joint_states[-1].velocity[1]) > 0.3, 10.0, "moving fast")
     cyclic = cyclic_processes(drive.popen.pid)
     assert len(cyclic) == 1, "drive_node runs its master in a cyclic process"
-    ros_graph._expect_exit = True
+    drive.expected_exit = True
     drive.send_signal(signal.SIGKILL)
     if with_cyclic_process:
         cyclic[0].kill()

@@ -176,11 +176,14 @@ class CyclicMaster:
             event.set()
         with self._lock:
             runs = list(self._runs.values())
+        with contextlib.suppress(subprocess.TimeoutExpired):  # its exit code, if it ended
+            self.process.wait(timeout=0.5)
         if not self._closed:
             self._lose(f"cyclic process ended ({self._exit_text()})")
         for run in runs:
             if not run.done.is_set():
-                run.message = f"aborted: cyclic process ended ({self._exit_text()})"
+                run.message = (f"aborted: {self.lost}" if self.lost
+                               else f"aborted: cyclic process ended ({self._exit_text()})")
                 run.done.set()
         self._active = False
         self._events.put(None)

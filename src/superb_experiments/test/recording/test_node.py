@@ -216,7 +216,7 @@ def test_signal_closes_the_bag_cleanly(ros_graph, tmp_bags: Path, sig: str) -> N
     run_dir = tmp_bags / "sig" / sig
     rig.running = True
     ros_graph.wait_until(lambda: committed(run_dir, BLOCKS) >= 30, 30, "blocks committed")
-    ros_graph._expect_exit = True
+    rec.expected_exit = True
     rec.send_signal(getattr(signal, sig))
     assert rec.wait(20) == 0
     rig.running = False

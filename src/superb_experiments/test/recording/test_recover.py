@@ -40,7 +40,7 @@ def test_sigkill_mid_run_keeps_data_up_to_one_second_before(ros_graph, tmp_bags:
     ros_graph.wait_until(lambda: rig.sent >= mark + 37, 10, "0.37 s more published")
     sent_at_kill = rig.sent
     t_kill = time.time_ns()
-    ros_graph._expect_exit = True
+    rec.expected_exit = True
     rec.send_signal(signal.SIGKILL)
     rec.wait(10)
     rig.running = False

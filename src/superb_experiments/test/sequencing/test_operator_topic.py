@@ -30,10 +30,13 @@ REMOVE = "Remove the mechanical lock on actuator_2"
 
 
 def run_experiment(ros_graph: Any, run_id: str, stdin_pipe: bool = True) -> Any:
-    return ros_graph.start(
+    """run_experiment in the graph; it exits (also with a failure), the rig graph must not."""
+    proc = ros_graph.start(
         "superb_experiments", "run_experiment", "--dof", "1", "--accel-g", "1.6",
         "--build", "balanced", "--campaign", "operator", "--run-id", run_id, "--settle", "0.3",
         "--wait-sequencer", "60", name=f"run_experiment-{run_id}", stdin_pipe=stdin_pipe)
+    proc.expected_exit = True
+    return proc
 
 
 def wait_log(ros_graph: Any, proc: Any, text: str, timeout: float = 90.0) -> None:
@@ -47,7 +50,6 @@ def wait_exit(ros_graph: Any, proc: Any, timeout: float = 90.0) -> int:
 
 def test_operator_workflow(ros_graph: Any, tmp_bags: Path) -> None:
     start_sim_graph(ros_graph, tmp_bags, operator_timeout=OPERATOR_TIMEOUT)
-    ros_graph._expect_exit = True  # the scripts exit; the rig graph must not
     states: list[DriveState] = []
     ros_graph.node.create_subscription(DriveState, "drive/state", states.append, 10)
 
