@@ -8,8 +8,8 @@ stops a profile at speed in its own way and then reads ``drive/setpoints`` from 
 every setpoint is checked against the actuator ranges, the velocity and the acceleration limits
 (:func:`check_bag_setpoints`).
 
-- ``safety_stop_at_speed``: following_error_limit lowered under the profile's own tracking error
-  at speed: the trip is the drive's own quick stop, the setpoints on the same ramp;
+- ``safety_stop_at_speed``: actuator_2's mechanism jams at speed (``sim_drives --jam``): the
+  following error trips the drive's own quick stop, the setpoints on the same ramp;
 - ``abort_at_speed``: the operator cancels the experiment (the sequencer's cancel and stop);
 - ``sigterm_mid_profile``: SIGTERM to drive_node: it stops the drives before it exits;
 - ``deactivate_mid_profile``: the lifecycle transition deactivate;
@@ -35,6 +35,7 @@ import json
 import math
 import signal
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -66,7 +67,7 @@ def stops_graph(b: Bench, name: str = "stops") -> None:
     b.open_graph(name)
     sock = str(b.workdir / f"{name}.sock")
     b.start_cmd("sim_drives", [str(resolve_executable("superb_drivers", "sim_drives")),
-                               *sim_drives_args(sock)])
+                               *sim_drives_args(sock, "--jam", "actuator_2")])
     b.graph.wait_until(lambda: Path(sock).exists(), 30, "the sim_drives socket")
     b.drive_args = [*drive_bus_params(sock), *SIM_SLACK]  # type: ignore[attr-defined]
     b.start("drive_node", "superb_drivers", "drive_node", ros_args=b.drive_args)  # type: ignore[attr-defined]
@@ -88,7 +89,12 @@ def _watch_speed(b: Bench) -> None:
     b.speed = 0.0  # type: ignore[attr-defined]
     b.top = 0.0  # type: ignore[attr-defined]
 
+    b.armed_at = 0.0  # type: ignore[attr-defined]
+
     def on_js(msg: Any) -> None:
+        st = msg.header.stamp
+        if st.sec + st.nanosec * 1e-9 < b.armed_at:  # type: ignore[attr-defined]
+            return  # (queued before the trigger was armed)
         v = max((abs(x) for x in msg.velocity), default=0.0)
         b.speed = v  # type: ignore[attr-defined]
         b.top = max(b.top, v)  # type: ignore[attr-defined]
@@ -100,6 +106,7 @@ def _arm_peak(b: Bench) -> Callable[[], bool]:
     """True once the joint speed passed AT_SPEED and fell 2 % below its top: just past the
     peak of the profile."""
     b.top = 0.0  # type: ignore[attr-defined]
+    b.armed_at = time.time()  # type: ignore[attr-defined]
     return lambda: (b.top > AT_SPEED  # type: ignore[attr-defined]
                     and b.speed < 0.98 * b.top)  # type: ignore[attr-defined]
 
@@ -164,6 +171,15 @@ def _stopped(b: Bench, res: Any, needle: str) -> tuple[bool, str]:
     return ok and ok_sp, f"{detail}; {sp}"
 
 
+def _sweep(b: Bench, run_id: str) -> Any:
+    """A 4 s chirp of actuator_2, 0.03 rad at 5 to 10 Hz (1 to 1.9 rad/s, up to 120 rad/s^2):
+    motion at speed long enough for a service call to land in it."""
+    from dataclasses import replace
+
+    return replace(b.experiment(run_id, kind="sweep", dof=2, duration=4.0), chirp_f0=5.0,
+                   chirp_f1=10.0, chirp_amplitude=0.03)
+
+
 def _profile(b: Bench, run_id: str) -> Any:
     """The thesis' DoF 2 profile at 1.6 G (peak about 3.5 rad/s, 0.25 s)."""
     return b.experiment(run_id, dof=2, g=1.6)
@@ -171,13 +187,14 @@ def _profile(b: Bench, run_id: str) -> Any:
 
 # --- the scenarios -------------------------------------------------------------------------------
 def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
-    def trip() -> None:
-        b.set_parameter("drive_node", "following_error_limit", 1e-5)
-
+    """actuator_2's mechanism jams at peak velocity (sim_drives --jam): the following error
+    trips the master's stop, the drive's own quick stop with the setpoints on its ramp."""
+    drives = b.procs["sim_drives"]
     try:
-        res = b.run(_profile(b, "fe-trip"), _at_peak(b, trip))
+        res = b.run(_profile(b, "fe-trip"), _at_peak(
+            b, lambda: drives.popen.send_signal(signal.SIGRTMIN)))
     finally:
-        b.set_parameter("drive_node", "following_error_limit", 0.05)
+        drives.popen.send_signal(signal.SIGRTMIN + 1)
     ok, detail = _stopped(b, res, "following error")
     quick = "drive quick stop" in res.message
     b.drive_command(4)  # FAULT_RESET: the next scenario enables again
@@ -196,7 +213,7 @@ def sc_disable_at_speed(b: Bench) -> tuple[bool, str]:
     def disable() -> None:
         box["reply"] = b.drive_command(2)
 
-    res = b.run(_profile(b, "disable"), _at_peak(b, disable))
+    res = b.run(_sweep(b, "disable"), _at_peak(b, disable))
     ok, detail = _stopped(b, res, "DISABLE")
     reply = box.get("reply")
     said = reply is not None and reply.success and "planned ramp" in reply.message
@@ -207,7 +224,7 @@ def sc_deactivate_mid_profile(b: Bench) -> tuple[bool, str]:
     def deactivate() -> None:
         transition(b.graph, "drive_node", "deactivate", timeout=20)
 
-    res = b.run(_profile(b, "deactivate"), _at_peak(b, deactivate))
+    res = b.run(_sweep(b, "deactivate"), _at_peak(b, deactivate))
     ok, detail = _stopped(b, res, "drive_node")
     transition(b.graph, "drive_node", "activate", timeout=20)
     return ok, detail
@@ -216,6 +233,11 @@ def sc_deactivate_mid_profile(b: Bench) -> tuple[bool, str]:
 def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
     from superb_msgs.srv import SetAxisLock
 
+    free = b.trigger("drive/set_lock", SetAxisLock,  # (an aborted run may have left it on)
+                     SetAxisLock.Request(joint_name="actuator_1", lock=False, confirmed=True,
+                                         confirmed_by=OPERATOR))
+    if not free.success:
+        return False, f"unlocking actuator_1 refused: {free.message}"
     lock = b.trigger("drive/set_lock", SetAxisLock,
                      SetAxisLock.Request(joint_name="actuator_2", lock=True, confirmed=True,
                                          confirmed_by=OPERATOR))

@@ -411,11 +411,17 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     parser.add_argument("--power-off-time", type=float, default=0.5, metavar="S",
                         help="SIGUSR1 power-cycles the last drive: off for S s, then it boots "
                         "with its power-on configuration (SIGUSR2: it reboots at once)")
+    parser.add_argument("--jam", default="", metavar="JOINT",
+                        help="SIGRTMIN jams JOINT (actuator_1, actuator_2): its mechanism stops "
+                        "dead, as a mechanical jam, while the drive goes on (a following "
+                        "error); SIGRTMIN+1 frees it")
     ns = parser.parse_args(sys.argv[1:] if args is None else args)
     joints = SIM_JOINTS
     locked = [j for j in ns.locked.split(",") if j]
     if any(j not in joints for j in locked):
         parser.error(f"--locked: joints are {joints}")
+    if ns.jam and ns.jam not in joints:
+        parser.error(f"--jam: joints are {joints}")
     report = make_realtime(ns.realtime)  # before any thread: they inherit it
     if ns.realtime:
         print(f"sim_drives: {report.summary()}", flush=True)
@@ -440,6 +446,10 @@ def sim_drives_main(args: list[str] | None = None) -> int:
     last = len(drives.drives) - 1
     signal.signal(signal.SIGUSR1, lambda *_: drives.power_cycle(last, ns.power_off_time))
     signal.signal(signal.SIGUSR2, lambda *_: drives.drives[last].reboot())
+    if ns.jam:
+        jammed = joints.index(ns.jam)
+        signal.signal(signal.SIGRTMIN, lambda *_: plant.set_locked(jammed, True))
+        signal.signal(signal.SIGRTMIN + 1, lambda *_: plant.set_locked(jammed, False))
     print(f"sim_drives: nodes {list(ids)} on {ns.socket} (build {ns.build}"
           f"{', point-to-point' if ns.p2p else ''})", flush=True)
     try:
