@@ -71,8 +71,8 @@ PARAMETERS: dict[str, Param] = {
                                     "long (0x1016; above master_heartbeat_period)", (0.005, 5.0),
                                     read_only=True),
     "feedback_timeout": Param(0.05, "s without a TPDO from an enabled axis before stopping (its "
-                              "heartbeat alone does not show it follows; above one SYNC "
-                              "period)", (0.002, 5.0)),
+                              "heartbeat alone does not show it follows; above the TPDO2 "
+                              "period, 10 SYNCs)", (0.002, 5.0)),
     "rpdo_deadline": Param(0.05, "s, RPDO deadline monitored by the drives (0x1400 sub 5)",
                            (0.0, 1.0), read_only=True),
     "sdo_timeout": Param(0.5, "s to wait for an SDO response", (0.01, 10.0)),
@@ -126,9 +126,12 @@ def check_parameters(values: Mapping[str, Any], _changed: Collection[str] = ()) 
     for lower, upper, why in pairs:
         if not values[lower] < values[upper]:
             return f"{lower} ({values[lower]:g}) must be below {upper} ({values[upper]:g}): {why}"
-    if not values["feedback_timeout"] > 1.0 / values["sync_rate"]:
-        return (f"feedback_timeout ({values['feedback_timeout']:g} s) must exceed one SYNC "
-                f"period ({1.0 / values['sync_rate']:g} s)")
+    from superb_drivers.drive.configure import TPDO2_EVERY
+
+    tpdo2_period = TPDO2_EVERY / values["sync_rate"]
+    if not values["feedback_timeout"] > tpdo2_period:
+        return (f"feedback_timeout ({values['feedback_timeout']:g} s) must exceed the TPDO2 "
+                f"period ({TPDO2_EVERY} SYNCs: {tpdo2_period:g} s)")
     gains = list(values["servo_gains"])
     if gains not in ([], [0.0]) and len(gains) != 3:
         return "servo_gains must be [kp, kd, ki] or [0]"

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import canopen
 
+from superb_drivers.drive.configure import TPDO2_EVERY
+
 PDO_INVALID = 1 << 31
 
 
@@ -50,9 +52,9 @@ DRIVE_NODE_PDOS: tuple[PdoSpec, ...] = (
             ((0x607A, 0, 32), (0x60B2, 0, 16))),  # target position, torque offset
     PdoSpec("RPDO2", True, 2, 0x300, False, None, False, ()),
     PdoSpec("TPDO1", False, 1, 0x180, True, 1, False,
-            ((0x6041, 0, 16), (0x6064, 0, 32), (0x6077, 0, 16))),  # status, position, torque
-    PdoSpec("TPDO2", False, 2, 0x280, True, 1, False,
-            ((0x606C, 0, 32), (0x60F4, 0, 32))),  # velocity, following error
+            ((0x6041, 0, 16), (0x6064, 0, 32))),  # statusword, position: every SYNC
+    PdoSpec("TPDO2", False, 2, 0x280, True, TPDO2_EVERY, False,
+            ((0x606C, 0, 32), (0x6077, 0, 16))),  # velocity, torque: every 10th SYNC
 )
 
 

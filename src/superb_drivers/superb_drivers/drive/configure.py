@@ -28,10 +28,14 @@ from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
 LOG = logging.getLogger(__name__)
 
 # the PDO layouts mapped by map_pdos, packed/unpacked directly in the 1 kHz paths (the generic
-# canopen variable access per object costs more than the rest of the cycle)
+# canopen variable access per object costs more than the rest of the cycle); what each frame
+# costs of the bus: docs/drives.md, "The bus: frames, rates and load"
 RPDO1 = struct.Struct("<ih")  # target position 0x607A (i32), torque offset 0x60B2 (i16)
-TPDO1 = struct.Struct("<Hih")  # statusword 0x6041 (u16), position 0x6064 (i32), torque 0x6077
-TPDO2 = struct.Struct("<ii")  # velocity 0x606C (i32), following error 0x60F4 (i32)
+TPDO1 = struct.Struct("<Hi")  # statusword 0x6041 (u16), position actual 0x6064 (i32); every SYNC
+TPDO2 = struct.Struct("<ih")  # velocity actual 0x606C (i32), torque actual 0x6077 (i16)
+#: TPDO2's synchronous transmission type: sent at every TPDO2_EVERY-th SYNC (velocity and torque
+#: are held in between), so that the 1 kHz cycle fits in half of a 1 Mbit/s bus
+TPDO2_EVERY = 10
 
 
 def node_id(node: canopen.RemoteNode) -> int:
@@ -115,7 +119,8 @@ class DriveConfigurator:
 
     def map_pdos(self, node: canopen.RemoteNode
                  ) -> tuple[canopen.pdo.PdoMap, canopen.pdo.PdoMap]:
-        """RPDO1 (setpoints), TPDO1 and TPDO2 (feedback), all synchronous; RPDO2 off."""
+        """RPDO1 (setpoints, every SYNC), TPDO1 (statusword, position: every SYNC), TPDO2
+        (velocity, torque: every ``TPDO2_EVERY``-th SYNC); RPDO2 off. Returns TPDO1, TPDO2."""
         nid = node_id(node)
         node.rpdo.read(from_od=True)
         node.tpdo.read(from_od=True)
@@ -132,15 +137,14 @@ class DriveConfigurator:
         t1.clear()
         t1.add_variable(c.STATUSWORD)
         t1.add_variable(c.POSITION_ACTUAL)
-        t1.add_variable(c.TORQUE_ACTUAL)
         t1.cob_id, t1.trans_type, t1.enabled = 0x180 + nid, 1, True
         t2 = node.tpdo[2]
         t2.clear()
         t2.add_variable(c.VELOCITY_ACTUAL)
-        t2.add_variable(c.FOLLOWING_ERROR_ACTUAL)
-        t2.cob_id, t2.trans_type, t2.enabled = 0x280 + nid, 1, True
+        t2.add_variable(c.TORQUE_ACTUAL)
+        t2.cob_id, t2.trans_type, t2.enabled = 0x280 + nid, TPDO2_EVERY, True
         for m in (r1, r2, t1, t2):
             m.save()
-        self.monitor.expect_pdo(t1.cob_id, 8)
-        self.monitor.expect_pdo(t2.cob_id, 8)
+        self.monitor.expect_pdo(t1.cob_id, TPDO1.size)
+        self.monitor.expect_pdo(t2.cob_id, TPDO2.size)
         return t1, t2

@@ -1,5 +1,11 @@
 """The drives' feedback: TPDO1/TPDO2 decoded into the axes, attributed to the SYNC they answer,
-and read back as one coherent sample per SYNC (what the ROS node publishes as joint_states)."""
+and read back as one coherent sample per SYNC (what the ROS node publishes as joint_states).
+
+TPDO1 (statusword, position) answers every SYNC; TPDO2 (velocity, torque) only every
+``TPDO2_EVERY``-th one (:mod:`.configure`). The sample of a SYNC therefore has the position
+sampled at that SYNC and the velocity and torque of the last TPDO2 at or before it (held up to
+``TPDO2_EVERY - 1`` SYNCs: 9 ms at 1 kHz); a TPDO2 that answers the same SYNC as the TPDO1
+already stored replaces the held values of that SYNC."""
 
 from __future__ import annotations
 
@@ -29,18 +35,20 @@ class FeedbackReceiver:
         state, history = self.state, self.history
 
         def cb(m: canopen.pdo.PdoMap) -> None:
-            if len(m.data) != 8:
+            if len(m.data) != TPDO1.size:
                 return  # counted as malformed by the frame monitor
-            sw, pos, tq = TPDO1.unpack(m.data)
+            sw, pos = TPDO1.unpack(m.data)
             with state.lock:
                 axis.statusword = sw
                 axis.state = c.decode_statusword(sw)
                 axis.position = pos / axis.counts_per_rad
-                axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.feedback_count += 1
                 axis.feedback_sync = history.sync_of(m.timestamp) or axis.feedback_sync + 1
                 axis.feedback_time = time.monotonic()
                 axis.feedback_stamp = history.stamp(axis.feedback_sync)
+                # complete at once: velocity and torque of the last TPDO2 (held)
+                history.store_feedback(axis.feedback_sync, k, axis.position, axis.velocity,
+                                       axis.effort)
         return cb
 
     def tpdo2_callback(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
@@ -48,22 +56,25 @@ class FeedbackReceiver:
         state, history = self.state, self.history
 
         def cb(m: canopen.pdo.PdoMap) -> None:
-            if len(m.data) != 8:
+            if len(m.data) != TPDO2.size:
                 return
-            vel, fe = TPDO2.unpack(m.data)
+            vel, tq = TPDO2.unpack(m.data)
             with state.lock:
                 axis.velocity = vel / axis.counts_per_rad
+                axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.velocity_count += 1
                 axis.velocity_time = time.monotonic()
-                axis.drive_following_error = fe / axis.counts_per_rad
-                # a drive sends TPDO2 right after TPDO1 of the same SYNC: the pair is complete
-                history.store_feedback(axis.feedback_sync, k, axis.position, axis.velocity,
-                                       axis.effort)
+                # a drive sends TPDO2 right after its TPDO1 of the same SYNC (a lower COB-ID:
+                # first on the bus): that SYNC's sample gets the values sampled with it
+                n = history.sync_of(m.timestamp) or axis.feedback_sync
+                if n == axis.feedback_sync:
+                    history.store_feedback(n, k, axis.position, axis.velocity, axis.effort)
         return cb
 
     def sample(self, at: int | None = None) -> FeedbackSample | None:
-        """Feedback of one SYNC: position, velocity and torque every answering axis reported at
-        that SYNC, with its stamp. ``at``: that SYNC's number, None for the newest complete one;
+        """Feedback of one SYNC: the position every answering axis reported at that SYNC, with
+        the velocity and torque of its last TPDO2 (at that SYNC or up to ``TPDO2_EVERY - 1``
+        before), and the SYNC's stamp. ``at``: that SYNC's number, None for the newest complete one;
         None if it is not (or no longer) complete in the history.
 
         An axis that has not answered for ``FEEDBACK_STALE`` s (a dead drive) keeps its last

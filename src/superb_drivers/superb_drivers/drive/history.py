@@ -76,7 +76,8 @@ class SyncHistory:
 
     def store_feedback(self, n: int, k: int, position: float, velocity: float,
                        torque: float) -> None:
-        """Axis ``k``'s complete answer (TPDO1 + TPDO2) to SYNC ``n``."""
+        """Axis ``k``'s answer to SYNC ``n``: its position then, with the velocity and torque of
+        its latest TPDO2 (rad, rad/s, Nm)."""
         self.feedback[n % HIST, k] = (position, velocity, torque)
         self.feedback_tags[n % HIST, k] = n
 

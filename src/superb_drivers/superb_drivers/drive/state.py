@@ -38,7 +38,6 @@ class AxisStatus:
     position: float = 0.0
     velocity: float = 0.0
     effort: float = 0.0
-    drive_following_error: float = 0.0
     position_setpoint: float = 0.0
     torque_setpoint: float = 0.0
     following_error: float = 0.0

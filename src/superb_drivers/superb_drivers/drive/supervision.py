@@ -10,7 +10,9 @@ the next ENABLE.
 Feedback is supervised from the start: while armed, every axis (locked ones too: their slip is
 watched) must send both TPDOs, and a silence counts from the master's start-up if no TPDO ever
 came. ENABLE waits for fresh TPDOs from every axis (:meth:`Supervisor.wait_fresh`), a profile
-starts only when none is stale (:meth:`Supervisor.stale`).
+starts only when none is stale (:meth:`Supervisor.stale`). TPDO2 comes only every
+``configure.TPDO2_EVERY``-th SYNC (10 ms at 1 kHz), so ``feedback_timeout`` must be longer than
+that (drive_node's parameter check).
 
 Heartbeats are decoded (CiA 301 NMT states): a boot-up (0x00) after start-up means the drive
 rebooted and lost its configuration (PDO mapping, limits, heartbeats); a "stopped" (0x04) or

@@ -18,6 +18,7 @@ Each drive is a :class:`~superb_drivers.sim.drive_protocol.SimulatedDrive`, spli
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -27,6 +28,7 @@ from pathlib import Path
 import can
 import canopen
 
+from superb_drivers.drive.bus_timing import DEFAULT_BITRATE, frame_bits, frame_time
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, DriveStats, SimulatedDrive
 from superb_drivers.sim.plant import Plant
@@ -35,6 +37,12 @@ __all__ = ["HARDWARE_TORQUE_LIMIT_NM", "DriveStats", "SimulatedDrive", "Simulate
            "default_eds_path"]
 
 LOG = logging.getLogger(__name__)
+
+
+@functools.lru_cache(maxsize=1024)
+def _frame_time(cob: int, payload: bytes, bitrate: float) -> float:
+    """Seconds a frame takes on the wire (cached: at rest the drives send the same frames)."""
+    return frame_time(frame_bits(cob, payload), bitrate)
 
 
 class SimulatedDriveSet:
@@ -63,12 +71,17 @@ class SimulatedDriveSet:
 
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),
                  eds: str | Path | None = None, free_run: bool = True,
-                 pumped: bool = False, stamp_tpdos: bool = False) -> None:
-        """``stamp_tpdos``: send each TPDO stamped with the time a drive's hardware sends it,
-        ``TPDO_LATENCY`` after the SYNC it answers (a bus that carries the sender's stamp:
-        ``drive.peer_bus``), not when this process got round to it."""
+                 pumped: bool = False, stamp_tpdos: bool = False,
+                 bitrate: float = DEFAULT_BITRATE) -> None:
+        """``stamp_tpdos``: send each TPDO stamped with the time it would have been received
+        from a drive's hardware (a bus that carries the sender's stamp: ``drive.peer_bus``),
+        not when this process got round to it: the end of the SYNC frame, ``TPDO_LATENCY``,
+        then the TPDOs of all drives one after another in arbitration order, each stamped
+        with the end of its frame at ``bitrate`` bit/s (``drive.bus_timing``)."""
         self.plant = plant
         self.stamp_tpdos = stamp_tpdos
+        self.bitrate = bitrate
+        self._sync_time = _frame_time(0x80, b"", bitrate)
         self.pumped = pumped
         self._pump_lock = threading.Lock()
         self.network = canopen.Network(bus)
@@ -238,9 +251,15 @@ class SimulatedDriveSet:
                     # synchronous TPDOs sample the state at the SYNC (the position reached,
                     # the following error from the target of the cycle that ends), first
                     frames.extend(d.tpdo_frames())
+        if tpdo_stamp:
+            # on the wire the TPDOs go out by arbitration (lowest COB-ID first), one after the
+            # other: each is stamped with the end of its frame at the bus' bit rate
+            frames.sort(key=lambda f: f[0])
+            tpdo_stamp += self._sync_time
         for cob, payload in frames:
             try:
                 if tpdo_stamp:
+                    tpdo_stamp += _frame_time(cob, payload, self.bitrate)
                     self._send_stamped(cob, payload, tpdo_stamp)
                 else:
                     self.network.send_message(cob, payload)

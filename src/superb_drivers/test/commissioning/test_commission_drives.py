@@ -89,7 +89,7 @@ def test_refused_pdo_mapping_is_named(sim_drives, drive_settings) -> None:
     checks = run(drive_settings)
     mapping = of(checks, 1)["pdo_mapping"]
     assert not mapping.passed
-    assert "PDO mapping refused: TPDO1 (0x1A00) refused" in mapping.detail
+    assert "PDO mapping refused: TPDO2 (0x1A01) refused" in mapping.detail
     assert "0x06040041" in mapping.detail
     assert [c.name for c in failures(checks)] == ["pdo_mapping"]
     assert of(checks, 2)["pdo_mapping"].passed

@@ -16,5 +16,9 @@ def test_start_up_configures_the_drives(rig):
     assert d.get(0x1006) == 1000
     assert d.get(0x6060) == 8
     assert d.get(0x1016, 1) == (127 << 16) | 500
-    assert d.get(0x1A00, 0) == 3 and d.get(0x1A00, 1) == 0x60410010
+    # TPDO1 every SYNC: statusword, position actual; TPDO2 every 10th: velocity, torque actual
+    assert [d.get(0x1A00, k) for k in range(3)] == [2, 0x60410010, 0x60640020]
+    assert [d.get(0x1A01, k) for k in range(3)] == [2, 0x606C0020, 0x60770010]
+    assert (d.get(0x1800, 2), d.get(0x1801, 2)) == (1, 10)
+    assert [p.size for p in d.pdos.tpdos] == [6, 6]
     assert abs(snap.axes[0].position - rig.plant.position(0)) < 1e-5

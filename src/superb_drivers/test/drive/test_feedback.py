@@ -10,35 +10,45 @@ from superb_drivers.drive.master import HIST
 
 
 def test_feedback_samples_are_one_sync_each(rig_factory, wait):
-    """Position and velocity of a feedback sample come from the same SYNC, whose stamp it
-    carries: the motion between two samples agrees with their stamps."""
+    """Every SYNC has a sample with the position of that SYNC and its stamp; velocity and torque
+    come from TPDO2, sent every 10th SYNC, and are held in between: at those SYNCs position and
+    velocity are sampled together (the motion between two of them agrees with their stamps)."""
+    from superb_drivers.drive.configure import TPDO2_EVERY
+
     rig = rig_factory(pumped=True, sync_catch_up=0.1, sync_catch_up_in_profile=0.5)
     m = rig.master
     assert "enabled" in m.command(1)
     q0 = rig.axis("actuator_2").position_setpoint
     run = m.start_profile(rig.cosine_move("actuator_2", q0, 0.3, 0.4))
-    samples = []
-    deadline = time.monotonic() + 5.0
-    while not run.done.is_set() and time.monotonic() < deadline:
-        s = m.feedback_sample()
-        if s is not None and (not samples or s.sync != samples[-1].sync):
-            samples.append(s)
-        time.sleep(0.0015)  # a 670 Hz poll of a 1 kHz loop: samples 1-3 cycles apart
-    assert run.success, run.message
+    assert run.done.wait(5.0) and run.success, run.message
+    newest = m.feedback_sample()
+    assert newest is not None
+    samples = [m.feedback_sample(at=n) for n in range(max(1, newest.sync - 450), newest.sync + 1)]
+    assert all(s is not None for s in samples)  # complete at every SYNC, TPDO2 or not
     t = np.array([s.stamp for s in samples])
     q = np.array([s.positions[1] for s in samples])
     qd = np.array([s.velocities[1] for s in samples])
+    tau = np.array([s.efforts[1] for s in samples])
     syncs = np.array([s.sync for s in samples])
-    assert np.all(np.diff(syncs) > 0)
     T = m.config.sync_period
     assert np.abs(np.diff(t) - np.diff(syncs) * T).max() < 1e-6
-    moving = (np.abs(qd[:-1]) > 0.2) & (np.abs(qd[1:]) > 0.2)
-    assert moving.sum() > 50
-    dt_motion = np.diff(q)[moving] / (0.5 * (qd[:-1] + qd[1:])[moving])
-    err = np.abs(dt_motion - np.diff(t)[moving])
-    # (positions and velocities taken from different SYNCs where the two happen to differ would
-    # be whole periods off)
-    assert np.median(err) < 0.05 * T and err.max() < 0.6 * T, (np.median(err), err.max())
+    moving = np.abs(qd) > 0.2
+    assert moving.sum() > 100
+    # the position is new at every SYNC of the motion; the velocity and torque only at the
+    # SYNCs of a TPDO2, all of them TPDO2_EVERY apart
+    assert np.all(np.diff(q)[moving[1:]] != 0)
+    fresh = np.flatnonzero((np.diff(qd) != 0) | (np.diff(tau) != 0)) + 1
+    assert len(fresh) > 20
+    assert set(np.diff(fresh)) == {TPDO2_EVERY}, np.diff(fresh)
+    # at those SYNCs position and velocity are one sample: dq / mean velocity = the stamps'
+    # interval (a velocity held from another SYNC would be periods off)
+    a, b = fresh[:-1], fresh[1:]
+    both = moving[a] & moving[b]
+    dt_motion = (q[b] - q[a])[both] / (0.5 * (qd[a] + qd[b]))[both]
+    err = np.abs(dt_motion - (t[b] - t[a])[both])
+    assert both.sum() > 15
+    assert np.median(err) < 0.05 * TPDO2_EVERY * T and err.max() < 0.3 * TPDO2_EVERY * T, (
+        np.median(err), err.max())
 
 
 def test_feedback_samples_resume_after_an_axis_was_silent(rig_factory, wait):

@@ -139,3 +139,28 @@ def test_a_drive_leaving_operational_stops_the_run(rig, wait):
     assert run.done.wait(3.0)
     assert not run.success and "left OPERATIONAL" in run.message, run.message
     assert "STOPPED" in run.message
+
+
+def test_tpdo2_every_tenth_sync_is_fresh_feedback_and_its_loss_aborts_the_run(rig_factory,
+                                                                             wait):
+    """TPDO2 (velocity, torque) comes every 10th SYNC: at the real rig's feedback_timeout
+    (0.05 s) that is fresh feedback, a profile runs; a drive whose TPDO2 alone stops (TPDO1 goes
+    on) is still caught."""
+    from superb_drivers.drive.configure import TPDO2_EVERY
+
+    rig = rig_factory(feedback_timeout=0.05)
+    m = rig.master
+    a0, c0 = rig.axis("actuator_2"), m.snapshot().cycles
+    assert m.wait_cycles(200)
+    a1, c1 = rig.axis("actuator_2"), m.snapshot().cycles
+    syncs = c1 - c0
+    assert a1.feedback_count - a0.feedback_count >= syncs - 5
+    tpdo2 = a1.velocity_count - a0.velocity_count
+    assert abs(tpdo2 - syncs / TPDO2_EVERY) <= 2, (tpdo2, syncs)
+    assert m.supervisor.stale(1) is None
+    run, _q1 = rig.moving(wait, 0.3, 1.0, progress=0.2)
+    with m.sdo.lock:  # drive 2's TPDO2 invalid (bit 31 of its COB-ID)
+        m.nodes[1].sdo[0x1801][1].raw = 0x80000000 | 0x282
+    assert run.done.wait(3.0)
+    assert not run.success and "no feedback (TPDO) from actuator_2" in run.message, run.message
+    assert rig.axis("actuator_2").feedback_count > a1.feedback_count  # TPDO1 went on
