@@ -12,7 +12,11 @@ deg (superb_kinematics.profiles.plan_single_actuator, 8 G peak tip acceleration)
 alternately without and with feedforward, until ``--cycles`` SYNC cycles have been measured.
 ``--load N`` starts N busy processes competing for the cores meanwhile.
 
-Figures: lost_sync_cycles; the setpoint period (intervals between SYNC frames sent) p50, p99,
+Figures: bus_load_fraction (the modelled load of the 1 kHz cycle on the 1 Mbit/s bus: every
+frame the master's bus sent and received, timed with exact bit stuffing and arbitration
+(drive.bus_timing), as the fraction of each SYNC cycle the bus was busy: p50, p99, max, mean
+over the measured cycles, and the same with every frame at its worst-case stuffing);
+lost_sync_cycles; the setpoint period (intervals between SYNC frames sent) p50, p99,
 p999, max; lateness (how late cycles ran past their due time); the max tracking error
 |setpoint - actual| with and without feedforward and their ratio; CPU (cores) of the cyclic
 process, of this process and of the simulated drives. The machine's floor: the same figures of
@@ -138,6 +142,20 @@ def cpu_seconds(procs: dict[str, psutil.Process]) -> dict[str, float]:
     return out
 
 
+def measured_bus_load(master: Any, period: float, since: float) -> dict[str, Any]:
+    """The modelled load of the master's bus per SYNC cycle over the measured cycles (every
+    frame its bus sent and received since ``since``, unix s; drive.bus_load), as a fraction of
+    the nominal cycle ``period``: p50, p99, max, mean, and the same with every frame at its
+    worst-case stuffing."""
+    from superb_drivers.drive.bus_load import meter_bus
+
+    if hasattr(master, "bus_load"):  # the cyclic process' master (remote.CyclicMaster)
+        load = master.bus_load(period, since)
+    else:  # in this process: its bus meters itself (virtual bus)
+        load = meter_bus(master.bus).cycle_load(period, since)
+    return load.as_dict()
+
+
 def run(ns: argparse.Namespace) -> dict[str, Any]:
     from superb_drivers.drive.limits import model_axis_limits, resample
     from superb_drivers.drive.master import MasterConfig
@@ -174,6 +192,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         floor = floor_periods(ns.priority, ns.cycles) if ns.floor else None
         lost0, cycles0 = master.lost_sync_cycles, master.snapshot().cycles
         cpu0, t0 = cpu_seconds(rig.processes), time.monotonic()
+        wall0 = time.time()
         moves_done = 0
         while master.snapshot().cycles - cycles0 < ns.cycles or moves_done < 4:
             ff = (moves_done // 2) % 2 == 1
@@ -194,6 +213,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         periods = master.sync_periods(last=cycles)
         lateness = master.sync_lateness(last=cycles)
         realtime = getattr(master, "realtime", "")
+        bus_load = measured_bus_load(master, cfg.sync_period, since=wall0)
     without, with_ff = max(errors[False]), max(errors[True])
     nominal = cfg.sync_period
     pct = {q: float(np.percentile(periods, q)) for q in (50, 99, 99.9)}
@@ -222,6 +242,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         "tracking_error_max_rad": {"without_feedforward": without, "with_feedforward": with_ff},
         "feedforward_reduction_factor": without / with_ff if with_ff > 0 else float("inf"),
         "cpu_cores": {name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1},
+        "bus_load_fraction": bus_load,
         **floor_figures,
     }
 

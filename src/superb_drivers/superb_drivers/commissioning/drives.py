@@ -7,8 +7,11 @@ supported (0x6502 bit 7); drive_node's PDO mapping accepted (written, read back,
 0x6072) written, read back and restored, and 0x6080 / 0x607F (max motor speed, max profile
 velocity) compared with the velocity limit when the EDS has them; heartbeat: 0x1017 set to
 drive_node's period for a window and the heartbeats seen on the bus timed, then restored.
+Then, for the bus: drive_node's cycle (SYNC, RPDO1, the drives' TPDOs, heartbeats) run for a
+moment with the drives that passed, OPERATIONAL but disabled, and the bus load it makes
+measured (:mod:`.bus_load`).
 
-The check leaves the drives as it found them (NMT state untouched, every written object put
+The check leaves the drives as it found them (NMT state put back, every written object put
 back) and refuses to write anything while another master is active on the bus (SYNC or
 setpoint frames seen). Writes are only made to a drive that reports CiA 402 and matches the
 EDS.
@@ -33,6 +36,7 @@ import can
 import canopen
 
 from superb_drivers.commissioning import pdo
+from superb_drivers.commissioning.bus_load import check_bus_load
 from superb_drivers.commissioning.report import Check
 from superb_drivers.commissioning.settings import DriveSettings, config_dir
 from superb_drivers.drive.limits import AxisLimits, model_axis_limits
@@ -147,6 +151,7 @@ class DriveCommissioner:
         self.eds = settings.eds_path or str(config_dir() / "etel_cia402.eds")
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.1  # quick shutdown
+        self._ready: list[canopen.RemoteNode] = []  # drives that passed what writes require
 
     def check(self) -> list[Check]:
         checks: list[Check] = []
@@ -165,6 +170,9 @@ class DriveCommissioner:
                                   strict=True):
                 checks.extend(self._check_drive(nid, joint, limits.get(joint),
                                                 writes=free.passed))
+            if free.passed:
+                checks.append(check_bus_load(self.network, self.bus, self._ready,
+                                             self.settings))
         finally:  # the notifier only: the bus is the caller's
             if self.network.notifier is not None:
                 self.network.notifier.stop(self.network.NOTIFIER_SHUTDOWN_TIMEOUT)
@@ -233,6 +241,8 @@ class DriveCommissioner:
         out.append(self._pdo_mapping(node, dev))
         out.extend(self._limits(node, dev, limits))
         out.append(self._heartbeat(node, dev))
+        if out[-1].passed and all(check.passed for check in out if check.name == "pdo_mapping"):
+            self._ready.append(node)  # (the bus load check runs drive_node's cycle on it)
         return out
 
     def _device_type(self, node: canopen.RemoteNode, dev: str) -> Check:

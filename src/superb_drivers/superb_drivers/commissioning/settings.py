@@ -46,8 +46,15 @@ class DriveSettings:
     drive_heartbeat_timeout: float = 0.2
     rpdo_deadline: float = 0.05
     sdo_timeout: float = 0.5
+    sync_rate: float = 1000.0  # Hz
+    master_heartbeat_period: float = 0.02
+    master_node_id: int = 127
     # the check's own: how long heartbeats are watched per drive (s)
     heartbeat_window: float = 0.5
+    # the check's own: how long drive_node's cycle is run for the bus load (s), the most of
+    # the bus its mean may use
+    bus_load_window: float = 0.5
+    bus_load_limit: float = 0.5
 
     def __post_init__(self) -> None:
         if len(self.node_ids) != len(self.joint_names) or not self.node_ids:
@@ -57,6 +64,10 @@ class DriveSettings:
                 raise SettingsError(f"node id {nid} outside 1..127")
         if self.heartbeat_window <= 0 or self.drive_heartbeat_period <= 0:
             raise SettingsError("heartbeat_window and drive_heartbeat_period must be > 0")
+        if (self.sync_rate <= 0 or self.master_heartbeat_period <= 0
+                or self.bus_load_window <= 0 or self.bitrate <= 0):
+            raise SettingsError("sync_rate, master_heartbeat_period, bus_load_window and "
+                                "bitrate must be > 0")
 
 
 @dataclass(frozen=True)

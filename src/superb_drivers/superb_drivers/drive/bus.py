@@ -31,6 +31,9 @@ from typing import Any
 import can
 from can.interfaces.virtual import VirtualBus
 
+from superb_drivers.drive.bus_load import BusLoadMeter
+from superb_drivers.drive.bus_timing import DEFAULT_BITRATE
+
 LOG = logging.getLogger(__name__)
 
 FRAME = struct.Struct("<IBB2x64s")  # id, flags, length, data -> 72 bytes
@@ -254,12 +257,23 @@ class CheapCopyVirtualBus(VirtualBus):
     A frame sent with a timestamp (> 0) keeps it as its simulated transmit time: the drive
     master's catch-up mode (``MasterConfig.sync_catch_up``) stamps each SYNC with the time it was
     due. Every other frame (timestamp 0) is stamped with the time it is sent.
+
+    :attr:`load_meter` sees every frame this bus sends and receives (the whole bus for the
+    drive master's end: the others' frames all reach it), at ``bitrate`` bit/s.
     """
 
-    def __init__(self, *args: Any, rx_depth: int | None = None, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, rx_depth: int | None = None,
+                 bitrate: float = DEFAULT_BITRATE, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.load_meter = BusLoadMeter(bitrate)
         if rx_depth is not None:
             _RX_DEPTH[id(self.queue)] = int(rx_depth)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        msg, filtered = super()._recv_internal(timeout)
+        if msg is not None:
+            self.load_meter.on_message_received(msg)
+        return msg, filtered
 
     @property
     def rx_overruns(self) -> int:
@@ -287,12 +301,14 @@ class CheapCopyVirtualBus(VirtualBus):
                 bus_queue.put(msg_copy, block=True, timeout=timeout)
             except queue.Full:
                 all_sent = False
+        self.load_meter.count_sent(msg)
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")
 
 
-def _virtual_bus(channel: str, rx_depth: int | None) -> can.BusABC:
-    bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth)
+def _virtual_bus(channel: str, rx_depth: int | None, bitrate: float) -> can.BusABC:
+    bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth,
+                              bitrate=bitrate)
     missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",
                            "receive_own_messages") if not hasattr(bus, a)]
     if missing:  # another python-can release: keep its own send
@@ -301,17 +317,19 @@ def _virtual_bus(channel: str, rx_depth: int | None) -> can.BusABC:
     return bus
 
 
-def _peer_bus(channel: str, connect_timeout: float) -> can.BusABC:
+def _peer_bus(channel: str, connect_timeout: float, bitrate: float) -> can.BusABC:
     from superb_drivers.drive.peer_bus import PeerSocketBus
 
-    return PeerSocketBus(channel, connect_timeout=connect_timeout)
+    return PeerSocketBus(channel, connect_timeout=connect_timeout, bitrate=bitrate)
 
 
-#: interfaces of our own, beside python-can's (name -> factory(channel, rx_depth, timeout))
+#: interfaces of our own, beside python-can's
+#: (name -> factory(channel, rx_depth, timeout, bitrate))
 LOCAL_INTERFACES: dict[str, Any] = {
-    "unix": lambda channel, _depth, timeout: UnixSocketBus(channel, connect_timeout=timeout),
-    "unix-p2p": lambda channel, _depth, timeout: _peer_bus(channel, timeout),
-    "virtual": lambda channel, depth, _timeout: _virtual_bus(channel, depth),
+    "unix": lambda channel, _depth, timeout, _rate: UnixSocketBus(channel,
+                                                                  connect_timeout=timeout),
+    "unix-p2p": lambda channel, _depth, timeout, rate: _peer_bus(channel, timeout, rate),
+    "virtual": lambda channel, depth, _timeout, rate: _virtual_bus(channel, depth, rate),
 }
 
 
@@ -321,8 +339,10 @@ def make_bus(interface: str, channel: str, bitrate: int = 1_000_000,
     ``unix`` connects to a :class:`BusBridge` at ``channel``, ``unix-p2p`` is the master's end
     of a point-to-point link (:mod:`.peer_bus`), both waiting up to ``connect_timeout`` s for
     the other side; ``virtual`` is python-can's in-process bus with ``rx_depth`` bounding its
-    receive FIFO (see :class:`CheapCopyVirtualBus`)."""
+    receive FIFO (see :class:`CheapCopyVirtualBus`). The buses of ``unix-p2p`` and ``virtual``
+    count their frames at ``bitrate`` (``load_meter``, :mod:`.bus_load`); for the others
+    :func:`.bus_load.meter_bus` installs one."""
     local = LOCAL_INTERFACES.get(interface)
     if local is not None:
-        return local(channel, rx_depth, connect_timeout)
+        return local(channel, rx_depth, connect_timeout, bitrate)
     return can.Bus(interface=interface, channel=channel, bitrate=bitrate)

@@ -35,6 +35,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from superb_drivers.drive.bus import make_bus
+from superb_drivers.drive.bus_load import BusLoadMeter, meter_bus
 from superb_drivers.drive.cyclic_messages import (
     STATS_EVERY_S,
     STATS_TAIL,
@@ -54,7 +55,8 @@ LOG = logging.getLogger("superb_drivers.cyclic_process")
 ORPHAN_STOP_TIMEOUT_S = 3.0  # for the controlled stop of a profile when drive_node is gone
 MAX_FEEDBACK_PER_REPORT = 512  # SYNCs (the master's history)
 #: requests answered in the receiving thread (quick, no bus traffic); the others get a thread
-QUICK = frozenset({"set_config", "stats", "stream", "cancel_profile", "snapshot"})
+QUICK = frozenset({"set_config", "stats", "stream", "cancel_profile", "snapshot",
+                   "bus_frames"})
 
 
 class CyclicServer:
@@ -65,6 +67,7 @@ class CyclicServer:
         self.start = start
         self.realtime = realtime
         self.master: DriveMaster | None = None
+        self.meter: BusLoadMeter | None = None  # every frame of the master's bus
         self._send_lock = threading.Lock()
         self._runs: dict[int, ProfileRun] = {}
         self._run_ids = itertools.count(1)
@@ -123,6 +126,7 @@ class CyclicServer:
                 spec = self.start.bus
                 bus = make_bus(spec.interface, spec.channel, spec.bitrate, rx_depth=spec.rx_depth,
                                connect_timeout=spec.connect_timeout)
+                self.meter = meter_bus(bus, spec.bitrate)
                 self.master = DriveMaster(self.start.config, bus, on_event=self._on_event)
             self.master.configure()
             return None
@@ -154,6 +158,9 @@ class CyclicServer:
             return None
         if method == "snapshot":
             return master.snapshot()
+        if method == "bus_frames":  # (the load is computed by the caller: not in this process)
+            meter = self.meter
+            return (meter.bitrate, meter.frames(*args)) if meter is not None else (0.0, [])
         if method in ("activate", "deactivate", "close"):
             getattr(master, method)()
             return None

@@ -42,6 +42,8 @@ from typing import Any
 import can
 
 from superb_drivers.drive.bus import FRAME, pack_frame, unpack_frame
+from superb_drivers.drive.bus_load import BusLoadMeter
+from superb_drivers.drive.bus_timing import DEFAULT_BITRATE
 
 #: a frame on the link: the sender's transmit time (unix s; 0: none) and the bridge's record
 STAMP = struct.Struct("<d")
@@ -79,8 +81,11 @@ class PeerSocketBus(can.BusABC):
     """One end of a point-to-point CAN link over a UNIX socket (see module docstring)."""
 
     def __init__(self, channel: str, listen: bool = False, connect_timeout: float = 5.0,
-                 **kwargs: Any) -> None:
+                 bitrate: float = DEFAULT_BITRATE, **kwargs: Any) -> None:
+        """``bitrate`` (bit/s): of the CAN bus this link stands for, for :attr:`load_meter`."""
         self.channel_info = f"point-to-point {'listening on' if listen else 'to'} {channel}"
+        #: every frame sent or received through this end: on a link of two ends, the whole bus
+        self.load_meter = BusLoadMeter(bitrate)
         self.path = channel
         self._listen = listen
         self._lock = threading.Lock()  # guards _peer (send from any thread, recv from one)
@@ -130,13 +135,15 @@ class PeerSocketBus(can.BusABC):
             peer.send(STAMP.pack(msg.timestamp if msg.timestamp > 0 else 0.0)
                       + pack_frame(msg), socket.MSG_DONTWAIT)
         except BlockingIOError:
-            self.overruns += 1
+            self.overruns += 1  # (on the wire all the same: lost in the receiver's FIFO)
+            self.load_meter.count_sent(msg)
             return
         except OSError as exc:
             self._drop(peer)
             if self._listen:
                 return
             raise can.CanOperationError(f"CAN peer on {self.path} gone ({exc})") from exc
+        self.load_meter.count_sent(msg)
 
     def _drop(self, peer: socket.socket) -> None:
         with self._lock:
@@ -183,6 +190,7 @@ class PeerSocketBus(can.BusABC):
             stamp = sent or _stamp(ancillary)
             if stamp is not None:
                 msg.timestamp = stamp
+            self.load_meter.on_message_received(msg)
             return msg, False
 
     def shutdown(self) -> None:

@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from superb_drivers.drive.bus_load import Frame, load_of
+from superb_drivers.drive.bus_timing import DEFAULT_BITRATE, CycleLoad
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.cyclic_messages import (
     STATS_TAIL,
@@ -337,6 +339,18 @@ class CyclicMaster:
 
     def sync_lateness(self, last: int | None = None) -> np.ndarray:
         return self._tail(1, last)
+
+    def bus_frames(self, since: float = 0.0) -> tuple[float, list[Frame]]:
+        """The bit rate (bit/s) and the frames the cyclic process' bus meter kept, at or after
+        ``since`` (unix s): every frame its bus sent and received (:mod:`.bus_load`)."""
+        bitrate, frames = self._call("bus_frames", since, timeout=CLOSE_TIMEOUT_S)
+        return float(bitrate), list(frames)
+
+    def bus_load(self, period: float | None = None, since: float = 0.0) -> CycleLoad:
+        """The modelled bus load per SYNC cycle of those frames (computed here, not in the
+        cyclic process); ``period``: the nominal cycle (s) to divide by, None: each cycle's."""
+        bitrate, frames = self.bus_frames(since)
+        return load_of(frames, bitrate or DEFAULT_BITRATE, period)
 
     @property
     def lost_sync_cycles(self) -> int:

@@ -18,7 +18,7 @@ from superb_drivers.commissioning.settings import (
 )
 
 DRIVE_NAMES = {"bus_free", "identity", "device_type", "eds_match", "csp_supported",
-               "pdo_mapping", "position_limits", "max_torque", "heartbeat"}
+               "pdo_mapping", "position_limits", "max_torque", "heartbeat", "bus_load"}
 DAQ_NAMES = {"calibration_file", "calibration_plausible", "daq_link", "sample_rate",
              "counter_continuity", "frames_valid", "daq_status", "noise_floor",
              "saturation_headroom"}

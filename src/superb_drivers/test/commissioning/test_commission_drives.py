@@ -168,3 +168,30 @@ def test_speed_limit_objects_are_checked_when_the_eds_has_them(tmp_path) -> None
     assert not check.passed
     assert check.value == f"1e+06 inc/s = {1e6 / COUNTS_PER_RAD:.2f} rad/s"
     assert "velocity_limit" in check.detail
+
+
+def test_bus_load_of_drive_nodes_cycle_is_measured_on_the_bus(sim_drives, drive_settings
+                                                              ) -> None:
+    """The bus load check runs drive_node's cycle (SYNC, RPDO1 per drive, the drives' TPDOs,
+    heartbeats) and reports its load; the drives are left as found (the test above), and a
+    lower budget or a slower cycle shows in the result."""
+    import re
+    from dataclasses import replace
+
+    def mean_of(check: Check) -> float:
+        found = re.match(r"mean ([0-9.]+)%", check.value)
+        assert found, check.value
+        return float(found.group(1)) / 100
+
+    checks = run(drive_settings)
+    load = checks[-1]
+    assert (load.name, load.device) == ("bus_load", "drive bus")
+    assert load.passed, load
+    assert "worst-case stuffing mean" in load.value and "restored" in load.detail
+    # SYNC and the two RPDO1 alone are a quarter of the bus: the drives' TPDOs were counted
+    assert 0.40 < mean_of(load) <= 0.5
+    assert all(d.node.nmt.state == "PRE-OPERATIONAL" for d in sim_drives.drives.drives)
+    tight = run(replace(drive_settings, bus_load_limit=0.3))[-1]
+    assert not tight.passed and "more than 30% of the bus" in tight.detail
+    slow = run(replace(drive_settings, sync_rate=500.0))[-1]
+    assert slow.passed and abs(mean_of(slow) - mean_of(load) / 2) < 0.03, (slow, load)

@@ -93,6 +93,12 @@ def test_a_profile_runs_in_the_cyclic_process_and_its_results_come_back(drives):
         assert older is not None and older.sync == newest.sync - 3
         assert master.sync_periods(last=100).size == 100
         assert master.snapshot().axes[0].locked
+        # the cyclic process' bus meter saw the master's own frames and the drives'
+        bitrate, frames = master.bus_frames(since=time.time() - 0.5)
+        ids = {cob for _t, cob, _d in frames}
+        assert bitrate == 1e6 and {0x080, 0x202, 0x181, 0x182, 0x281, 0x77F} <= ids, ids
+        load = master.bus_load(master.config.sync_period, since=time.time() - 0.5)
+        assert load.exact.cycles > 100 and 0.2 < load.exact.mean < 0.5, load
     finally:
         master.close()
     assert master.process.returncode == 0
