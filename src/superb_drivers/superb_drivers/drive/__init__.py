@@ -15,6 +15,8 @@ modules, by concern:
 - :mod:`.limits`: actuator limits and the trajectory check done before any motion;
 - :mod:`.frames`: counting malformed and unexpected frames;
 - :mod:`.bus`: creating the python-can bus (incl. the loopback socket bridge for simulation);
+- :mod:`.bus_timing`: classic CAN frame lengths (bit stuffing), arbitration, load per SYNC
+  cycle (pure Python and numpy); :mod:`.bus_load`: the meter of a bus' frames;
 - :mod:`.eds`: where the drives' EDS is installed.
 
 The names are loaded on first use (PEP 562 ``__getattr__``): importing a light module of this
@@ -28,6 +30,8 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from superb_drivers.drive.bus import MASTER_RX_DEPTH, BusBridge, UnixSocketBus, make_bus
+    from superb_drivers.drive.bus_load import BusLoadMeter, meter_bus
+    from superb_drivers.drive.bus_timing import CycleLoad, cycle_load, frame_bits
     from superb_drivers.drive.config import MasterConfig
     from superb_drivers.drive.eds import default_eds_path
     from superb_drivers.drive.history import HIST
@@ -62,6 +66,11 @@ _HOME = {
     "BusBridge": "bus",
     "UnixSocketBus": "bus",
     "MASTER_RX_DEPTH": "bus",
+    "BusLoadMeter": "bus_load",
+    "meter_bus": "bus_load",
+    "CycleLoad": "bus_timing",
+    "cycle_load": "bus_timing",
+    "frame_bits": "bus_timing",
     "default_eds_path": "eds",
 }
 
@@ -71,6 +80,8 @@ __all__ = [
     "AxisLimits",
     "AxisStatus",
     "BusBridge",
+    "BusLoadMeter",
+    "CycleLoad",
     "DriveError",
     "DriveMaster",
     "FeedbackSample",
@@ -81,8 +92,11 @@ __all__ = [
     "TrajectoryRejected",
     "UnixSocketBus",
     "check_trajectory",
+    "cycle_load",
     "default_eds_path",
+    "frame_bits",
     "make_bus",
+    "meter_bus",
     "model_axis_limits",
     "resample",
 ]
