@@ -14,8 +14,9 @@ alternately without and with feedforward, until ``--cycles`` SYNC cycles have be
 
 Figures: bus_load_fraction (the modelled load of the 1 kHz cycle on the 1 Mbit/s bus: every
 frame the master's bus sent and received, timed with exact bit stuffing and arbitration
-(drive.bus_timing), as the fraction of each SYNC cycle the bus was busy: p50, p99, max, mean
-over the measured cycles, and the same with every frame at its worst-case stuffing);
+(drive.bus_timing), as the fraction of each SYNC cycle the bus was busy: p50, p99, max over
+the measured cycles, the mean load at the nominal 1 ms, and the same with every frame at its
+worst-case stuffing);
 lost_sync_cycles; the setpoint period (intervals between SYNC frames sent) p50, p99,
 p999, max; lateness (how late cycles ran past their due time); the max tracking error
 |setpoint - actual| with and without feedforward and their ratio; CPU (cores) of the cyclic
@@ -143,10 +144,10 @@ def cpu_seconds(procs: dict[str, psutil.Process]) -> dict[str, float]:
 
 
 def measured_bus_load(master: Any, period: float, since: float) -> dict[str, Any]:
-    """The modelled load of the master's bus per SYNC cycle over the measured cycles (every
-    frame its bus sent and received since ``since``, unix s; drive.bus_load), as a fraction of
-    the nominal cycle ``period``: p50, p99, max, mean, and the same with every frame at its
-    worst-case stuffing."""
+    """The modelled load of the master's bus over the measured cycles (every frame its bus sent
+    and received since ``since``, unix s; drive.bus_load): the busy fraction of each SYNC cycle
+    (p50, p99, max), the mean load at the nominal ``period`` (the bits of all cycles over
+    cycles x period), and the same with every frame at its worst-case stuffing."""
     from superb_drivers.drive.bus_load import meter_bus
 
     if hasattr(master, "bus_load"):  # the cyclic process' master (remote.CyclicMaster)

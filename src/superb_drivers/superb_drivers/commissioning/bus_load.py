@@ -7,11 +7,14 @@ OPERATIONAL (NMT start), and for ``bus_load_window`` s the check sends, at ``syn
 RPDO1 per drive (its own position as the target, no torque offset: the drives stay disabled,
 so nothing moves) and then the SYNC, which the drives answer with their TPDOs. Every frame the
 check's bus sends and receives is timed (:mod:`superb_drivers.drive.bus_load`: exact bit
-stuffing, arbitration) and the busy fraction of each SYNC cycle reported (p50, p99, max, mean,
-and the mean with every frame at its worst-case stuffing). drive_node's own heartbeat is not
-sent (a drive that consumes it would take its end for a lost master): its frames are added to
-the mean by computation. Then each drive goes back to the NMT state its heartbeats showed
-before (pre-operational when none did), and the mapping and heartbeat period are restored.
+stuffing, arbitration) and the busy fraction of each SYNC cycle reported (p50, p99, max), the
+mean load at the nominal SYNC period (this host's SYNC loop is less punctual than drive_node's
+cyclic process: a late cycle does not lower it), and that mean with every frame at its
+worst-case stuffing.
+drive_node's own heartbeat is not sent (a drive that consumes it would take its end for a lost
+master): its frames are added to the mean by computation. Then each drive goes back to the NMT
+state its heartbeats showed before (pre-operational when none did), and the mapping and
+heartbeat period are restored.
 
 The check passes when the mean, master heartbeat included, is at most ``bus_load_limit`` of
 the bus (0.5: the budget of docs/drives.md, "The bus: frames, rates and load").

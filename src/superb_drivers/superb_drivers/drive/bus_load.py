@@ -73,8 +73,8 @@ class BusLoadMeter(can.Listener):
 
     def cycle_load(self, period: float | None = None, since: float = 0.0) -> CycleLoad:
         """The modelled load of every complete SYNC cycle among the frames kept (at or after
-        ``since``); ``period``: the nominal cycle (s) to divide by, None: each cycle's own.
-        Costs about 20 us a frame: not for the cyclic threads."""
+        ``since``); ``period``: the nominal cycle (s) the mean is taken over, None: the cycles'
+        own lengths. Costs about 20 us a frame: not for the cyclic threads."""
         return load_of(self.frames(since), self.bitrate, period)
 
     def stop(self) -> None:  # can.Listener API

@@ -15,8 +15,8 @@ identifier, 0-8 data bytes), the frames of a CANopen bus.
   a frame at once, and of the frames waiting when the bus becomes free the lowest identifier
   wins.
 - :func:`cycle_load`: which fraction of each SYNC cycle (from the start of one SYNC frame,
-  COB-ID 0x80, to the start of the next) the bus was busy, as percentiles, with the exact and
-  the worst-case frame lengths.
+  COB-ID 0x80, to the start of the next) the bus was busy, as percentiles, and the time
+  average, with the exact and the worst-case frame lengths.
 """
 
 from __future__ import annotations
@@ -140,8 +140,11 @@ def arbitrate(offered: Sequence[float], ids: Sequence[int], durations: Sequence[
 
 @dataclass(frozen=True)
 class LoadFigures:
-    """The busy fraction of the SYNC cycles (0..1 each; above 1: the cycle's frames did not fit
-    in it): percentiles over the cycles, their mean, and how many cycles."""
+    """The busy fraction of the SYNC cycles: ``p50``, ``p99`` and ``max`` over the cycles, each
+    cycle's busy time over its own length (SYNC to SYNC: 0..1); ``mean`` the load as a time
+    average, all the busy time over the cycles' total length, or over cycles x the nominal
+    period when one was given (the bits of a cycle at the nominal rate, whatever the jitter
+    of the SYNCs); and how many cycles."""
 
     p50: float
     p99: float
@@ -157,8 +160,8 @@ class LoadFigures:
 @dataclass(frozen=True)
 class CycleLoad:
     """:func:`cycle_load`'s result: with the exact frame lengths and with the worst-case
-    stuffing of every frame; ``bitrate`` bit/s, ``period`` the cycle length used (s; None: each
-    cycle's own, SYNC to SYNC)."""
+    stuffing of every frame; ``bitrate`` bit/s, ``period`` the nominal cycle the means are
+    taken over (s; None: the cycles' own lengths)."""
 
     exact: LoadFigures
     worst_case: LoadFigures
@@ -185,12 +188,13 @@ def _figures(start: np.ndarray, end: np.ndarray, bounds: np.ndarray, period: flo
     start, end = start[order], end[order]
     cum = np.concatenate(([0.0], np.cumsum(end - start)))
     busy = np.diff(_busy_before(bounds, start, end, cum))
-    length = np.diff(bounds) if period is None else np.full(len(busy), period)
-    frac = busy / length
-    if len(frac) == 0:
+    length = np.diff(bounds)
+    if len(busy) == 0:
         return LoadFigures(float("nan"), float("nan"), float("nan"), float("nan"), 0)
+    frac = busy / length
+    total = length.sum() if period is None else len(busy) * period
     return LoadFigures(float(np.percentile(frac, 50)), float(np.percentile(frac, 99)),
-                       float(frac.max()), float(frac.mean()), len(frac))
+                       float(frac.max()), float(busy.sum() / total), len(frac))
 
 
 def cycle_load(frames: Sequence[tuple[float, int, bytes]], bitrate: float = DEFAULT_BITRATE,
@@ -199,9 +203,10 @@ def cycle_load(frames: Sequence[tuple[float, int, bytes]], bitrate: float = DEFA
     11-bit identifier, data) each, any order, every frame seen on the bus). The frames go
     through :func:`arbitrate` twice, with their exact lengths and with the worst-case ones; a
     cycle runs from the start of one SYNC frame (``sync_id``) to the start of the next, and its
-    busy time is the time inside it the bus carried frames. ``period`` (s): divide by it (the
-    nominal cycle) instead of each cycle's own length. No two SYNCs: no cycles (NaN figures).
-    ValueError for a frame that is not a classic 11-bit data frame."""
+    busy time is the time inside it the bus carried frames, divided by its length; the mean
+    is the time average, with ``period`` (s) over that nominal cycle (:class:`LoadFigures`).
+    No two SYNCs: no cycles (NaN figures). ValueError for a frame that is not a classic 11-bit
+    data frame."""
     offered = [f[0] for f in frames]
     ids = [f[1] for f in frames]
     exact = [frame_time(frame_bits(f[1], f[2]), bitrate) for f in frames]

@@ -348,7 +348,8 @@ class CyclicMaster:
 
     def bus_load(self, period: float | None = None, since: float = 0.0) -> CycleLoad:
         """The modelled bus load per SYNC cycle of those frames (computed here, not in the
-        cyclic process); ``period``: the nominal cycle (s) to divide by, None: each cycle's."""
+        cyclic process); ``period``: the nominal cycle (s) the mean is taken over (None: the
+        cycles' own lengths); see :class:`.bus_timing.LoadFigures`."""
         bitrate, frames = self.bus_frames(since)
         return load_of(frames, bitrate or DEFAULT_BITRATE, period)
 

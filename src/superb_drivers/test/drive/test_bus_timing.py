@@ -146,9 +146,16 @@ def test_a_frame_on_the_bus_delays_the_sync_that_starts_the_next_cycle():
     second = sync / (1e-3 - late)
     assert load.exact.cycles == 2
     assert load.exact.max == pytest.approx(max(first, second))
-    assert load.exact.mean == pytest.approx((first + second) / 2)
+    assert load.exact.p50 == pytest.approx((first + second) / 2)  # (of two cycles)
+    # the mean is the time average: all the busy time over the two cycles' length
+    assert load.exact.mean == pytest.approx((2 * sync + eight) / 2e-3)
     nominal = bt.cycle_load(frames, period=1e-3)
+    assert nominal.exact.max == load.exact.max  # per cycle: always over its own length
     assert nominal.exact.mean == pytest.approx((2 * sync + eight) / 2e-3)
+    # a SYNC schedule stretched by a slow host: the time average drops, the nominal one not
+    slow = [(t * 1.5, cob, data) for t, cob, data in frames]
+    assert bt.cycle_load(slow).exact.mean < 0.8 * load.exact.mean
+    assert bt.cycle_load(slow, period=1e-3).exact.mean == pytest.approx(nominal.exact.mean)
 
 
 def test_no_complete_cycle():
