@@ -31,7 +31,12 @@ from superb_experiments.analysis.settling import (
     tip_settling,
 )
 from superb_experiments.analysis.streams import BinnedSeries, JointStream, LoadCellStream
-from superb_experiments.analysis.window import analysis_window, motion_time, motion_window
+from superb_experiments.analysis.window import (
+    analysis_window,
+    motion_time,
+    motion_window,
+    velocities_held,
+)
 
 CHUNK = 16384  # joint states per model evaluation (bounds the temporaries of long runs)
 
@@ -211,6 +216,11 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
         qdj = np.gradient(qj, tj, axis=0)
         notes.append("joint_states carry no velocity: differentiated positions")
     k = dof - 1 if dof in (1, 2) else int(np.argmax(np.ptp(qj, axis=0)))
+    order = np.argsort(tj, kind="stable")
+    if velocities_held(qj[order], qdj[order], k):
+        qdj = np.gradient(qj, tj, axis=0)
+        notes.append("joint_states velocities are held between the drives' updates (TPDO2 "
+                     "every 10th SYNC): differentiated positions")
     if dof not in (1, 2):
         notes.append(f"dof not in the metadata: moving actuator taken as {k + 1}")
         dof = k + 1

@@ -35,6 +35,30 @@ def motion_window(t: np.ndarray, qd: np.ndarray, k: int,
     return float(np.min(tm)), float(np.max(tm))
 
 
+def velocities_held(q: np.ndarray, qd: np.ndarray, k: int, moving_fraction: float = 0.05,
+                    share: float = 0.3) -> bool:
+    """Whether the joint states' velocities of actuator k are held between updates while its
+    position is new in every sample: the drives send the velocity (TPDO2) only every 10th SYNC,
+    the position (TPDO1) every SYNC (docs/drives.md, "PDO mapping"), so at 250 Hz two or three
+    joint states in a row carry one velocity. True when, where k moves (|qd_k| above
+    ``moving_fraction`` of its peak), more than ``share`` of the consecutive samples repeat
+    the velocity exactly and not the position. Such velocities lag the motion by up to 10-20
+    ms: differentiating them, or timing the motion by dq / qd, is wrong (the caller
+    differentiates the positions instead)."""
+    if q.shape[0] < 3:
+        return False
+    v = qd[:, k]
+    peak = float(np.nanmax(np.abs(v))) if v.size else 0.0
+    if not peak > 0:
+        return False
+    fast = np.abs(v) > moving_fraction * peak
+    pairs = fast[1:] & fast[:-1]
+    if pairs.sum() < 3:
+        return False
+    repeated = (v[1:] == v[:-1]) & (q[1:, k] != q[:-1, k])
+    return bool(repeated[pairs].mean() > share)
+
+
 def analysis_window(motion: tuple[float, float] | None, recording: tuple[float, float],
                     opts: AnalysisOptions) -> tuple[tuple[float, float], list[str]]:
     """The analysis window (lo <= hi, inside the load-cell recording) and notes.

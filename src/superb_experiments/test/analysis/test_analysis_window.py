@@ -113,3 +113,43 @@ def test_motion_time_keeps_good_stamps() -> None:
     assert not jt.retimed and jt.disagreement < 0.02
     with pytest.raises(ValueError, match="joint time mode"):
         motion_time(t, q, qd, 0, "clock")
+
+
+def test_velocities_held_between_drive_updates_are_recognised() -> None:
+    """joint_states at 250 Hz of a 1 kHz SYNC: positions of every SYNC, velocities updated at
+    every 10th (TPDO2) and held, so 2-3 joint states in a row repeat one velocity; with a fresh
+    velocity in every joint state (the earlier mapping) or at rest, nothing is held."""
+    from superb_experiments.analysis.window import velocities_held
+
+    sync = np.arange(0, 400) * 1e-3
+    q = np.stack([np.zeros_like(sync), 0.2 * (1 - np.cos(np.pi * sync / 0.4))], axis=1)
+    qd = np.stack([np.zeros_like(sync), 0.2 * np.pi / 0.4 * np.sin(np.pi * sync / 0.4)], axis=1)
+    every4 = slice(0, None, 4)
+    held = qd[(np.arange(sync.size) // 10) * 10]
+    assert velocities_held(q[every4], held[every4], 1)
+    assert not velocities_held(q[every4], qd[every4], 1)
+    assert not velocities_held(q[every4] * 0, held[every4] * 0, 1)  # at rest
+    # an axis that does not move (actuator 1) says nothing either
+    assert not velocities_held(q[every4], held[every4], 0)
+
+
+def test_positions_are_differentiated_when_velocities_are_held() -> None:
+    """The figures of a run use the positions' derivative when the velocities are held: the
+    held velocity itself, differentiated, misses the peak acceleration (on the 8 G S-curve of
+    drive_tracking.py by 43 % at 1 kHz, 92 % at sim_rig's 500 Hz), the positions' does not."""
+    from superb_experiments.analysis.figures import _acceleration, _uniform
+    from superb_experiments.analysis.window import velocities_held
+
+    sync = np.arange(0, 400) * 1e-3
+    q = np.stack([np.zeros_like(sync), 0.2 * (1 - np.cos(np.pi * sync / 0.2))], axis=1)
+    held = np.stack([np.zeros_like(sync),
+                     0.2 * np.pi / 0.2 * np.sin(np.pi * sync / 0.2)], axis=1)
+    held = held[(np.arange(sync.size) // 10) * 10]
+    t, qj, qdj = sync[::4], q[::4], held[::4]
+    assert velocities_held(qj, qdj, 1)
+    true_peak = 0.2 * (np.pi / 0.2) ** 2
+    for qd, good in ((qdj, False), (np.gradient(qj, t, axis=0), True)):
+        jt = motion_time(t, qj, qd, 1, "auto")
+        dt, _grid, (_q, v) = _uniform(jt.t, qj[jt.keep], qd[jt.keep])
+        peak = np.abs(_acceleration(v, dt, OPTS.accel_window_s)[:, 1]).max()
+        assert (abs(peak / true_peak - 1) < 0.05) == good, (peak, true_peak, jt.retimed)
