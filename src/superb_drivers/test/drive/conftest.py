@@ -3,7 +3,7 @@
 The test files follow the master's parts: start-up configuration (test_configure.py), profile
 runs (test_profile.py), locks (test_locks.py), supervision (test_supervision.py), the SYNC
 cycle (test_cycle.py), feedback samples (test_feedback.py), the SYNC history (test_history.py,
-no bus).
+no bus), the bus' frame timing and load (test_bus_timing.py, no bus; test_bus_load.py).
 """
 
 from __future__ import annotations
