@@ -216,17 +216,19 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
         qdj = np.gradient(qj, tj, axis=0)
         notes.append("joint_states carry no velocity: differentiated positions")
     k = dof - 1 if dof in (1, 2) else int(np.argmax(np.ptp(qj, axis=0)))
-    order = np.argsort(tj, kind="stable")
-    if velocities_held(qj[order], qdj[order], k):
-        qdj = np.gradient(qj, tj, axis=0)
-        notes.append("joint_states velocities are held between the drives' updates (TPDO2 "
-                     "every 10th SYNC): differentiated positions")
     if dof not in (1, 2):
         notes.append(f"dof not in the metadata: moving actuator taken as {k + 1}")
         dof = k + 1
     build = meta.get("build")
     kind = str(meta.get("kind") or ("sweep" if _meta_value(meta, "mode") == "chirp"
                                       else "profile"))
+    order = np.argsort(tj, kind="stable")
+    # (a sweep's chirp of a few encoder counts up to 150 Hz: positions at 250 Hz alias, the
+    # recorded velocities give its motion window; its figures come from the setpoints)
+    if kind != "sweep" and velocities_held(qj[order], qdj[order], k):
+        qdj = np.gradient(qj, tj, axis=0)
+        notes.append("joint_states velocities are held between the drives' updates (TPDO2 "
+                     "every 10th SYNC): differentiated positions")
     prof = meta.get("profile") if isinstance(meta.get("profile"), dict) else {}
     planned_g = _meta_value(meta, "peak_tip_accel_g")
     planned_g = float(planned_g) if planned_g not in (None, "") else None
