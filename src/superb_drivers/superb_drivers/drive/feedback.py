@@ -64,6 +64,7 @@ class FeedbackReceiver:
                 axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.velocity_count += 1
                 axis.velocity_time = time.monotonic()
+                axis.velocity_after = axis.feedback_count
                 # a drive sends TPDO2 right after its TPDO1 of the same SYNC (a lower COB-ID:
                 # first on the bus): that SYNC's sample gets the values sampled with it
                 n = history.sync_of(m.timestamp) or axis.feedback_sync

@@ -52,6 +52,7 @@ class AxisStatus:
     feedback_stamp: float = 0.0  # stamp of that SYNC, unix time (stamp of joint_states)
     velocity_count: int = 0  # TPDO2 frames received
     velocity_time: float = 0.0  # monotonic time of the last TPDO2
+    velocity_after: int = 0  # feedback_count when the last TPDO2 came
     heartbeat_time: float = 0.0
     nmt_state: int = -1  # NMT state of the last heartbeat (0x05 operational; -1: none yet)
     # why the drive can no longer be trusted whatever its CiA 402 state (a reboot lost its

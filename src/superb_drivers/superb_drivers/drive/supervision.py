@@ -34,6 +34,7 @@ import canopen
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.configure import TPDO2_EVERY
 from superb_drivers.drive.history import SyncHistory
 from superb_drivers.drive.sdo import SdoAccess
 from superb_drivers.drive.state import AxisStatus, DriveError, MasterState
@@ -47,6 +48,16 @@ LATE_CONFIRM_CYCLES = 3
 NMT_BOOT_UP, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0x00, 0x04, 0x05, 0x7F
 NMT_NAMES = {NMT_BOOT_UP: "boot-up", NMT_STOPPED: "STOPPED", NMT_OPERATIONAL: "OPERATIONAL",
              NMT_PRE_OPERATIONAL: "PRE-OPERATIONAL"}
+
+
+def last_feedback(axis: AxisStatus) -> float:
+    """Monotonic time since which axis' feedback is silent: its last TPDO1, or its last TPDO2
+    once that is overdue (more than TPDO2_EVERY + 1 TPDO1 since it: a TPDO2 comes with every
+    TPDO2_EVERY-th SYNC, so the late cycles run back to back after a stall, with their TPDO1s,
+    are not taken for a lost TPDO2)."""
+    if axis.feedback_count - axis.velocity_after > TPDO2_EVERY + 1:
+        return min(axis.feedback_time, axis.velocity_time)
+    return axis.feedback_time
 
 
 class Supervisor:
@@ -134,7 +145,7 @@ class Supervisor:
         if axis.feedback_count == 0 or axis.velocity_count == 0:
             return f"no feedback (TPDO) from {axis.joint_name} (node {axis.node_id}) yet"
         now = time.monotonic() if now is None else now
-        silent = now - min(axis.feedback_time, axis.velocity_time)
+        silent = now - last_feedback(axis)
         if silent > self.config.feedback_timeout + LATE_CONFIRM_TIME:
             return f"no feedback (TPDO) from {axis.joint_name} for {silent:.3f} s"
         return None
@@ -207,7 +218,7 @@ class Supervisor:
             # stall of this thread, late cycles run back to back before the frames they
             # produced have been read)
             since = self._since if self._since is not None else now
-            silent = now - max(since, min(axis.feedback_time, axis.velocity_time))
+            silent = now - max(since, last_feedback(axis))
             if self._still_late(self._fb_late_since, k, state.armed
                                 and silent > cfg.feedback_timeout, now, cycles):
                 self._fb_late_since[k] = None

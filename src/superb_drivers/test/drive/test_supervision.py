@@ -164,3 +164,21 @@ def test_tpdo2_every_tenth_sync_is_fresh_feedback_and_its_loss_aborts_the_run(ri
     assert run.done.wait(3.0)
     assert not run.success and "no feedback (TPDO) from actuator_2" in run.message, run.message
     assert rig.axis("actuator_2").feedback_count > a1.feedback_count  # TPDO1 went on
+
+
+def test_a_burst_of_late_cycles_is_not_a_lost_tpdo2():
+    """After a stall the late cycles run back to back: their TPDO1s come at once, the TPDO2
+    only with the 10th of them. Its silence counts only once more than 11 TPDO1s came without
+    it; a silent TPDO1 always counts."""
+    from superb_drivers.drive.state import AxisStatus
+    from superb_drivers.drive.supervision import last_feedback
+
+    axis = AxisStatus("actuator_1", 1, feedback_count=103, feedback_time=10.6,
+                      velocity_count=10, velocity_time=10.0, velocity_after=100)
+    assert last_feedback(axis) == 10.6  # 3 TPDO1s of the burst since the last TPDO2
+    axis.feedback_count = 111
+    assert last_feedback(axis) == 10.6  # the 11th: its TPDO2 may follow it
+    axis.feedback_count = 112
+    assert last_feedback(axis) == 10.0  # overdue: the TPDO2's silence counts
+    axis.velocity_time, axis.feedback_time = 10.7, 10.2
+    assert last_feedback(axis) == 10.2  # the older of the two
