@@ -11,7 +11,9 @@ ENABLE.
 Feedback is supervised from the start: while armed, every axis (locked ones too: their slip is
 watched) must send both TPDOs, and a silence counts from the master's start-up if no TPDO ever
 came. ENABLE waits for fresh TPDOs from every axis (:meth:`Supervisor.wait_fresh`), a profile
-starts only when none is stale (:meth:`Supervisor.stale`).
+starts only when none is stale (:meth:`Supervisor.stale`). TPDO2 comes only every
+``configure.TPDO2_EVERY``-th SYNC (10 ms at 1 kHz), so ``feedback_timeout`` must be longer than
+that (drive_node's parameter check).
 
 Heartbeats are decoded (CiA 301 NMT states): a boot-up (0x00) after start-up means the drive
 rebooted and lost its configuration (PDO mapping, limits, heartbeats); a "stopped" (0x04) or
@@ -31,6 +33,7 @@ import canopen
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.config import MasterConfig
+from superb_drivers.drive.configure import TPDO2_EVERY
 from superb_drivers.drive.history import SyncHistory
 from superb_drivers.drive.sdo import SdoAccess
 from superb_drivers.drive.state import AxisStatus, DriveError, MasterState
@@ -45,6 +48,16 @@ LATE_CONFIRM_CYCLES = 3
 NMT_BOOT_UP, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0x00, 0x04, 0x05, 0x7F
 NMT_NAMES = {NMT_BOOT_UP: "boot-up", NMT_STOPPED: "STOPPED", NMT_OPERATIONAL: "OPERATIONAL",
              NMT_PRE_OPERATIONAL: "PRE-OPERATIONAL"}
+
+
+def last_feedback(axis: AxisStatus) -> float:
+    """Monotonic time since which axis' feedback is silent: its last TPDO1, or its last TPDO2
+    once that is overdue (more than TPDO2_EVERY + 1 TPDO1 since it: a TPDO2 comes with every
+    TPDO2_EVERY-th SYNC, so the late cycles run back to back after a stall, with their TPDO1s,
+    are not taken for a lost TPDO2)."""
+    if axis.feedback_count - axis.velocity_after > TPDO2_EVERY + 1:
+        return min(axis.feedback_time, axis.velocity_time)
+    return axis.feedback_time
 
 
 class Supervisor:
@@ -126,7 +139,7 @@ class Supervisor:
         if axis.feedback_count == 0 or axis.velocity_count == 0:
             return f"no feedback (TPDO) from {axis.joint_name} (node {axis.node_id}) yet"
         now = time.monotonic() if now is None else now
-        silent = now - min(axis.feedback_time, axis.velocity_time)
+        silent = now - last_feedback(axis)
         if silent > self.config.feedback_timeout + LATE_CONFIRM_TIME:
             return f"no feedback (TPDO) from {axis.joint_name} for {silent:.3f} s"
         return None
@@ -199,7 +212,7 @@ class Supervisor:
             # stall of this thread, late cycles run back to back before the frames they
             # produced have been read)
             since = self._since if self._since is not None else now
-            silent = now - max(since, min(axis.feedback_time, axis.velocity_time))
+            silent = now - max(since, last_feedback(axis))
             if self._still_late(self._fb_late_since, k, state.armed
                                 and silent > cfg.feedback_timeout, now, cycles):
                 self._fb_late_since[k] = None

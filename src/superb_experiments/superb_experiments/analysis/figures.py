@@ -31,7 +31,12 @@ from superb_experiments.analysis.settling import (
     tip_settling,
 )
 from superb_experiments.analysis.streams import BinnedSeries, JointStream, LoadCellStream
-from superb_experiments.analysis.window import analysis_window, motion_time, motion_window
+from superb_experiments.analysis.window import (
+    analysis_window,
+    motion_time,
+    motion_window,
+    velocities_held,
+)
 
 CHUNK = 16384  # joint states per model evaluation (bounds the temporaries of long runs)
 
@@ -217,6 +222,13 @@ def run_figures(src: RunSource, meta: dict[str, Any], lc: LoadCellStream, js: Jo
     build = meta.get("build")
     kind = str(meta.get("kind") or ("sweep" if _meta_value(meta, "mode") == "chirp"
                                       else "profile"))
+    order = np.argsort(tj, kind="stable")
+    # (a sweep's chirp of a few encoder counts up to 150 Hz: positions at 250 Hz alias, the
+    # recorded velocities give its motion window; its figures come from the setpoints)
+    if kind != "sweep" and velocities_held(qj[order], qdj[order], k):
+        qdj = np.gradient(qj, tj, axis=0)
+        notes.append("joint_states velocities are held between the drives' updates (TPDO2 "
+                     "every 10th SYNC): differentiated positions")
     prof = meta.get("profile") if isinstance(meta.get("profile"), dict) else {}
     planned_g = _meta_value(meta, "peak_tip_accel_g")
     planned_g = float(planned_g) if planned_g not in (None, "") else None
