@@ -29,7 +29,8 @@ from superb_drivers.commissioning.settings import (
 # flag -> settings field (None values are not given: the file's value stays)
 DRIVE_FLAGS = {"interface": "interface", "channel": "channel", "bitrate": "bitrate",
                "node_ids": "node_ids", "joint_names": "joint_names", "eds": "eds_path",
-               "sdo_timeout": "sdo_timeout", "heartbeat_window": "heartbeat_window"}
+               "sdo_timeout": "sdo_timeout", "heartbeat_window": "heartbeat_window",
+               "watchdog_margin": "watchdog_margin"}
 DAQ_FLAGS = {"daq_interface": "interface", "daq_channel": "channel", "daq_fd": "fd",
              "daq_bitrate": "bitrate", "daq_data_bitrate": "data_bitrate",
              "daq_arbitration_id": "arbitration_id", "sample_rate": "sample_rate",
@@ -43,11 +44,13 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         prog="commission",
         description="Commissioning check of the Super-B drives (CiA 402 over CANopen) and "
                     "load-cell DAQ: identity, device type, EDS, CSP, PDO mapping, limits and "
-                    "heartbeat of every drive; link, sample rate, counter continuity, "
+                    "heartbeat of every drive and that a silent master stops it (heartbeat "
+                    "consumer, RPDO deadline); link, sample rate, counter continuity, "
                     "calibration, noise floor and saturation headroom of the DAQ. Prints a "
                     "PASS/FAIL table and exits 1 when a check fails. Run it with drive_node "
-                    "and loadcell_node stopped and the rig at rest; it leaves the drives as it "
-                    "found them. See docs/operating.md.")
+                    "and loadcell_node stopped and the rig at rest: master_watchdog enables "
+                    "each drive at rest and lets it fault; the drives are left disabled, "
+                    "PRE-OPERATIONAL, with their objects restored. See docs/operating.md.")
     ap.add_argument("--drives-config", metavar="FILE",
                     help="drive_node parameters file (default: config/drives.yaml installed "
                          "with the package)")
@@ -73,6 +76,9 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     d.add_argument("--sdo-timeout", type=float, metavar="S", help="SDO response timeout, s")
     d.add_argument("--heartbeat-window", type=float, metavar="S",
                    help="s the drive heartbeats are watched (default 0.5)")
+    d.add_argument("--watchdog-margin", type=float, metavar="S",
+                   help="s a drive may take beyond its consumer time / RPDO deadline to "
+                        "fault (master_watchdog, default 0.05)")
     q = ap.add_argument_group("DAQ (override --loadcells-config)")
     q.add_argument("--daq-interface", help="python-can interface of the DAQ link")
     q.add_argument("--daq-channel", help="python-can channel of the DAQ link")

@@ -6,12 +6,15 @@ supported (0x6502 bit 7); drive_node's PDO mapping accepted (written, read back,
 :mod:`.pdo`); the limits drive_node configures (software position limits 0x607D, max torque
 0x6072) written, read back and restored, and 0x6080 / 0x607F (max motor speed, max profile
 velocity) compared with the velocity limit when the EDS has them; heartbeat: 0x1017 set to
-drive_node's period for a window and the heartbeats seen on the bus timed, then restored.
+drive_node's period for a window and the heartbeats seen on the bus timed, then restored;
+master_watchdog (:mod:`.watchdog`): the drive's heartbeat consumer and RPDO deadline stop it
+when this process, as its master, falls silent.
 
-The check leaves the drives as it found them (NMT state untouched, every written object put
-back) and refuses to write anything while another master is active on the bus (SYNC or
-setpoint frames seen). Writes are only made to a drive that reports CiA 402 and matches the
-EDS.
+The checks before master_watchdog leave the NMT and CiA 402 state untouched; master_watchdog
+NMT-starts the drive, enables it at rest and makes it fault, then puts it back to
+SWITCH_ON_DISABLED and PRE-OPERATIONAL. Every written object is put back. Nothing is written
+while another master is active on the bus (SYNC or setpoint frames seen), and only to a drive
+that reports CiA 402 and matches the EDS.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from typing import TypeVar
 import can
 import canopen
 
-from superb_drivers.commissioning import pdo
+from superb_drivers.commissioning import pdo, watchdog
 from superb_drivers.commissioning.report import Check
 from superb_drivers.commissioning.settings import DriveSettings, config_dir
 from superb_drivers.drive.limits import AxisLimits, model_axis_limits
@@ -226,13 +229,15 @@ class DriveCommissioner:
         if not (out[1].passed and out[2].passed):
             out.append(Check("configuration", dev, False, "not written",
                              "a CiA 402 drive matching the EDS",
-                             "the PDO mapping, limit and heartbeat checks were not run: "
+                             "the PDO mapping, limit, heartbeat and master_watchdog checks "
+                             "were not run: "
                              "nothing is written to a drive that is not the one the EDS "
                              "describes (see device_type / eds_match)"))
             return out
         out.append(self._pdo_mapping(node, dev))
         out.extend(self._limits(node, dev, limits))
         out.append(self._heartbeat(node, dev))
+        out.append(watchdog.check_master_watchdog(self.network, node, dev, self.settings))
         return out
 
     def _device_type(self, node: canopen.RemoteNode, dev: str) -> Check:

@@ -44,10 +44,16 @@ class DriveSettings:
     torque_limit: float = 0.0  # 0 = the model's actuator limit
     drive_heartbeat_period: float = 0.02
     drive_heartbeat_timeout: float = 0.2
+    master_node_id: int = 127
+    master_heartbeat_period: float = 0.02
+    drive_consumer_timeout: float = 0.2  # 0x1016: the drives' consumer time for the master
     rpdo_deadline: float = 0.05
     sdo_timeout: float = 0.5
     # the check's own: how long heartbeats are watched per drive (s)
     heartbeat_window: float = 0.5
+    # the check's own: s a drive may take beyond its consumer time / RPDO deadline to send its
+    # EMCY (master_watchdog)
+    watchdog_margin: float = 0.05
 
     def __post_init__(self) -> None:
         if len(self.node_ids) != len(self.joint_names) or not self.node_ids:
@@ -57,6 +63,14 @@ class DriveSettings:
                 raise SettingsError(f"node id {nid} outside 1..127")
         if self.heartbeat_window <= 0 or self.drive_heartbeat_period <= 0:
             raise SettingsError("heartbeat_window and drive_heartbeat_period must be > 0")
+        if not 1 <= self.master_node_id <= 127 or self.master_node_id in self.node_ids:
+            raise SettingsError(f"master_node_id {self.master_node_id} outside 1..127 or a "
+                                "drive's node id")
+        if not 0 < self.master_heartbeat_period < self.drive_consumer_timeout:
+            raise SettingsError("master_heartbeat_period must be > 0 and below "
+                                "drive_consumer_timeout")
+        if self.rpdo_deadline <= 0 or self.watchdog_margin < 0:
+            raise SettingsError("rpdo_deadline must be > 0 and watchdog_margin >= 0")
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ The drives are ``sim.drive.SimulatedDriveSet`` on a plant at rest (no SYNC: the 
 starts one, and the plant is not free-run), the DAQ ``sim.daq.SimulatedDaq`` at rest at the
 plant's pose. Like ``sim_rig``'s relaxed timeouts, the heartbeat check allows 1 s between two
 heartbeats on the shared, often overloaded machine (the real-bus bound is drive_node's
-``drive_heartbeat_timeout``, 0.2 s).
+``drive_heartbeat_timeout``, 0.2 s), and master_watchdog allows the drives 0.5 s beyond their
+consumer time and RPDO deadline (``watchdog_margin``, 0.05 s on a real bus).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
     from superb_drivers.sim.drive import SimulatedDriveSet
 
 SIM_HEARTBEAT_TIMEOUT = 1.0  # s, as sim_rig's relaxed_timeouts
+SIM_WATCHDOG_MARGIN = 0.5  # s
 _CHANNELS = itertools.count()
 
 
@@ -80,7 +82,8 @@ class SimulatedDevices:
         return replace(base, interface="virtual", channel=self.drive_channel,
                        eds_path=self.eds or base.eds_path,
                        drive_heartbeat_timeout=max(base.drive_heartbeat_timeout,
-                                                   SIM_HEARTBEAT_TIMEOUT))
+                                                   SIM_HEARTBEAT_TIMEOUT),
+                       watchdog_margin=max(base.watchdog_margin, SIM_WATCHDOG_MARGIN))
 
     def daq_settings(self, base: DaqSettings) -> DaqSettings:
         """``base`` on the simulated DAQ's channel (its id, CAN FD, no bit rates)."""

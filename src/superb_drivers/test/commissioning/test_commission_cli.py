@@ -5,6 +5,7 @@ installed executable itself (``ros2 run superb_drivers commission --sim --json``
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 import yaml
@@ -18,7 +19,7 @@ from superb_drivers.commissioning.settings import (
 )
 
 DRIVE_NAMES = {"bus_free", "identity", "device_type", "eds_match", "csp_supported",
-               "pdo_mapping", "position_limits", "max_torque", "heartbeat"}
+               "pdo_mapping", "position_limits", "max_torque", "heartbeat", "master_watchdog"}
 DAQ_NAMES = {"calibration_file", "calibration_plausible", "daq_link", "sample_rate",
              "counter_continuity", "frames_valid", "daq_status", "noise_floor",
              "saturation_headroom"}
@@ -28,6 +29,8 @@ def test_settings_come_from_the_nodes_files(tmp_path) -> None:
     drive = drive_settings_from_file(config_dir() / "drives.yaml")
     assert (drive.interface, drive.channel, drive.node_ids) == ("socketcan", "can0", (1, 2))
     assert drive.range_margin == 0.02 and drive.rpdo_deadline == 0.05
+    assert (drive.master_node_id, drive.master_heartbeat_period,
+            drive.drive_consumer_timeout) == (127, 0.02, 0.2)
     calibration = config_dir() / "loadcells.yaml"
     assert daq_settings_from_file(calibration) == DaqSettings(calibration_file=str(calibration))
     params = tmp_path / "loadcell_node.yaml"
@@ -71,6 +74,10 @@ def test_sim_passes_in_process(capsys) -> None:
     assert {"drive actuator_1 (node 1)", "drive actuator_2 (node 2)", "daq", "cell y"} <= devices
     assert set(report["checks"][0]) == {"name", "device", "passed", "value", "expected",
                                         "detail"}
+    # both reaction times of each drive's own guards, measured on the simulated drives
+    watchdogs = [c["value"] for c in report["checks"] if c["name"] == "master_watchdog"]
+    assert len(watchdogs) == 2
+    assert all(re.fullmatch(r"0x8130 after \d+ ms, 0x8250 after \d+ ms", v) for v in watchdogs)
 
 
 def test_a_failure_exits_non_zero_and_is_in_the_table(capsys, tmp_path) -> None:

@@ -16,10 +16,12 @@ from superb_drivers.drive.master import DriveMaster, MasterConfig
 from superb_drivers.drive.units import COUNTS_PER_RAD
 
 DRIVE_CHECKS = ["identity", "device_type", "eds_match", "csp_supported", "pdo_mapping",
-                "position_limits", "max_torque", "heartbeat"]
+                "position_limits", "max_torque", "heartbeat", "master_watchdog"]
 SDO_ABORT_NOT_MAPPABLE = 0x06040041
-# the objects the check writes: heartbeat, limits, every PDO communication and mapping entry
-WRITTEN = [(0x1017, 0), (0x607D, 1), (0x607D, 2), (0x6072, 0)] + [
+# the objects the check writes: heartbeats, limits, master_watchdog's guards, mode and cycle
+# period, every PDO communication and mapping entry
+WRITTEN = [(0x1017, 0), (0x607D, 1), (0x607D, 2), (0x6072, 0), (0x1016, 1), (0x6007, 0),
+           (0x605E, 0), (0x6060, 0), (0x1006, 0), (0x60C2, 1), (0x60C2, 2)] + [
     (index, sub) for index in (0x1400, 0x1401, 0x1800, 0x1801) for sub in (1, 2, 5)] + [
     (index, sub) for index in (0x1600, 0x1601, 0x1A00, 0x1A01) for sub in range(9)]
 
@@ -54,8 +56,9 @@ def test_simulated_drives_pass_and_are_left_as_found(sim_drives, drive_settings)
     heartbeat = of(checks, 1)["heartbeat"]
     assert "PRE-OPERATIONAL" in heartbeat.detail and "restored" in heartbeat.detail
     assert [od_values(d) for d in sim_drives.drives.drives] == before
-    # the NMT state is untouched: the drives are still pre-operational
+    # master_watchdog started and enabled them: they are back to pre-operational, disabled
     assert all(d.node.nmt.state == "PRE-OPERATIONAL" for d in sim_drives.drives.drives)
+    assert all(d.state == "SWITCH_ON_DISABLED" for d in sim_drives.drives.drives)
 
 
 def test_wrong_device_type_is_named_and_nothing_is_written(sim_drives, drive_settings) -> None:
@@ -71,6 +74,7 @@ def test_wrong_device_type_is_named_and_nothing_is_written(sim_drives, drive_set
     assert "not CiA 402" in node2["device_type"].detail
     assert not node2["configuration"].passed
     assert "pdo_mapping" not in node2 and "heartbeat" not in node2
+    assert "master_watchdog" not in node2
     assert writes == []
     assert {c.name for c in failures(checks)} == {"device_type", "configuration"}
     assert all(c.passed for c in of(checks, 1).values())
@@ -133,6 +137,7 @@ def test_layout_is_the_one_drive_master_maps_and_a_running_master_blocks_writes(
     assert "0x080" in free.value and "stop drive_node first" in free.detail
     # read-only checks still ran, nothing was written (the master's limits are still there)
     assert of(checks, 1)["device_type"].passed and "pdo_mapping" not in of(checks, 1)
+    assert "master_watchdog" not in of(checks, 1)
     assert [int(d.get(0x607D, 2)) for d in sim_drives.drives.drives] == mapped_limits
     assert mapped_limits[1] == round(lims[1].position_max * COUNTS_PER_RAD)
 
