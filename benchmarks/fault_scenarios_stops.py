@@ -57,6 +57,7 @@ from tests.harness.sim_drives import (  # noqa: E402
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402
 
 AT_SPEED = 1.0  # rad/s: a joint speed past this, then falling, is "the peak"
+JAM_SPEED = 1.5  # rad/s on the way up at which safety_stop_at_speed jams actuator_2
 OPERATOR = "fault_injection"  # who confirms the locks of recovery_with_lock_fitted
 
 
@@ -111,11 +112,15 @@ def _arm_peak(b: Bench) -> Callable[[], bool]:
                     and b.speed < 0.98 * b.top)  # type: ignore[attr-defined]
 
 
-def _at_peak(b: Bench, action: Callable[[], None]) -> Callable[[], None]:
+def _at_peak(b: Bench, action: Callable[[], None], rising: float | None = None
+             ) -> Callable[[], None]:
     """A ``during`` for :meth:`Bench.run` (called once the sequencer runs the profile): wait
-    for the peak velocity, then ``action``."""
+    for the peak velocity (with ``rising``: for the speed to pass ``rising`` rad/s on its way
+    up), then ``action``."""
     def during() -> None:
         peaked = _arm_peak(b)
+        if rising is not None:
+            peaked = lambda: b.top > rising  # type: ignore[attr-defined]  # noqa: E731
         b.graph.wait_until(peaked, 30, "the profile's peak velocity")
         b.speed_at_fault = b.speed  # type: ignore[attr-defined]
         action()
@@ -191,8 +196,10 @@ def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
     trips the master's stop, the drive's own quick stop with the setpoints on its ramp."""
     drives = b.procs["sim_drives"]
     try:
+        # jammed on the way up: the following error reaches its limit while the setpoints run
+        # on at about the peak velocity
         res = b.run(_profile(b, "fe-trip"), _at_peak(
-            b, lambda: drives.popen.send_signal(signal.SIGRTMIN)))
+            b, lambda: drives.popen.send_signal(signal.SIGRTMIN), rising=JAM_SPEED))
     finally:
         drives.popen.send_signal(signal.SIGRTMIN + 1)
     ok, detail = _stopped(b, res, "following error")

@@ -44,17 +44,21 @@ class DriveSettings:
     torque_limit: float = 0.0  # 0 = the model's actuator limit
     drive_heartbeat_period: float = 0.02
     drive_heartbeat_timeout: float = 0.2
+    master_node_id: int = 127
+    master_heartbeat_period: float = 0.02
+    drive_consumer_timeout: float = 0.2  # 0x1016: the drives' consumer time for the master
     rpdo_deadline: float = 0.05
     sdo_timeout: float = 0.5
     sync_rate: float = 1000.0  # Hz
-    master_heartbeat_period: float = 0.02
-    master_node_id: int = 127
     # the check's own: how long heartbeats are watched per drive (s)
     heartbeat_window: float = 0.5
     # the check's own: how long drive_node's cycle is run for the bus load (s), the most of
     # the bus its mean may use
     bus_load_window: float = 0.5
     bus_load_limit: float = 0.5
+    # the check's own: s a drive may take beyond its consumer time / RPDO deadline to send its
+    # EMCY (master_watchdog)
+    watchdog_margin: float = 0.05
 
     def __post_init__(self) -> None:
         if len(self.node_ids) != len(self.joint_names) or not self.node_ids:
@@ -68,6 +72,14 @@ class DriveSettings:
                 or self.bus_load_window <= 0 or self.bitrate <= 0):
             raise SettingsError("sync_rate, master_heartbeat_period, bus_load_window and "
                                 "bitrate must be > 0")
+        if not 1 <= self.master_node_id <= 127 or self.master_node_id in self.node_ids:
+            raise SettingsError(f"master_node_id {self.master_node_id} outside 1..127 or a "
+                                "drive's node id")
+        if not 0 < self.master_heartbeat_period < self.drive_consumer_timeout:
+            raise SettingsError("master_heartbeat_period must be > 0 and below "
+                                "drive_consumer_timeout")
+        if self.rpdo_deadline <= 0 or self.watchdog_margin < 0:
+            raise SettingsError("rpdo_deadline must be > 0 and watchdog_margin >= 0")
 
 
 @dataclass(frozen=True)
