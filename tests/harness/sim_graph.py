@@ -36,8 +36,8 @@ def require_executables() -> None:
 
 
 def start_sim_graph(ros_graph: Any, bags: Path, rig_prefix: Sequence[str] = (),
-                    lab_prefix: Sequence[str] = (), *, operator_timeout: float | None = None
-                    ) -> None:
+                    lab_prefix: Sequence[str] = (), *, operator_timeout: float | None = None,
+                    as_built: str = "") -> None:
     """Start the four processes of the simulated rig graph on the test's domain: sim_rig with
     ``rig_prefix``, the others with ``lab_prefix`` (two hosts: tests/harness/netns.py).
 
@@ -49,7 +49,8 @@ def start_sim_graph(ros_graph: Any, bags: Path, rig_prefix: Sequence[str] = (),
     require_executables()
     operator = operator_timeout is not None
     ros_graph.start("superb_drivers", "sim_rig", prefix=rig_prefix, ros_args=[
-        *SIM_SLACK, "-p", f"auto_confirm_lock:={'false' if operator else 'true'}"])
+        *SIM_SLACK, "-p", f"auto_confirm_lock:={'false' if operator else 'true'}",
+        *(["-p", f"as_built:={as_built}"] if as_built else [])])
     ros_graph.start("superb_kinematics", "kinematics_node", prefix=lab_prefix)
     ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"],
                     prefix=lab_prefix)

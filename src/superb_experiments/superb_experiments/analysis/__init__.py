@@ -6,7 +6,8 @@ reading pass of one run), ``window`` (motion and analysis windows, joint-state t
 ``figures`` (the per-run figures), ``sweep`` (frequency response), ``campaign`` (matching and
 reductions), ``report`` (tables, JSON, CSV), ``plots`` (figures, matplotlib); ``options`` and
 ``result`` hold the settings and the per-run result, ``model`` the adapter to
-superb_kinematics. Definitions of every reported figure: docs/analysis.md.
+superb_kinematics, ``truth`` the comparison with another parameter set's reactions (the
+as-built truth of the simulated rig). Definitions of every reported figure: docs/analysis.md.
 
 The public API is named in ``__all__``; ``plot_campaign`` is imported on first use (matplotlib
 is slow to import and only ``--plots`` needs it).

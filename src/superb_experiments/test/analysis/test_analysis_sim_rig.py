@@ -1,13 +1,16 @@
-"""The analysis on bags made by the simulated rig (issue 7): a balanced and an unbalanced run of
-DoF 1 at 1.6 G and a frequency sweep of each DoF through the campaign script, then
+"""The analysis on bags made by the simulated rig (issues 7 and 22): a balanced and an unbalanced
+run of DoF 1 at 1.6 G and a frequency sweep of each DoF through the campaign script, then
 ``analyze_campaign`` on the bags.
 
-Checks what the plant was given: the planned peak tip acceleration, the model's balancing (the
-measured force and moment reductions, and the measured unbalanced reactions against the model's
-for the recorded trajectory), the simulated DAQ's structural modes (108 Hz DoF 1, 91 Hz DoF 2,
-`superb_drivers.sim.daq.SimDaqConfig`), and a complete, gap-free recording. Then the rig is
-stopped and one of its bags is replayed while the recorder records it again: the same messages,
-by value.
+The plant is the as-built rig ``as_built/thesis.yaml`` (DoF 1's counter-masses too light, theta_j
+and inertias off), the software nominal, as on the real rig. The analysed reactions are judged
+against the truth -- the reactions the as-built set itself computes for the recorded joint states
+(``analysis.truth.reaction_mismatch``) -- and the same comparison against the nominal model must
+exceed the tolerance the truth meets, so the check could see a plant built otherwise than the
+model. Also checked: the planned peak tip acceleration, the measured reductions, the simulated
+DAQ's structural modes (108 Hz DoF 1, 91 Hz DoF 2, `superb_drivers.sim.daq.SimDaqConfig`), and a
+complete, gap-free recording. Then the rig is stopped and one of its bags is replayed while the
+recorder records it again: the same messages, by value.
 """
 
 from __future__ import annotations
@@ -16,9 +19,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from superb_drivers.sim.as_built import load_rig_params
 from superb_experiments.analysis.campaign import analyze_campaign
 from superb_experiments.analysis.run import AnalysisOptions
+from superb_experiments.analysis.truth import ReactionMismatch, reaction_mismatch
 from superb_experiments.recording.reader import open_run
+from superb_kinematics.params import load_params
 
 from tests.harness.recorder_topics import (
     committed,
@@ -50,13 +56,36 @@ runs:
 # (the thesis plan's sweep amplitude, 4 s up to 150 Hz instead of 8 s up to 200 Hz: the modes
 # are below 110 Hz)
 MODES_HZ = {1: 108.0, 2: 91.0}  # the simulated DAQ's defaults
+AS_BUILT = "thesis"
+#: the low-pass of the comparison, on both sides alike (so its own distortion cancels): the
+#: 0.25 s moves' band, not the simulated vibration (5-150 Hz) nor the modes (91-108 Hz)
+TRUTH_LOWPASS_HZ = 10.0
+
+
+def tolerance(m: ReactionMismatch) -> dict[str, float]:
+    """What the truth must meet, rms over the analysis window: the simulated DAQ's vibration
+    and cell precision left by the low-pass (about 0.05 N, 0.007 N m measured), plus 1 % of
+    the reference's peak for the Savitzky-Golay qdd and the structural modes' lag."""
+    return {"rms_force_error_n": 0.08 + 0.01 * m.reference_max_force_n,
+            "rms_moment_error_nm": 0.02 + 0.01 * m.reference_max_moment_nm}
+
+
+def peak_misses(m: ReactionMismatch) -> dict[str, bool]:
+    """Whether the low-passed measured peaks miss the reference's by more than the vibration's
+    excursions (0.1 N, 0.02 N m) plus 10 %."""
+    return {"force": abs(m.measured_max_force_n - m.reference_max_force_n)
+            > 0.1 + 0.1 * m.reference_max_force_n,
+            "moment": abs(m.measured_max_moment_nm - m.reference_max_moment_nm)
+            > 0.02 + 0.1 * m.reference_max_moment_nm}
+
+
 REPLAYED = ["/loadcell/blocks", "/joint_states", "/drive/state", "/drive/setpoints",
             "/end_effector_state"]
 
 
 def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
                                                       tmp_path: Path) -> None:
-    start_sim_graph(ros_graph, tmp_bags)
+    start_sim_graph(ros_graph, tmp_bags, as_built=AS_BUILT)
     plan = tmp_path / "simcheck.yaml"
     plan.write_text(PLAN)
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
@@ -79,10 +108,30 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
         # measured from the recorded joint states (4 ms apart, stamped with their SYNCs): the
         # analysis' smoothing takes ~1 % off a 1.6 g peak; 1.54-1.60 measured
         assert r.peak_tip_accel_g == pytest.approx(1.6, rel=0.06), r.id
+    # judged against the truth: the as-built plant's own reactions for the recorded motion
+    truth = load_rig_params("superb", AS_BUILT).params
+    nominal = load_params("superb")
+    figures: dict[Any, dict[str, Any]] = {}
+    for r in ok:
+        against = {name: reaction_mismatch(r.series, r.window_s, p, str(r.build),
+                                           lowpass_hz=TRUTH_LOWPASS_HZ)
+                   for name, p in (("truth", truth), ("nominal", nominal))}
+        figures[r.build] = against
+    print(f"mismatch ({TRUTH_LOWPASS_HZ:g} Hz low-pass):", figures)
+    for r in ok:
+        against = figures[r.build]
+        for key, tol in tolerance(against["truth"]).items():
+            assert getattr(against["truth"], key) <= tol, (r.id, key, against)
+        # the low-passed measured peaks are the truth's
+        assert not any(peak_misses(against["truth"]).values()), (r.id, against)
+    # not circular: the nominal model misses the balanced run's as-built imbalance (DoF 1's
+    # counter-masses too light) by more than the tolerance the truth meets, in the force and
+    # in the moment, and its peaks are not the measured ones
+    nominal_fit = figures["balanced"]["nominal"]
+    for key, tol in tolerance(nominal_fit).items():
+        assert getattr(nominal_fit, key) > tol, (key, figures)
+    assert all(peak_misses(nominal_fit).values()), figures
     unbal = next(r for r in ok if r.build == "unbalanced")
-    # the unbalanced reactions are what the model predicts for the recorded trajectory (the
-    # 60 Hz low-pass keeps the rigid-body band, not the simulated structural modes)
-    assert unbal.max_force_filtered_n == pytest.approx(unbal.model_max_force_n, rel=0.15)
     assert unbal.model_max_force_n > 3.0
     [red] = [x for x in res.reductions if x.dof == 1]
     assert red.model_force_reduction > 0.99 and red.model_moment_reduction > 0.95
