@@ -3,7 +3,11 @@
 Reads the bus settings and limits from the drive_node and load-cell configuration files (flags
 override them), runs :mod:`.drives` and :mod:`.daq`, prints a PASS/FAIL table (``--json``: one
 JSON object) and exits 1 when a check failed, 2 on a bad argument or configuration file.
-``--sim`` runs the same checks against simulated devices in this process (:mod:`.sim`).
+``--sim`` runs the same checks against simulated devices in this process (:mod:`.sim`;
+``--as-built`` builds the simulated cells from overlays). ``--known-load FX FY MZ`` adds the
+known-load checks of the cells (:class:`.daq.KnownLoad`): the operator is asked to put the load
+on and take it off (with ``--sim`` the simulated DAQ does); ``--rest-n`` gives the cells' rest
+levels at calibration for the offset check (with ``--sim``: the simulated pre-tension).
 Not a ROS node: it talks to the buses directly, with drive_node and loadcell_node stopped.
 """
 
@@ -44,7 +48,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         description="Commissioning check of the Super-B drives (CiA 402 over CANopen) and "
                     "load-cell DAQ: identity, device type, EDS, CSP, PDO mapping, limits and "
                     "heartbeat of every drive; link, sample rate, counter continuity, "
-                    "calibration, noise floor and saturation headroom of the DAQ. Prints a "
+                    "calibration, noise floor and saturation headroom of the DAQ (with "
+                    "--known-load: each cell's gain and offset). Prints a "
                     "PASS/FAIL table and exits 1 when a check fails. Run it with drive_node "
                     "and loadcell_node stopped and the rig at rest; it leaves the drives as it "
                     "found them. See docs/operating.md.")
@@ -93,6 +98,16 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     q.add_argument("--min-headroom", type=float, metavar="N",
                    help="min force from the rest level to an ADC rail, N (default: the "
                         "cell's range)")
+    q.add_argument("--known-load", type=float, nargs=3, metavar=("FX", "FY", "MZ"),
+                   help="known-load check of the cells: a static load of Fx, Fy (N), Mz (N m) "
+                        "about the load-cell reference point, put on when asked; each cell's "
+                        "change against the calibration's prediction (gain error)")
+    q.add_argument("--rest-n", type=float, nargs=3, metavar=("Y", "X_LOW", "X_HIGH"),
+                   help="with --known-load: the cells' untared rest levels at calibration, N "
+                        "(offset check; --sim: the simulated rods' pre-tension)")
+    q.add_argument("--as-built", metavar="OVERLAYS",
+                   help="with --sim: the simulated cells of these as-built overlays (names or "
+                        "paths, comma-separated; their cell_gains, cell_offsets_n, lever arm)")
     return ap.parse_args(list(argv))
 
 
@@ -140,21 +155,42 @@ def run_drive_checks(settings: DriveSettings) -> list[Check]:
         bus.shutdown()
 
 
-def run_daq_checks(settings: DaqSettings) -> list[Check]:
-    """Open the DAQ link as loadcell_node does (``loadcell.backend.CanFdDaq``) and check it."""
+def run_daq_checks(settings: DaqSettings, known_load: Any = None) -> list[Check]:
+    """Open the DAQ link as loadcell_node does (``loadcell.backend.CanFdDaq``) and check it
+    (``known_load``: a :class:`.daq.KnownLoad`, or None)."""
     from superb_drivers.commissioning.daq import check_daq, make_backend
 
-    return check_daq(make_backend(settings), settings)
+    return check_daq(make_backend(settings), settings, known_load)
 
 
-def run_checks(drive: DriveSettings | None, daq: DaqSettings | None) -> list[Check]:
+def run_checks(drive: DriveSettings | None, daq: DaqSettings | None,
+               known_load: Any = None) -> list[Check]:
     """The drive checks then the DAQ checks (None: skipped)."""
     checks: list[Check] = []
     if drive is not None:
         checks += run_drive_checks(drive)
     if daq is not None:
-        checks += run_daq_checks(daq)
+        checks += run_daq_checks(daq, known_load)
     return checks
+
+
+def operator_known_load(ns: argparse.Namespace) -> Any:
+    """The :class:`.daq.KnownLoad` of ``--known-load`` on the real rig: the operator puts it
+    on and takes it off when asked (stdin)."""
+    from superb_drivers.commissioning.daq import KnownLoad
+
+    fx, fy, mz = ns.known_load
+
+    def ask(what: str) -> None:
+        print(f"commission: {what}, then press Enter", file=sys.stderr, flush=True)
+        sys.stdin.readline()
+
+    return KnownLoad(
+        wrench=(fx, fy, mz),
+        apply=lambda: ask(f"put the known load on (Fx {fx:g} N, Fy {fy:g} N, Mz {mz:g} N m "
+                          "about the load-cell reference point) and let it hang still"),
+        remove=lambda: ask("take the known load off"),
+        rest_n=None if ns.rest_n is None else tuple(ns.rest_n))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -173,12 +209,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         from superb_drivers.commissioning.sim import SimulatedDevices
 
         with SimulatedDevices(drive.node_ids, drive.eds_path or None, drives=not ns.no_drives,
-                              daq=not ns.no_daq) as devices:
+                              daq=not ns.no_daq, as_built=ns.as_built) as devices:
+            load = None
+            if ns.known_load is not None and want_daq is not None:
+                load = devices.known_load(tuple(ns.known_load))
+                if ns.rest_n is not None:
+                    load = replace(load, rest_n=tuple(ns.rest_n))
             checks = run_checks(
                 None if want_drive is None else devices.drive_settings(want_drive),
-                None if want_daq is None else devices.daq_settings(want_daq))
+                None if want_daq is None else devices.daq_settings(want_daq), load)
     else:
-        checks = run_checks(want_drive, want_daq)
+        if ns.as_built:
+            print("commission: --as-built needs --sim", file=sys.stderr)
+            return 2
+        checks = run_checks(want_drive, want_daq,
+                            None if ns.known_load is None else operator_known_load(ns))
     print(to_json(checks) if ns.json else to_table(checks, verbose=ns.verbose))
     return 0 if all_passed(checks) else 1
 

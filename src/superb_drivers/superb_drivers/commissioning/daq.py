@@ -10,13 +10,18 @@ pipeline (``superb_drivers.loadcell``) read the DAQ for ``seconds``, then:
 - per cell, with the rig at rest: the noise floor (RMS about the mean, in N) within
   ``noise_limit`` (loadcell_node's tare refuses above 0.3 N), and the saturation headroom: the
   force from the rest level to the nearer ADC rail, at least the cell's rated range (or
-  ``min_headroom``), with no saturated sample.
+  ``min_headroom``), with no saturated sample;
+- with a :class:`KnownLoad` (``commission --known-load``): per cell, its rest level against the
+  rest level recorded at calibration (``rest_offset``: a zero offset of the cell, N), and its
+  change under a known static load on the base against the change the calibration predicts
+  (``known_load_gain``: the cell's gain error, relative), each naming the cell and by how much.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,12 +115,86 @@ def read_daq(backend: DaqBackend, pipeline: LoadCellPipeline, seconds: float,
     return rec
 
 
-class DaqCommissioner:
-    """Runs the DAQ checks (``check()``) on a backend (started and stopped here)."""
+@dataclass(frozen=True)
+class KnownLoad:
+    """A known static load on the base, for the known-load check of the cells.
 
-    def __init__(self, backend: DaqBackend, settings: DaqSettings) -> None:
+    ``wrench``: Fx, Fy (N) and Mz (N m) about the load-cell reference point, in loadcell_link
+    (e.g. a weight of m kg on a cord over a pulley pulling along +x at the reference point:
+    (m g, 0, 0)); the calibration's geometry says what each cell should read for it.
+    ``apply`` puts it on and returns once it hangs still (the operator's prompt; on the
+    simulated rig, the simulated DAQ); ``remove`` takes it off. ``rest_n``: the untared rest
+    level of each cell (N, order y, x low, x high) recorded when the cells were calibrated; None:
+    the offsets are not checked. A cell whose predicted change is below ``min_change_n`` is not
+    judged by this load (its gain is then "not measured").
+    """
+
+    wrench: tuple[float, float, float]
+    apply: Callable[[], None]
+    remove: Callable[[], None]
+    rest_n: tuple[float, float, float] | None = None
+    gain_tolerance: float = 0.005  # relative; the cells' precision is +-0.1 %
+    offset_tolerance_n: float = 0.1  # N; the mean of 1 s at rest is good to ~0.01 N
+    min_change_n: float = 1.0
+    settle_s: float = 0.25  # s of the loaded reading left out (the load swinging in)
+
+
+def known_load_checks(cal: Calibration, rest: np.ndarray, loaded: np.ndarray,
+                      load: KnownLoad) -> list[Check]:
+    """The known-load checks from the mean untared cell forces at rest and under the load
+    (``rest``, ``loaded``: 3 values each, N, the calibration's order).
+
+    Gain error of cell k = (loaded_k - rest_k) / predicted_k - 1, with predicted = the cell
+    forces the calibration's geometry puts the load's wrench on (``cells_from_wrench``): it
+    names a wrong gain (and a wrong lever arm or sign, which show the same way). Offset of cell
+    k = rest_k - rest_n[k] (when ``rest_n`` is given).
+    """
+    predicted = cal.cells_from_wrench(np.asarray(load.wrench, dtype=float)[None, :])[0]
+    change = np.asarray(loaded, dtype=float) - np.asarray(rest, dtype=float)
+    fx, fy, mz = load.wrench
+    where = f"load Fx {fx:g} N, Fy {fy:g} N, Mz {mz:g} N m"
+    out = []
+    for k, cell in enumerate(cal.cells):
+        dev = f"cell {cell.name}"
+        tol = load.gain_tolerance
+        if abs(predicted[k]) < load.min_change_n:
+            out.append(Check("known_load_gain", dev, True, "not measured",
+                             f"within +-{tol * 100:g} %",
+                             f"the {where} puts {predicted[k]:+.2f} N on it (below "
+                             f"{load.min_change_n:g} N): use a load that loads every cell"))
+        else:
+            err = float(change[k] / predicted[k] - 1.0)
+            ok = abs(err) <= tol
+            out.append(Check(
+                "known_load_gain", dev, ok,
+                f"{err * 100:+.2f} % ({change[k]:+.3f} N for {predicted[k]:+.3f} N)",
+                f"within +-{tol * 100:g} %",
+                f"{where}" if ok else
+                f"cell {cell.name} reads {err * 100:+.2f} % of the known load off its "
+                f"calibration ({where}): its gain (sensitivity), lever arm or sign is off; "
+                "re-calibrate this cell"))
+        if load.rest_n is not None:
+            off = float(rest[k] - load.rest_n[k])
+            ok = abs(off) <= load.offset_tolerance_n
+            out.append(Check(
+                "rest_offset", dev, ok, f"{off:+.3f} N from the rest level at calibration",
+                f"within +-{load.offset_tolerance_n:g} N",
+                f"rest {rest[k]:+.3f} N, at calibration {load.rest_n[k]:+.3f} N" if ok else
+                f"cell {cell.name} rests {off:+.3f} N off its rest level at calibration "
+                f"({load.rest_n[k]:+.3f} N): a zero offset of the cell (or the rods' "
+                "pre-tension changed); re-zero the cell"))
+    return out
+
+
+class DaqCommissioner:
+    """Runs the DAQ checks (``check()``) on a backend (started and stopped here); with
+    ``known_load`` also the known-load checks (the backend is read a second time, under it)."""
+
+    def __init__(self, backend: DaqBackend, settings: DaqSettings,
+                 known_load: KnownLoad | None = None) -> None:
         self.backend = backend
         self.settings = settings
+        self.known_load = known_load
         self.calibration_path = settings.calibration_file or str(config_dir()
                                                                  / "loadcells.yaml")
 
@@ -145,7 +224,27 @@ class DaqCommissioner:
         out.append(self._status(pipeline))
         if calibration is not None and rec.raw:
             out += self._cells(calibration, rec)
+            if self.known_load is not None:
+                out += self._known_load(calibration, rec, self.known_load)
         return out
+
+    def _known_load(self, cal: Calibration, rec: Recording, load: KnownLoad) -> list[Check]:
+        s = self.settings
+        rest = np.mean(np.concatenate(rec.forces), axis=0)
+        load.apply()
+        try:
+            pipeline = LoadCellPipeline(cal, sample_rate=s.sample_rate)
+            loaded_rec = read_daq(self.backend, pipeline, s.seconds + load.settle_s,
+                                  s.sample_rate)
+        finally:
+            load.remove()
+        forces = np.concatenate(loaded_rec.forces) if loaded_rec.forces else np.zeros((0, 3))
+        forces = forces[int(load.settle_s * s.sample_rate):]
+        if len(forces) < 0.5 * s.seconds * s.sample_rate:
+            return [Check("known_load_gain", "daq", False, f"{len(forces)} samples",
+                          f"{s.seconds:g} s of samples under the load",
+                          "the DAQ stopped sending under the known load")]
+        return known_load_checks(cal, rest, np.mean(forces, axis=0), load)
 
     # --- calibration -----------------------------------------------------------------------------
     def _calibration(self) -> tuple[Calibration | None, list[Check]]:
@@ -292,6 +391,8 @@ class DaqCommissioner:
         return out
 
 
-def check_daq(backend: DaqBackend, settings: DaqSettings) -> list[Check]:
-    """All DAQ checks, reading through ``backend`` (started and stopped here)."""
-    return DaqCommissioner(backend, settings).check()
+def check_daq(backend: DaqBackend, settings: DaqSettings,
+              known_load: KnownLoad | None = None) -> list[Check]:
+    """All DAQ checks, reading through ``backend`` (started and stopped here); the known-load
+    checks with ``known_load``."""
+    return DaqCommissioner(backend, settings, known_load).check()

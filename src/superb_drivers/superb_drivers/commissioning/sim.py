@@ -4,9 +4,12 @@ to pass without hardware (python-can's virtual bus works only inside one process
 
 The drives are ``sim.drive.SimulatedDriveSet`` on a plant at rest (no SYNC: the check never
 starts one, and the plant is not free-run), the DAQ ``sim.daq.SimulatedDaq`` at rest at the
-plant's pose. Like ``sim_rig``'s relaxed timeouts, the heartbeat check allows 1 s between two
-heartbeats on the shared, often overloaded machine (the real-bus bound is drive_node's
-``drive_heartbeat_timeout``, 0.2 s).
+plant's pose, with the cells of the ``as_built`` overlays (their ``cell_gains``,
+``cell_offsets_n`` and lever arm; docs/identification.md) when given. ``known_load`` is the
+known-load check on the simulated DAQ: it applies the load itself, and the rest levels at
+calibration are the simulated rods' pre-tension. Like ``sim_rig``'s relaxed timeouts, the
+heartbeat check allows 1 s between two heartbeats on the shared, often overloaded machine (the
+real-bus bound is drive_node's ``drive_heartbeat_timeout``, 0.2 s).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import can
 from superb_drivers.commissioning.settings import DaqSettings, DriveSettings
 
 if TYPE_CHECKING:
+    from superb_drivers.commissioning.daq import KnownLoad
     from superb_drivers.sim.daq import SimulatedDaq
     from superb_drivers.sim.drive import SimulatedDriveSet
 
@@ -33,13 +37,15 @@ class SimulatedDevices:
     """Simulated drives and DAQ at rest on private virtual channels (a context manager)."""
 
     def __init__(self, node_ids: tuple[int, ...] = (1, 2), eds: str | None = None,
-                 drives: bool = True, daq: bool = True, build: str = "balanced") -> None:
+                 drives: bool = True, daq: bool = True, build: str = "balanced",
+                 as_built: str | list[str] | None = None) -> None:
         tag = f"{os.getpid()}-{next(_CHANNELS)}-{time.monotonic_ns()}"
         self.drive_channel = f"commission-drives-{tag}"
         self.daq_channel = f"commission-daq-{tag}"
         self.node_ids = node_ids
         self.eds = eds or None
         self.build = build
+        self.as_built = as_built
         self._want_drives, self._want_daq = drives, daq
         self.drives: SimulatedDriveSet | None = None  # once started
         self.daq: SimulatedDaq | None = None
@@ -58,6 +64,10 @@ class SimulatedDevices:
             rest = [float(q) for q in plant.state().q]  # at rest at the plant's pose
             self.daq = SimulatedDaq(sine_motion(rest), SimDaqConfig(build=self.build),
                                     channel=self.daq_channel)
+            if self.as_built:
+                from superb_drivers.sim.as_built import load_rig_params
+
+                self.daq.apply_as_built_cells(load_rig_params("superb", self.as_built).params)
             self.daq.start()
         return self
 
@@ -89,3 +99,18 @@ class SimulatedDevices:
         return replace(base, interface="virtual", channel=self.daq_channel, fd=True,
                        bitrate=0, data_bitrate=0,
                        arbitration_id=SimDaqConfig().arbitration_id)
+
+    def known_load(self, wrench: tuple[float, float, float] = (10.0, 10.0, 0.0)) -> KnownLoad:
+        """The known-load check on the simulated DAQ: it puts ``wrench`` (Fx, Fy N, Mz N m
+        about the reference point; the default loads the y cell with 10 N, each x cell with
+        5 N) on the base; the rest levels at calibration are the nominal rod pre-tension
+        (``SimDaqConfig.preload_n``), so an as-built ``cell_offsets_n`` shows as an offset."""
+        from superb_drivers.commissioning.daq import KnownLoad
+        from superb_drivers.sim.daq import SimDaqConfig
+
+        daq = self.daq
+        if daq is None:
+            raise RuntimeError("known_load needs the simulated DAQ (started, daq=True)")
+        p0, p1, p2 = SimDaqConfig().preload_n
+        return KnownLoad(wrench=wrench, apply=lambda: daq.apply_load(wrench),
+                         remove=lambda: daq.apply_load(None), rest_n=(p0, p1, p2))

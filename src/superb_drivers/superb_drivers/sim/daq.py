@@ -16,7 +16,14 @@ Time: the DAQ runs free on host monotonic time (the time axis of its motion sour
 sample k is taken at t_start + k / f_true, f_true = sample_rate * (1 + clock_ppm * 1e-6). Frames
 carry modelled receive timestamps (sample time + ~0.4 ms latency), like a CAN controller's.
 
-Test hooks: `inject_gap(n)`, `inject_malformed(kind)`, `disconnect()` / `reconnect()`.
+As-built cells (`apply_as_built_cells`, done by `for_plant` from the plant's parameters): the
+true cells may differ from the calibration the load-cell node decodes with -- a gain error and
+a zero offset per cell (`load_cells.cell_gains`, `cell_offsets_n`) and the lever arm of the x
+cells (`x_cell_offset_m`) -- so the wrench is put on the cells with the as-built geometry and
+gains, and decoded with the node's calibration, as on the real rig.
+
+Test hooks: `inject_gap(n)`, `inject_malformed(kind)`, `disconnect()` / `reconnect()`;
+`apply_load(wrench)` puts a known static load on the base (commissioning's known-load check).
 """
 
 from __future__ import annotations
@@ -368,6 +375,9 @@ class SimulatedDaq:
         self.interface = interface
         self._reactions = reactions or ModelReactions(cfg.params, cfg.build)
         self.calibration = calibration or default_calibration()
+        #: where the cells truly are (the calibration's positions unless as-built)
+        self.geometry = self.calibration
+        self._load = np.zeros(3)  # a known static load on the base (apply_load)
         self.f_true = cfg.sample_rate * (1.0 + cfg.clock_ppm * 1e-6)
         rng = np.random.default_rng(cfg.seed)
         self._rng = rng
@@ -412,15 +422,35 @@ class SimulatedDaq:
         daq = cls(PlantMotion(plant), config=config, channel=channel,
                   reactions=ModelReactions(dyn.params, dyn.build), **kwargs)
         daq._owns_motion = True
-        # as-built cells (superb_kinematics.as_built): gains and offsets on top of the
-        # precision drawn above; the nominal set has 1 and 0
-        cells = getattr(dyn.params, "load_cells", None)
-        if cells is not None:
-            daq.gains = daq.gains * np.asarray(cells.cell_gains, dtype=float)
-            p0, p1, p2 = (float(a + b) for a, b in zip(
-                daq.config.preload_n, cells.cell_offsets, strict=True))
-            daq.config = replace(daq.config, preload_n=(p0, p1, p2))
+        daq.apply_as_built_cells(dyn.params)
         return daq
+
+    def apply_as_built_cells(self, params: Any) -> None:
+        """Make the cells those of ``params.load_cells`` (a ``ModelParams``, e.g. an as-built
+        overlay's merged set): gains ``cell_gains`` times the precision drawn at construction,
+        offsets ``cell_offsets_n`` (N) added to the rod pre-tension, and the x cells at
+        +-``x_cell_offset`` from the reference point; the calibration (what the node decodes
+        with) is left as it is. Apply once: the gains and offsets compound."""
+        cells = getattr(params, "load_cells", None)
+        if cells is None:
+            return
+        self.gains = self.gains * np.asarray(cells.cell_gains, dtype=float)
+        p0, p1, p2 = (float(a + b) for a, b in zip(
+            self.config.preload_n, cells.cell_offsets, strict=True))
+        self.config = replace(self.config, preload_n=(p0, p1, p2))
+        lever = float(cells.x_cell_offset)
+        self.geometry = replace(self.calibration, cells=tuple(  # type: ignore[arg-type]
+            replace(c, position=(c.position[0], math.copysign(lever, c.position[1])))
+            if c.axis == "x" else c for c in self.calibration.cells))
+
+    def apply_load(self, wrench: Sequence[float] | None) -> None:
+        """Put a known static load on the base from the next sample on: ``wrench`` = Fx, Fy
+        (N), Mz (N m) about the load-cell reference point, in loadcell_link; None removes it.
+        It adds to the mechanism's reactions and reaches the cells like them (as-built
+        geometry and gains), not through the structural modes."""
+        load = np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float).reshape(3)
+        with self._lock:
+            self._load = load
 
     # --- hooks -----------------------------------------------------------------------------------
     def inject_gap(self, n: int) -> None:
@@ -517,8 +547,10 @@ class SimulatedDaq:
         cfg = self.config
         t = np.asarray(self.sample_time(k), dtype=float)
         q, qd, qdd = self.motion.sample(t)
-        wrench = self._wrench(q, qd, qdd)
-        cells = self.calibration.cells_from_wrench(wrench)
+        with self._lock:
+            load = self._load
+        wrench = self._wrench(q, qd, qdd) + load[None, :]
+        cells = self.geometry.cells_from_wrench(wrench)
         cells = cells * self.gains + np.asarray(cfg.preload_n) + self._vibration(len(k))
         rng_n = self.calibration.range_n
         over = np.abs(cells) > rng_n

@@ -3,6 +3,7 @@ DAQ use them, the nominal model does not change."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +72,47 @@ def test_plant_and_daq_use_the_as_built(tmp_path: Path) -> None:
     finally:
         daq.motion.close()  # type: ignore[attr-defined]
         reference.motion.close()  # type: ignore[attr-defined]
+
+
+def test_cells_encode_with_the_as_built_geometry_and_a_known_load(tmp_path: Path) -> None:
+    """The simulated cells are the overlay's (gains, offsets, lever arm), the calibration the
+    node decodes with stays nominal: a known load decoded with it shows the difference."""
+    lever = tmp_path / "lever.yaml"
+    lever.write_text("set: {load_cells: {x_cell_offset_m: 0.14, "
+                     "cell_gains: [1.0, 1.0, 0.98]}}\n")
+    rig = load_rig_params("superb", str(lever))
+    plant = make_plant(rig.params, "balanced", (0.0, -2.8))
+    daq = SimulatedDaq.for_plant(plant)
+    nominal = SimulatedDaq.for_plant(make_plant(load_params(), "balanced", (0.0, -2.8)))
+    try:
+        assert daq.calibration == nominal.calibration  # what the node decodes with
+        assert [c.position for c in daq.geometry.cells] == [(0.0, 0.0), (0.0, -0.14),
+                                                            (0.0, 0.14)]
+        assert nominal.geometry == nominal.calibration
+        wrench = np.array([[0.0, 0.0, 1.4]])  # a pure moment: on the x cells only
+        # Mz = lever (F_x_low - F_x_high): +-Mz / (2 lever) on the as-built x cells, not the
+        # calibration's +-Mz / 0.26
+        assert np.allclose(daq.geometry.cells_from_wrench(wrench), [[0.0, 5.0, -5.0]])
+        assert np.allclose(nominal.geometry.cells_from_wrench(wrench),
+                           [[0.0, 1.4 / 0.26, -1.4 / 0.26]])
+        # a known load reaches the cells through the as-built gains: the decoded change
+        daq.config = replace(daq.config, vibration_n=0.0, noise_n=0.0)
+        daq._vibration = type(daq._vibration)(daq.config.sample_rate, 0.0, 0.0,
+                                              np.random.default_rng(0))
+        daq._t_start = 0.0
+        k = np.arange(10)
+        before = daq.calibration.forces(daq._acquire(k)[0])
+        daq.apply_load((0.0, 0.0, 1.4))
+        after = daq.calibration.forces(daq._acquire(k + 10)[0])
+        daq.apply_load(None)
+        removed = daq.calibration.forces(daq._acquire(k + 20)[0])
+        change = np.mean(after - before, axis=0)
+        assert np.allclose(change, [0.0, 5.0 * daq.gains[1], -5.0 * daq.gains[2]], atol=1e-3)
+        assert daq.gains[2] == pytest.approx(0.98, rel=2e-3)
+        assert np.allclose(removed, before, atol=1e-3)
+    finally:
+        daq.motion.close()  # type: ignore[attr-defined]
+        nominal.motion.close()  # type: ignore[attr-defined]
 
 
 def test_unknown_as_built_is_refused() -> None:
