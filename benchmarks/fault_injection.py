@@ -250,6 +250,26 @@ class Bench:
         self.drive_count += 1
         del self.drive[:-50]
 
+    def recorder_answers(self, timeout: float = 30.0) -> None:
+        """After a restart of the recorder: wait until the new process answers (recorder/stop
+        while nothing records: refused, harmless). Until it is discovered, a request goes only
+        to the killed recorder's stale endpoint and is lost."""
+        from superb_msgs.srv import StopRecording
+        from tests.harness.ros_graph import WaitTimeout
+
+        deadline = time.monotonic() + timeout
+        node = self.graph.node
+        while True:
+            ping = node.create_client(StopRecording, "recorder/stop")
+            try:
+                self.graph.call(ping, StopRecording.Request(reason="ping"), timeout=2.0)
+                return
+            except WaitTimeout:
+                if time.monotonic() > deadline:
+                    raise
+            finally:
+                node.destroy_client(ping)
+
     def client(self, name: str, srv_type: Any) -> Any:
         """One client per service and graph, made early (setup_clients) where possible: the
         first request of a client made just before it can lose its answer (the server answers
@@ -495,6 +515,7 @@ def sc_recorder_sigkill(b: Bench) -> tuple[bool, str]:
     rec.wait(10)
     bag = Path(res.bag_path)
     b.start_recorder()   # the graph goes on
+    b.recorder_answers()
     try:
         reader = open_run(bag)
         how = "readable as left"

@@ -198,7 +198,7 @@ def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
     try:
         # jammed on the way up: the following error reaches its limit while the setpoints run
         # on at about the peak velocity
-        res = b.run(_profile(b, "fe-trip"), _at_peak(
+        res = b.run(_profile(b, "stop-fe-trip"), _at_peak(
             b, lambda: drives.popen.send_signal(signal.SIGRTMIN), rising=JAM_SPEED))
     finally:
         drives.popen.send_signal(signal.SIGRTMIN + 1)
@@ -209,7 +209,7 @@ def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
 
 
 def sc_abort_at_speed(b: Bench) -> tuple[bool, str]:
-    res = b.run(_profile(b, "abort"),
+    res = b.run(_profile(b, "stop-abort"),
                 _at_peak(b, lambda: b.handle.cancel_goal_async()))  # noqa: PLW0108 (set by run)
     return _stopped(b, res, "cancel")
 
@@ -220,7 +220,7 @@ def sc_disable_at_speed(b: Bench) -> tuple[bool, str]:
     def disable() -> None:
         box["reply"] = b.drive_command(2)
 
-    res = b.run(_sweep(b, "disable"), _at_peak(b, disable))
+    res = b.run(_sweep(b, "stop-disable"), _at_peak(b, disable))
     ok, detail = _stopped(b, res, "DISABLE")
     reply = box.get("reply")
     said = reply is not None and reply.success and "planned ramp" in reply.message
@@ -231,7 +231,7 @@ def sc_deactivate_mid_profile(b: Bench) -> tuple[bool, str]:
     def deactivate() -> None:
         transition(b.graph, "drive_node", "deactivate", timeout=20)
 
-    res = b.run(_sweep(b, "deactivate"), _at_peak(b, deactivate))
+    res = b.run(_sweep(b, "stop-deactivate"), _at_peak(b, deactivate))
     ok, detail = _stopped(b, res, "drive_node")
     transition(b.graph, "drive_node", "activate", timeout=20)
     return ok, detail
@@ -283,7 +283,7 @@ def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
 
 def sc_sigterm_mid_profile(b: Bench) -> tuple[bool, str]:
     b.procs["drive_node"].expected_exit = True  # it exits on its SIGTERM
-    res = b.run(_profile(b, "sigterm"), _at_peak(
+    res = b.run(_profile(b, "stop-sigterm"), _at_peak(
         b, lambda: b.procs["drive_node"].send_signal(signal.SIGTERM)))
     ok, detail = _stopped(b, res, "drive_node lost")
     log = b.procs["drive_node"].log_text()
@@ -301,7 +301,7 @@ def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
             p.send_signal(sig)
 
     try:
-        res = b.run(_profile(b, f"cyclic-{int(sig)}"), _at_peak(b, hit))
+        res = b.run(_profile(b, f"stop-cyclic-{int(sig)}"), _at_peak(b, hit))
         ok, detail = expect_abort(res, "drive master lost", b)
         reason = res.message.split(" (")[0]
         if "drive master lost" not in reason:
