@@ -314,9 +314,10 @@ def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
 
         b.graph.wait_until(consumer_fired, 10, "the drives' heartbeat consumer")
         consumer = consumer_fired()
-        return (ok and bool(procs) and consumer and lost_said,
+        ok_sp, sp = check_bag_setpoints(res.bag_paths[-1]) if res.bag_paths else (False, "")
+        return (ok and bool(procs) and consumer and lost_said and ok_sp,
                 f"{detail}; drives' heartbeat consumer fired: {consumer}; drive_node said "
-                f"{needle!r}: {lost_said}")
+                f"{needle!r}: {lost_said}; {sp}")
     finally:
         for p in procs:
             if p.is_running():
