@@ -8,8 +8,9 @@ of drive_node, stands between the decision and the setpoints:
    last two setpoints sent (:func:`.stopping.plan_stop`: the gentlest ramp of the cause that
    keeps the axis inside its range, up to the quick-stop ramp), each checked by the cycle's
    guard like any other setpoint;
-2. the final setpoint is held until the axis is at rest (:data:`REST_VELOCITY` for
-   :data:`REST_CYCLES` cycles, at most :data:`MAX_SETTLE_S`);
+2. the final setpoint is held until the axis is at rest: :data:`REST_SAMPLES` fresh position
+   samples (TPDO1, every SYNC) in a row within :data:`REST_POSITION` of it and moving slower
+   than :data:`REST_VELOCITY` (at most :data:`MAX_SETTLE_S`, then it goes on and says so);
 3. then, when the cause asks for it, the axes are disabled by the controlword in RPDO2, which
    the drive latches at the next SYNC, and the stop ends once their statuswords say so.
 
@@ -43,9 +44,10 @@ from superb_drivers.drive.stopping import plan_stop
 LOG = logging.getLogger(__name__)
 
 CONTROLWORD_RPDO = struct.Struct("<H")  # RPDO2: controlword 0x6040 (u16)
-REST_VELOCITY = 0.05  # rad/s: an axis slower than this counts as at rest
-REST_CYCLES = 10  # SYNC cycles at rest (after the plan's last setpoint) before the stop ends
-MAX_SETTLE_S = 0.5  # s: an axis not at rest this long after its last setpoint is disabled anyway
+REST_VELOCITY = 0.05  # rad/s: an axis slower than this (from its positions) counts as at rest
+REST_POSITION = 0.005  # rad: ... and this close to its last setpoint
+REST_SAMPLES = 10  # fresh position samples at rest in a row before the stop ends
+MAX_SETTLE_S = 1.0  # s: an axis not at rest this long after its last setpoint: goes on, logged
 CONTROLWORD_REPEAT = 5  # cycles a controlword is sent again while no statusword confirms it
 
 
@@ -99,6 +101,8 @@ class AxisStop:
     why: str = ""  # why there is no in-range plan
     controlword: int | None = None  # what RPDO2 carries now (None: nothing asked yet)
     controlword_sent: int = 0  # times the current controlword went out
+    sample: tuple[int, float] | None = None  # (SYNC number, position) of the last TPDO1 seen
+    rest_samples: int = 0  # fresh samples at rest in a row
 
 
 @dataclass
@@ -111,7 +115,6 @@ class ActiveStop:
     reaction: Reaction
     started: float  # monotonic
     index: int = 0  # cycles run
-    rest_cycles: int = 0
     plan_end: float | None = None  # monotonic time the last planned setpoint went out
     disabling: bool = False
     how: str = ""
@@ -164,7 +167,6 @@ class StopController:
                         current.axes = self._plan([a.k for a in current.axes], joined, current)
                         current.index = 0
                         current.plan_end = None
-                        current.rest_cycles = 0
                         self._degrade(current)
                     current.how = self._describe(current)
                     LOG.info("stop joined by %s (%s): %s", cause.value, reason, current.how)
@@ -311,9 +313,7 @@ class StopController:
                 self._finish(stop, now, "not disabled: the drives did not confirm "
                              "(statusword); disable by SDO follows")
             return words
-        at_rest = all(abs(axes[a.k].velocity) <= REST_VELOCITY for a in stop.axes)
-        stop.rest_cycles = stop.rest_cycles + 1 if at_rest else 0
-        settled = stop.rest_cycles >= REST_CYCLES
+        settled = all([self._at_rest(a) for a in stop.axes])  # (each axis sampled every cycle)
         if not settled and now - stop.plan_end > MAX_SETTLE_S:
             LOG.error("stop: not at rest %.2f s after the last setpoint; going on",
                       MAX_SETTLE_S)
@@ -324,6 +324,22 @@ class StopController:
             else:
                 self._finish(stop, now, "held at rest")
         return words
+
+    def _at_rest(self, a: AxisStop) -> bool:
+        """Whether axis ``a`` has been at rest for REST_SAMPLES fresh position samples: its
+        velocity from consecutive TPDO1 positions (over the SYNCs between them) and, unless
+        the drive stops on its own quick stop, its distance from the held setpoint."""
+        axis = self.state.axes[a.k]
+        now = (axis.feedback_sync, axis.position)
+        last, a.sample = a.sample, now
+        if last is None or now[0] <= last[0]:
+            return a.rest_samples >= REST_SAMPLES  # no fresh sample this cycle
+        v = (now[1] - last[1]) / ((now[0] - last[0]) * self.config.sync_period)
+        # (a drive on its own quick stop ends where its own ramp takes it)
+        near = (a.drive_quick_stop
+                or abs(axis.position - axis.position_setpoint) <= REST_POSITION)
+        a.rest_samples = a.rest_samples + 1 if abs(v) <= REST_VELOCITY and near else 0
+        return a.rest_samples >= REST_SAMPLES
 
     def _confirmed(self, a: AxisStop) -> bool:
         """Whether the statusword shows what the controlword asked for."""

@@ -16,7 +16,7 @@ from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.limits import AxisLimits, setpoint_violation
 from superb_drivers.drive.state import MasterState
-from superb_drivers.drive.stops import REACTIONS, REST_CYCLES, StopCause, StopController
+from superb_drivers.drive.stops import REACTIONS, REST_SAMPLES, StopCause, StopController
 
 T = 1e-3
 LIM = AxisLimits(-1.0, 1.0, 30.0, 3000.0, 100.0)
@@ -68,6 +68,7 @@ def _run(state: MasterState, stops: StopController, cycles: int = 5000
         stops.sent[0] = (s[1], q) if s is not None else (q, q)
         axis.velocity = (before - axis.position) / T  # the position reached: the last setpoint
         axis.position = before
+        axis.feedback_sync += 1  # a fresh TPDO1 every cycle
         now += T
     else:
         pytest.fail("the stop did not end")
@@ -102,8 +103,8 @@ def test_every_cause_stops_on_its_ramp_inside_the_limits(cause: StopCause) -> No
     enabled = state.axes[0].state == State.OPERATION_ENABLED
     assert enabled == (not reaction.disable)
     assert "held at rest" in stop.outcome or "disabled at rest" in stop.outcome
-    # the axis stood still for REST_CYCLES before the stop ended
-    assert len(setpoints) >= a.plan.size + REST_CYCLES
+    # the axis stood still for REST_SAMPLES fresh samples before the stop ended
+    assert len(setpoints) >= a.plan.size + REST_SAMPLES
 
 
 def test_a_stop_ends_the_running_profile_and_says_how() -> None:
@@ -144,6 +145,7 @@ def test_no_ramp_in_range_is_the_drives_quick_stop_with_setpoints_kept_in_range(
         v = max(0.0, 5.0 - 1000.0 * i * T)
         axis.position += v * T
         axis.velocity = v
+        axis.feedback_sync += 1
         setpoints.append(axis.position_setpoint)
         if state.stop is None:
             break
@@ -172,6 +174,28 @@ def test_a_harder_cause_joins_and_replans_from_the_last_setpoints() -> None:
     more, words = _run(state, stops)
     _within_limits(setpoints + more, start)
     assert words[0] == c.CMD_QUICK_STOP and words[-1] == c.CMD_DISABLE_VOLTAGE
+
+
+def test_an_axis_that_lags_its_setpoints_is_held_until_it_is_at_rest() -> None:
+    """The plan is over but the axis still moves (it lags its setpoints): no disable until its
+    positions say it is at rest next to the held setpoint."""
+    state, stops, _events = _moving()
+    stop = stops.begin(StopCause.DISABLE, "DISABLE requested")
+    assert stop is not None
+    axis = state.axes[0]
+    q = axis.position
+    disabled_while_moving = False
+    for i in range(2000):
+        words = stops.advance(i * T)
+        v = max(0.0, 5.0 - 20.0 * i * T)  # the axis coasts down far more slowly than planned
+        q += v * T
+        axis.position, axis.feedback_sync = q, axis.feedback_sync + 1
+        if any(w == c.CMD_DISABLE_VOLTAGE for _k, w in words):
+            disabled_while_moving = disabled_while_moving or v > 0.05
+            axis.state = State.SWITCH_ON_DISABLED
+        if state.stop is None:
+            break
+    assert state.stop is None and not disabled_while_moving
 
 
 def test_nothing_enabled_is_nothing_to_stop() -> None:
