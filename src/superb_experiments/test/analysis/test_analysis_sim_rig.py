@@ -89,7 +89,7 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
     plan = tmp_path / "simcheck.yaml"
     plan.write_text(PLAN)
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
-                        "--retries", "1", "--wait-sequencer", "60", timeout=300)
+                        "--retries", "1", "--wait-sequencer", "60", timeout=240)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
     # the default coherence gate (0.8): the simulated rig stamps everything on the nominal

@@ -80,7 +80,7 @@ def test_rig_bringup_waits_for_late_devices_then_runs_and_stops_cleanly(ros_grap
 def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_graph, tmp_path):
     res = ros_graph.run("superb_experiments", "bringup", "sim", "--bags", str(tmp_path / "b"),
                         "--log-dir", str(tmp_path / "logs"), "--",
-                        "ros2", "run", "superb_experiments", "bringup", "state", timeout=300)
+                        "ros2", "run", "superb_experiments", "bringup", "state", timeout=240)
     out = res.stdout
     assert res.returncode == 0, out + res.stderr
     assert "graph up: drive_node active, loadcell_node active; running: kinematics_node, " \
@@ -92,7 +92,7 @@ def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_gr
         assert f"{name} stopped (exit 0)" in out
     failing = ros_graph.run("superb_experiments", "bringup", "sim", "--bags",
                             str(tmp_path / "b"), "--log-dir", str(tmp_path / "logs2"), "--",
-                            "false", timeout=300)
+                            "false", timeout=240)
     assert failing.returncode == 1, failing.stdout  # the command's exit code
     assert "sim_rig stopped (exit 0)" in failing.stdout
 
@@ -115,7 +115,7 @@ def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment(ros
         "--log-dir", str(tmp_path / "logs"), "--params-file", str(rate), "--",
         "ros2", "run", "superb_experiments", "run_experiment", "--dof", "2", "--sweep",
         "--f0", "10", "--f1", "50", "--sweep-duration", "1.5", "--amplitude", "1e-4",
-        "--campaign", "layout", "--run-id", "run", "--wait-sequencer", "60", timeout=400)
+        "--campaign", "layout", "--run-id", "run", "--wait-sequencer", "60", timeout=240)
     out = res.stdout
     assert res.returncode == 0, out[-4000:] + res.stderr[-2000:]
     assert "graph up: drive_node active, loadcell_node active" in out

@@ -56,7 +56,7 @@ def _campaign(ros_graph: Any, tmp_path: Path, name: str, builds: str) -> None:
     plan = tmp_path / f"{name}.yaml"
     plan.write_text(PLAN.format(name=name, builds=builds))
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
-                        "--retries", "2", "--wait-sequencer", "60", timeout=400)
+                        "--retries", "2", "--wait-sequencer", "60", timeout=240)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
 
@@ -88,7 +88,7 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
 
     overlay = tmp_path / "recommended.yaml"
     out = ros_graph.run("superb_experiments", "identify", str(tmp_bags / "asbuilt"), "--json",
-                        "--write-overlay", str(overlay), timeout=300)
+                        "--write-overlay", str(overlay), timeout=240)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
     doc = json.loads(out.stdout)
     changes = {c["name"]: c for c in doc["counter_masses"] if c["dof"] == 1}
