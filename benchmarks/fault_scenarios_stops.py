@@ -57,7 +57,7 @@ from tests.harness.sim_drives import (  # noqa: E402
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402
 
 AT_SPEED = 1.0  # rad/s: a joint speed past this, then falling, is "the peak"
-JAM_SPEED = 1.5  # rad/s on the way up at which safety_stop_at_speed jams actuator_2
+JAM_SPEED = 1.5  # rad/s on the way up at which a fault mid-profile is injected
 OPERATOR = "fault_injection"  # who confirms the locks of recovery_with_lock_fitted
 
 
@@ -293,15 +293,15 @@ def sc_sigterm_mid_profile(b: Bench) -> tuple[bool, str]:
 
 def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
     stops_graph(b, f"cyclic_{int(sig)}")
-    procs: list[Any] = []
+    procs = cyclic_processes(b.procs["drive_node"].popen.pid)  # (found before the motion)
 
     def hit() -> None:
-        procs.extend(cyclic_processes(b.procs["drive_node"].popen.pid))
         for p in procs:
             p.send_signal(sig)
 
     try:
-        res = b.run(_profile(b, f"stop-cyclic-{int(sig)}"), _at_peak(b, hit))
+        # on the way up: the profile is still under way when drive_node notices
+        res = b.run(_profile(b, f"stop-cyclic-{int(sig)}"), _at_peak(b, hit, rising=JAM_SPEED))
         ok, detail = expect_abort(res, "drive master lost", b)
         reason = res.message.split(" (")[0]
         if "drive master lost" not in reason:

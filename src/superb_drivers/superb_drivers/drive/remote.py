@@ -200,10 +200,19 @@ class CyclicMaster:
             if last is None:  # the process is still starting
                 continue
             silent = time.monotonic() - last
+            if silent > self.watchdog and self._unread():
+                continue  # reports wait in the socket: this process' reader is behind, not it
             if silent > self.watchdog:
                 self._lose(f"cyclic process {self.process.pid} sent no report for "
                            f"{silent:.2f} s (hung)")
                 return
+
+    def _unread(self) -> bool:
+        """Whether data from the cyclic process waits in the channel (read-only poll)."""
+        try:
+            return bool(self._conn.poll(0))
+        except (OSError, ValueError, EOFError):
+            return False
 
     def _lose(self, why: str) -> None:
         """The master is gone: say so once (``on_event``), fault the mirror."""

@@ -193,3 +193,38 @@ def _alive(pid: int) -> bool:
             return f.read().split()[2] != "Z"
     except FileNotFoundError:
         return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGSTOP, signal.SIGKILL])
+def test_a_hung_or_dead_cyclic_process_is_seen_as_the_master_lost(drives, sig):
+    """SIGSTOP (a hang: no report for the watchdog time) or SIGKILL (its end): the master is
+    lost, said once through on_event; every snapshot after it is disarmed with every axis
+    faulted by the reason, and requests are refused with it."""
+    events: list[str] = []
+    master = CyclicMaster(config(), BusSpec("unix-p2p", drives), priority=0,
+                          on_event=events.append)
+    try:
+        master.start()
+        master.command(1, ["actuator_2"])
+        assert master.snapshot().armed and not master.lost
+        os.kill(master.process.pid, sig)
+        t0 = time.monotonic()
+        wait(lambda: master.lost, 5.0, "the master lost")
+        seen_after = time.monotonic() - t0
+        lost = master.lost
+        assert lost.startswith("drive master lost: ")
+        assert ("(hung)" in lost) == (sig == signal.SIGSTOP)
+        assert ("cyclic process ended" in lost) == (sig == signal.SIGKILL)
+        if sig == signal.SIGSTOP:  # the watchdog time (drive_consumer_timeout), not before
+            assert seen_after >= master.watchdog * 0.9
+        wait(lambda: lost in events, 2.0, "the event")
+        snap = master.snapshot()
+        assert not snap.armed and snap.master_lost == lost
+        assert all(a.nmt_fault == lost for a in snap.axes)
+        with pytest.raises(DriveError, match="drive master lost"):
+            master.command(1, ["actuator_2"])
+        assert events.count(lost) == 1
+    finally:
+        if master.process.poll() is None:
+            os.kill(master.process.pid, signal.SIGCONT)
+        master.close()
