@@ -1,7 +1,8 @@
 """kinematics_node: serves the Super-B model over ROS 2.
 
 Services: ``forward_kinematics``, ``inverse_kinematics``, ``plan_profile``, ``predict_reactions``
-(superb_msgs). Publishes ``end_effector_state`` from ``joint_states``. Bad requests answer
+(superb_msgs). Publishes ``end_effector_state`` from each ``joint_states`` message, computed
+with the scalar ``scalar_kinematics.forward_kinematics_sample``. Bad requests answer
 success=false with a reason; no request can stop the node.
 """
 
@@ -39,6 +40,7 @@ from superb_kinematics.profiles import (
     plan_end_effector,
     plan_single_actuator,
 )
+from superb_kinematics.scalar_kinematics import forward_kinematics_sample, sample_geometry
 from superb_kinematics.workspace import in_workspace
 from superb_msgs.msg import EndEffectorState, ProfileSpec
 from superb_msgs.srv import ForwardKinematics, InverseKinematics, PlanProfile, PredictReactions
@@ -79,8 +81,10 @@ class KinematicsNode(Node):
         self.create_service(InverseKinematics, "kinematics/inverse", self._on_ik)
         self.create_service(PlanProfile, "kinematics/plan_profile", self._on_plan)
         self.create_service(PredictReactions, "kinematics/predict_reactions", self._on_predict)
-        self._last: tuple[float, np.ndarray] | None = None  # (stamp s, qd) for qdd estimate
+        self._geometry = sample_geometry(self.model)  # per-message forward kinematics
+        self._last: tuple[float, float, float] | None = None  # (stamp s, qd1, qd2) for qdd
         self._pub = self.create_publisher(EndEffectorState, "end_effector_state", 10)
+        self._out = EndEffectorState()  # reused by every joint_states message
         self.create_subscription(JointState, "joint_states", self._on_joint_states, 10)
         self.get_logger().info(f"kinematics_node serving params={self.model.name}")
 
@@ -226,28 +230,33 @@ class KinematicsNode(Node):
 
     # --- topic --------------------------------------------------------------------------
     def _on_joint_states(self, msg: JointState) -> None:
+        """Publish end_effector_state for one joint_states message (scalar path, no numpy)."""
         try:
-            idx = [list(msg.name).index(n) for n in self.joint_names]
-            q = np.array([msg.position[i] for i in idx], dtype=float)
-            qd = np.array([msg.velocity[i] if len(msg.velocity) > i else 0.0 for i in idx])
-            if not _finite(q, qd):
-                return
+            i1, i2 = (msg.name.index(n) for n in self.joint_names)
+            q1, q2 = float(msg.position[i1]), float(msg.position[i2])
+            vel = msg.velocity
+            qd1 = float(vel[i1]) if len(vel) > i1 else 0.0
+            qd2 = float(vel[i2]) if len(vel) > i2 else 0.0
             # joint_states carries no acceleration: difference successive velocities
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            qdd = np.zeros(2)
-            if self._last is not None and 0.0 < stamp - self._last[0] < 0.1:
-                qdd = (qd - self._last[1]) / (stamp - self._last[0])
-            self._last = (stamp, qd)
-            fk = forward_kinematics(self.model, q, qd, qdd)
+            qdd1 = qdd2 = 0.0
+            last = self._last
+            if last is not None and 0.0 < stamp - last[0] < 0.1:
+                dt = stamp - last[0]
+                qdd1, qdd2 = (qd1 - last[1]) / dt, (qd2 - last[2]) / dt
+            fk = forward_kinematics_sample(self._geometry, q1, q2, qd1, qd2, qdd1, qdd2)
+            self._last = (stamp, qd1, qd2)
         except (ValueError, IndexError):
-            return  # a message without our joints (or malformed) is ignored
-        out = EndEffectorState()
+            return  # a message without our joints, non-finite or malformed, is ignored
+        # one message object, filled in place: a new EndEffectorState costs about 13 us, and
+        # publish() serialises it before returning (z stays 0)
+        out = self._out
         out.header = msg.header
-        out.position = Point(x=float(fk.xy[0]), y=float(fk.xy[1]), z=0.0)
-        out.velocity = Vector3(x=float(fk.xy_d[0]), y=float(fk.xy_d[1]), z=0.0)
-        out.acceleration = Vector3(x=float(fk.xy_dd[0]), y=float(fk.xy_dd[1]), z=0.0)
-        out.acceleration_g = float(np.hypot(*fk.xy_dd) / G)
-        out.theta = fk.theta.tolist()
+        out.position.x, out.position.y = fk.x, fk.y
+        out.velocity.x, out.velocity.y = fk.vx, fk.vy
+        out.acceleration.x, out.acceleration.y = fk.ax, fk.ay
+        out.acceleration_g = math.hypot(fk.ax, fk.ay) / G
+        out.theta = [fk.theta1, fk.theta2]
         self._pub.publish(out)
 
 
