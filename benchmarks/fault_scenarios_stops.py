@@ -112,11 +112,12 @@ def _arm_peak(b: Bench) -> Callable[[], bool]:
                     and b.speed < 0.98 * b.top)  # type: ignore[attr-defined]
 
 
-def _at_peak(b: Bench, action: Callable[[], None], rising: float | None = None
+def _at_peak(b: Bench, action: Callable[[], None], rising: float | None = JAM_SPEED
              ) -> Callable[[], None]:
     """A ``during`` for :meth:`Bench.run` (called once the sequencer runs the profile): wait
     for the peak velocity (with ``rising``: for the speed to pass ``rising`` rad/s on its way
-    up), then ``action``."""
+    up; the default: the injection then lands near the peak, after the latency of joint_states
+    and of the injection itself), then ``action``."""
     def during() -> None:
         peaked = _arm_peak(b)
         if rising is not None:
