@@ -128,11 +128,13 @@ def _at_peak(b: Bench, action: Callable[[], None], rising: float | None = JAM_SP
     return during
 
 
-def check_bag_setpoints(bag: str | Path, margin: float = 0.0, acceleration: float = 3000.0
-                        ) -> tuple[bool, str]:
+def check_bag_setpoints(bag: str | Path, margin: float = 0.0, acceleration: float = 3000.0,
+                        ends_at_rest: bool = False) -> tuple[bool, str]:
     """Every drive/setpoints sample of the run's bag within the actuator ranges (the model's,
     shrunk by ``margin``), the velocity and the acceleration limits; checked per stretch of
-    consecutive SYNC cycles (between them the axes were disabled: none was sent)."""
+    consecutive SYNC cycles (between them the axes were disabled: none was sent). With
+    ``ends_at_rest``: the last setpoints recorded are at rest too (the end of the stop is in
+    the bag)."""
     from superb_drivers.drive.limits import model_axis_limits, setpoint_violation
     from superb_experiments.analysis.bagsource import open_run
     from superb_kinematics.params import load_params
@@ -162,8 +164,12 @@ def check_bag_setpoints(bag: str | Path, margin: float = 0.0, acceleration: floa
             worst_v = max(worst_v, float(np.max(np.abs(v))))
             if v.size > 1:
                 worst_a = max(worst_a, float(np.max(np.abs(np.diff(v)))) / period)
+    last_v = float(np.max(np.abs(q[-1] - q[-2]))) / period
+    if ends_at_rest and last_v > 1e-6:
+        return False, (f"the bag's last setpoints move at {last_v:.3f} rad/s: the end of the "
+                       "stop is missing")
     return True, (f"{len(rows)} setpoints within the limits (max {worst_v:.2f} rad/s, "
-                  f"{worst_a:.0f} rad/s^2)")
+                  f"{worst_a:.0f} rad/s^2), the last at {last_v:.1e} rad/s")
 
 
 def _stopped(b: Bench, res: Any, needle: str) -> tuple[bool, str]:
@@ -173,7 +179,7 @@ def _stopped(b: Bench, res: Any, needle: str) -> tuple[bool, str]:
     detail = f"fault at {speed:.2f} rad/s; {detail}"
     if not res.bag_paths:
         return False, detail
-    ok_sp, sp = check_bag_setpoints(res.bag_paths[-1])
+    ok_sp, sp = check_bag_setpoints(res.bag_paths[-1], ends_at_rest=True)
     return ok and ok_sp, f"{detail}; {sp}"
 
 

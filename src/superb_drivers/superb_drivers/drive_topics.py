@@ -62,7 +62,8 @@ class DriveTopics:
         return self
 
     def stop(self) -> None:
-        """End the thread (a last drive/state shows the final state). Idempotent."""
+        """End the thread: the setpoints still queued are published (the end of a stop is in
+        drive/setpoints), then a last drive/state shows the final state. Idempotent."""
         self.master.on_setpoints = None
         if self._pub_stop.is_set():
             return
@@ -70,6 +71,7 @@ class DriveTopics:
         if self._pub_thread.is_alive() and self._pub_thread is not threading.current_thread():
             self._pub_thread.join(timeout=2.0)
         if self.node.context.ok():
+            self._publish_setpoints()
             self._publish_state()  # subscribers see the axes disabled, not the last active state
 
     # --- publishing ------------------------------------------------------------------------------
