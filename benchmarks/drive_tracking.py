@@ -40,10 +40,13 @@ import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import psutil
+
+if TYPE_CHECKING:
+    from superb_drivers.drive.front import DriveMasterFront
 
 BUSY_LOOP = "while True: pass"
 #: the machine's floor: a bare Python loop of 1 ms under the same scheduling, nothing else in it
@@ -69,7 +72,7 @@ DEVICE_PRIORITY = 90
 
 @dataclass
 class Rig:
-    master: Any
+    master: DriveMasterFront
     processes: dict[str, psutil.Process]
 
 
@@ -100,7 +103,7 @@ def processes_rig(cfg: Any, workdir: str, priority: int) -> Iterator[Rig]:
     master = CyclicMaster(cfg, BusSpec("unix-p2p", sock), priority=priority)
     try:
         master.start()
-        yield Rig(master, {"cyclic_process": psutil.Process(master.process.pid),
+        yield Rig(master, {"cyclic_process": psutil.Process(master.cycle_pid),
                            "node": psutil.Process(), "sim_drives": psutil.Process(sim.pid)})
     finally:
         master.close()
@@ -143,18 +146,12 @@ def cpu_seconds(procs: dict[str, psutil.Process]) -> dict[str, float]:
     return out
 
 
-def measured_bus_load(master: Any, period: float, since: float) -> dict[str, Any]:
+def measured_bus_load(master: DriveMasterFront, period: float, since: float) -> dict[str, Any]:
     """The modelled load of the master's bus over the measured cycles (every frame its bus sent
     and received since ``since``, unix s; drive.bus_load): the busy fraction of each SYNC cycle
     (p50, p99, max), the mean load at the nominal ``period`` (the bits of all cycles over
     cycles x period), and the same with every frame at its worst-case stuffing."""
-    from superb_drivers.drive.bus_load import meter_bus
-
-    if hasattr(master, "bus_load"):  # the cyclic process' master (remote.CyclicMaster)
-        load = master.bus_load(period, since)
-    else:  # in this process: its bus meters itself (virtual bus)
-        load = meter_bus(master.bus).cycle_load(period, since)
-    return load.as_dict()
+    return master.bus_load(period, since).as_dict()
 
 
 def run(ns: argparse.Namespace) -> dict[str, Any]:
@@ -213,7 +210,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         lost = master.lost_sync_cycles - lost0
         periods = master.sync_periods(last=cycles)
         lateness = master.sync_lateness(last=cycles)
-        realtime = getattr(master, "realtime", "")
+        realtime = master.realtime
         bus_load = measured_bus_load(master, cfg.sync_period, since=wall0)
     without, with_ff = max(errors[False]), max(errors[True])
     nominal = cfg.sync_period

@@ -1,9 +1,10 @@
-"""drive_node: the ROS 2 face of the CiA 402 drive master (superb_drivers.drive.master).
+"""drive_node: the ROS 2 face of the CiA 402 drive master (superb_drivers.drive.front).
 
 A lifecycle (managed) node (superb_drivers.managed; docs/drives.md, "Life cycle"):
 
 - configure: open the bus, reset and configure the drives (SDO, PDO mapping) - a new
-  :class:`DriveMaster` each time; fails with the reason (bus or drive absent), nothing left open;
+  master each time (``DriveMaster`` in this process or ``CyclicMaster`` in its own, both met
+  through ``DriveMasterFront``); fails with the reason (bus or drive absent), nothing left open;
 - activate: NMT start, SYNC on, publishing on (the axes stay disabled);
 - deactivate: a running profile aborted, the axes disabled, SYNC off, publishing off;
 - cleanup / shutdown: the bus released.
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import gc
 import math
+import os
 import sys
 import threading
 from collections.abc import Callable, Collection, Mapping
@@ -49,6 +51,7 @@ from superb_common import NodeParameters, NodeRunner, ParameterError
 from superb_drivers.drive.bus import is_simulated_bus, make_bus
 from superb_drivers.drive.confirmation import SIMULATION_CONFIRMER, lock_refusal
 from superb_drivers.drive.cyclic_messages import BusSpec
+from superb_drivers.drive.front import DriveMasterFront
 from superb_drivers.drive.limits import (
     AxisLimits,
     TrajectoryRejected,
@@ -90,7 +93,8 @@ __all__ = ["PARAMETERS", "SIMULATED_BUS", "SIMULATION_ONLY", "DriveNode", "check
 
 
 class DriveNode(ManagedDriver):
-    """ROS interface of :class:`DriveMaster`, a lifecycle node (module docstring)."""
+    """ROS interface of a drive master (``DriveMasterFront``), a lifecycle node (module
+    docstring)."""
 
     def __init__(self, bus_factory: Callable[[str, str, int], object] | None = None,
                  lock_actuator: Callable[[int, bool], None] | None = None,
@@ -126,7 +130,7 @@ class DriveNode(ManagedDriver):
             i, c, b, connect_timeout=BUS_CONNECT_TIMEOUT_S))
         self._lock_actuator = lock_actuator
         self._pace = pace
-        self.master: DriveMaster | CyclicMaster | None = None  # one per configuration
+        self.master: DriveMasterFront | None = None  # one per configuration
         self._topics: DriveTopics | None = None  # one per activation
         self._recovering = threading.Event()  # auto-recovery requested for this master
         #: the locks the operator confirmed or was asked about ({joint: (locked, pending)}),
@@ -166,7 +170,7 @@ class DriveNode(ManagedDriver):
                 bus = self._bus_factory(interface, channel, int(p["bitrate"]))
             except (can.CanError, OSError, ValueError) as exc:
                 return f"CAN bus {interface}:{channel} not available ({exc})"
-        master: DriveMaster | CyclicMaster
+        master: DriveMasterFront
         if self._in_process(p):
             master = DriveMaster(cfg, bus, lock_actuator=self._lock_actuator,  # type: ignore[arg-type]
                                  on_event=self._on_master_event, pace=self._pace)
@@ -182,9 +186,9 @@ class DriveNode(ManagedDriver):
             return f"CAN bus {interface}:{channel} not available ({exc})"
         except (RuntimeError, can.CanError, OSError) as exc:  # DriveError, the process' own
             return f"drives {list(cfg.node_ids)} on {interface}:{channel}: {exc}"
-        if isinstance(master, CyclicMaster):
-            self.get_logger().info(f"cyclic process {master.process.pid}: "
-                                   f"{master.realtime or 'real-time set-up not reported yet'}")
+        where = "this process" if master.cycle_pid == os.getpid() else "the cyclic process"
+        self.get_logger().info(f"SYNC cycle in {where} {master.cycle_pid}: "
+                               f"{master.realtime or 'real-time set-up not reported yet'}")
         self._recovering.clear()
         held = {n: v for n, v in self._locks.items() if v[0] or v[1]}
         if held:
@@ -343,7 +347,7 @@ class DriveNode(ManagedDriver):
         self.auto_recover = bool(values["auto_recover"])
 
     # --- services and action ---------------------------------------------------------------------
-    def _active_master(self) -> tuple[DriveMaster | CyclicMaster | None, str]:
+    def _active_master(self) -> tuple[DriveMasterFront | None, str]:
         """The master while active, else None and why the request is refused."""
         refusal = self.refusal()
         master = self.master

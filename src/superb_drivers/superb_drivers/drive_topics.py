@@ -21,8 +21,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 
-from superb_drivers.drive.master import HIST, DriveMaster
-from superb_drivers.drive.remote import CyclicMaster
+from superb_drivers.drive.front import DriveMasterFront
+from superb_drivers.drive.history import HIST
 from superb_msgs.msg import DriveAxisState, DriveState
 
 MAX_JOINT_BURST = 64  # joint_states messages per publishing tick at most (after a stall)
@@ -32,7 +32,7 @@ SETPOINT_QUEUE = 20_000  # SYNC cycles of setpoints kept for the next burst at m
 class DriveTopics:
     """The publishing thread of one activation (see module docstring)."""
 
-    def __init__(self, node: Any, master: DriveMaster | CyclicMaster,
+    def __init__(self, node: Any, master: DriveMasterFront,
                  params: dict[str, Any]) -> None:
         """``node``: the DriveNode (publishers pub_js, pub_state, pub_sp, pub_diag; clock,
         logger, name; ``simulated_bus`` and ``lock_confirmed_by`` for drive/state); ``params``:

@@ -3,7 +3,9 @@
 The public API is :data:`__all__` (``from superb_drivers.drive import DriveMaster, ...``). The
 modules, by concern:
 
-- :mod:`.master`: :class:`DriveMaster`, the front the ROS node uses, composed of one part per
+- :mod:`.front`: :class:`DriveMasterFront`, the protocol every drive master meets and every
+  caller (the ROS node, the benchmarks) declares; :class:`ProfileHandle`, a started run;
+- :mod:`.master`: :class:`DriveMaster`, the master in the caller's process, composed of one part per
   CANopen service: :mod:`.configure` (NMT reset, SDO configuration, PDO mapping) over
   :mod:`.sdo`, :mod:`.cycle` (the SYNC loop) with :mod:`.history`, :mod:`.feedback` (TPDOs),
   :mod:`.supervision` (heartbeat, EMCY, timeouts, following error, safety stops),
@@ -34,6 +36,7 @@ if TYPE_CHECKING:
     from superb_drivers.drive.bus_timing import CycleLoad, cycle_load, frame_bits
     from superb_drivers.drive.config import MasterConfig
     from superb_drivers.drive.eds import default_eds_path
+    from superb_drivers.drive.front import DriveMasterFront, ProfileHandle
     from superb_drivers.drive.history import HIST
     from superb_drivers.drive.limits import (
         AxisLimits,
@@ -49,6 +52,8 @@ if TYPE_CHECKING:
 
 _HOME = {
     "DriveMaster": "master",
+    "DriveMasterFront": "front",
+    "ProfileHandle": "front",
     "MasterConfig": "config",
     "DriveError": "state",
     "AxisStatus": "state",
@@ -84,8 +89,10 @@ __all__ = [
     "CycleLoad",
     "DriveError",
     "DriveMaster",
+    "DriveMasterFront",
     "FeedbackSample",
     "MasterConfig",
+    "ProfileHandle",
     "ProfileRun",
     "SampledTrajectory",
     "Snapshot",

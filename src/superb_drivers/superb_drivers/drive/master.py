@@ -1,7 +1,8 @@
 """CANopen CiA 402 master for the Super-B drives (no ROS): the logic behind ``drive_node``.
 
-:class:`DriveMaster` is the public front; like a canopen node it is composed of one part per
-service, each in its own module:
+:class:`DriveMaster` is the master in the caller's process and meets the drive master's front
+(:class:`.front.DriveMasterFront`); like a canopen node it is composed of one part per service,
+each in its own module:
 
 - :mod:`.configure`: start-up of each drive (NMT reset and boot-up, SDO configuration, PDO
   mapping), over :mod:`.sdo` (serialised SDO access);
@@ -41,17 +42,21 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can
 import canopen
 import numpy as np
 
 from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.bus_load import meter_bus
+from superb_drivers.drive.bus_timing import CycleLoad
 from superb_drivers.drive.commands import StateCommands
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.configure import DriveConfigurator, node_id
@@ -59,6 +64,7 @@ from superb_drivers.drive.cycle import Heartbeat, SyncLoop
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.feedback import FeedbackReceiver
 from superb_drivers.drive.frames import FrameMonitor
+from superb_drivers.drive.front import DriveMasterFront, ProfileHandle
 from superb_drivers.drive.history import HIST, SyncHistory
 from superb_drivers.drive.limits import SampledTrajectory
 from superb_drivers.drive.locks import AxisLocks
@@ -83,7 +89,8 @@ STOP_COMMANDS = frozenset({2, 3})  # DISABLE, QUICK_STOP: the one stop, never qu
 
 
 class DriveMaster:
-    """The CiA 402 master (see module docstring). Thread-safe public methods."""
+    """The CiA 402 master (see module docstring), in the caller's process; meets
+    :class:`.front.DriveMasterFront`. Thread-safe public methods."""
 
     def __init__(self, config: MasterConfig, bus: can.BusABC,
                  lock_actuator: Callable[[int, bool], None] | None = None,
@@ -282,8 +289,11 @@ class DriveMaster:
         """Check ``traj`` and start it; raises TrajectoryRejected (nothing moved) when refused."""
         return self.profiles.start(traj)
 
-    def cancel_profile(self, run: ProfileRun) -> None:
-        """Controlled stop: decelerate the setpoints to rest, then finish the run."""
+    def cancel_profile(self, run: ProfileHandle) -> None:
+        """Controlled stop: decelerate the setpoints to rest, then finish the run. Raises
+        DriveError when ``run`` is not a run of this master."""
+        if not isinstance(run, ProfileRun):  # a handle of another master
+            raise DriveError(f"not a profile run of this master: {run!r}")
         self.profiles.cancel(run)
 
     # --- inspection ------------------------------------------------------------------------------
@@ -315,6 +325,22 @@ class DriveMaster:
     def lost_sync_cycles(self) -> int:
         return self.loop.lost_sync
 
+    def bus_load(self, period: float | None = None, since: float = 0.0) -> CycleLoad:
+        """The modelled bus load per SYNC cycle of the frames this master's bus meter kept
+        (:func:`.bus_load.meter_bus`: a bus that meters itself at the link counts every frame;
+        another is metered from this call on)."""
+        return meter_bus(self.bus).cycle_load(period, since)
+
+    @property
+    def cycle_pid(self) -> int:
+        """The caller's process: the SYNC cycle is a thread of it."""
+        return os.getpid()
+
+    @property
+    def realtime(self) -> str:
+        """The SYNC thread keeps the caller's scheduling: this master sets up none of its own."""
+        return "in the caller's process (its scheduling, none set up by the master)"
+
     def wait_cycles(self, n: int, timeout: float = 5.0) -> bool:
         """Block until ``n`` more SYNC cycles have been sent (for tests and scripts)."""
         return self.loop.wait_cycles(n, timeout)
@@ -342,3 +368,8 @@ class DriveMaster:
         self.heartbeat.close()
         with contextlib.suppress(Exception):
             self.network.disconnect()
+
+
+if TYPE_CHECKING:  # mypy checks that DriveMaster meets the front (drive/front.py)
+    def _meets_front(master: DriveMaster) -> DriveMasterFront:
+        return master

@@ -1,10 +1,6 @@
-"""drive_node's side of the cyclic process (no ROS): :class:`CyclicMaster`, the
-:class:`.master.DriveMaster` front with the master running in :mod:`.cyclic_process`.
-
-Same methods and results as ``DriveMaster`` (configure, activate, deactivate, close, command,
-set_lock, start_profile, cancel_profile, snapshot, feedback_sample, sync statistics,
-``on_setpoints``, ``record``, ``config``), so drive_node and the benchmarks use either. What
-differs is where it runs:
+"""drive_node's side of the cyclic process (no ROS): :class:`CyclicMaster`, the drive master's
+front (:class:`.front.DriveMasterFront`, as :class:`.master.DriveMaster`) with the master running
+in :mod:`.cyclic_process`. What differs from the in-process master is where it runs:
 
 - commands, locks, profiles and configuration changes are requests, answered by the process
   (its exceptions are raised here); a profile goes in whole and is checked there;
@@ -39,7 +35,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -56,6 +52,7 @@ from superb_drivers.drive.cyclic_messages import (
     RunStatus,
     Start,
 )
+from superb_drivers.drive.front import DriveMasterFront, ProfileHandle
 from superb_drivers.drive.history import HIST
 from superb_drivers.drive.limits import SampledTrajectory
 from superb_drivers.drive.state import AxisStatus, DriveError, FeedbackSample, Snapshot
@@ -71,7 +68,8 @@ MASTER_LOST = "drive master lost"  # how the reason of a lost master begins
 
 @dataclass
 class RemoteRun:
-    """A profile run in the cyclic process, as ``profile.ProfileRun`` shows it to the action."""
+    """A profile run in the cyclic process, as :class:`.front.ProfileHandle` shows it (the
+    process' reports update it)."""
 
     run_id: int
     progress: float = 0.0
@@ -365,7 +363,11 @@ class CyclicMaster:
                 self._runs[run_id] = run
         return run
 
-    def cancel_profile(self, run: RemoteRun) -> None:
+    def cancel_profile(self, run: ProfileHandle) -> None:
+        """Ask the process to cancel ``run``; raises DriveError when it is not a run of this
+        master."""
+        if not isinstance(run, RemoteRun):  # a handle of another master
+            raise DriveError(f"not a profile run of this master: {run!r}")
         self._call("cancel_profile", run.run_id, timeout=CLOSE_TIMEOUT_S)
 
     # --- inspection (from the reports) -----------------------------------------------------------
@@ -429,6 +431,11 @@ class CyclicMaster:
         return snap.lost_sync_cycles if snap is not None else 0
 
     @property
+    def cycle_pid(self) -> int:
+        """The cyclic process."""
+        return self.process.pid
+
+    @property
     def cycles(self) -> int:
         snap = self._snapshot
         return snap.cycles if snap is not None else 0
@@ -468,3 +475,8 @@ class CyclicMaster:
         with contextlib.suppress(DriveError):
             self._call("stream", self._on_setpoints is not None, self._record is not None,
                        timeout=CLOSE_TIMEOUT_S)
+
+
+if TYPE_CHECKING:  # mypy checks that CyclicMaster meets the front (drive/front.py)
+    def _meets_front(master: CyclicMaster) -> DriveMasterFront:
+        return master

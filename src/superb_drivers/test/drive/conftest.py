@@ -3,12 +3,16 @@
 The test files follow the master's parts: start-up configuration (test_configure.py), profile
 runs (test_profile.py), locks (test_locks.py), supervision (test_supervision.py), the SYNC
 cycle (test_cycle.py), feedback samples (test_feedback.py), the SYNC history (test_history.py,
-no bus), the bus' frame timing and load (test_bus_timing.py, no bus; test_bus_load.py).
+no bus), the bus' frame timing and load (test_bus_timing.py, no bus; test_bus_load.py), the
+master in its cyclic process (test_remote.py, on the ``drives`` point-to-point link) and the
+front both masters meet (test_front.py).
 """
 
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -25,6 +29,8 @@ from superb_drivers.sim.plant import Plant, make_plant
 from tests.harness.ros_graph import wait_until
 
 _CHANNELS = itertools.count()
+SIM_DRIVES = ("import sys; from superb_drivers.sim_rig import sim_drives_main; "
+              "sys.exit(sim_drives_main())")
 JOINTS = ("actuator_1", "actuator_2")
 
 
@@ -135,3 +141,15 @@ def rig(rig_factory) -> Rig:
 @pytest.fixture
 def wait() -> Callable[..., Any]:
     return wait_for
+
+
+@pytest.fixture
+def drives(tmp_path):
+    """sim_drives in its own process on a point-to-point link; its socket path."""
+    sock = str(tmp_path / "can.sock")
+    proc = subprocess.Popen([sys.executable, "-c", SIM_DRIVES, "--p2p", "--socket", sock,
+                             "--locked", "actuator_1"], stdout=subprocess.PIPE, text=True)
+    assert "point-to-point" in proc.stdout.readline()
+    yield sock
+    proc.terminate()
+    proc.wait(timeout=10)

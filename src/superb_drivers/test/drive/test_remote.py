@@ -23,8 +23,6 @@ from superb_drivers.drive.state import DriveError
 
 from tests.harness.ros_graph import wait_until
 
-SIM_DRIVES = ("import sys; from superb_drivers.sim_rig import sim_drives_main; "
-              "sys.exit(sim_drives_main())")
 # generous communication timeouts: the test machine is shared and often overloaded
 TIMEOUTS = {"drive_heartbeat_timeout": 1.0, "drive_consumer_timeout": 1.0, "rpdo_deadline": 0.5,
             "feedback_timeout": 0.5, "sdo_timeout": 2.0, "state_timeout": 5.0}
@@ -39,18 +37,6 @@ def config() -> MasterConfig:
 
 def wait(cond, timeout: float, what: str):
     return wait_until(cond, timeout, what, spin=None, poll=0.01)
-
-
-@pytest.fixture
-def drives(tmp_path):
-    """sim_drives in its own process on a point-to-point link; its socket path."""
-    sock = str(tmp_path / "can.sock")
-    proc = subprocess.Popen([sys.executable, "-c", SIM_DRIVES, "--p2p", "--socket", sock,
-                             "--locked", "actuator_1"], stdout=subprocess.PIPE, text=True)
-    assert "point-to-point" in proc.stdout.readline()
-    yield sock
-    proc.terminate()
-    proc.wait(timeout=10)
 
 
 def move(master, q0: float, delta: float, duration: float = 0.6):
