@@ -37,7 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -853,6 +853,15 @@ def _stop_scenario(b: Bench, name: str) -> tuple[bool, str]:
     from fault_scenarios_stops import run_stop_scenario
 
     return run_stop_scenario(b, name)
+
+
+def run_alone(names: Sequence[str], argv: list[str] | None = None) -> int:
+    """The scenarios ``names`` alone (those of them named in ``argv``, else all), through
+    :func:`main`'s runner: the same options and output (the scenario modules' own mains)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    wanted = [a for a in args if a in names] or list(names)
+    rest = [a for a in args if a not in names]
+    return main([*rest, "--only", *wanted])
 
 
 def main(argv: list[str] | None = None) -> int:

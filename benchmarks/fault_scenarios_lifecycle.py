@@ -129,10 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     """These scenarios alone, through fault_injection's runner (same options and output)."""
     import fault_injection
 
-    args = list(sys.argv[1:] if argv is None else argv)
-    names = [a for a in args if a in FUNCS] or list(FUNCS)
-    rest = [a for a in args if a not in FUNCS]
-    return fault_injection.main([*rest, "--only", *names])
+    return fault_injection.run_alone(list(FUNCS), argv)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,6 @@ Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_stops.py
 
 from __future__ import annotations
 
-import json
 import math
 import signal
 import sys
@@ -365,31 +364,10 @@ def run_stop_scenario(b: Bench, name: str) -> tuple[bool, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import shutil
-    import tempfile
+    """These scenarios alone, through fault_injection's runner (same options and output)."""
+    import fault_injection
 
-    args = list(sys.argv[1:] if argv is None else argv)
-    as_json = "--json" in args
-    names = [a for a in args if not a.startswith("-")] or list(STOP_SCENARIOS)
-    workdir = Path(tempfile.mkdtemp(prefix="superb_stops_", dir=ROOT / "log"))
-    bench = Bench(workdir, "-v" in args)
-    results = []
-    try:
-        for name in [n for n in STOP_SCENARIOS if n in names]:
-            try:
-                passed, detail = run_stop_scenario(bench, name)
-            except Exception as exc:
-                passed, detail = False, f"{type(exc).__name__}: {exc}"
-            results.append({"name": name, "passed": bool(passed), "detail": detail})
-    finally:
-        bench.close_graph()
-        shutil.rmtree(workdir, ignore_errors=True)
-    if as_json:
-        print(json.dumps({"scenarios": results}, indent=1))
-    else:
-        for r in results:
-            print(f"{'PASS' if r['passed'] else 'FAIL'}  {r['name']:<26} {r['detail']}")
-    return 0 if all(r["passed"] for r in results) else 1
+    return fault_injection.run_alone(STOP_SCENARIOS, argv)
 
 
 if __name__ == "__main__":
