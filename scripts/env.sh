@@ -37,6 +37,8 @@ source "$SUPERB_ROOT/install/setup.bash"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$SUPERB_ROOT/log/ros}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# service responses wait up to 2 s for the client to be discovered (config/fastdds_profiles.xml)
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$SUPERB_ROOT/config/fastdds_profiles.xml}"
 export PYTHONDONTWRITEBYTECODE=1
 export MPLCONFIGDIR="${MPLCONFIGDIR:-$SUPERB_ROOT/log/matplotlib}"
 mkdir -p "$ROS_LOG_DIR"
