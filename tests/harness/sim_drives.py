@@ -11,13 +11,15 @@ from __future__ import annotations
 
 from typing import Any
 
+from superb_drivers.sim.overrides import COMPOSED_OVERRIDES
+
 SIM_DRIVES_ARGS = ("--p2p",)
 #: drive_node's SYNC against them: 500 Hz, as sim_rig's. At 1 kHz the simulated drives need
 #: 0.45 core; next to the cyclic process (0.4) and the graph of a scenario they fell over 0.1 s
 #: behind, lost frames (their socket's overrun) and the axes their setpoints (following errors,
 #: SDO requests unanswered). The 1 kHz cycle is measured by benchmarks/drive_tracking.py and
 #: the processes layout of the simulated rig.
-SIM_SYNC_RATE = 500.0
+SIM_SYNC_RATE = COMPOSED_OVERRIDES["drive_node"]["sync_rate"].value
 DRIVE_INTERFACE = "unix-p2p"
 
 

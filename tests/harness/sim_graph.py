@@ -11,13 +11,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-#: drive_node timing slack for the simulated drives (hardware defaults: 20 ms RPDO deadline,
-#: 100 ms heartbeats).
+from superb_drivers.sim.overrides import SIM_OVERRIDES
+
+#: drive_node timing slack of the fault-injection benchmarks' drive_node (beside sim_drives, not
+#: sim_rig; hardware defaults: 50 ms RPDO deadline, 200 ms heartbeats).
 SIM_SLACK = ["-p", "rpdo_deadline:=0.2", "-p", "drive_heartbeat_timeout:=0.5",
              "-p", "drive_consumer_timeout:=0.5"]
-#: Watchdogs of the sequencer: message gaps of ~0.7 s occur on this machine under load.
-SEQ_SLACK = ["-p", "drive_timeout:=1.5", "-p", "loadcell_timeout:=1.5", "-p",
-             "flush_time:=1.0", "-p", "motion_margin:=20.0"]
+#: The sequencer's watchdogs in the simulated graph: the simulation's overrides
+#: (superb_drivers.sim.overrides) without the lock confirmation, which each test chooses.
+SEQ_SLACK = [a for name, o in SIM_OVERRIDES["sequencer"].items() if name != "auto_confirm_locks"
+             for a in ("-p", f"{name}:={o.value}")]
 EXECUTABLES = (("superb_drivers", "sim_rig"), ("superb_kinematics", "kinematics_node"),
                ("superb_experiments", "recorder"), ("superb_experiments", "sequencer"))
 
@@ -48,8 +51,9 @@ def start_sim_graph(ros_graph: Any, bags: Path, rig_prefix: Sequence[str] = (),
     """
     require_executables()
     operator = operator_timeout is not None
+    # sim_rig gives its drive_node and loadcell_node the simulation's overrides
     ros_graph.start("superb_drivers", "sim_rig", prefix=rig_prefix, ros_args=[
-        *SIM_SLACK, "-p", f"auto_confirm_lock:={'false' if operator else 'true'}",
+        "-p", f"auto_confirm_lock:={'false' if operator else 'true'}",
         *(["-p", f"as_built:={as_built}"] if as_built else [])])
     ros_graph.start("superb_kinematics", "kinematics_node", prefix=lab_prefix)
     ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"],

@@ -89,13 +89,18 @@ class NodeParameters:
         return self.declare_all({name: Param(default, description, bounds, read_only,
                                              choices)})[name]
 
-    def declare_all(self, table: Mapping[str, Param]) -> dict[str, Any]:
-        """Declare every parameter of ``table``; returns their values. An override outside a
+    def declare_all(self, table: Mapping[str, Param],
+                    defaults: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Declare every parameter of ``table``; returns their values. ``defaults`` replace the
+        table's defaults of those names (an embedding's values, e.g. the simulated rig's): a
+        parameter file or ``-p`` for the node still wins over them. An override outside a
         range is refused by rclpy (InvalidParameterValueException), one outside ``choices``
         here (:class:`ParameterError`)."""
         out = {}
+        defaults = defaults or {}
         for name, param in table.items():
-            value = self.node.declare_parameter(name, param.default, param.descriptor()).value
+            default = defaults.get(name, param.default)
+            value = self.node.declare_parameter(name, default, param.descriptor()).value
             if param.choices is not None and value not in param.choices:
                 raise ParameterError(self._not_a_choice(name, value, param.choices))
             self.params[name] = param

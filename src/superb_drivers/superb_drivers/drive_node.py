@@ -99,7 +99,11 @@ class DriveNode(ManagedDriver):
     def __init__(self, bus_factory: Callable[[str, str, int], object] | None = None,
                  lock_actuator: Callable[[int, bool], None] | None = None,
                  pace: Callable[[], object] | None = None,
-                 name: str = NODE_NAME, **kwargs: Any) -> None:
+                 name: str = NODE_NAME, defaults: Mapping[str, Any] | None = None,
+                 **kwargs: Any) -> None:
+        """``defaults``: parameter defaults of an embedding (sim_rig: the simulation's
+        overrides, superb_drivers.sim.overrides), below a parameter file or ``-p`` for the
+        node; ValueError for a name that is not a parameter."""
         super().__init__(name, **kwargs)
         try:
             self.params = NodeParameters(self)
@@ -110,8 +114,11 @@ class DriveNode(ManagedDriver):
             self._model = load_params(params_set["params_set"])
             self.caps = hardware_caps(self._model)
             table = parameter_table(self.caps)
+            unknown = sorted(set(defaults or {}) - set(table))
+            if unknown:
+                raise ValueError(f"drive_node has no parameters {unknown}")
             p = {**params_set, **self.params.declare_all(
-                {n: v for n, v in table.items() if n != "params_set"})}
+                {n: v for n, v in table.items() if n != "params_set"}, defaults)}
             # refuses bad start-up values before the bus is opened (the node does not start)
             self.params.on_change(self._apply_parameters, self._check_parameters)
         except BaseException:

@@ -66,10 +66,17 @@ class LoadCellNode(ManagedDriver):
     starts and stops its backend reader, never the simulated device.
     """
 
-    def __init__(self, daq: Any = None, **node_kwargs: Any) -> None:
+    def __init__(self, daq: Any = None, defaults: Mapping[str, Any] | None = None,
+                 **node_kwargs: Any) -> None:
+        """``defaults``: parameter defaults of an embedding (sim_rig: the simulation's
+        overrides), below a parameter file or ``-p`` for the node; ValueError for a name that
+        is not a parameter."""
+        unknown = sorted(set(defaults or {}) - set(PARAMETERS))
+        if unknown:
+            raise ValueError(f"loadcell_node has no parameters {unknown}")
         super().__init__("loadcell_node", **node_kwargs)
         self.params = NodeParameters(self)
-        p = self.params.declare_all(PARAMETERS)
+        p = self.params.declare_all(PARAMETERS, defaults)
         p["calibration_file"] = p["calibration_file"] or default_calibration_file()
         try:
             self.params.on_change(self._apply_parameters, check_parameters)

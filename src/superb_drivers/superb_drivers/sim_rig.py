@@ -46,28 +46,19 @@ from sensor_msgs.msg import JointState
 from superb_common import NodeParameters, NodeRunner, Param, StopSignal
 from superb_drivers.drive.bus import MASTER_RX_DEPTH, make_bus
 from superb_drivers.sim.drive import SimulatedDriveSet
+from superb_drivers.sim.overrides import COMPOSED_OVERRIDES, sim_node_defaults
 from superb_drivers.sim.plant import Plant, make_plant
 
-SIM_SYNC_RATE = 500.0  # Hz, see the sync_rate parameter
+_COMPOSED = COMPOSED_OVERRIDES["drive_node"]
+SIM_SYNC_RATE: float = _COMPOSED["sync_rate"].value  # Hz, see the sync_rate parameter
 # s: SYNC cycles up to this late are run back to back on the nominal schedule (drive_node
 # sync_catch_up); both bounds below the simulated drives' free-run threshold (FREE_RUN_AFTER)
-SIM_SYNC_CATCH_UP = 0.1
-SIM_SYNC_CATCH_UP_IN_PROFILE = 0.5  # s, the same while a profile runs (see drive_node)
+SIM_SYNC_CATCH_UP: float = _COMPOSED["sync_catch_up"].value
+SIM_SYNC_CATCH_UP_IN_PROFILE: float = _COMPOSED["sync_catch_up_in_profile"].value
 assert SIM_SYNC_CATCH_UP_IN_PROFILE < SimulatedDriveSet.FREE_RUN_AFTER  # no free run mid-catch-up
 SIM_JOINTS = ["actuator_1", "actuator_2"]  # the simulated drives' joints, in axis order
 BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
 START_POSES_DEG = {"psi_2": (45.0, 150.0), "psi_1": (30.0, 135.0)}
-RELAXED_TIMEOUTS = [Parameter("drive_heartbeat_timeout", value=1.0),
-                    Parameter("drive_consumer_timeout", value=1.0),
-                    Parameter("rpdo_deadline", value=0.5),
-                    Parameter("feedback_timeout", value=0.5),
-                    # the simulated drives answer from a thread that shares the GIL with the
-                    # whole rig: on a loaded machine an SDO answer or a state change can take
-                    # over a second (measured 0.9-3 s with recorder and sequencer running)
-                    Parameter("sdo_timeout", value=2.0),
-                    Parameter("state_timeout", value=5.0)]
-
-
 BUILDS = ("balanced", "unbalanced")
 #: read-only: what the simulated rig is built from at start-up; ``build`` may change at run time
 #: (the counter-masses are swapped between runs, at rest)
@@ -82,11 +73,10 @@ PARAMETERS: dict[str, Param] = {
                                read_only=True),
     "with_loadcells": Param(True, "add the simulated DAQ and loadcell_node if available",
                             read_only=True),
-    "relaxed_timeouts": Param(True, "simulation on a shared machine: drive_node heartbeat "
-                              "timeouts 1 s, RPDO deadline and feedback timeout 0.5 s, SDO "
-                              "timeout 2 s, state timeout 5 s, loadcell_node link and "
-                              "drive_state timeouts 1 s instead of the hardware defaults (0.2 s, "
-                              "0.05 s, 0.5 s, 1 s, 0.25 s, 0.5 s)", read_only=True),
+    "relaxed_timeouts": Param(True, "drive_node and loadcell_node start from the rig's "
+                              "parameter files with the simulation's timeouts over them "
+                              "(superb_drivers.sim.overrides), below what is given for them; "
+                              "false: the rig's files alone", read_only=True),
     "sync_rate": Param(SIM_SYNC_RATE, "SYNC / setpoint rate of the simulated rig, Hz. The "
                        "hardware default is 1000 Hz (drive_node sync_rate); plant, simulated "
                        "drives and master in one Python process lose most 1 kHz cycles on a "
@@ -235,20 +225,36 @@ def add_loadcells(rig: SimRig, control: SimRigNode) -> None:
     daq.start()
     rig.components.append(daq)
     control.build_followers.append(daq)
-    overrides = []
-    if control.value("relaxed_timeouts"):
-        # the simulator thread shares the CPU with the plant: allow it a longer stall before
-        # the link is declared down or drive/state counts as stale for a tare (hardware
-        # defaults 0.25 s and 0.5 s stay in loadcell_node)
-        overrides += [Parameter("link_timeout", value=1.0),
-                      Parameter("drive_state_timeout", value=1.0)]
-    node = LoadCellNode(daq=daq, parameter_overrides=overrides)
+    node = LoadCellNode(daq=daq, defaults=sim_defaults("loadcell_node", control))
     rig.nodes.append(node)
     if control.value("bring_up"):
         bring_up_now(node)
 
 
 BRING_UP_ATTEMPTS = 3  # configure attempts of a composed node (a loaded machine's first frames)
+
+
+def sim_defaults(node: str, control: SimRigNode) -> dict[str, Any]:
+    """The defaults of sim_rig's ``node``: the rig's parameter file of the node with the
+    simulation's overrides (superb_drivers.sim.overrides.sim_node_defaults); a parameter file
+    or ``-p`` for the node still wins. With ``relaxed_timeouts`` false, the rig's file alone."""
+    return sim_node_defaults(node, overrides=bool(control.value("relaxed_timeouts")))
+
+
+def drive_node_wiring(control: SimRigNode, channel: str) -> list[Parameter]:
+    """What sim_rig's drive_node is always given: the simulated bus, the model set, and the
+    composed layout's values (superb_drivers.sim.overrides.COMPOSED_OVERRIDES) from sim_rig's
+    parameters of the same names."""
+    composed = COMPOSED_OVERRIDES["drive_node"]
+    own = {"sync_rate": float(control.value("sync_rate")),
+           "sync_catch_up": float(control.value("sync_catch_up")),
+           "sync_catch_up_in_profile": composed["sync_catch_up_in_profile"].value,
+           "auto_confirm_lock": bool(control.value("auto_confirm_lock"))}
+    assert set(own) == set(composed)
+    return [Parameter("interface", value="virtual"), Parameter("channel", value=channel),
+            Parameter("node_ids", value=[int(v) for v in control.value("drive_node_ids")]),
+            Parameter("params_set", value=control.value("params_set")),
+            *(Parameter(name, value=value) for name, value in own.items())]
 
 
 def bring_up_now(node: Any) -> None:
@@ -311,17 +317,8 @@ def build_sim_rig(control: SimRigNode) -> SimRig:
     drive = DriveNode(
         bus_factory=lambda _i, _c, _b: make_bus("virtual", channel, rx_depth=MASTER_RX_DEPTH),
         lock_actuator=plant.set_locked, pace=drives.pump,
-        parameter_overrides=[
-            Parameter("interface", value="virtual"), Parameter("channel", value=channel),
-            Parameter("node_ids", value=list(ids)),
-            Parameter("params_set", value=control.value("params_set")),
-            Parameter("auto_confirm_lock", value=bool(control.value("auto_confirm_lock"))),
-            Parameter("sync_rate", value=float(control.value("sync_rate"))),
-            Parameter("sync_catch_up", value=float(control.value("sync_catch_up"))),
-            # (the master takes the larger bound, and none while sync_catch_up is 0)
-            Parameter("sync_catch_up_in_profile", value=SIM_SYNC_CATCH_UP_IN_PROFILE),
-            *(RELAXED_TIMEOUTS if control.value("relaxed_timeouts") else []),
-        ])
+        defaults=sim_defaults("drive_node", control),
+        parameter_overrides=drive_node_wiring(control, channel))
     rig.nodes.append(drive)
     if control.value("bring_up"):
         bring_up_now(drive)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import signal
 
 import pytest
+from superb_drivers.sim.overrides import cli_args
 
 from tests.harness.lifecycle import state, transition, wait_for_state
 from tests.harness.sim_drives import drive_bus_params, start_sim_drives
@@ -20,11 +21,8 @@ from .test_sim_rig import Client, trajectory
 
 pytestmark = pytest.mark.topic
 
-#: as sim_rig's relaxed_timeouts (a shared, loaded CPU), and quick retries
-BUS_PARAMS = ["-p", "drive_heartbeat_timeout:=1.0",
-              "-p", "drive_consumer_timeout:=1.0", "-p", "rpdo_deadline:=0.5",
-              "-p", "feedback_timeout:=0.5", "-p", "sdo_timeout:=1.0",
-              "-p", "state_timeout:=5.0",
+#: the simulation's overrides (superb_drivers.sim.overrides), quicker SDO timeouts and retries
+BUS_PARAMS = [*cli_args("drive_node"), "-p", "sdo_timeout:=1.0",
               "-p", "configure_retry_period:=0.5"]
 RECOVER = ("deactivate", "cleanup", "configure", "activate")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from superb_drivers.sim.overrides import cli_args
 
 from tests.harness.parameters import set_parameter
 from tests.harness.socketcand import drive_node_bus_params, drive_node_environment, start_daemon
@@ -21,12 +22,10 @@ from .test_sim_rig import Client
 
 pytestmark = pytest.mark.topic
 
-#: as sim_rig's relaxed_timeouts (a shared, loaded CPU), a 100 Hz SYNC (a text protocol over
-#: TCP), quick configure retries
-PARAMS = [*drive_node_bus_params(), "-p", "sync_rate:=100.0",
-          "-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
-          "-p", "rpdo_deadline:=0.5", "-p", "feedback_timeout:=0.5", "-p", "sdo_timeout:=2.0",
-          "-p", "state_timeout:=5.0", "-p", "configure_retry_period:=0.5"]
+#: the simulation's overrides (superb_drivers.sim.overrides), a 100 Hz SYNC (a text protocol
+#: over TCP), quick configure retries
+PARAMS = [*cli_args("drive_node"), *drive_node_bus_params(), "-p", "sync_rate:=100.0",
+          "-p", "configure_retry_period:=0.5"]
 
 
 def lock(ros_graph, c: Client, joint: str, fit: bool, confirmed: bool, who: str = ""):

@@ -8,6 +8,7 @@ import signal
 import time
 
 import pytest
+from superb_drivers.sim.overrides import cli_args
 
 from tests.harness.sim_drives import cyclic_processes, drive_bus_params, start_sim_drives
 
@@ -187,11 +188,7 @@ def _kill_mid_profile(ros_graph, tmp_path, with_cyclic_process: bool):
     sock = str(tmp_path / "can.sock")
     start_sim_drives(ros_graph, sock)
     drive = ros_graph.start("superb_drivers", "drive_node",
-                            ros_args=[*drive_bus_params(sock),
-                                      # as sim_rig's relaxed_timeouts (shared, loaded CPU)
-                                      "-p", "drive_heartbeat_timeout:=1.0",
-                                      "-p", "drive_consumer_timeout:=1.0",
-                                      "-p", "rpdo_deadline:=0.5"])
+                            ros_args=[*cli_args("drive_node"), *drive_bus_params(sock)])
     c = Client(ros_graph)
     ros_graph.wait_until(lambda: c.joint_states, 30.0, "joint_states")
     assert c.send_command(1).success
@@ -332,10 +329,7 @@ def test_simulation_only_parameters_are_refused_off_the_simulated_bus(ros_graph,
 
     sock = str(tmp_path / "can.sock")
     start_sim_drives(ros_graph, sock)
-    bus = [*drive_bus_params(sock),
-           # as sim_rig's relaxed_timeouts (shared, loaded CPU)
-           "-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
-           "-p", "rpdo_deadline:=0.5"]
+    bus = [*cli_args("drive_node"), *drive_bus_params(sock)]
     refused = ros_graph.run("superb_drivers", "drive_node", "--ros-args", *bus,
                             "-p", "sync_catch_up:=0.1", timeout=120)
     assert refused.returncode == 2, refused.stdout + refused.stderr

@@ -4,8 +4,9 @@ rig: drive_node and loadcell_node (``--managed``: they wait for the bring-up's t
 kinematics_node, recorder, sequencer, each with its file of :mod:`.config` (then the extra files
 given, which override it). sim: sim_rig (its drive_node and loadcell_node left unconfigured with
 ``bring_up:=false``, the bring-up sends their transitions as on the rig), kinematics_node,
-recorder and a sequencer with the simulation's conveniences (locks confirmed automatically, the
-drive and load-cell watchdogs relaxed for a loaded 2-core machine), as ``make demo`` runs them.
+recorder and a sequencer with the simulation's overrides (superb_drivers.sim.overrides: locks
+confirmed automatically, wider watchdogs), as ``make demo`` runs them; files the caller adds win
+over those.
 sim, layout processes: the simulated devices in a process of their own (sim_devices), drive_node
 (with its cyclic process) and loadcell_node in theirs as on the rig, the SYNC at the real 1 kHz.
 """
@@ -16,12 +17,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from superb_drivers.sim.overrides import cli_args
+
 from superb_experiments.bringup.config import RIG_FILES, rig_params_file
 
-#: the sequencer's parameters in the simulation (make demo): no operator confirms the locks;
-#: the watchdogs allow the stalls of a loaded 2-core machine (docs/experiments.md)
-SIM_SEQUENCER = ("-p", "auto_confirm_locks:=true", "-p", "drive_timeout:=1.5",
-                 "-p", "loadcell_timeout:=1.5", "-p", "motion_margin:=20.0")
+#: the sequencer's parameters in the simulation (make demo): the simulation's overrides
+#: (superb_drivers.sim.overrides), before the caller's files so that these win
+SIM_SEQUENCER = cli_args("sequencer")
 
 
 @dataclass(frozen=True)
@@ -76,16 +78,14 @@ def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
         Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
         Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
         Proc("sequencer", "superb_experiments", "sequencer", (),
-             (*files, *bags_root, *SIM_SEQUENCER)),
+             (*SIM_SEQUENCER, *files, *bags_root)),
     ]
 
 
-#: drive_node and loadcell_node beside sim_devices: sim_rig's relaxed_timeouts (a shared,
-#: loaded CPU; docs/drives.md), the rest of the rig's defaults (1 kHz SYNC, cyclic process)
-SIM_DRIVE_NODE = ("-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
-                  "-p", "rpdo_deadline:=0.5", "-p", "feedback_timeout:=0.5",
-                  "-p", "sdo_timeout:=2.0", "-p", "state_timeout:=5.0")
-SIM_LOADCELL_NODE = ("-p", "link_timeout:=1.0", "-p", "drive_state_timeout:=1.0")
+#: drive_node and loadcell_node beside sim_devices: the simulation's overrides
+#: (superb_drivers.sim.overrides), the rest of the rig's defaults (1 kHz SYNC, cyclic process)
+SIM_DRIVE_NODE = cli_args("drive_node")
+SIM_LOADCELL_NODE = cli_args("loadcell_node")
 
 
 def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
@@ -100,13 +100,13 @@ def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
              ("--drive-socket", str(drives), "--daq-socket", str(daq)),
              (*files, "-p", f"build:={build}", "-p", f"as_built:={as_built}")),
         Proc("drive_node", "superb_drivers", "drive_node", ("--managed",),
-             (*files, "-p", "interface:=unix-p2p", "-p", f"channel:={drives}",
-              *SIM_DRIVE_NODE), ("drive_node",)),
+             (*SIM_DRIVE_NODE, *files, "-p", "interface:=unix-p2p", "-p", f"channel:={drives}"),
+             ("drive_node",)),
         Proc("loadcell_node", "superb_drivers", "loadcell_node", ("--managed",),
-             (*files, "-p", "interface:=unix", "-p", f"channel:={daq}", *SIM_LOADCELL_NODE),
+             (*SIM_LOADCELL_NODE, *files, "-p", "interface:=unix", "-p", f"channel:={daq}"),
              ("loadcell_node",)),
         Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
         Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
         Proc("sequencer", "superb_experiments", "sequencer", (),
-             (*files, *bags_root, *SIM_SEQUENCER)),
+             (*SIM_SEQUENCER, *files, *bags_root)),
     ]

@@ -19,28 +19,21 @@ pytestmark = pytest.mark.topic
 
 def rig_overrides(tmp_path: Path, drive_sock: str, daq_sock: str) -> Path:
     """The rig's files with the buses pointed at the simulated devices (the drives'
-    point-to-point link, the DAQ's bridge), and the timeouts of sim_rig's relaxed_timeouts (a
-    shared, loaded CPU)."""
+    point-to-point link, the DAQ's bridge), the simulated bus' SYNC rate and the simulation's
+    overrides (superb_drivers.sim.overrides), with a quicker SDO timeout."""
+    from superb_drivers.sim.overrides import SIM_OVERRIDES
+
+    def block(node: str, **own: object) -> str:
+        values = {**own, **{n: o.value for n, o in SIM_OVERRIDES[node].items()}}
+        if node == "drive_node":
+            values["sdo_timeout"] = 1.0
+        lines = "".join(f"    {name}: {value}\n" for name, value in values.items())
+        return f"{node}:\n  ros__parameters:\n{lines}"
+
     path = tmp_path / "sim_buses.yaml"
-    path.write_text(f"""\
-drive_node:
-  ros__parameters:
-    interface: {DRIVE_INTERFACE}
-    channel: {drive_sock}
-    sync_rate: {SIM_SYNC_RATE}
-    drive_heartbeat_timeout: 1.0
-    drive_consumer_timeout: 1.0
-    rpdo_deadline: 0.5
-    feedback_timeout: 0.5
-    sdo_timeout: 1.0
-    state_timeout: 5.0
-loadcell_node:
-  ros__parameters:
-    interface: unix
-    channel: {daq_sock}
-    link_timeout: 1.0
-    drive_state_timeout: 1.0
-""")
+    path.write_text(block("drive_node", interface=DRIVE_INTERFACE, channel=drive_sock,
+                          sync_rate=SIM_SYNC_RATE)
+                    + block("loadcell_node", interface="unix", channel=daq_sock))
     return path
 
 

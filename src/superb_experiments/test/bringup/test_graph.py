@@ -41,3 +41,30 @@ def test_sim_graph_hands_the_driver_nodes_of_sim_rig_to_the_bring_up(tmp_path: P
     assert rig.lifecycle == ("drive_node", "loadcell_node")
     assert {"bring_up:=false", "build:=unbalanced", "as_built:=nominal"} <= set(rig.ros_args)
     assert set(SIM_SEQUENCER) <= set(graph[-1].ros_args)
+
+
+def test_the_simulated_graphs_set_nothing_but_the_simulations_overrides(tmp_path: Path) -> None:
+    """Every ``-p`` the simulated layouts give a node is wiring or in
+    superb_drivers.sim.overrides (with that value), and comes before the caller's files."""
+    from superb_drivers.sim.overrides import is_allowed
+    from superb_experiments.bringup.graph import sim_processes_graph
+
+    extra = tmp_path / "lab.yaml"
+    checked = 0
+    for graph in (sim_graph(tmp_path, extra=[extra]),
+                  sim_processes_graph(tmp_path, tmp_path, extra=[extra])):
+        for proc in graph:
+            if proc.name in ("sim_rig", "sim_devices"):
+                continue  # the simulator's own parameters
+            args = proc.ros_args
+            sets = [args[k + 1] for k, a in enumerate(args) if a == "-p"]
+            for text in sets:
+                name, value = text.split(":=", 1)
+                assert is_allowed(proc.name, name, value) is None, (proc.name, text)
+                checked += 1
+            last_sim = max((k for k, a in enumerate(args) if a == "-p"
+                            and args[k + 1].split(":=")[0] not in ("interface", "channel",
+                                                                    "bags_root")), default=-1)
+            if last_sim >= 0:
+                assert last_sim < args.index(str(extra)), proc.name  # the caller's file wins
+    assert checked >= 20

@@ -19,7 +19,7 @@ from superb_drivers.sim.as_built import load_rig_params
 from superb_experiments.analysis.campaign import analyze_campaign, profile_key
 from superb_experiments.analysis.run import AnalysisOptions
 
-from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK, require_executables
+from tests.harness.sim_graph import SEQ_SLACK, require_executables
 
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
 
@@ -41,7 +41,7 @@ LOWPASS_HZ = 20.0
 def _start_graph(ros_graph: Any, bags: Path, as_built: str) -> Any:
     require_executables()
     rig = ros_graph.start("superb_drivers", "sim_rig",
-                          ros_args=[*SIM_SLACK, "-p", f"as_built:={as_built}"])
+                          ros_args=["-p", f"as_built:={as_built}"])
     for package, exe, args in (
             ("superb_kinematics", "kinematics_node", []),
             ("superb_experiments", "recorder", ["-p", f"bags_root:={bags}"]),
