@@ -32,6 +32,7 @@ from superb_drivers.drive.bus_timing import DEFAULT_BITRATE, frame_bits, frame_t
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, DriveStats, SimulatedDrive
 from superb_drivers.sim.plant import Plant
+from superb_drivers.sim.substeps import step_drives
 
 __all__ = ["HARDWARE_TORQUE_LIMIT_NM", "DriveStats", "SimulatedDrive", "SimulatedDriveSet",
            "default_eds_path"]
@@ -229,14 +230,10 @@ class SimulatedDriveSet:
         return max(self.plant.substep, period + min(0.0, behind))
 
     def _step_plant(self, duration: float, host_time: float | None) -> None:
+        """The plant by ``duration`` s with the drives' servo loops (one fused loop:
+        :mod:`.substeps`)."""
         by_axis = {d.axis: d for d in self.drives}
-        dt = self.plant.substep
-        d0, d1 = by_axis.get(0), by_axis.get(1)
-
-        def torques(t: float) -> tuple[float, float]:
-            return (d0.torque(t, dt) if d0 else 0.0, d1.torque(t, dt) if d1 else 0.0)
-
-        self.plant.step(torques, duration, host_time)
+        step_drives(self.plant, (by_axis.get(0), by_axis.get(1)), duration, host_time)
 
     def _run_cycle(self, period: float, new_setpoint: bool, send_tpdos: bool,
                    host_time: float | None = None, tpdo_stamp: float = 0.0,

@@ -330,11 +330,17 @@ class Plant:
                 if record:
                     rows.append((t, q[0], q[1], qd[0], qd[1], qdd[0], qdd[1]))
             if record:
-                arr = np.array(rows)
-                ts, aq = arr[:, 0], arr[:, 1:3]
-                aqd, aqdd = arr[:, 3:5], arr[:, 5:7]
-                for cfn in self._chunk_listeners:
-                    cfn(ts, aq, aqd, aqdd)
+                self._emit_chunk(rows)
+
+    def _emit_chunk(self, rows: list[tuple[float, float, float, float, float, float, float]]
+                    ) -> None:
+        """The chunk listeners with the states after each sub-step of a step: ``rows`` of
+        (t, q0, q1, qd0, qd1, qdd0, qdd1)."""
+        arr = np.array(rows)
+        ts, aq = arr[:, 0], arr[:, 1:3]
+        aqd, aqdd = arr[:, 3:5], arr[:, 5:7]
+        for cfn in self._chunk_listeners:
+            cfn(ts, aq, aqd, aqdd)
 
     def _step_held(self, t_next: float, dt: float, r0: float, r1: float, m00: float,
                    m01: float, m10: float, m11: float) -> None:
