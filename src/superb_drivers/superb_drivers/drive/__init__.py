@@ -16,7 +16,9 @@ modules, by concern:
 - :mod:`.units`: units on the bus;
 - :mod:`.limits`: actuator limits and the trajectory check done before any motion;
 - :mod:`.frames`: counting malformed and unexpected frames;
-- :mod:`.bus`: creating the python-can bus (incl. the loopback socket bridge for simulation);
+- :mod:`.bus`: creating the python-can bus (incl. the loopback socket bridge for simulation;
+  ``unix`` and ``unix-p2p`` are python-can interfaces registered by this package), the
+  point-to-point link :mod:`.peer_bus`, their shared wire format :mod:`.wire`;
 - :mod:`.bus_timing`: classic CAN frame lengths (bit stuffing), arbitration, load per SYNC
   cycle (pure Python and numpy); :mod:`.bus_load`: the meter of a bus' frames;
 - :mod:`.eds`: where the drives' EDS is installed.
@@ -47,8 +49,13 @@ if TYPE_CHECKING:
         resample,
     )
     from superb_drivers.drive.master import DriveMaster
-    from superb_drivers.drive.profile import ProfileRun
-    from superb_drivers.drive.state import AxisStatus, DriveError, FeedbackSample, Snapshot
+    from superb_drivers.drive.state import (
+        AxisStatus,
+        DriveError,
+        FeedbackSample,
+        ProfileRun,
+        Snapshot,
+    )
 
 _HOME = {
     "DriveMaster": "master",
@@ -59,7 +66,7 @@ _HOME = {
     "AxisStatus": "state",
     "Snapshot": "state",
     "FeedbackSample": "state",
-    "ProfileRun": "profile",
+    "ProfileRun": "state",
     "HIST": "history",
     "AxisLimits": "limits",
     "SampledTrajectory": "limits",

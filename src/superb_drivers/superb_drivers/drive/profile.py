@@ -9,39 +9,15 @@ stop does and says how it stopped.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.limits import SampledTrajectory, TrajectoryRejected, check_trajectory
-from superb_drivers.drive.state import MasterState
+from superb_drivers.drive.state import MasterState, ProfileRun
 
 SETTLE_CYCLES = 2  # after the last sample: CSP reaches a setpoint two cycles after it is sent
-
-
-@dataclass
-class ProfileRun:
-    """A profile being executed; the ROS action polls it."""
-
-    trajectory: SampledTrajectory
-    axis_indices: tuple[int, ...]
-    index: int = 0
-    max_tracking_error: float = 0.0
-    tracking_error: float = 0.0
-    samples_sent: int = 0
-    cancel_requested: bool = False
-    done: threading.Event = field(default_factory=threading.Event)
-    success: bool = False
-    message: str = ""
-    before: list[float] = field(default_factory=list)  # setpoints sent before the last ones
-    errors: list[float] = field(default_factory=list)
-
-    @property
-    def progress(self) -> float:
-        return min(1.0, self.index / max(1, self.trajectory.samples))
 
 
 class ProfileRunner:

@@ -1,24 +1,27 @@
-"""The state the drive master's services share: per-axis status, the arming, the running profile.
+"""The state the drive master's services share: per-axis status, the arming, the running profile,
+the stop in progress.
 
 :class:`MasterState` is the one place it lives; every service of the master (start-up
 configuration, the SYNC cycle, supervision, commands, locks, profile runs) reads and writes it
 under :attr:`MasterState.lock`. :class:`Snapshot` and :class:`FeedbackSample` are the copies
-handed out to the ROS node.
+handed out to the ROS node. The records it holds are defined here too, so that this module
+imports none of the services: :class:`ProfileRun` (advanced by :mod:`.profile`) and
+:class:`ActiveStop` with its :class:`StopCause`, :class:`Reaction` and :class:`AxisStop`
+(advanced by :mod:`.stops`, whose :data:`.stops.REACTIONS` says what each cause does).
 """
 
 from __future__ import annotations
 
+import enum
 import threading
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.config import MasterConfig
-
-if TYPE_CHECKING:
-    from superb_drivers.drive.profile import ProfileRun
-    from superb_drivers.drive.stops import ActiveStop
+from superb_drivers.drive.limits import SampledTrajectory
 
 
 class DriveError(RuntimeError):
@@ -98,6 +101,88 @@ class FeedbackSample:
     positions: list[float]
     velocities: list[float]
     efforts: list[float]
+
+
+@dataclass
+class ProfileRun:
+    """A profile being executed; the ROS action polls it."""
+
+    trajectory: SampledTrajectory
+    axis_indices: tuple[int, ...]
+    index: int = 0
+    max_tracking_error: float = 0.0
+    tracking_error: float = 0.0
+    samples_sent: int = 0
+    cancel_requested: bool = False
+    done: threading.Event = field(default_factory=threading.Event)
+    success: bool = False
+    message: str = ""
+    before: list[float] = field(default_factory=list)  # setpoints sent before the last ones
+    errors: list[float] = field(default_factory=list)
+
+    @property
+    def progress(self) -> float:
+        return min(1.0, self.index / max(1, self.trajectory.samples))
+
+
+
+class StopCause(enum.Enum):
+    """Why motion ends."""
+
+    CANCEL = "cancel"  # a client cancelled the profile (the axes stay enabled, holding)
+    OPERATOR = "operator stop"  # DriveCommand QUICK_STOP
+    DISABLE = "disable"  # DriveCommand DISABLE while an axis is enabled
+    DEACTIVATE = "deactivate"  # lifecycle deactivate, shutdown, SIGTERM, drive_node gone
+    SAFETY = "safety stop"  # a fault the master saw that its own ramp handles (EMCY, lock slip)
+    DRIVE_REACTION = "drive quick stop"  # following error, lost feedback or heartbeat
+
+
+@dataclass(frozen=True)
+class Reaction:
+    """What a cause does: the ramp it starts from, whether the drives quick-stop on their own,
+    whether the axes are disabled at rest."""
+
+    quick_ramp: bool  # start from the quick-stop ramp (else the cancel ramp)
+    drive_quick_stop: bool  # quick-stop controlword in RPDO2 with the next SYNC
+    disable: bool  # disable at rest (else hold, enabled)
+    disarm: bool  # no new profile until the next ENABLE
+
+
+@dataclass
+class AxisStop:
+    """The stop of one axis: its planned setpoints and what the drive is told."""
+
+    k: int  # axis index
+    plan: np.ndarray  # setpoints, one per SYNC cycle, the last one at rest (rad)
+    deceleration: float  # rad/s^2 of the plan (0: no in-range plan)
+    drive_quick_stop: bool = False  # the quick-stop controlword was asked for
+    follow_position: bool = False  # no in-range plan: the setpoints follow the position
+    why: str = ""  # why there is no in-range plan
+    controlword: int | None = None  # what RPDO2 carries now (None: nothing asked yet)
+    controlword_sent: int = 0  # times the current controlword went out
+    sample: tuple[int, float] | None = None  # (SYNC number, position) of the last TPDO1 seen
+    rest_samples: int = 0  # fresh samples at rest in a row
+
+
+@dataclass
+class ActiveStop:
+    """A stop in progress (one at a time; a later cause joins it)."""
+
+    causes: list[StopCause]
+    reason: str
+    axes: list[AxisStop]
+    reaction: Reaction
+    started: float  # monotonic
+    index: int = 0  # cycles run
+    plan_end: float | None = None  # monotonic time the last planned setpoint went out
+    disabling: bool = False
+    how: str = ""
+    outcome: str = ""
+    done: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def cause(self) -> StopCause:
+        return self.causes[0]
 
 
 class MasterState:

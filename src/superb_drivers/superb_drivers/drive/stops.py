@@ -26,19 +26,16 @@ What each cause does is one table, :data:`REACTIONS`.
 
 from __future__ import annotations
 
-import enum
 import logging
 import struct
-import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.config import MasterConfig
-from superb_drivers.drive.state import MasterState
+from superb_drivers.drive.state import ActiveStop, AxisStop, MasterState, Reaction, StopCause
 from superb_drivers.drive.stopping import plan_stop
 
 LOG = logging.getLogger(__name__)
@@ -49,28 +46,6 @@ REST_POSITION = 0.005  # rad: ... and this close to its last setpoint
 REST_SAMPLES = 10  # fresh position samples at rest in a row before the stop ends
 MAX_SETTLE_S = 1.0  # s: an axis not at rest this long after its last setpoint: goes on, logged
 CONTROLWORD_REPEAT = 5  # cycles a controlword is sent again while no statusword confirms it
-
-
-class StopCause(enum.Enum):
-    """Why motion ends."""
-
-    CANCEL = "cancel"  # a client cancelled the profile (the axes stay enabled, holding)
-    OPERATOR = "operator stop"  # DriveCommand QUICK_STOP
-    DISABLE = "disable"  # DriveCommand DISABLE while an axis is enabled
-    DEACTIVATE = "deactivate"  # lifecycle deactivate, shutdown, SIGTERM, drive_node gone
-    SAFETY = "safety stop"  # a fault the master saw that its own ramp handles (EMCY, lock slip)
-    DRIVE_REACTION = "drive quick stop"  # following error, lost feedback or heartbeat
-
-
-@dataclass(frozen=True)
-class Reaction:
-    """What a cause does: the ramp it starts from, whether the drives quick-stop on their own,
-    whether the axes are disabled at rest."""
-
-    quick_ramp: bool  # start from the quick-stop ramp (else the cancel ramp)
-    drive_quick_stop: bool  # quick-stop controlword in RPDO2 with the next SYNC
-    disable: bool  # disable at rest (else hold, enabled)
-    disarm: bool  # no new profile until the next ENABLE
 
 
 REACTIONS: dict[StopCause, Reaction] = {
@@ -87,43 +62,6 @@ REACTIONS: dict[StopCause, Reaction] = {
     StopCause.DRIVE_REACTION: Reaction(quick_ramp=True, drive_quick_stop=True, disable=True,
                                        disarm=True),
 }
-
-
-@dataclass
-class AxisStop:
-    """The stop of one axis: its planned setpoints and what the drive is told."""
-
-    k: int  # axis index
-    plan: np.ndarray  # setpoints, one per SYNC cycle, the last one at rest (rad)
-    deceleration: float  # rad/s^2 of the plan (0: no in-range plan)
-    drive_quick_stop: bool = False  # the quick-stop controlword was asked for
-    follow_position: bool = False  # no in-range plan: the setpoints follow the position
-    why: str = ""  # why there is no in-range plan
-    controlword: int | None = None  # what RPDO2 carries now (None: nothing asked yet)
-    controlword_sent: int = 0  # times the current controlword went out
-    sample: tuple[int, float] | None = None  # (SYNC number, position) of the last TPDO1 seen
-    rest_samples: int = 0  # fresh samples at rest in a row
-
-
-@dataclass
-class ActiveStop:
-    """A stop in progress (one at a time; a later cause joins it)."""
-
-    causes: list[StopCause]
-    reason: str
-    axes: list[AxisStop]
-    reaction: Reaction
-    started: float  # monotonic
-    index: int = 0  # cycles run
-    plan_end: float | None = None  # monotonic time the last planned setpoint went out
-    disabling: bool = False
-    how: str = ""
-    outcome: str = ""
-    done: threading.Event = field(default_factory=threading.Event)
-
-    @property
-    def cause(self) -> StopCause:
-        return self.causes[0]
 
 
 def _join(a: Reaction, b: Reaction) -> Reaction:

@@ -14,15 +14,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import canopen
 from canopen.sdo import SdoAbortedError
 
 from superb_drivers.drive import cia402 as c
-
-if TYPE_CHECKING:
-    from superb_drivers.sim.drive_protocol import DriveStats
+from superb_drivers.sim.drive_stats import DriveStats
 
 LOG = logging.getLogger(__name__)
 

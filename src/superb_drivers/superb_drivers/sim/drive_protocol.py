@@ -24,7 +24,6 @@ from __future__ import annotations
 import logging
 import struct
 import threading
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import canopen
@@ -36,6 +35,7 @@ from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.units import COUNTS_PER_RAD
 from superb_drivers.sim.drive_pdo import PDO_OBJECTS_END, DevicePdos
+from superb_drivers.sim.drive_stats import DriveStats
 from superb_drivers.sim.plant import Plant
 from superb_drivers.sim.servo import CspServo, ServoMode
 
@@ -45,17 +45,6 @@ HARDWARE_TORQUE_LIMIT_NM = 131.0  # ETEL RTMBi140-100 peak torque
 SDO_ABORT_VALUE_RANGE = 0x06090030
 NMT_START, NMT_STOP, NMT_RESET_NODE, NMT_RESET_COMMUNICATION = 1, 2, 129, 130
 _RAMPING = (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
-
-
-@dataclass
-class DriveStats:
-    """Counters of one simulated drive (for tests)."""
-
-    syncs: int = 0
-    rpdos: int = 0
-    bad_rpdos: int = 0
-    tpdos: int = 0
-    emcys: list[int] = field(default_factory=list)
 
 
 class SimulatedDrive:

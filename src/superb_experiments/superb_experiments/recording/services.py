@@ -4,15 +4,36 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from rclpy.node import Node
 
 from superb_common import SpinThread, make_executor
 from superb_msgs.srv import StartRecording, StopRecording
 
-if TYPE_CHECKING:
-    from superb_experiments.recording.node import Recorder
+
+class RunControl(Protocol):
+    """What the services need of the recorder node (``recording.node.Recorder`` meets it): an
+    rclpy node (namespace, context, logger, parameters) that starts and stops runs."""
+
+    context: Any
+
+    def get_namespace(self) -> str: ...
+
+    def get_logger(self) -> Any: ...
+
+    def get_parameter(self, name: str) -> Any: ...
+
+    def start(self, campaign: str, run_id: str, metadata_yaml: str,
+              reason: str) -> tuple[bool, str, str]:
+        """Open a run; (success, message, bag path)."""
+        ...
+
+    def request_stop(self, reason: str,
+                     on_done: Callable[[tuple[bool, str, str, int]], None] | None = None,
+                     max_drain_s: float | None = None) -> None:
+        """Stop after the drain; ``on_done`` gets (success, message, bag path, messages)."""
+        ...
 
 
 class RecorderServices:
@@ -23,7 +44,7 @@ class RecorderServices:
     answer after the drain without blocking the subscriptions.
     """
 
-    def __init__(self, recorder: Recorder, post: Callable[[Callable[[], None]], Any]) -> None:
+    def __init__(self, recorder: RunControl, post: Callable[[Callable[[], None]], Any]) -> None:
         self.recorder = recorder
         self.post = post
         self.node = Node("recorder_services", namespace=recorder.get_namespace(),
