@@ -33,5 +33,10 @@ setup(
             "sim_devices = superb_drivers.sim_devices:main",
             "commission = superb_drivers.commissioning.cli:main",
         ],
+        # python-can finds these through this group: can.Bus(interface="unix", channel=path)
+        "can.interface": [
+            "unix = superb_drivers.drive.bus:UnixSocketBus",
+            "unix-p2p = superb_drivers.drive.peer_bus:PeerSocketBus",
+        ],
     },
 )

@@ -2,13 +2,17 @@
 
 ``make_bus(interface, channel, bitrate)`` gives a python-can bus for any python-can interface
 (``socketcan``, ``pcan``, ``kvaser``, ... on real hardware; ``virtual`` inside one process) plus
-``interface="unix"``: a client of a :class:`BusBridge`, where ``channel`` is the path of a UNIX
-socket. python-can's virtual bus only works inside one process; the bridge joins a virtual bus of
-one process (e.g. ``sim_drives`` hosting the simulated drives) with clients in other processes
+the two this package registers with python-can (entry-point group ``can.interface``, setup.py),
+which ``can.Bus(interface=...)`` finds in any process: ``unix``, :class:`UnixSocketBus`, a
+client of a :class:`BusBridge`, where ``channel`` is the path of a UNIX socket, and
+``unix-p2p``, the master's end of a point-to-point link (:class:`.peer_bus.PeerSocketBus`).
+
+python-can's virtual bus only works inside one process; the bridge joins a virtual bus of one
+process (e.g. ``sim_drives`` hosting the simulated drives) with clients in other processes
 (e.g. ``drive_node``), so that killing a client really cuts its CAN traffic. It is a plain byte
 relay of whole CAN frames, no protocol logic, loopback only (a filesystem socket).
 
-Wire format: 72 bytes per frame, ``FRAME`` below: arbitration id, flags (extended, remote, error,
+Wire format: 72 bytes per frame (:mod:`.wire`): arbitration id, flags (extended, remote, error,
 CAN FD, bit rate switch), data length and up to 64 data bytes; the receiver stamps each frame
 when it reads it, as a CAN adapter does (the drive master attributes TPDOs to SYNCs by these
 host times), so that CAN FD frames (the load-cell DAQ's: ``sim_daq --bridge``, the
@@ -23,7 +27,6 @@ import os
 import queue
 import select
 import socket
-import struct
 import threading
 import time
 from typing import Any
@@ -33,32 +36,9 @@ from can.interfaces.virtual import VirtualBus
 
 from superb_drivers.drive.bus_load import BusLoadMeter
 from superb_drivers.drive.bus_timing import DEFAULT_BITRATE
+from superb_drivers.drive.wire import FRAME, pack_frame, unpack_frame
 
 LOG = logging.getLogger(__name__)
-
-FRAME = struct.Struct("<IBB2x64s")  # id, flags, length, data -> 72 bytes
-F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS = 1, 2, 4, 8, 16
-
-
-def pack_frame(msg: can.Message) -> bytes:
-    flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
-             | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
-             | (F_BRS if msg.bitrate_switch else 0))
-    data = bytes(msg.data or b"")[:64]
-    length = min(msg.dlc, 64) if msg.is_fd else min(msg.dlc, 8)
-    return FRAME.pack(msg.arbitration_id, flags, length, data.ljust(64, b"\0"))
-
-
-def unpack_frame(raw: bytes) -> can.Message:
-    arb, flags, length, data = FRAME.unpack(raw)
-    fd = bool(flags & F_FD)
-    return can.Message(arbitration_id=arb, is_extended_id=bool(flags & F_EXTENDED),
-                       is_remote_frame=bool(flags & F_REMOTE),
-                       is_error_frame=bool(flags & F_ERROR), is_fd=fd,
-                       bitrate_switch=bool(flags & F_BRS), dlc=length,
-                       data=data[:length] if not flags & F_REMOTE else None,
-                       timestamp=time.time())
-
 
 def _recv_exact(sock: socket.socket, n: int) -> bytes | None:
     buf = b""
@@ -306,7 +286,11 @@ class CheapCopyVirtualBus(VirtualBus):
             raise can.CanOperationError("Could not send message to one or more recipients")
 
 
-def _virtual_bus(channel: str, rx_depth: int | None, bitrate: float) -> can.BusABC:
+def virtual_bus(channel: str, rx_depth: int | None = None,
+                bitrate: float = DEFAULT_BITRATE) -> can.BusABC:
+    """python-can's in-process ``virtual`` bus on ``channel`` as :class:`CheapCopyVirtualBus`
+    (``rx_depth`` frames of receive FIFO, None: unbounded; frames counted at ``bitrate`` bit/s);
+    python-can's own :class:`VirtualBus` if this python-can release lacks what it overrides."""
     bus = CheapCopyVirtualBus(channel=channel, receive_own_messages=False, rx_depth=rx_depth,
                               bitrate=bitrate)
     missing = [a for a in ("channel", "queue", "channel_id", "preserve_timestamps",
@@ -317,27 +301,15 @@ def _virtual_bus(channel: str, rx_depth: int | None, bitrate: float) -> can.BusA
     return bus
 
 
-def _peer_bus(channel: str, connect_timeout: float, bitrate: float) -> can.BusABC:
-    from superb_drivers.drive.peer_bus import PeerSocketBus
-
-    return PeerSocketBus(channel, connect_timeout=connect_timeout, bitrate=bitrate)
-
-
-#: interfaces of our own, beside python-can's
-#: (name -> factory(channel, rx_depth, timeout, bitrate))
-LOCAL_INTERFACES: dict[str, Any] = {
-    "unix": lambda channel, _depth, timeout, _rate: UnixSocketBus(channel,
-                                                                  connect_timeout=timeout),
-    "unix-p2p": lambda channel, _depth, timeout, rate: _peer_bus(channel, timeout, rate),
-    "virtual": lambda channel, depth, _timeout, rate: _virtual_bus(channel, depth, rate),
-}
-
+#: the python-can interfaces this package registers (setup.py, entry-point group
+#: ``can.interface``): ``can.Bus(interface=name, channel=...)`` builds them in any process
+PROJECT_INTERFACES = ("unix", "unix-p2p")
 
 #: interfaces whose other end is the project's simulated drives, never a real drive: python-can's
 #: in-process ``virtual`` bus (sim_rig) and our links to ``sim_drives`` / ``sim_devices``; every
 #: other interface (socketcan, pcan, kvaser, udp_multicast, ...) counts as a real bus, where
 #: only an operator confirms a mechanical lock (docs/experiments.md, "The operator's locks")
-SIMULATED_INTERFACES = tuple(sorted(LOCAL_INTERFACES))
+SIMULATED_INTERFACES = tuple(sorted(("virtual", *PROJECT_INTERFACES)))
 
 
 def is_simulated_bus(interface: str) -> bool:
@@ -347,14 +319,16 @@ def is_simulated_bus(interface: str) -> bool:
 
 def make_bus(interface: str, channel: str, bitrate: int = 1_000_000,
              rx_depth: int | None = None, connect_timeout: float = 5.0) -> can.BusABC:
-    """A python-can bus. Beside python-can's interfaces (``socketcan``, ``pcan``, ...):
-    ``unix`` connects to a :class:`BusBridge` at ``channel``, ``unix-p2p`` is the master's end
-    of a point-to-point link (:mod:`.peer_bus`), both waiting up to ``connect_timeout`` s for
-    the other side; ``virtual`` is python-can's in-process bus with ``rx_depth`` bounding its
-    receive FIFO (see :class:`CheapCopyVirtualBus`). The buses of ``unix-p2p`` and ``virtual``
-    count their frames at ``bitrate`` (``load_meter``, :mod:`.bus_load`); for the others
-    :func:`.bus_load.meter_bus` installs one."""
-    local = LOCAL_INTERFACES.get(interface)
-    if local is not None:
-        return local(channel, rx_depth, connect_timeout, bitrate)
-    return can.Bus(interface=interface, channel=channel, bitrate=bitrate)
+    """``can.Bus(interface=interface, channel=channel, bitrate=bitrate)`` with the options of
+    the project's buses: ``unix`` (a client of a :class:`BusBridge` at ``channel``) and
+    ``unix-p2p`` (the master's end of a point-to-point link, :mod:`.peer_bus`) wait up to
+    ``connect_timeout`` s for the other side (``can.CanInitializationError`` after it);
+    ``virtual`` is :func:`virtual_bus` (``rx_depth`` bounds its receive FIFO). The buses of
+    ``unix-p2p`` and ``virtual`` count their frames at ``bitrate`` (``load_meter``,
+    :mod:`.bus_load`); for the others :func:`.bus_load.meter_bus` installs one. Any other
+    interface is python-can's (``socketcan``, ``pcan``, ...), with ``bitrate`` only."""
+    if interface == "virtual":
+        return virtual_bus(channel, rx_depth=rx_depth, bitrate=bitrate)
+    options: dict[str, Any] = (
+        {"connect_timeout": connect_timeout} if interface in PROJECT_INTERFACES else {})
+    return can.Bus(interface=interface, channel=channel, bitrate=bitrate, **options)

@@ -3,7 +3,7 @@
 ``PeerSocketBus(path, listen=True)`` is one end (the simulated devices': ``sim_drives --p2p``),
 ``PeerSocketBus(path)`` the other (the drive master's cyclic process: ``interface="unix-p2p"``).
 Each frame is one message of a ``SOCK_SEQPACKET`` UNIX socket in the wire format of
-:mod:`.bus` (72 bytes), sent by the sender's thread straight into the receiver's socket: no
+:mod:`.wire` (72 bytes), sent by the sender's thread straight into the receiver's socket: no
 Python thread relays it, unlike :class:`.bus.BusBridge`, whose relay thread had to win the GIL
 of the device process for every frame.
 
@@ -41,9 +41,9 @@ from typing import Any
 
 import can
 
-from superb_drivers.drive.bus import FRAME, pack_frame, unpack_frame
 from superb_drivers.drive.bus_load import BusLoadMeter
 from superb_drivers.drive.bus_timing import DEFAULT_BITRATE
+from superb_drivers.drive.wire import FRAME, pack_frame, unpack_frame
 
 #: a frame on the link: the sender's transmit time (unix s; 0: none) and the bridge's record
 STAMP = struct.Struct("<d")

@@ -87,14 +87,11 @@ class CanFdDaq:
     def start(self) -> None:
         if self._running:
             return
-        if self.interface == "unix":  # a BusBridge client (sim_daq --bridge in another process)
-            from superb_drivers.drive.bus import UnixSocketBus
-
-            self._bus = UnixSocketBus(self.channel, connect_timeout=1.0)
-        else:
-            self._bus = can.Bus(
-                interface=self.interface, channel=self.channel, fd=self.fd, **self.bus_kwargs
-            )
+        # "unix": a BusBridge client (sim_daq --bridge in another process), a python-can
+        # interface of this package (drive.bus.UnixSocketBus)
+        options = {"connect_timeout": 1.0} if self.interface == "unix" else {}
+        self._bus = can.Bus(interface=self.interface, channel=self.channel, fd=self.fd,
+                            **{**options, **self.bus_kwargs})
         self._running = True
         self._thread = threading.Thread(target=self._reader, name="loadcell-can-rx", daemon=True)
         self._thread.start()
