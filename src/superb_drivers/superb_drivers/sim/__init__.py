@@ -1,1 +1,91 @@
-"""Simulated devices of the Super-B rig (no ROS): the plant and CiA 402 drives on a CAN bus."""
+"""Simulated devices of the Super-B rig (no ROS): the plant and CiA 402 drives on a CAN bus.
+
+The public API is :data:`__all__` (``from superb_drivers.sim import Plant, ...``). The modules,
+by concern:
+
+- :mod:`.plant`: the mechanism the drives move (the model's dynamics, a lock per axis);
+- :mod:`.servo`: a drive's cyclic synchronous position servo (pure Python);
+- :mod:`.drive_protocol`, :mod:`.drive_pdo`, :mod:`.drive_stats`: one simulated CiA 402 drive
+  (object dictionary, NMT, heartbeat, EMCY, state machine; its PDOs; its counters);
+- :mod:`.drive`: the drives of one bus, stepping the plant at SYNC (``SimulatedDriveSet``);
+- :mod:`.daq`: the simulated load-cell DAQ, its motion sources and structural modes;
+- :mod:`.as_built`: the as-built parameters of the simulated rig.
+
+The names are loaded on first use (PEP 562 ``__getattr__``): importing one module of this
+package does not load the others (nor canopen).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from superb_drivers.sim.as_built import load_rig_params, shipped
+    from superb_drivers.sim.daq import (
+        MALFORMED_KINDS,
+        CallableMotion,
+        PlantMotion,
+        SimDaqConfig,
+        SimulatedDaq,
+        StructuralMode,
+        sine_motion,
+    )
+    from superb_drivers.sim.drive import SimulatedDriveSet
+    from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, SimulatedDrive
+    from superb_drivers.sim.drive_stats import DriveStats
+    from superb_drivers.sim.plant import Plant, make_plant
+    from superb_drivers.sim.servo import CspServo, ServoMode
+
+_HOME = {
+    "Plant": "plant",
+    "make_plant": "plant",
+    "CspServo": "servo",
+    "ServoMode": "servo",
+    "DriveStats": "drive_stats",
+    "HARDWARE_TORQUE_LIMIT_NM": "drive_protocol",
+    "SimulatedDrive": "drive_protocol",
+    "SimulatedDriveSet": "drive",
+    "MALFORMED_KINDS": "daq",
+    "CallableMotion": "daq",
+    "PlantMotion": "daq",
+    "SimDaqConfig": "daq",
+    "SimulatedDaq": "daq",
+    "StructuralMode": "daq",
+    "sine_motion": "daq",
+    "load_rig_params": "as_built",
+    "shipped": "as_built",
+}
+
+__all__ = [
+    "HARDWARE_TORQUE_LIMIT_NM",
+    "MALFORMED_KINDS",
+    "CallableMotion",
+    "CspServo",
+    "DriveStats",
+    "Plant",
+    "PlantMotion",
+    "ServoMode",
+    "SimDaqConfig",
+    "SimulatedDaq",
+    "SimulatedDrive",
+    "SimulatedDriveSet",
+    "StructuralMode",
+    "load_rig_params",
+    "make_plant",
+    "shipped",
+    "sine_motion",
+]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])
