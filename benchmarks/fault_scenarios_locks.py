@@ -1,5 +1,8 @@
 #!/usr/bin/env python3
-"""Fault scenario of the operator's locks on a real bus, for benchmarks/fault_injection.py.
+"""Fault scenarios of the operator's locks, for benchmarks/fault_injection.py.
+
+``sc_operator_lock_workflow``: the rig graph with the real rig's lock defaults (nothing
+auto-confirmed) and ``run_experiment`` answered by a scripted operator on its standard input.
 
 ``sc_auto_confirm_on_real_bus``: every way of confirming a lock without a person is refused,
 with a reason, when drive_node's bus is not simulated. There is no CAN hardware nor vcan kernel
@@ -18,22 +21,20 @@ Checked, each by the process that decides:
 5. ``campaign --yes`` (no terminal): the run reaches its lock, nobody confirms it, the campaign
    stops with the reason; actuator_1 was never confirmed as locked.
 
-To wire it in, fault_injection.py imports it as it does fault_scenarios_lifecycle.py: the name
-in SCENARIOS and OWN_GRAPH, a wrapper in FUNCS.
-
-Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_locks.py [--json]``.
+Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_locks.py [--json]
+[NAME ...]``.
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
-from fault_injection import Bench  # noqa: E402  (after sys.path)
+from fault_bench import Bench, run, scenario  # noqa: E402  (after sys.path)
 
 from tests.harness.parameters import set_parameter  # noqa: E402
 from tests.harness.sim_graph import SEQ_SLACK  # noqa: E402
@@ -52,6 +53,46 @@ DRIVE_PARAMS = [*drive_node_bus_params(), "-p", "sync_rate:=100.0",
                 "-p", "configure_retry_period:=0.5"]
 
 
+FIT = "Fit the mechanical lock on actuator_2"
+REMOVE = "Remove the mechanical lock on actuator_2"
+
+
+@scenario(own_graph=True)
+def sc_operator_lock_workflow(b: Bench) -> tuple[bool, str]:
+    """The real rig's lock defaults (nothing auto-confirmed): run_experiment prompts, a scripted
+    operator confirms the fit and the removal of the lock on its standard input; the axis is
+    held disabled while the lock is pending and locked until its removal is confirmed."""
+    b.rig_graph("operator", operator_timeout=60.0)
+    proc = b.start("run_experiment", "superb_experiments", "run_experiment", "--dof", "1",
+                   "--accel-g", "1.6", "--build", "balanced", "--campaign", "faults",
+                   "--run-id", "operator", "--settle", "0.3", "--wait-sequencer", "60",
+                   stdin_pipe=True)
+    proc.expected_exit = True
+    g = b.graph
+
+    def axis2() -> Any:
+        return next(a for a in b.drive[-1].axes if a.joint_name == "actuator_2")
+
+    g.wait_until(lambda: FIT in proc.log_text(), 90, "the prompt to fit the lock")
+    b.fresh_drive_state()
+    waiting = axis2()
+    ok_wait = waiting.lock_pending and not waiting.locked and not waiting.enabled
+    proc.write_stdin("\n")
+    g.wait_until(lambda: REMOVE in proc.log_text(), 90, "the prompt to remove the lock")
+    b.fresh_drive_state()
+    ok_locked = axis2().locked
+    proc.write_stdin("\n")
+    g.wait_until(lambda: not proc.alive(), 60, "run_experiment to exit")
+    rc = proc.popen.returncode
+    g.wait_until(lambda: not axis2().locked, 10, "actuator_2 unlocked")
+    bag = b.bags / "faults" / "operator"
+    reason = b.run_yaml(str(bag)).get("stop_reason") if bag.exists() else None
+    return (ok_wait and ok_locked and rc == 0 and reason == "completed",
+            f"asked to fit the lock: actuator_2 disabled, lock pending {waiting.lock_pending}; "
+            f"confirmed: locked {ok_locked}; asked to remove it, confirmed: unlocked; "
+            f"run_experiment exit {rc}; bag stop_reason {reason!r}")
+
+
 def _refused(done: object, expect: str) -> tuple[bool, str]:
     """(exit code 2 and ``expect`` in stderr, the reason's last line) of a completed process."""
     out = f"{getattr(done, 'stdout', '')}{getattr(done, 'stderr', '')}"
@@ -60,6 +101,7 @@ def _refused(done: object, expect: str) -> tuple[bool, str]:
                                                                       else out[-200:])
 
 
+@scenario(own_graph=True)
 def sc_auto_confirm_on_real_bus(b: Bench) -> tuple[bool, str]:
     from superb_msgs.srv import SetAxisLock
 
@@ -125,15 +167,5 @@ def sc_auto_confirm_on_real_bus(b: Bench) -> tuple[bool, str]:
                         f"socketcand (refused with a reason, nothing confirmed): {detail}")
 
 
-FUNCS = {"auto_confirm_on_real_bus": sc_auto_confirm_on_real_bus}
-
-
-def main(argv: list[str] | None = None) -> int:
-    """This scenario alone, through fault_injection's runner (same options and output)."""
-    import fault_injection
-
-    return fault_injection.run_alone(list(FUNCS), argv)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run(description=__doc__.splitlines()[0]))

@@ -42,10 +42,9 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
-from fault_injection import STOP_SCENARIOS, Bench, expect_abort  # noqa: E402  (after sys.path)
+from fault_bench import Bench, ScenarioFunc, expect_abort, register, run  # noqa: E402
 
 from tests.harness.lifecycle import state, transition  # noqa: E402
 from tests.harness.sim_drives import (  # noqa: E402
@@ -78,7 +77,7 @@ def stops_graph(b: Bench, name: str = "stops") -> None:
                       *SEQ_SLACK])
     b.setup_clients()
     _watch_speed(b)
-    b.stops_graph = b.graph  # type: ignore[attr-defined]
+    b.stops_graph = b.graph
 
 
 def _watch_speed(b: Bench) -> None:
@@ -197,6 +196,31 @@ def _profile(b: Bench, run_id: str) -> Any:
 
 
 # --- the scenarios -------------------------------------------------------------------------------
+def stop_scenario(*, shared: bool = True, ends_drive_node: bool = False
+                  ) -> Callable[[ScenarioFunc], ScenarioFunc]:
+    """Decorator: register ``sc_<name>`` as the fault scenario ``<name>`` (a graph of its own
+    for the harness), run on the stop scenarios' graph (:func:`stops_graph`, opened unless it is
+    the bench's graph now and still has its drive_node); ``shared=False``: the scenario opens
+    its own; ``ends_drive_node``: the graph is not shared after it."""
+
+    def add(func: ScenarioFunc) -> ScenarioFunc:
+        def on_stops_graph(b: Bench) -> tuple[bool, str]:
+            if shared and (b.graph is None or b.stops_graph is not b.graph):
+                stops_graph(b)
+            try:
+                return func(b)
+            finally:
+                if ends_drive_node or not shared:
+                    b.stops_graph = None
+
+        on_stops_graph.__doc__ = func.__doc__
+        register(func.__name__.removeprefix("sc_"), on_stops_graph, own_graph=True)
+        return func
+
+    return add
+
+
+@stop_scenario()
 def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
     """actuator_2's mechanism jams at peak velocity (sim_drives --jam): the following error
     trips the master's stop, the drive's own quick stop with the setpoints on its ramp."""
@@ -214,12 +238,14 @@ def sc_safety_stop_at_speed(b: Bench) -> tuple[bool, str]:
     return ok and quick, detail + ("" if quick else "; not the drive's own quick stop")
 
 
+@stop_scenario()
 def sc_abort_at_speed(b: Bench) -> tuple[bool, str]:
     res = b.run(_profile(b, "stop-abort"),
                 _at_peak(b, lambda: b.handle.cancel_goal_async()))  # noqa: PLW0108 (set by run)
     return _stopped(b, res, "cancel")
 
 
+@stop_scenario()
 def sc_disable_at_speed(b: Bench) -> tuple[bool, str]:
     box: dict[str, Any] = {}
 
@@ -233,6 +259,7 @@ def sc_disable_at_speed(b: Bench) -> tuple[bool, str]:
     return ok and said, f"{detail}; DISABLE said: {getattr(reply, 'message', None)!r}"
 
 
+@stop_scenario()
 def sc_deactivate_mid_profile(b: Bench) -> tuple[bool, str]:
     def deactivate() -> None:
         transition(b.graph, "drive_node", "deactivate", timeout=20)
@@ -243,6 +270,7 @@ def sc_deactivate_mid_profile(b: Bench) -> tuple[bool, str]:
     return ok, detail
 
 
+@stop_scenario()
 def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
     from superb_msgs.srv import SetAxisLock
 
@@ -287,6 +315,7 @@ def sc_recovery_with_lock_fitted(b: Bench) -> tuple[bool, str]:
         f"{axes['actuator_1'].enabled}; ENABLE: {said}; {rest}")
 
 
+@stop_scenario(ends_drive_node=True)
 def sc_sigterm_mid_profile(b: Bench) -> tuple[bool, str]:
     b.procs["drive_node"].expected_exit = True  # it exits on its SIGTERM
     res = b.run(_profile(b, "stop-sigterm"), _at_peak(
@@ -330,45 +359,15 @@ def _cyclic_fault(b: Bench, sig: int, needle: str) -> tuple[bool, str]:
                 p.send_signal(signal.SIGKILL)
 
 
+@stop_scenario(shared=False)
 def sc_cyclic_process_hang(b: Bench) -> tuple[bool, str]:
     return _cyclic_fault(b, signal.SIGSTOP, "(hung)")
 
 
+@stop_scenario(shared=False)
 def sc_cyclic_process_death(b: Bench) -> tuple[bool, str]:
     return _cyclic_fault(b, signal.SIGKILL, "cyclic process ended")
 
 
-SCENARIO_FUNCS: dict[str, Callable[[Bench], tuple[bool, str]]] = {  # (STOP_SCENARIOS' order)
-    "safety_stop_at_speed": sc_safety_stop_at_speed,
-    "abort_at_speed": sc_abort_at_speed,
-    "disable_at_speed": sc_disable_at_speed,
-    "deactivate_mid_profile": sc_deactivate_mid_profile,
-    "recovery_with_lock_fitted": sc_recovery_with_lock_fitted,
-    "sigterm_mid_profile": sc_sigterm_mid_profile,
-    "cyclic_process_hang": sc_cyclic_process_hang,
-    "cyclic_process_death": sc_cyclic_process_death,
-}
-
-
-def run_stop_scenario(b: Bench, name: str) -> tuple[bool, str]:
-    """One stop scenario, on the stop scenarios' graph (opened unless it is the bench's graph
-    now and still has its drive_node; the cyclic_* scenarios open their own)."""
-    if not name.startswith("cyclic_") and (b.graph is None
-                                            or getattr(b, "stops_graph", None) is not b.graph):
-        stops_graph(b)
-    try:
-        return SCENARIO_FUNCS[name](b)
-    finally:
-        if name == "sigterm_mid_profile" or name.startswith("cyclic_"):
-            b.stops_graph = None  # type: ignore[attr-defined]  (drive_node ended)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """These scenarios alone, through fault_injection's runner (same options and output)."""
-    import fault_injection
-
-    return fault_injection.run_alone(STOP_SCENARIOS, argv)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run(description=__doc__.splitlines()[0]))
