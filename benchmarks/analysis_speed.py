@@ -18,12 +18,13 @@ Imports and the typestore are set up before either clock starts.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_output import print_result
 
 BARE = r"""
 import resource, sys, time
@@ -128,11 +129,7 @@ def main() -> int:
            "ratio_analysis_topics": round(an_s / same_s, 3),
            "bag_mb": round(size_mb, 1), "build_s": round(build_s, 1),
            "lowpass_hz": args.lowpass_hz}
-    if args.json:
-        print(json.dumps(out))
-    else:
-        for k, v in out.items():
-            print(f"{k:>24}: {v}")
+    print_result(out, args.json)
     return 0
 
 

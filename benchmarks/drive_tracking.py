@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import psutil
+from bench_output import print_result
 
 if TYPE_CHECKING:
     from superb_drivers.drive.front import DriveMasterFront
@@ -263,11 +264,7 @@ def main(argv: list[str] | None = None) -> int:
                         "and load, run just before)")
     ns = parser.parse_args(argv)
     res = run(ns)
-    if ns.json:
-        print(json.dumps(res, indent=2))
-    else:
-        for k, v in res.items():
-            print(f"{k}: {v}")
+    print_result(res, ns.json, indent=2)
     return 0
 
 

@@ -19,12 +19,13 @@ typestore are set up before either clock starts.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_output import print_result
 
 TOPICS = "/loadcell/blocks,/joint_states,/drive/setpoints,/experiment/metadata"
 
@@ -112,11 +113,7 @@ def main() -> int:
            "ratio_cpu": round(ex_cpu / bare_cpu, 3),
            "peak_rss_mb": round(ex_rss, 1), "bare_read_peak_rss_mb": round(bare_rss, 1),
            "bag_mb": round(size_mb, 1), "build_s": round(build_s, 1)}
-    if args.json:
-        print(json.dumps(out))
-    else:
-        for k, v in out.items():
-            print(f"{k:>22}: {v}")
+    print_result(out, args.json)
     return 0
 
 

@@ -32,7 +32,6 @@ Run: source scripts/env.sh && python benchmarks/graph_cpu.py [--layout processes
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shlex
 import sys
@@ -43,6 +42,7 @@ from typing import Any
 
 import numpy as np
 import psutil
+from bench_output import print_result
 from diagnostic_msgs.msg import DiagnosticArray
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -191,11 +191,7 @@ def main(argv: list[str] | None = None) -> int:
                     "loadcell_node in processes of their own, 1 kHz)")
     ns = ap.parse_args(argv)
     res = run(ns.idle, ns.settle, shlex.split(ns.experiment), ns.layout)
-    if ns.json:
-        print(json.dumps(res, indent=2))
-    else:
-        for k, v in res.items():
-            print(f"{k:24} {v}")
+    print_result(res, ns.json, indent=2)
     return 0
 
 

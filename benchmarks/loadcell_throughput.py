@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import itertools
-import json
 import os
 import shutil
 import signal
@@ -37,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import psutil
+from bench_output import print_result
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK_TOPIC = "/loadcell/blocks"
@@ -302,11 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     ns = ap.parse_args(args_in)
     recorder = _which_recorder() if ns.recorder == "auto" else ns.recorder
     result = run(ns.duration, ns.warmup, ns.keep, recorder)
-    if ns.json:
-        print(json.dumps(result))
-    else:
-        for k, v in result.items():
-            print(f"{k}: {v}")
+    print_result(result, ns.json)
     ok = result["lost_samples"] == 0 and result["recorded_samples"] > 0
     return 0 if ok else 1
 
