@@ -8,6 +8,8 @@ by concern:
 - :mod:`.drive_protocol`, :mod:`.drive_pdo`, :mod:`.drive_stats`: one simulated CiA 402 drive
   (object dictionary, NMT, heartbeat, EMCY, state machine; its PDOs; its counters);
 - :mod:`.drive`: the drives of one bus, stepping the plant at SYNC (``SimulatedDriveSet``);
+- :mod:`.substeps`: a cycle's sub-steps of both servo loops and the plant in one loop;
+- :mod:`.overrides`: what the simulated rig sets differently from the rig's parameter files;
 - :mod:`.daq`: the simulated load-cell DAQ, its motion sources and structural modes;
 - :mod:`.as_built`: the as-built parameters of the simulated rig.
 
@@ -34,8 +36,18 @@ if TYPE_CHECKING:
     from superb_drivers.sim.drive import SimulatedDriveSet
     from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, SimulatedDrive
     from superb_drivers.sim.drive_stats import DriveStats
+    from superb_drivers.sim.overrides import (
+        COMPOSED_OVERRIDES,
+        SIM_OVERRIDES,
+        SIM_WIRING,
+        SimOverride,
+        cli_args,
+        is_allowed,
+        sim_node_defaults,
+    )
     from superb_drivers.sim.plant import Plant, make_plant
     from superb_drivers.sim.servo import CspServo, ServoMode
+    from superb_drivers.sim.substeps import step_drives
 
 _HOME = {
     "Plant": "plant",
@@ -55,11 +67,22 @@ _HOME = {
     "sine_motion": "daq",
     "load_rig_params": "as_built",
     "shipped": "as_built",
+    "step_drives": "substeps",
+    "COMPOSED_OVERRIDES": "overrides",
+    "SIM_OVERRIDES": "overrides",
+    "SIM_WIRING": "overrides",
+    "SimOverride": "overrides",
+    "cli_args": "overrides",
+    "is_allowed": "overrides",
+    "sim_node_defaults": "overrides",
 }
 
 __all__ = [
+    "COMPOSED_OVERRIDES",
     "HARDWARE_TORQUE_LIMIT_NM",
     "MALFORMED_KINDS",
+    "SIM_OVERRIDES",
+    "SIM_WIRING",
     "CallableMotion",
     "CspServo",
     "DriveStats",
@@ -67,14 +90,19 @@ __all__ = [
     "PlantMotion",
     "ServoMode",
     "SimDaqConfig",
+    "SimOverride",
     "SimulatedDaq",
     "SimulatedDrive",
     "SimulatedDriveSet",
     "StructuralMode",
+    "cli_args",
+    "is_allowed",
     "load_rig_params",
     "make_plant",
     "shipped",
+    "sim_node_defaults",
     "sine_motion",
+    "step_drives",
 ]
 
 
