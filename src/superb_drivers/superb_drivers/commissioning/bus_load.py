@@ -12,7 +12,10 @@ mean load at the nominal SYNC period (this host's SYNC loop is less punctual tha
 cyclic process: a late cycle does not lower it), and that mean with every frame at its
 worst-case stuffing.
 drive_node's own heartbeat is not sent (a drive that consumes it would take its end for a lost
-master): its frames are added to the mean by computation. Then each drive goes back to the NMT
+master): its frames are added to the mean by computation; so are the drives' heartbeats, at the
+period drive_node gives them (a heartbeat is timed by the drive's clock, not by the SYNCs: the
+heartbeats that fell into a window this host stretched by running late made the mean depend on
+the host's load). Then each drive goes back to the NMT
 state its heartbeats showed before (pre-operational when none did), and the mapping and
 heartbeat period are restored.
 
@@ -39,6 +42,7 @@ NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL = 0x01, 0x02, 0x80
 # NMT state a drive's heartbeat showed -> the command that puts it back
 _BACK_TO = {"OPERATIONAL": NMT_START, "STOPPED": NMT_STOP}
 SETTLE_CYCLES = 20  # cycles run before the measurement (the drives' first answers)
+HEARTBEAT_IDS = range(0x701, 0x780)  # the drives' heartbeats (CiA 301: 0x700 + node id)
 
 
 def _restore(node: canopen.RemoteNode, saved: pdo.Snapshot, heartbeat_ms: int, nmt: str
@@ -120,20 +124,28 @@ def check_bus_load(network: canopen.Network, bus: can.BusABC,
     if problem:
         return Check("bus_load", "drive bus", False, "not measured", expected,
                      f"{problem}; {restored}")
-    load = load_of([f for f in meter.frames(since) if f[0] <= until], s.bitrate, period)
+    window = [f for f in meter.frames(since) if f[0] <= until]
+    # heartbeats come at their period of wall time, however late this host ran the cycles:
+    # counted at their rate, not as many as fell into a window a late host stretched
+    heartbeat_ids = sorted({f[1] for f in window if f[1] in HEARTBEAT_IDS})
+    load = load_of([f for f in window if f[1] not in HEARTBEAT_IDS], s.bitrate, period)
     if load.exact.cycles == 0:
         return Check("bus_load", "drive bus", False, "no complete SYNC cycle seen", expected,
                      f"the check's own SYNCs were not seen on the bus; {restored}")
     master_hb = frame_bits(0x700 + s.master_node_id, b"\x05") / (
         s.bitrate * s.master_heartbeat_period)
-    mean = load.exact.mean + master_hb
-    worst = load.worst_case.mean + master_hb
+    drives_hb = sum(frame_bits(cob, b"\x05") for cob in heartbeat_ids) / (
+        s.bitrate * s.drive_heartbeat_period)
+    mean = load.exact.mean + master_hb + drives_hb
+    worst = load.worst_case.mean + master_hb + drives_hb
     e = load.exact
     value = (f"mean {mean:.1%} (p50 {e.p50:.1%}, p99 {e.p99:.1%}, max {e.max:.1%}); "
              f"worst-case stuffing mean {worst:.1%}")
     detail = (f"{e.cycles} cycles of {period * 1000:g} ms at {s.bitrate / 1000:g} kbit/s; "
               f"drive_node's heartbeat (every {s.master_heartbeat_period * 1000:g} ms, not sent "
-              f"by the check) adds {master_hb:.2%} to the means; {restored}")
+              f"by the check) adds {master_hb:.2%} to the means, the {len(heartbeat_ids)} "
+              f"drives' heartbeats (every {s.drive_heartbeat_period * 1000:g} ms, seen on the "
+              f"bus) {drives_hb:.2%} at their rate; {restored}")
     ok = mean <= s.bus_load_limit and not not_restored
     if not ok and not not_restored:
         detail = (f"drive_node's cycle would use more than {s.bus_load_limit:.0%} of the bus: "
