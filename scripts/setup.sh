@@ -42,6 +42,24 @@ else
   say "venv up to date"
 fi
 
+# --- chromium for the report's browser test (optional) -------------------------------------------
+# Debian's chromium, driven by the pinned playwright package (docs/report.md). Installed where
+# the machine allows (root and apt-get); otherwise the browser test skips and says why.
+if command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1; then
+  :
+elif [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && [ -z "${SUPERB_NO_CHROMIUM:-}" ]; then
+  say "installing chromium (Debian package, for the report's browser test; log/apt-chromium.log)"
+  if timeout 900 env DEBIAN_FRONTEND=noninteractive bash -c \
+      'apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium' \
+      > log/apt-chromium.log 2>&1; then
+    say "chromium installed"
+  else
+    say "chromium not installed (see log/apt-chromium.log): the report's browser test will skip"
+  fi
+else
+  say "no chromium and no root apt-get to install it: the report's browser test will skip"
+fi
+
 # --- colcon build --------------------------------------------------------------------------------
 src_stamp=$( { echo "$req_stamp"; find src -type f -not -name '*.pyc' -not -path '*/__pycache__/*' \
   -not -path '*/.pytest_cache/*' | LC_ALL=C sort | xargs sha256sum; } | sha256sum | cut -d' ' -f1)

@@ -34,6 +34,7 @@ setup(
             "run_experiment = superb_experiments.sequencing.run_experiment:main",
             "campaign = superb_experiments.sequencing.run_campaign:main",
             "identify = superb_experiments.identification.cli:main",
+            "report = superb_experiments.report.cli:main",
             "export = superb_experiments.export.cli:main",
             "bringup = superb_experiments.bringup.cli:main",
         ],

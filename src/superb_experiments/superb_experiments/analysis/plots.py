@@ -21,7 +21,7 @@ from superb_experiments.analysis.result import RunResult
 COLORS = {"unbalanced": "tab:red", "balanced": "tab:blue"}
 
 
-def _display(r: RunResult, lowpass_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def display_series(r: RunResult, lowpass_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Time (s from motion start), |F|, Mz of the measured 1 ms series (low-passed if asked)."""
     s = r.series
     t, fx, fy, mz = s["t"], s["fx"], s["fy"], s["mz"]
@@ -36,7 +36,7 @@ def _display(r: RunResult, lowpass_hz: float) -> tuple[np.ndarray, np.ndarray, n
     return t[sel] - t0, np.hypot(fx, fy)[sel], mz[sel]
 
 
-def _model(r: RunResult) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def model_series(r: RunResult) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     s = r.series
     if "model_fx" not in s:
         return None
@@ -52,11 +52,11 @@ def plot_reactions(runs: list[RunResult], out: Path, title: str, lowpass_hz: flo
     fig, (ax_f, ax_m) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.5), layout="constrained")
     for r in runs:
         c = COLORS.get(r.build or "")
-        t, f, m = _display(r, lowpass_hz)
+        t, f, m = display_series(r, lowpass_hz)
         lab = f"{r.build} measured ({r.id})"
         ax_f.plot(t, f, color=c, lw=1.0, label=lab)
         ax_m.plot(t, m, color=c, lw=1.0, label=lab)
-        mod = _model(r)
+        mod = model_series(r)
         if mod is not None:
             ax_f.plot(mod[0], mod[1], color=c, lw=1.2, ls="--", label=f"{r.build} model")
             ax_m.plot(mod[0], mod[2], color=c, lw=1.2, ls="--", label=f"{r.build} model")
