@@ -3,7 +3,8 @@
 # the sim bring-up (`bringup sim`: sim_rig, kinematics_node, recorder, sequencer; drive_node and
 # loadcell_node configured and activated over their lifecycle services) on a private ROS domain,
 # once per build, runs the thesis campaign into bags/<timestamp>-thesis/ (bags/latest -> it);
-# then the analysis prints the results table. Logs: log/demo/<timestamp>/. The bring-up stops
+# then the analysis prints the results table and `report` writes the campaign report
+# bags/<campaign>/report.html (docs/report.md). Logs: log/demo/<timestamp>/. The bring-up stops
 # its graph after each build (and on Ctrl-C).
 #   DEMO_PLAN=demo  scripts/demo_campaign.sh     # the short plan instead of thesis
 #   DEMO_AS_BUILT=nominal scripts/demo_campaign.sh  # the nominal plant instead of as_built thesis
@@ -56,4 +57,15 @@ echo "== campaign $CAMPAIGN in $(( $(date +%s) - T0 )) s; bags/latest -> $CAMPAI
 
 echo "== analysis: analyze bags/latest =="
 ros2 run superb_experiments analyze "$BAGS/latest" || status=1
+
+# the report with the rigid-body band's low-pass (the raw maxima of a balanced run are the
+# vibration and noise floor; docs/identification.md, "Measured on the whole thesis campaign")
+echo "== report: report bags/latest --lowpass-hz 20 =="
+REPORT="$BAGS/$CAMPAIGN/report.html"
+if ros2 run superb_experiments report "$BAGS/latest" --lowpass-hz 20 --out "$REPORT"; then
+  echo "campaign report: $REPORT"
+else
+  status=1
+  [ -f "$REPORT" ] && echo "campaign report (with the problems it names): $REPORT"
+fi
 exit $status

@@ -40,7 +40,10 @@ READ_PAGE = """() => {
     return {section: tr.closest('section').id,
             table: tr.closest('table').className, data: data, cells: cells};
   }).filter(r => Object.keys(r.cells).length + Object.keys(r.data).length > 0);
-  return {sections, figures, rows, scripts: document.scripts.length,
+  const unidentified = [...document.querySelectorAll(
+    'section[data-section] table.not-identifiable li[data-name]')].map(li => ({
+      section: li.closest('section').id, name: li.dataset.name}));
+  return {sections, figures, rows, unidentified, scripts: document.scripts.length,
           text: document.body.innerText};
 }"""
 
@@ -70,6 +73,7 @@ class PageReading:
     sections: list[str]
     figures: list[dict[str, Any]]
     rows: list[dict[str, Any]]
+    unidentified: list[dict[str, str]]   # section, name of every "not identifiable" item
     scripts: int
     text: str
     requests: list[str] = field(default_factory=list)   # every request the page made
@@ -133,8 +137,9 @@ def open_report(page_file: Path, screenshots: dict[str, str] | None = None,
         finally:
             browser.close()
     return PageReading(sections=doc["sections"], figures=doc["figures"], rows=doc["rows"],
-                       scripts=doc["scripts"], text=doc["text"], requests=requests, refused=refused,
-                       console=console, page_errors=errors)
+                       unidentified=doc["unidentified"], scripts=doc["scripts"],
+                       text=doc["text"], requests=requests, refused=refused, console=console,
+                       page_errors=errors)
 
 
 def _one(rows: list[dict[str, Any]], **data: str) -> dict[str, str]:
@@ -211,7 +216,7 @@ def check_tables(page: PageReading, analysis: dict[str, Any], identification: di
         cells = _one(ident, parameter=i["parameter"])
         assert (value(cells["value"]), value(cells["sigma"])) == (i["value"], i["sigma"]), i
         n += 2
-    names = [r["data"].get("name") for r in page.rows
-             if r["section"] == prefix + "identification" and r["table"] == "not-identifiable"]
-    assert names == [i["name"] for i in identification["not_identifiable"]]
+    names = [u["name"] for u in page.unidentified if u["section"] == prefix + "identification"]
+    assert sorted(names) == sorted(i["name"] for i in identification["not_identifiable"])
+    n += len(names)
     return n

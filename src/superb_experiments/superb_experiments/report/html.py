@@ -19,7 +19,7 @@ CSS = """
 :root { --ink: #111; --muted: #555; --rule: #bbb; --bad: #8b0000; }
 * { box-sizing: border-box; }
 body { font: 11pt/1.4 "DejaVu Sans", Arial, Helvetica, sans-serif; color: var(--ink);
-       margin: 1.5em auto; max-width: 60em; padding: 0 1em; }
+       margin: 1.5em auto; max-width: 72em; padding: 0 1em; }
 h1 { font-size: 1.6em; margin: 0 0 .2em; }
 h2 { font-size: 1.25em; border-bottom: 1px solid var(--rule); margin-top: 1.8em; }
 h3 { font-size: 1.05em; margin-top: 1.3em; }
@@ -37,6 +37,9 @@ figure svg.figure { width: 100%; height: auto; display: block; }
 .pair { display: grid; grid-template-columns: 1fr 1fr; gap: 1em; }
 .pair > figure { margin: 0; }
 code { font-size: .95em; }
+nav ol { padding: 0; margin: .3em 0; }
+nav li { display: inline; margin-right: 1.2em; }
+table.runlog, table.identified { font-size: .8em; }
 dl.facts { display: grid; grid-template-columns: max-content auto; gap: .15em 1em; }
 dl.facts dt { font-weight: bold; }
 dl.facts dd { margin: 0; }

@@ -45,6 +45,17 @@ def _predicted(ident: Any) -> str:
     return table(head, rows, "predicted-after")
 
 
+def _not_identifiable(items: list[dict[str, str]]) -> str:
+    """One row per reason, naming everything it holds for (``identify``'s order within)."""
+    by_why: dict[str, list[str]] = {}
+    for i in items:
+        by_why.setdefault(i["why"], []).append(i["name"])
+    rows = [[cell(why), "<td><ul>" + "".join(f"<li {attrs(name=n)}>{esc(n)}</li>"
+                                             for n in names) + "</ul></td>"]
+            for why, names in by_why.items()]
+    return table(("why", "what"), rows, "not-identifiable")
+
+
 def identification_section(rep: Report, sid: str = "identification") -> str:
     ident = rep.identification
     if ident is None:
@@ -71,8 +82,7 @@ def identification_section(rep: Report, sid: str = "identification") -> str:
              "trajectories, now and after the change; reductions against the identified "
              "unbalanced build on the same trajectories.</p>", _predicted(ident),
              "<h3>What could not be identified, and why</h3>",
-             table(("what", "why"), [(attrs(name=i["name"]), [cell(i["name"]), cell(i["why"])])
-                                     for i in ident.not_identifiable], "not-identifiable"),
+             _not_identifiable(ident.not_identifiable),
              "<h3>Identified parameters</h3>",
              table(("parameter", "value", "σ"), [
                  (attrs(parameter=i["parameter"]), [cell(i["parameter"]),

@@ -5,6 +5,12 @@ balanced force reduction of DoF 1 must reach 98 %.
 
 DoF 1 only, at 3.1 G (the largest acceleration the thesis could measure unbalanced), balanced
 and unbalanced: three runs in all, to keep the test's share of CI small.
+
+The campaign report (issue 25) of both campaigns rides along (a few seconds): the as-built
+campaign's page, opened in headless Chromium, holds every section and figure, fetches nothing,
+logs no error, and its numbers equal ``analyze --json`` and ``identify --json``; the page of
+the campaign after the change against the as-built one shows DoF 1's reduction before and
+after. With SUPERB_UPDATE_DOC_SCREENSHOTS=1 it also rewrites docs/report-*.png.
 """
 
 from __future__ import annotations
@@ -18,7 +24,15 @@ from rcl_interfaces.srv import GetParameters
 from superb_drivers.sim.as_built import load_rig_params
 from superb_experiments.analysis.campaign import analyze_campaign, profile_key
 from superb_experiments.analysis.run import AnalysisOptions
+from superb_experiments.report.render import section_ids
 
+from tests.harness.report_browser import (
+    check_page,
+    check_tables,
+    chromium_executable,
+    open_report,
+    value,
+)
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK, require_executables
 
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
@@ -100,6 +114,7 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
         assert abs(c["delta_mass_kg"] - removed) <= max(0.1 * removed, 2 * c["sigma_kg"]), c
     assert "dof1" in doc["predicted_after"]
     assert any(i["name"] == "counter-masses of DoF 2" for i in doc["not_identifiable"])
+    report_page(ros_graph, tmp_bags / "asbuilt", tmp_path / "asbuilt.html", doc)
 
     # the same rig with the recommended change
     rig.stop()
@@ -123,3 +138,43 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
                       f"{c['angle_deg']:+.1f} deg" for n, c in changes.items()))
     assert red_after.force_reduction >= 0.98, (red.force_reduction, red_after)
     assert red_after.force_reduction > red.force_reduction
+
+    # the report of the change: before (the as-built campaign) and after, for DoF 1
+    page = tmp_path / "fixed.html"
+    out = ros_graph.run("superb_experiments", "report", str(tmp_bags / "fixed"), "--baseline",
+                        str(tmp_bags / "asbuilt"), "--out", str(page), "--lowpass-hz",
+                        str(LOWPASS_HZ), timeout=240)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    if chromium_executable() is None:
+        return  # (report_page above skipped the browser and said why)
+    reading = open_report(page)
+    check_page(reading, section_ids(with_baseline=True))
+    [row] = reading.table("comparison", "comparison")
+    assert row["data"]["dof"] == "1"
+    cells = {k: value(v) for k, v in row["cells"].items()}
+    assert cells["before_force_reduction"] == red.force_reduction
+    assert cells["after_force_reduction"] == red_after.force_reduction
+    assert cells["change_force_reduction"] == pytest.approx(
+        red_after.force_reduction - red.force_reduction)
+
+
+def report_page(ros_graph: Any, campaign: Path, page: Path, identified: dict[str, Any]) -> None:
+    """``report`` of ``campaign``, checked in the browser against ``analyze --json`` and
+    ``identified`` (``identify --json``); both analyses with the test's low-pass."""
+    out = ros_graph.run("superb_experiments", "report", str(campaign), "--out", str(page),
+                        "--lowpass-hz", str(LOWPASS_HZ), timeout=240)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert page.stat().st_size < 3e6
+    ana = ros_graph.run("superb_experiments", "analyze", str(campaign), "--json",
+                        "--lowpass-hz", str(LOWPASS_HZ), timeout=240)
+    assert ana.returncode == 0, ana.stderr[-2000:]
+    if chromium_executable() is None:
+        # not opened: the rest of this test still runs (test_report.py skips, saying why)
+        print("no chromium: the report is written but not opened in a browser")
+        return
+    reading = open_report(page, screenshots={"report-first-screen.png": "viewport",
+                                             "report-reactions.png": "#reactions figure"})
+    check_page(reading, section_ids())
+    assert check_tables(reading, json.loads(ana.stdout), identified) > 50
+    # the simulated plant, the commit and the plan are on the page
+    assert "thesis" in reading.text and "sha256" in reading.text
