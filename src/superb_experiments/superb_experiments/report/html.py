@@ -41,6 +41,7 @@ nav ol { padding: 0; margin: .3em 0; }
 nav li { display: inline; margin-right: 1.2em; }
 table.runlog, table.identified { font-size: .8em; }
 dl.facts { display: grid; grid-template-columns: max-content auto; gap: .15em 1em; }
+dl.facts.wide { grid-template-columns: max-content auto max-content auto; font-size: .9em; }
 dl.facts dt { font-weight: bold; }
 dl.facts dd { margin: 0; }
 ul.problems li { color: var(--bad); }
@@ -49,6 +50,7 @@ ul.problems li { color: var(--bad); }
   h2 { break-after: avoid; page-break-after: avoid; }
   table { break-inside: auto; }
   tr { break-inside: avoid; }
+  .pair { grid-template-columns: 1fr; }  /* before above after: full width, legible */
 }
 """
 
@@ -119,10 +121,10 @@ def section(sid: str, title: str, body: Sequence[str]) -> str:
             + "".join(body) + "</section>")
 
 
-def facts(items: Iterable[tuple[str, str]]) -> str:
-    """A definition list of (label, markup)."""
-    return ('<dl class="facts">' + "".join(f"<dt>{esc(k)}</dt><dd>{v}</dd>" for k, v in items)
-            + "</dl>")
+def facts(items: Iterable[tuple[str, str]], cls: str = "") -> str:
+    """A definition list of (label, markup); ``cls="wide"``: two pairs per line."""
+    inner = "".join(f"<dt>{esc(k)}</dt><dd>{v}</dd>" for k, v in items)
+    return f'<dl class="facts {esc(cls)}">{inner}</dl>'
 
 
 def document(title: str, body: Sequence[str]) -> str:

@@ -20,15 +20,22 @@ import yaml
 
 from superb_experiments.analysis.campaign import discover_runs
 
-#: profile keys shown as the settings of the runs ("limits" of the motion, the SYNC rate)
-PROFILE_SETTINGS = (("sample_rate", "SYNC / setpoint rate", "Hz"),
-                    ("max_velocity", "velocity limit", "rad/s"),
-                    ("max_acceleration", "acceleration limit", "rad/s²"),
-                    ("max_jerk", "jerk limit", "rad/s³"))
-#: sequencer configuration keys shown (the rest is in run.yaml)
-SEQUENCER_SETTINGS = ("pre_roll", "flush_time", "drive_timeout", "loadcell_timeout",
-                      "position_tolerance", "auto_confirm_locks")
-RECORDER_SETTINGS = ("storage", "compression", "segment_duration", "fsync")
+#: profile keys shown as the settings of the runs ("limits" of the motion, the SYNC rate):
+#: (key, label with its unit)
+PROFILE_SETTINGS = (("sample_rate", "SYNC / setpoint rate [Hz]"),
+                    ("max_velocity", "velocity limit [rad/s]"),
+                    ("max_acceleration", "acceleration limit [rad/s²]"),
+                    ("max_jerk", "jerk limit [rad/s³]"))
+#: sequencer configuration keys shown (the rest is in run.yaml), with their labels
+SEQUENCER_SETTINGS = (("pre_roll", "sequencer pre_roll [s]"),
+                      ("flush_time", "sequencer flush_time [s]"),
+                      ("drive_timeout", "sequencer drive_timeout [s]"),
+                      ("loadcell_timeout", "sequencer loadcell_timeout [s]"),
+                      ("position_tolerance", "sequencer position_tolerance [rad]"),
+                      ("auto_confirm_locks", "sequencer auto_confirm_locks"))
+RECORDER_SETTINGS = (("storage", "recorder storage"), ("compression", "recorder compression"),
+                     ("segment_duration", "recorder segment_duration [s]"),
+                     ("fsync", "recorder fsync"))
 
 
 @dataclass
@@ -120,10 +127,11 @@ def _mapping(v: Any) -> dict[str, Any]:
     return v if isinstance(v, dict) else {}
 
 
-def _pick(doc: Any, keys: Iterable[str]) -> dict[str, Any]:
+def _pick(doc: Any, keys: Iterable[tuple[str, str]]) -> dict[str, Any]:
+    """label -> value of the ``(key, label)`` pairs present in ``doc``."""
     if not isinstance(doc, dict):
         return {}
-    return {k: doc[k] for k in keys if k in doc and doc[k] is not None}
+    return {label: doc[k] for k, label in keys if doc.get(k) is not None}
 
 
 def run_record(run_dir: Path) -> RunRecord:
@@ -137,10 +145,9 @@ def run_record(run_dir: Path) -> RunRecord:
     as_built = None
     if isinstance(plant, dict) and plant.get("as_built_name"):
         as_built = (str(plant["as_built_name"]), str(plant.get("as_built_sha256") or ""))
-    settings = {label: profile[key] for key, label, _unit in PROFILE_SETTINGS
-                if profile.get(key) is not None}
+    settings = _pick(profile, PROFILE_SETTINGS)
     if run.get("settle_time") is not None:
-        settings["settle time"] = run["settle_time"]
+        settings["settle time [s]"] = run["settle_time"]
 
     def text(key: str) -> str | None:
         return str(doc[key]) if doc.get(key) not in (None, "") else None

@@ -42,8 +42,8 @@ def campaign_section(rep: Report, sid: str = "campaign") -> str:
                               f" sweep coherence gate {o.sweep_min_coherence:g}"))]
     settings = info.settings()
     body = [facts(items), "<h3>Settings of the runs (run.yaml)</h3>",
-            table(("setting", "value(s)"), [[cell(k), cell(", ".join(fmt(v) for v in vals))]
-                                           for k, vals in settings.items()])]
+            facts(((k, esc(", ".join(fmt(v) for v in vals))) for k, vals in settings.items()),
+                  "wide") if settings else '<p class="muted">none recorded</p>']
     if info.notes:
         body.append('<p class="note">' + "<br>".join(esc(n) for n in info.notes) + "</p>")
     return section(sid, f"Campaign {info.name}", body)

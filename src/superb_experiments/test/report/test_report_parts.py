@@ -60,8 +60,9 @@ def test_provenance_from_campaign_and_run_yaml(campaign: Path) -> None:
     assert info.unique("git_commit") == ["abc123+dirty"]
     assert info.unique("as_built") == [("thesis", SHA)]
     s = info.settings()
-    assert s["SYNC / setpoint rate"] == [1000.0] and s["velocity limit"] == [30.0]
-    assert s["pre_roll"] == [0.3] and "other" not in s and s["compression"] == ["zstd"]
+    assert s["SYNC / setpoint rate [Hz]"] == [1000.0] and s["velocity limit [rad/s]"] == [30.0]
+    assert s["sequencer pre_roll [s]"] == [0.3] and s["recorder compression"] == ["zstd"]
+    assert not [k for k in s if "other" in k or "topics" in k]
     retry = info.attempts_of("b-retry1")
     assert retry is not None and (retry.attempt, retry.duration_s) == (2, 4.2)
     assert info.notes == []
