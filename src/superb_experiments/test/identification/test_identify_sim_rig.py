@@ -173,7 +173,7 @@ def report_page(ros_graph: Any, campaign: Path, page: Path, identified: dict[str
         print("no chromium: the report is written but not opened in a browser")
         return
     reading = open_report(page, screenshots={"report-first-screen.png": "viewport",
-                                             "report-reactions.png": "#reactions figure"})
+                                             "report-reactions.png": "#reactions"})
     check_page(reading, section_ids())
     assert check_tables(reading, json.loads(ana.stdout), identified) > 50
     # the simulated plant, the commit and the plan are on the page
