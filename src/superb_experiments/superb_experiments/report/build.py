@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from superb_experiments.analysis.campaign import (
     CampaignResult,
@@ -29,6 +29,9 @@ from superb_experiments.analysis.campaign import (
 from superb_experiments.analysis.options import AnalysisOptions
 from superb_experiments.analysis.result import STATUS_OK
 from superb_experiments.report.provenance import CampaignInfo, campaign_info
+
+if TYPE_CHECKING:
+    from superb_experiments.identification.core import Identification
 
 #: The thesis' measured force reductions per DoF (chapter 4, section V: DoF 1's below DoF 2's;
 #: as_built/thesis.yaml, docs/identification.md), shown beside a campaign of the thesis plan.
@@ -64,7 +67,7 @@ class Report:
     info: CampaignInfo
     analysis: CampaignResult
     reductions: list[Reduction]           # the campaign's (with a baseline: as compared)
-    identification: Any                   # identification.Identification, or None
+    identification: Identification | None  # None: not available (identification_error)
     identification_error: str | None
     options: AnalysisOptions
     baseline: Report | None = None
@@ -77,7 +80,7 @@ class Report:
 
 
 def _identify(res: CampaignResult, name: str, model: str, cutoff_hz: float,
-              rcond: float) -> tuple[Any, str | None]:
+              rcond: float) -> tuple[Identification | None, str | None]:
     try:
         from superb_kinematics.params import load_params
 

@@ -4,13 +4,16 @@ docs/identification.md)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from superb_experiments.report.build import Report
 from superb_experiments.report.html import attrs, cell, esc, facts, num, pct, section, table
 
+if TYPE_CHECKING:
+    from superb_experiments.identification.core import Identification
 
-def _recommendations(ident: Any) -> str:
+
+def _recommendations(ident: Identification) -> str:
     rows = []
     for rec in ident.recommendations:
         for c in rec.changes:
@@ -29,7 +32,7 @@ def _recommendations(ident: Any) -> str:
     return table(head, rows, "counter-masses")
 
 
-def _predicted(ident: Any) -> str:
+def _predicted(ident: Identification) -> str:
     rows = []
     for rec in ident.recommendations:
         red = ident.predicted_after.get(f"dof{rec.dof}") or {}

@@ -19,7 +19,7 @@ from superb_experiments.report import cli as report_cli
 from superb_experiments.report.figure_sections import trusted_ranges
 from superb_experiments.report.figures import trusted_phase
 
-from tests.harness.report_browser import check_page, check_tables, open_report
+from tests.harness.report_browser import check_page, check_tables, open_report, require_browser
 
 
 def _campaign(root: Path) -> Path:
@@ -50,6 +50,7 @@ def _json(main: Any, argv: list[str], capsys: pytest.CaptureFixture[str]) -> dic
 
 def test_page_in_browser_equals_analyze_and_identify(campaign: Path, tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    require_browser()
     out = tmp_path / "report.html"
     rc = report_cli.main([str(campaign), "--out", str(out)])
     err = capsys.readouterr().err
@@ -86,6 +87,7 @@ def test_no_completed_run_is_a_clear_error(tmp_path: Path,
 
 
 def test_baseline_with_another_plan(tmp_path: Path) -> None:
+    require_browser()
     # the baseline: DoF 1 with a poor balance (a tenth of the unbalanced reactions left) and
     # DoF 2; this campaign after the change: DoF 1 balanced only, and a sweep
     base, after = tmp_path / "before", tmp_path / "after"
