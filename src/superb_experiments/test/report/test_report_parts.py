@@ -4,6 +4,8 @@ print and greyscale rules, the page's self-containment; fast, no browser."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -98,3 +100,24 @@ def test_reaction_figure_survives_greyscale(tmp_path: Path) -> None:
     assert "|F| [N]" in svg and "[N m]" in svg and "[s]" in svg
     ids = re.findall(r'id="([^"]+)"', svg)
     assert ids and all(i.startswith("fig-1-") for i in ids)
+
+
+def test_report_runs_without_ros(campaign: Path, tmp_path: Path) -> None:
+    """The whole command, from parsing to the written page, with every ROS module unimportable."""
+    code = """
+import importlib.abc, sys
+class NoRos(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split('.')[0] in ('rclpy', 'rcl_interfaces', 'rosidl_runtime_py', 'superb_msgs'):
+            raise ImportError('no ROS here: ' + name)
+sys.meta_path.insert(0, NoRos())
+from superb_experiments.report.cli import main
+rc = main([sys.argv[1], '--out', sys.argv[2]])
+assert not [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'superb_msgs')]
+sys.exit(rc)
+"""
+    out = tmp_path / "page.html"
+    proc = subprocess.run([sys.executable, "-c", code, str(campaign), str(out)],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert out.stat().st_size > 10_000
