@@ -49,8 +49,8 @@ if command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null
   :
 elif [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && [ -z "${SUPERB_NO_CHROMIUM:-}" ]; then
   say "installing chromium (Debian package, for the report's browser test; log/apt-chromium.log)"
-  if timeout 900 env DEBIAN_FRONTEND=noninteractive bash -c \
-      'apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium' \
+  if timeout 600 env DEBIAN_FRONTEND=noninteractive bash -c \
+      'apt-get -o DPkg::Lock::Timeout=120 update -qq && apt-get -o DPkg::Lock::Timeout=120 install -y -qq --no-install-recommends chromium' \
       > log/apt-chromium.log 2>&1; then
     say "chromium installed"
   else
