@@ -93,9 +93,10 @@ def value(raw: str) -> Any:
 
 
 def open_report(page_file: Path, screenshots: dict[str, str] | None = None,
-                width: int = 1100, height: int = 1400) -> PageReading:
+                width: int = 1100, height: int = 1400, pdf: Path | None = None) -> PageReading:
     """Load ``page_file`` from disk in headless Chromium and read it back.
 
+    ``pdf``: also print the page to this file (A4, the page's print style sheet).
     ``screenshots``: file name in docs/ -> CSS selector (``"viewport"``: the first screen),
     written only when the environment sets SUPERB_UPDATE_DOC_SCREENSHOTS=1.
     """
@@ -128,6 +129,9 @@ def open_report(page_file: Path, screenshots: dict[str, str] | None = None,
             page.on("pageerror", lambda e: errors.append(str(e)))
             page.goto(url, wait_until="load")
             doc = page.evaluate(READ_PAGE)
+            if pdf is not None:
+                page.pdf(path=str(pdf), format="A4", margin={"top": "15mm", "bottom": "15mm",
+                                                             "left": "15mm", "right": "15mm"})
             if screenshots and os.environ.get(UPDATE_SCREENSHOTS) == "1":
                 for name, selector in screenshots.items():
                     if selector == "viewport":

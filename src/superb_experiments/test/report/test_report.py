@@ -6,6 +6,7 @@ comparable and lists the rest. (The simulated rig's campaign: test_identify_sim_
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -60,8 +61,12 @@ def test_page_in_browser_equals_analyze_and_identify(campaign: Path, tmp_path: P
     identification = _json(identify_cli.main, [str(campaign), "--json"], capsys)
     assert analysis["reductions"] and analysis["sweeps"] and identification["counter_masses"]
 
-    page = open_report(out)
+    page = open_report(out, pdf=tmp_path / "report.pdf")
     check_page(page, section_ids())
+    # it prints: a PDF of several A4 pages (the figures as vectors keep it small)
+    printed = (tmp_path / "report.pdf").read_bytes()
+    pages = len(re.findall(rb"/Type\s*/Page[^s]", printed))
+    assert printed.startswith(b"%PDF") and 3 <= pages <= 20, pages
     assert {f["section"] for f in page.figures} == {"reactions", "sweeps"}
     compared = check_tables(page, analysis, identification)
     assert compared > 40
