@@ -114,11 +114,10 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
         assert abs(c["delta_mass_kg"] - removed) <= max(0.1 * removed, 2 * c["sigma_kg"]), c
     assert "dof1" in doc["predicted_after"]
     assert any(i["name"] == "counter-masses of DoF 2" for i in doc["not_identifiable"])
-    report_page(ros_graph, tmp_bags / "asbuilt", tmp_path / "asbuilt.html", doc)
 
     # the same rig with the recommended change
     rig.stop()
-    _start_graph(ros_graph, tmp_bags, f"thesis,{overlay}")
+    rig = _start_graph(ros_graph, tmp_bags, f"thesis,{overlay}")
     # (waits for the new sim_rig to answer before the campaign sets its build)
     shown = _sim_rig_parameters(ros_graph)
     assert shown["as_built_name"] == "thesis+recommended-asbuilt"
@@ -139,6 +138,9 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
     assert red_after.force_reduction >= 0.98, (red.force_reduction, red_after)
     assert red_after.force_reduction > red.force_reduction
 
+    # the reports, once the campaigns are done (and the plant stopped: its CPU is free)
+    rig.stop()
+    report_page(ros_graph, tmp_bags / "asbuilt", tmp_path / "asbuilt.html", doc)
     # the report of the change: before (the as-built campaign) and after, for DoF 1
     page = tmp_path / "fixed.html"
     out = ros_graph.run("superb_experiments", "report", str(tmp_bags / "fixed"), "--baseline",
