@@ -27,8 +27,8 @@ table { border-collapse: collapse; margin: .6em 0; font-size: .88em; }
 th, td { border: 1px solid var(--rule); padding: .2em .45em; text-align: left;
          vertical-align: top; }
 th { background: #eee; }
-td { overflow-wrap: anywhere; }
-table.runlog td:nth-child(7) { max-width: 18em; }
+table.runlog td:nth-child(7) { max-width: 18em; overflow-wrap: anywhere; }
+table.runlog td:first-child { min-width: 9em; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr.bad td { color: var(--bad); }
 p.note, figcaption, .muted { color: var(--muted); font-size: .9em; }

@@ -62,6 +62,7 @@ class RunRecord:
     stop_time: str | None = None
     stop_reason: str | None = None
     as_built: tuple[str, str] | None = None   # (name, sha256) of the simulated plant
+    planned_torque_nm: float | None = None    # the planner's peak actuator torque (run.planned)
     settings: dict[str, Any] = field(default_factory=dict)   # label -> value (PROFILE_SETTINGS)
     sequencer: dict[str, Any] = field(default_factory=dict)
     recorder: dict[str, Any] = field(default_factory=dict)
@@ -101,6 +102,10 @@ class CampaignInfo:
                     if v not in vals:
                         vals.append(v)
         return out
+
+    def record_at(self, path: str) -> RunRecord | None:
+        """The record of the run folder ``path``."""
+        return next((r for r in self.records if Path(r.path) == Path(path)), None)
 
     def attempts_of(self, run_id: str) -> Attempt | None:
         return next((a for a in self.attempts if a.run_id == run_id), None)
@@ -149,6 +154,8 @@ def run_record(run_dir: Path) -> RunRecord:
     if run.get("settle_time") is not None:
         settings["settle time [s]"] = run["settle_time"]
 
+    torque = _mapping(run.get("planned")).get("planned_peak_torque_nm")
+
     def text(key: str) -> str | None:
         return str(doc[key]) if doc.get(key) not in (None, "") else None
 
@@ -157,6 +164,7 @@ def run_record(run_dir: Path) -> RunRecord:
         git_commit=text("git_commit"), software_version=text("software_version"),
         host=text("host"), start_time=text("start_time"), stop_time=text("stop_time"),
         stop_reason=text("stop_reason"), as_built=as_built, settings=settings,
+        planned_torque_nm=float(torque) if isinstance(torque, (int, float)) else None,
         sequencer=_pick(run.get("sequencer"), SEQUENCER_SETTINGS),
         recorder=_pick(doc.get("recorder"), RECORDER_SETTINGS))
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from superb_experiments.analysis.result import STATUS_OK
 from superb_experiments.report.build import Report
 from superb_experiments.report.html import attrs, cell, esc, facts, fmt, num, pct, section, table
+from superb_experiments.report.provenance import PROFILE_SETTINGS
 
 RETRY = re.compile(r"-retry(\d+)$")
 
@@ -41,9 +42,15 @@ def campaign_section(rep: Report, sid: str = "campaign") -> str:
                               + f"; tare {o.tare_s:g} s; window -{o.pre_s:g} s / +{o.post_s:g} s;"
                               f" sweep coherence gate {o.sweep_min_coherence:g}"))]
     settings = info.settings()
+    limits = [label for key, label in PROFILE_SETTINGS[1:] if label in settings]
     body = [facts(items), "<h3>Settings of the runs (run.yaml)</h3>",
             facts(((k, esc(", ".join(fmt(v) for v in vals))) for k, vals in settings.items()),
                   "wide") if settings else '<p class="muted">none recorded</p>']
+    if not limits:
+        body.append('<p class="note">No velocity, acceleration or jerk limit in the runs\' '
+                    "profiles: each profile is set by its planned peak tip acceleration (the "
+                    "planner's peak torque per run is in the run log). The drives' own limits "
+                    "are drive_node's parameters, which the bags do not hold.</p>")
     if info.notes:
         body.append('<p class="note">' + "<br>".join(esc(n) for n in info.notes) + "</p>")
     return section(sid, f"Campaign {info.name}", body)
@@ -62,6 +69,8 @@ def runlog_section(rep: Report, sid: str = "runlog") -> str:
     rows = []
     for r in res.runs:
         attempt, message = _attempt(rep, r.id)
+        rec = rep.info.record_at(r.path)
+        torque = rec.planned_torque_nm if rec is not None else None
         ratio = (r.peak_tip_accel_g / r.planned_peak_tip_accel_g
                  if r.peak_tip_accel_g is not None and r.planned_peak_tip_accel_g else None)
         rows.append((attrs(run=r.id, status=r.status) + ("" if r.status == STATUS_OK
@@ -73,13 +82,14 @@ def runlog_section(rep: Report, sid: str = "runlog") -> str:
                 else "no"),
             num(r.planned_peak_tip_accel_g, "planned_peak_tip_accel_g"),
             num(r.peak_tip_accel_g, "peak_tip_accel_g", fmt(r.peak_tip_accel_g)
-                + (f" ({pct(ratio)})" if ratio is not None else ""))]))
+                + (f" ({pct(ratio)})" if ratio is not None else "")),
+            num(torque, "planned_torque_nm")]))
     for k in res.skipped:
         attempt, message = _attempt(rep, k.id)
         rows.append((attrs(run=k.id, status=k.status) + ' class="bad"', [
             cell(k.id), cell(None), cell(None), cell(k.status, "status"),
             num(attempt, "attempt"), cell(k.stop_reason, "stop_reason"),
-            cell(message or f"bag not analysable: {k.error}"), *[cell(None)] * 5]))
+            cell(message or f"bag not analysable: {k.error}"), *[cell(None)] * 6]))
     seen = {Path(r.path) for r in res.runs} | {Path(k.path) for k in res.skipped}
     for rec in rep.info.records:
         if Path(rec.path) in seen:
@@ -87,10 +97,10 @@ def runlog_section(rep: Report, sid: str = "runlog") -> str:
         why = next((e for e in res.errors if rec.path in e), "not analysed")
         rows.append((attrs(run=rec.run_id, status="unreadable") + ' class="bad"', [
             cell(rec.run_id), cell(None), cell(None), cell("unreadable", "status"),
-            cell(None), cell(rec.stop_reason, "stop_reason"), cell(why), *[cell(None)] * 5]))
+            cell(None), cell(rec.stop_reason, "stop_reason"), cell(why), *[cell(None)] * 6]))
     head = ("run", "DoF", "build, kind", "status", "attempt", "stop reason",
             "campaign message", "lost samples", "gaps", "saturated", "planned peak [g]",
-            "measured peak [g] (of planned)")
+            "measured peak [g] (of planned)", "planned peak torque [N m]")
     note = ('<p class="note">Every bag of the campaign, in order. Only runs with status '
             "<code>ok</code> enter the reductions; a retry is the attempt after a failed one "
             "(its failed bag is listed too). Peak tip acceleration measured from the recorded "

@@ -29,6 +29,7 @@ def _as_recorded(run_dir: Path, attempt_of: str | None = None) -> None:
            "recorder": {"storage": "mcap", "compression": "zstd", "topics": ["/x"]},
            "run": {**{k: v for k, v in flat.items() if k != "stop_reason"}, "settle_time": 0.5,
                    "sequencer": {"pre_roll": 0.3, "drive_timeout": 0.5, "other": 1},
+                   "planned": {"planned_peak_torque_nm": 15.5},
                    "simulated_plant": {"as_built_name": "thesis", "as_built_sha256": SHA}}}
     (run_dir / "run.yaml").write_text(yaml.safe_dump(doc))
 
@@ -79,6 +80,7 @@ def test_page_names_the_campaign_and_its_retry(campaign: Path) -> None:
     # the retry is attempt 2, the failed attempt's row is marked
     row = re.search(r'<tr data-run="b-retry1"[^>]*>(.*?)</tr>', page)
     assert row and 'data-key="attempt" data-value="2"' in row.group(1)
+    assert 'data-key="planned_torque_nm" data-value="15.5"' in row.group(1)
     assert re.search(r'<tr data-run="b" data-status="aborted" class="bad">', page)
     # self-contained: no script, nothing to fetch
     assert "<script" not in page and not re.search(r'(src|href)="(?!#)', page)
