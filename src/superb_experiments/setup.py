@@ -36,6 +36,7 @@ setup(
             "identify = superb_experiments.identification.cli:main",
             "export = superb_experiments.export.cli:main",
             "bringup = superb_experiments.bringup.cli:main",
+            "live_view = superb_experiments.live_view.node:main",
         ],
     },
 )
