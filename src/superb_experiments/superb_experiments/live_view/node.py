@@ -8,8 +8,8 @@ MCAP stores it: the app decodes the live stream as it decodes a recorded bag, an
 one client is subscribed to its channel, and its serialized messages are forwarded untouched,
 stamped with their receive time. The 10 kHz load-cell blocks are also offered reduced for
 display: ``loadcell/display/min``, ``/max`` and ``/mean`` (geometry_msgs/WrenchStamped: Fx, Fy
-in force.x, force.y, Mz in torque.z) per window of ``1 / display_rate`` s (:mod:`.reduce`);
-the full rate stays in the bag.
+in force.x, force.y, Mz in torque.z) per window of ``1 / display_rate`` s of samples, stamped
+with its first sample (:mod:`.reduce`); the full rate stays in the bag.
 
 Read-only: the server advertises no capability (no clientPublish, services, parameters), so a
 client cannot publish, call a service or set a parameter; the server answers such a request with
@@ -246,7 +246,8 @@ class LiveView(Node):
     def _reduce(self, data: bytes, now: int) -> None:
         block = self.typestore.deserialize_cdr(data, BLOCK_TYPE)
         stamp = int(block.header.stamp.sec) * 10**9 + int(block.header.stamp.nanosec)
-        spans = self.reducer.add(stamp, float(block.sample_rate), block.fx, block.fy, block.mz)
+        spans = self.reducer.add(int(block.first_sample_index), stamp, float(block.sample_rate),
+                                 block.fx, block.fy, block.mz)
         for span in spans:
             for kind, cdr in span_cdrs(self.typestore, span, block.header.frame_id).items():
                 self.display[kind].log(cdr, log_time=now)

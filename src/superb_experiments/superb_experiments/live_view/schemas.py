@@ -49,7 +49,7 @@ def wrench_cdr(typestore: Any, stamp_ns: int, frame_id: str, values: Iterable[fl
 
 def span_cdrs(typestore: Any, span: WrenchSpan, frame_id: str) -> dict[str, bytes]:
     """The three messages of one display window, by kind (min, max, mean), stamped with the
-    window's start."""
-    return {"min": wrench_cdr(typestore, span.start_ns, frame_id, span.minimum),
-            "max": wrench_cdr(typestore, span.start_ns, frame_id, span.maximum),
-            "mean": wrench_cdr(typestore, span.start_ns, frame_id, span.mean)}
+    ROS time of the window's first sample."""
+    return {"min": wrench_cdr(typestore, span.stamp_ns, frame_id, span.minimum),
+            "max": wrench_cdr(typestore, span.stamp_ns, frame_id, span.maximum),
+            "mean": wrench_cdr(typestore, span.stamp_ns, frame_id, span.mean)}

@@ -75,7 +75,7 @@ def test_the_display_wrench_is_the_message_rclpy_makes() -> None:
 
 
 def test_a_span_gives_min_max_mean_messages() -> None:
-    span = WrenchSpan(5 * 10**9, 10, np.array([-1.0, -2.0, -3.0]), np.array([1.0, 2.0, 3.0]),
+    span = WrenchSpan(5 * 10**9, 12345, 10, np.array([-1.0, -2.0, -3.0]), np.array([1.0, 2.0, 3.0]),
                       np.array([0.5, 0.25, 0.125]))
     dec = decoder(WRENCH_TYPE)
     msgs = {k: dec(v) for k, v in span_cdrs(run_typestore(), span, "f").items()}
