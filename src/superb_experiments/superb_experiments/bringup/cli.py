@@ -6,8 +6,9 @@ nodes up through their lifecycle services, show every node's state, stop everyth
 every ``--retry-period`` s with a progress line while the hardware does not answer) and
 activates each of them. Once everything is up it prints the states and either runs COMMAND
 (its exit code is the bring-up's; the graph is stopped after it) or waits for SIGINT/SIGTERM,
-reporting state changes and processes that die. Stopping: deactivate and shut down every
-lifecycle node, then SIGINT, SIGTERM, SIGKILL to each process in reverse order, bounded waits.
+reporting state changes and processes that die. ``--live`` adds live_view (the Foxglove app's
+read-only server) to the graph. Stopping: deactivate and shut down every lifecycle node, then
+SIGINT, SIGTERM, SIGKILL to each process in reverse order, bounded waits.
 
 ``bringup state [NODE ...]``: the lifecycle states (default drive_node, loadcell_node).
 ``bringup recover NODE``: deactivate, cleanup, configure (retried), activate - after a drive
@@ -68,6 +69,10 @@ def parse_args(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
                     help="sim: composed = sim_rig, devices and driver nodes in one process "
                     "(500 Hz SYNC, lock-stepped); processes = sim_devices, drive_node (with its "
                     "cyclic process) and loadcell_node in processes of their own (1 kHz)")
+    ap.add_argument("--live", action="store_true",
+                    help="also start live_view: the graph's topics served read-only to the "
+                    "Foxglove app (ws://127.0.0.1:8765 unless its parameters say otherwise; "
+                    "docs/operating.md)")
     ap.add_argument("--log-dir", type=Path, default=None,
                     help="logs of the processes (default: log/bringup/<time>/ of the checkout)")
     ap.add_argument("--retry-period", type=float, default=2.0,
@@ -97,12 +102,12 @@ def make_graph(ns: argparse.Namespace, log_dir: Path) -> list[Proc]:
             raise SystemExit(f"bringup: no parameters file {path}")
     bags = ns.bags or checkout() / "bags"
     if ns.mode == "rig":
-        return rig_graph(bags, own, extra)
+        return rig_graph(bags, own, extra, live=ns.live)
     if own:
         raise SystemExit("bringup: sim takes whole parameter files only (no NODE=FILE)")
     if ns.layout == "processes":  # the devices' sockets live with the logs
-        return sim_processes_graph(bags, log_dir, ns.build, ns.as_built, extra)
-    return sim_graph(bags, ns.build, ns.as_built, extra)
+        return sim_processes_graph(bags, log_dir, ns.build, ns.as_built, extra, live=ns.live)
+    return sim_graph(bags, ns.build, ns.as_built, extra, live=ns.live)
 
 
 class BringUp:

@@ -4,7 +4,8 @@ Each file is installed with the package of its node's side: the drivers' files w
 superb_drivers (``share/superb_drivers/config/drives.yaml``, the same file the commissioning
 check reads, and ``loadcell_node.yaml``; the calibration is ``loadcells.yaml``), the lab side's
 with superb_experiments (``share/superb_experiments/config/{kinematics_node,recorder,
-sequencer}.yaml``). From a checkout without an install they are found in ``src/<package>/config``.
+sequencer,live_view}.yaml``). From a checkout without an install they are found in
+``src/<package>/config``.
 
 :func:`check_params_file` builds the node in this process (no hardware is opened: the driver
 nodes are lifecycle nodes and touch their devices only when configured) with the file as its
@@ -29,6 +30,7 @@ RIG_FILES: dict[str, tuple[str, str]] = {
     "kinematics_node": ("superb_experiments", "kinematics_node.yaml"),
     "recorder": ("superb_experiments", "recorder.yaml"),
     "sequencer": ("superb_experiments", "sequencer.yaml"),
+    "live_view": ("superb_experiments", "live_view.yaml"),
 }
 
 
@@ -51,11 +53,13 @@ def _factories() -> dict[str, Callable[[], Any]]:
     from superb_drivers.loadcell_node import LoadCellNode
     from superb_kinematics.kinematics_node import KinematicsNode
 
+    from superb_experiments.live_view.node import LiveView
     from superb_experiments.recording.node import Recorder
     from superb_experiments.sequencing.node import Sequencer
 
     return {"drive_node": DriveNode, "loadcell_node": LoadCellNode,
-            "kinematics_node": KinematicsNode, "recorder": Recorder, "sequencer": Sequencer}
+            "kinematics_node": KinematicsNode, "recorder": Recorder, "sequencer": Sequencer,
+            "live_view": LiveView}
 
 
 def file_keys(path: Path, node: str) -> dict[str, Any]:

@@ -8,6 +8,8 @@ recorder and a sequencer with the simulation's conveniences (locks confirmed aut
 drive and load-cell watchdogs relaxed for a loaded 2-core machine), as ``make demo`` runs them.
 sim, layout processes: the simulated devices in a process of their own (sim_devices), drive_node
 (with its cyclic process) and loadcell_node in theirs as on the rig, the SYNC at the real 1 kHz.
+``live``: live_view last (started last, stopped first), the Foxglove app's server
+(docs/operating.md); on the rig with its file of :mod:`.config`.
 """
 
 from __future__ import annotations
@@ -43,8 +45,12 @@ def _files(node: str, own: Mapping[str, Path], extra: Sequence[Path]) -> tuple[s
     return tuple(a for f in files for a in ("--params-file", str(f)))
 
 
+def _live(files: tuple[str, ...], live: bool) -> list[Proc]:
+    return [Proc("live_view", "superb_experiments", "live_view", (), files)] if live else []
+
+
 def rig_graph(bags: Path, own: Mapping[str, Path] | None = None,
-              extra: Sequence[Path] = ()) -> list[Proc]:
+              extra: Sequence[Path] = (), *, live: bool = False) -> list[Proc]:
     """The real rig: ``own`` replaces a node's file of :mod:`.config`; ``extra`` files go to
     every process after it (a node picks its own section)."""
     own = own or {}
@@ -60,11 +66,12 @@ def rig_graph(bags: Path, own: Mapping[str, Path] | None = None,
              (*_files("recorder", own, extra), *bags_root)),
         Proc("sequencer", "superb_experiments", "sequencer", (),
              (*_files("sequencer", own, extra), *bags_root)),
+        *_live(_files("live_view", own, extra), live),
     ]
 
 
 def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
-              extra: Sequence[Path] = ()) -> list[Proc]:
+              extra: Sequence[Path] = (), *, live: bool = False) -> list[Proc]:
     """The simulated rig: sim_rig (plant, simulated devices, drive_node and loadcell_node) and
     the lab side with the simulation's conveniences; ``extra`` files go to every process."""
     files = tuple(a for f in extra for a in ("--params-file", str(f)))
@@ -77,6 +84,7 @@ def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
         Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
         Proc("sequencer", "superb_experiments", "sequencer", (),
              (*files, *bags_root, *SIM_SEQUENCER)),
+        *_live(files, live),
     ]
 
 
@@ -89,7 +97,8 @@ SIM_LOADCELL_NODE = ("-p", "link_timeout:=1.0", "-p", "drive_state_timeout:=1.0"
 
 
 def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
-                        as_built: str = "thesis", extra: Sequence[Path] = ()) -> list[Proc]:
+                        as_built: str = "thesis", extra: Sequence[Path] = (), *,
+                        live: bool = False) -> list[Proc]:
     """The simulated rig with every device and driver in a process of its own (``sockets``: the
     folder of the drives' link and the DAQ's bridge)."""
     files = tuple(a for f in extra for a in ("--params-file", str(f)))
@@ -109,4 +118,5 @@ def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
         Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
         Proc("sequencer", "superb_experiments", "sequencer", (),
              (*files, *bags_root, *SIM_SEQUENCER)),
+        *_live(files, live),
     ]

@@ -5,7 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from superb_experiments.bringup.config import rig_params_file
-from superb_experiments.bringup.graph import SIM_SEQUENCER, rig_graph, sim_graph
+from superb_experiments.bringup.graph import (
+    SIM_SEQUENCER,
+    rig_graph,
+    sim_graph,
+    sim_processes_graph,
+)
 
 
 def files_of(ros_args: tuple[str, ...]) -> list[str]:
@@ -41,3 +46,20 @@ def test_sim_graph_hands_the_driver_nodes_of_sim_rig_to_the_bring_up(tmp_path: P
     assert rig.lifecycle == ("drive_node", "loadcell_node")
     assert {"bring_up:=false", "build:=unbalanced", "as_built:=nominal"} <= set(rig.ros_args)
     assert set(SIM_SEQUENCER) <= set(graph[-1].ros_args)
+
+
+def test_live_adds_live_view_last_with_its_files(tmp_path: Path) -> None:
+    extra = tmp_path / "lab.yaml"
+    rig = rig_graph(tmp_path, {}, [extra], live=True)
+    assert rig[-1].name == "live_view" and rig[-1].executable == "live_view"
+    assert files_of(rig[-1].ros_args) == [str(rig_params_file("live_view")), str(extra)]
+    lab = tmp_path / "lab_live.yaml"
+    mine = {p.name: p for p in rig_graph(tmp_path, {"live_view": lab}, live=True)}
+    assert files_of(mine["live_view"].ros_args) == [str(lab)]
+    sim = sim_graph(tmp_path, extra=[extra], live=True)
+    assert [p.name for p in sim] == ["sim_rig", "kinematics_node", "recorder", "sequencer",
+                                     "live_view"]
+    assert files_of(sim[-1].ros_args) == [str(extra)]
+    procs = sim_processes_graph(tmp_path, tmp_path / "sockets", live=True)
+    assert procs[-1].name == "live_view" and not procs[-1].lifecycle
+    assert "live_view" not in [p.name for p in sim_graph(tmp_path)]  # only when asked
