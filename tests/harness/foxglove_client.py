@@ -1,7 +1,8 @@
 """A client of the Foxglove WebSocket protocol (subprotocol ``foxglove.sdk.v1``), as the
 Foxglove app speaks it, for the live view's tests and its benchmark: the server's info and
 advertised channels, subscriptions, message data decoded with the Foxglove MCAP ROS 2 decoder
-(``mcap_ros2``) from each channel's advertised schema, client advertisements.
+(``mcap_ros2``) from each channel's advertised schema, client advertisements; and the topics the
+shipped layout (docs/foxglove/superb_live.json) reads.
 
 Blocking (``websockets.sync``); every receive is bounded by a timeout.
 """
@@ -14,6 +15,7 @@ import struct
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -156,3 +158,28 @@ class FoxgloveClient:
 
     def send_binary(self, frame: bytes) -> None:
         self.ws.send(frame)
+
+
+# --- the shipped layout --------------------------------------------------------------------------
+LAYOUT = Path(__file__).resolve().parents[2] / "docs" / "foxglove" / "superb_live.json"
+
+
+def layout_paths(layout: dict[str, Any]) -> list[str]:
+    """Every message path the layout's panels read (Plot, State Transitions series, Indicator
+    and Raw Messages paths)."""
+    out: list[str] = []
+    for config in layout["configById"].values():
+        out += [p["value"] for p in config.get("paths", [])]
+        out += [config[k] for k in ("path", "topicPath") if config.get(k)]
+    return out
+
+
+def path_topic(path: str) -> str:
+    """The topic of a message path ``/topic.field[0].sub``."""
+    return path.split(".", 1)[0]
+
+
+def layout_topics(layout_file: Path = LAYOUT) -> list[str]:
+    """The topics the shipped layout subscribes to, sorted."""
+    layout = json.loads(layout_file.read_text())
+    return sorted({path_topic(p) for p in layout_paths(layout)})
