@@ -23,10 +23,16 @@ Figures (printed, or one JSON object with --json):
   joint_states_regular_fraction
                             recorded joint_states exactly one joint_state period apart by
                             their stamps (one per 2nd SYNC, stamped with it)
+  run_failed                instead of the SYNC figures, when run_experiment failed (its last
+                            line); the CPU figures are still those of the attempt
 With --layout processes the graph is `bringup sim --layout processes` (the simulated devices,
 drive_node with its cyclic process and loadcell_node in processes of their own, SYNC at 1 kHz),
 every process of it measured.
-Run: source scripts/env.sh && python benchmarks/graph_cpu.py [--layout processes] --json
+With --live the graph also runs live_view (the Foxglove app's server, docs/operating.md) with
+one client connected throughout, subscribed to every topic of the shipped layout
+(docs/foxglove/superb_live.json), as the app with that layout open; `live_client_idle` and
+`live_client_run` count what it received (messages by topic).
+Run: source scripts/env.sh && python benchmarks/graph_cpu.py [--layout processes] [--live] --json
 """
 
 from __future__ import annotations
@@ -119,11 +125,18 @@ def _label(p: psutil.Process) -> str:
     return Path(next((a for a in cmd[1:2] if not a.startswith("-")), cmd[0])).name
 
 
-def start_processes_graph(graph: Any, bags: Path, log_dir: Path) -> dict[str, psutil.Process]:
-    """``bringup sim --layout processes``: every device and driver in a process of its own, the
-    SYNC at 1 kHz; its processes (the bring-up's children and drive_node's cyclic process)."""
+def start_processes_graph(graph: Any, bags: Path, log_dir: Path, live: bool = False
+                          ) -> dict[str, psutil.Process]:
+    """``bringup sim --layout processes`` (``--live``: with live_view on a free port): every
+    device and driver in a process of its own, the SYNC at 1 kHz; its processes (the bring-up's
+    children and drive_node's cyclic process)."""
+    extra: list[str] = []
+    if live:
+        port_file = log_dir / "live_view_port.yaml"
+        port_file.write_text("live_view:\n  ros__parameters:\n    port: 0\n")
+        extra = ["--live", "--params-file", str(port_file)]
     up = graph.start("superb_experiments", "bringup", "sim", "--layout", "processes",
-                     "--bags", str(bags), "--log-dir", str(log_dir / "bringup"))
+                     "--bags", str(bags), "--log-dir", str(log_dir / "bringup"), *extra)
     graph.wait_until(lambda: "graph up:" in up.log_text(), 180.0, "the bring-up's graph")
     root = psutil.Process(up.popen.pid)
     procs = {_label(p): p for p in root.children(recursive=True)}
@@ -131,8 +144,22 @@ def start_processes_graph(graph: Any, bags: Path, log_dir: Path) -> dict[str, ps
     return procs
 
 
-def run(idle_s: float, settle_s: float, experiment: list[str], layout: str = "composed"
-        ) -> dict[str, Any]:
+def live_port(graph: Any, log: Path) -> int:
+    """The port live_view serves on, from its log."""
+    from tests.harness.foxglove_client import served_port
+
+    def port() -> int | None:
+        try:
+            return served_port(log.read_text(errors="replace"))
+        except OSError:
+            return None
+
+    return int(graph.wait_until(port, 60.0, "live_view serving"))
+
+
+def run(idle_s: float, settle_s: float, experiment: list[str], layout: str = "composed",
+        live: bool = False) -> dict[str, Any]:
+    from tests.harness.foxglove_client import ListeningClient, layout_topics
     from tests.harness.ros_graph import RosGraph, allocate_domain_id, graph_environment
     from tests.harness.sim_graph import start_sim_graph
 
@@ -143,16 +170,32 @@ def run(idle_s: float, settle_s: float, experiment: list[str], layout: str = "co
     with tempfile.TemporaryDirectory(prefix="superb_graph_cpu_") as tmp:
         bags = Path(tmp) / "bags"
         bags.mkdir()
+        client: ListeningClient | None = None
+        live_counts: dict[str, Any] = {}
         try:
             if layout == "processes":
-                procs = start_processes_graph(graph, bags, log_dir)
+                procs = start_processes_graph(graph, bags, log_dir, live)
+                live_log = log_dir / "bringup" / "live_view.log"
             else:
                 start_sim_graph(graph, bags)
+                if live:
+                    live_log = graph.start("superb_experiments", "live_view",
+                                           ros_args=["-p", "port:=0"]).log_path
                 procs = {p.name: psutil.Process(p.popen.pid) for p in graph.processes}
+            if live:
+                url = f"ws://127.0.0.1:{live_port(graph, live_log)}"
+                client = ListeningClient(url, layout_topics()).start()
+                if not client.subscribed.wait(60.0):
+                    client.stop()
+                    raise RuntimeError("the Foxglove client did not subscribe in 60 s")
             print(f"[graph_cpu] graph up; settling {settle_s:.0f} s", file=sys.stderr)
             time.sleep(settle_s)  # discovery and start-up are not what is measured
             print(f"[graph_cpu] idle for {idle_s:.0f} s", file=sys.stderr)
+            before = client.counts() if client else {}
             idle = measure(procs, idle_s)
+            if client:
+                live_counts["live_client_idle"] = _diff(client.counts(), before)
+                before = client.counts()
             print("[graph_cpu] running the experiment", file=sys.stderr)
             a, t0 = cpu_times(procs), time.monotonic()
             diagnostics: list[Any] = []
@@ -165,16 +208,27 @@ def run(idle_s: float, settle_s: float, experiment: list[str], layout: str = "co
             while exp.popen.poll() is None and time.monotonic() < deadline:
                 graph.spin_for(0.2)
             b, dt = cpu_times(procs), time.monotonic() - t0
-            if exp.popen.poll() != 0:
-                raise RuntimeError(f"run_experiment failed: {exp.log_text()[-1500:]}")
             busy = {n: round((b[n] - a[n]) / dt, 3) for n in procs}
             busy["total"] = round(sum(busy.values()), 3)
-            sync = sync_figures(bags / "graph_cpu" / "run", diagnostics,
-                                1e-3 if layout == "processes" else SIM_PERIOD)
+            if client:
+                live_counts["live_client_run"] = _diff(client.counts(), before)
+            if exp.popen.poll() != 0:  # the figures so far are still reported, with why
+                lines = exp.log_text().strip().splitlines()
+                sync = {"run_failed": lines[-1] if lines else f"exit {exp.popen.poll()}"}
+            else:
+                sync = sync_figures(bags / "graph_cpu" / "run", diagnostics,
+                                    1e-3 if layout == "processes" else SIM_PERIOD)
         finally:
+            if client:
+                client.stop()
             graph.close()
-    return {"layout": layout, "idle_s": idle_s, "idle_cpu": idle, "run_s": round(dt, 2),
-            "run_cpu": busy, "experiment": experiment, **sync}
+    return {"layout": layout, "live": live, "idle_s": idle_s, "idle_cpu": idle,
+            "run_s": round(dt, 2), "run_cpu": busy, "experiment": experiment, **live_counts,
+            **sync}
+
+
+def _diff(after: dict[str, int], before: dict[str, int]) -> dict[str, int]:
+    return {t: n - before.get(t, 0) for t, n in sorted(after.items())}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,8 +243,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="composed: sim_rig (500 Hz, lock-stepped); processes: bringup sim "
                     "--layout processes (sim_devices, drive_node + cyclic process, "
                     "loadcell_node in processes of their own, 1 kHz)")
+    ap.add_argument("--live", action="store_true",
+                    help="also run live_view with one Foxglove client subscribed to the "
+                    "shipped layout's topics (docs/foxglove/superb_live.json)")
     ns = ap.parse_args(argv)
-    res = run(ns.idle, ns.settle, shlex.split(ns.experiment), ns.layout)
+    res = run(ns.idle, ns.settle, shlex.split(ns.experiment), ns.layout, ns.live)
     if ns.json:
         print(json.dumps(res, indent=2))
     else:

@@ -17,7 +17,12 @@ Figures (printed, or one JSON object with --json):
                      own thread (OS name "sim-daq"); sim_daq_process_cpu_fraction is the whole
                      process and simulated_daq_thread_cpu_fraction the simulator alone.
 Samples before the recorder's subscription is matched (DDS discovery) are outside the window.
-Run: source scripts/env.sh && python benchmarks/loadcell_throughput.py --duration 60 --json
+With --live, live_view runs too, with one Foxglove client subscribed throughout to every topic of
+the shipped layout (docs/foxglove/superb_live.json; of them sim_daq publishes the load-cell
+topics: the blocks forwarded whole, the display windows): live_view_cpu_fraction and
+live_client_messages (by topic, over the whole recording) are added; the recorder must still
+lose nothing.
+Run: source scripts/env.sh && python benchmarks/loadcell_throughput.py --duration 60 [--live] --json
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from typing import Any
 import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 BLOCK_TOPIC = "/loadcell/blocks"
 DIAG_TOPIC = "/diagnostics"
 
@@ -221,7 +227,21 @@ def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
             continue
 
 
-def run(duration: float, warmup: float, keep: Path | None, recorder: str) -> dict[str, Any]:
+def _served_port(log: Path, proc: subprocess.Popen, timeout: float = 60.0) -> int:
+    """The port live_view logged it serves on."""
+    from tests.harness.foxglove_client import served_port
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        port = served_port(log.read_text(errors="replace")) if log.exists() else None
+        if port is not None:
+            return port
+        time.sleep(0.2)
+    raise RuntimeError(f"live_view did not serve: {log.read_text(errors='replace')[-1500:]}")
+
+
+def run(duration: float, warmup: float, keep: Path | None, recorder: str, live: bool = False
+        ) -> dict[str, Any]:
     work = Path(tempfile.mkdtemp(prefix="loadcell_bench_"))
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(env.get("LOADCELL_BENCH_DOMAIN", 150 + os.getpid() % 60))
@@ -240,8 +260,20 @@ def run(duration: float, warmup: float, keep: Path | None, recorder: str) -> dic
         procs.append(p)
         return p
 
+    client: Any = None
     try:
         daq = start("sim_daq", ["ros2", "run", "superb_drivers", "sim_daq"])
+        live_cpu = None
+        if live:
+            from tests.harness.foxglove_client import ListeningClient, layout_topics
+
+            lv = start("live_view", ["ros2", "run", "superb_experiments", "live_view",
+                                     "--ros-args", "-p", "port:=0"])
+            port = _served_port(logs / "live_view.log", lv)
+            client = ListeningClient(f"ws://127.0.0.1:{port}", layout_topics()).start()
+            if not client.subscribed.wait(60.0):
+                raise RuntimeError("the Foxglove client did not subscribe in 60 s")
+            live_cpu = CpuWatch(_leaf(lv, "live_view"))
         record_for = duration + warmup
         if recorder == "real":
             rec = start("recorder", ["ros2", "run", "superb_experiments", "recorder",
@@ -259,16 +291,21 @@ def run(duration: float, warmup: float, keep: Path | None, recorder: str) -> dic
             if daq.poll() is not None or rec.poll() is not None:
                 break
             time.sleep(0.2)
-        daq_cpu.mark_start()
-        rec_cpu.mark_start()
+        watches = [daq_cpu, rec_cpu, *([live_cpu] if live_cpu else [])]
+        for w in watches:
+            w.mark_start()
         end = t0 + record_for - 0.5
         while time.monotonic() < end and rec.poll() is None and daq.poll() is None:
             time.sleep(0.2)
-        daq_cpu.mark_end()
-        rec_cpu.mark_end()
+        for w in watches:
+            w.mark_end()
         rec.wait(timeout=record_for + 30.0)
+        result: dict[str, Any] = {"duration_s": duration, "recorder": recorder, "live": live}
+        if client is not None:
+            result["live_client_messages"] = client.stop()
+            client = None
+            result["live_view_cpu_fraction"] = live_cpu.fraction() if live_cpu else None
         _stop(daq)
-        result: dict[str, Any] = {"duration_s": duration, "recorder": recorder}
         result.update(read_bag(_find_bag(bags)))
         total = daq_cpu.fraction()
         sim_thread = daq_cpu.thread_fraction("sim-daq")
@@ -282,6 +319,8 @@ def run(duration: float, warmup: float, keep: Path | None, recorder: str) -> dic
         result["recorder_exit"] = rec.returncode
         return result
     finally:
+        if client is not None:
+            client.stop()
         for p in reversed(procs):
             _stop(p)
         if keep is not None:
@@ -299,9 +338,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--keep", type=Path, help="copy logs and the bag to this folder")
     ap.add_argument("--recorder", choices=("auto", "real", "stand-in"), default="auto")
+    ap.add_argument("--live", action="store_true",
+                    help="also run live_view with one Foxglove client subscribed to the "
+                    "shipped layout's topics (docs/foxglove/superb_live.json)")
     ns = ap.parse_args(args_in)
     recorder = _which_recorder() if ns.recorder == "auto" else ns.recorder
-    result = run(ns.duration, ns.warmup, ns.keep, recorder)
+    result = run(ns.duration, ns.warmup, ns.keep, recorder, ns.live)
     if ns.json:
         print(json.dumps(result))
     else:

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 import struct
+import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -42,6 +44,9 @@ class FoxgloveClient:
     channels: dict[str, dict[str, Any]] = field(default_factory=dict)  # by topic
     statuses: list[dict[str, Any]] = field(default_factory=list)
     received: list[Received] = field(default_factory=list)
+    #: False: messages are only counted (``counts``), not decoded nor kept
+    keep: bool = True
+    counts: dict[str, int] = field(default_factory=dict)  # messages received, by topic
     _subs: dict[int, str] = field(default_factory=dict)  # subscription id -> topic
     _decoders: dict[str, Callable[[bytes], Any]] = field(default_factory=dict)
     _ids: Any = field(default_factory=lambda: itertools.count(1))
@@ -115,6 +120,9 @@ class FoxgloveClient:
         topic = self._subs.get(sub_id)
         if topic is None:  # unsubscribed meanwhile
             return
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if not self.keep:
+            return
         self.received.append(Received(topic, log_time, self.decode(topic, payload), payload))
 
     def decode(self, topic: str, payload: bytes) -> Any:
@@ -158,6 +166,65 @@ class FoxgloveClient:
 
     def send_binary(self, frame: bytes) -> None:
         self.ws.send(frame)
+
+
+def served_port(log_text: str) -> int | None:
+    """The port live_view logged it serves on (None: not yet)."""
+    found = re.search(r" on ws://[^ ]+:(\d+) ", log_text)
+    return int(found.group(1)) if found else None
+
+
+class ListeningClient:
+    """A viewer in a thread of its own, as the Foxglove app with a layout open: connects to
+    ``url`` (retrying for ``connect_timeout`` s), subscribes to ``topics`` once advertised and
+    reads everything until :meth:`stop`, counting messages by topic (not decoding them: that
+    cost is the viewer's, not the rig's)."""
+
+    def __init__(self, url: str, topics: Iterable[str], connect_timeout: float = 30.0) -> None:
+        self.client = FoxgloveClient(url, keep=False)
+        self.topics = list(topics)
+        self.connect_timeout = connect_timeout
+        self.subscribed = threading.Event()
+        self._stop = threading.Event()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="foxglove-client", daemon=True)
+
+    def start(self) -> ListeningClient:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        try:
+            deadline = time.monotonic() + self.connect_timeout
+            while True:
+                try:
+                    self.client.connect()
+                    break
+                except OSError:
+                    if time.monotonic() > deadline:
+                        raise
+                    self._stop.wait(0.5)
+            self.client.pump(lambda: all(t in self.client.channels for t in self.topics),
+                             self.connect_timeout, f"advertisements of {self.topics}")
+            self.client.subscribe(self.topics)
+            self.subscribed.set()
+            while not self._stop.is_set():
+                self.client.poll(0.2)
+        except BaseException as exc:  # reported by stop()
+            self.error = exc
+        finally:
+            self.client.close()
+
+    def counts(self) -> dict[str, int]:
+        return dict(self.client.counts)
+
+    def stop(self) -> dict[str, int]:
+        """Disconnect; the messages received by topic (RuntimeError: the client failed)."""
+        self._stop.set()
+        self._thread.join(10.0)
+        if self.error is not None:
+            raise RuntimeError(f"the Foxglove client failed: {self.error!r}") from self.error
+        return self.counts()
 
 
 # --- the shipped layout --------------------------------------------------------------------------

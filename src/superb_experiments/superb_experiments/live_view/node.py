@@ -6,10 +6,11 @@ message encoding ``cdr`` and its ROS 2 message definition (``ros2msg``) as schem
 MCAP stores it: the app decodes the live stream as it decodes a recorded bag, and one layout
 (docs/foxglove/) serves both. A topic is subscribed (rclpy, ``raw=True``) only while at least
 one client is subscribed to its channel, and its serialized messages are forwarded untouched,
-stamped with their receive time. The 10 kHz load-cell blocks are also offered reduced for
-display: ``loadcell/display/min``, ``/max`` and ``/mean`` (geometry_msgs/WrenchStamped: Fx, Fy
-in force.x, force.y, Mz in torque.z) per window of ``1 / display_rate`` s of samples, stamped
-with its first sample (:mod:`.reduce`); the full rate stays in the bag.
+stamped with their reception time (DDS, system clock). The 10 kHz load-cell blocks are also
+offered reduced for display: ``loadcell/display/min``, ``/max`` and ``/mean``
+(geometry_msgs/WrenchStamped: Fx, Fy in force.x, force.y, Mz in torque.z) per window of
+``1 / display_rate`` s of samples, stamped with its first sample (:mod:`.reduce`); the full
+rate stays in the bag.
 
 Read-only: the server advertises no capability (no clientPublish, services, parameters), so a
 client cannot publish, call a service or set a parameter; the server answers such a request with
@@ -17,15 +18,21 @@ an error status and nothing reaches the ROS graph. Bound to 127.0.0.1 unless ``a
 otherwise (docs/lab-network.md). Every parameter is read-only: what the server is made of at
 start-up.
 
+Batches: a callback per message would wake this process and the server's threads once per
+message (about 0.2 ms of CPU each on the 2-core machine, 0.05 core for joint_states alone). So
+the subscriptions live on a second node, ``<name>_reader``, that no executor spins: every
+``send_period`` s a timer takes what each subscription holds (``take_message``, the executor's
+own call) and hands it to the server in one go. The display lags by at most ``send_period``;
+a subscription holds up to HISTORY_DEPTH messages between two takes.
+
 Threads: the SDK calls the subscribe/unsubscribe listener from its own thread; the listener
 only records who listens and hands the ROS side of it (subscriptions made and destroyed) to the
-executor's thread (``create_task``), where the message callbacks also run.
+executor's thread (``create_task``), where the takes also run.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 import threading
 from collections.abc import Callable
@@ -52,9 +59,13 @@ from superb_experiments.recording.msgtypes import KNOWN_TYPES, import_msg_type, 
 from superb_experiments.recording.reader import run_typestore
 
 DEFAULT_TOPICS = list(KNOWN_TYPES)
+#: streams whose lost message is only a gap in a plot (best effort is cheaper to receive); the
+#: load-cell blocks stay reliable: a display window must hold every sample of its span
+BEST_EFFORT = ["joint_states", "drive/setpoints", "loadcell/wrench", "end_effector_state"]
 BLOCKS_TOPIC = "loadcell/blocks"
 DISPLAY_KINDS = ("min", "max", "mean")
-QUEUE_DEPTH = 10  # per subscription: a display, not a recording
+#: messages a subscription holds between two takes (0.5 s of drive/setpoints at 1 kHz)
+HISTORY_DEPTH = 500
 
 
 def parameter_table() -> dict[str, Param]:
@@ -67,11 +78,16 @@ def parameter_table() -> dict[str, Param]:
                       (0, 65535), read_only=True),
         "topics": Param(DEFAULT_TOPICS, "topics offered to clients: name or name:pkg/msg/Type",
                         read_only=True),
+        "best_effort": Param(BEST_EFFORT, "topics subscribed best effort (cheaper; a message "
+                             "lost is a gap in a plot); the others reliable", read_only=True),
         "display_rate": Param(50.0, "Hz, windows of the reduced load-cell stream "
                               "(loadcell/display/min|max|mean)", (1.0, 1000.0), read_only=True),
         "message_backlog": Param(1024, "messages queued per client; a slow client loses the "
                                  "oldest, the rig never waits for it", (16, 1000000),
                                  read_only=True),
+        "send_period": Param(0.02, "s between two takes of what the subscriptions received, "
+                             "sent to the clients in one batch (the display lags by at most "
+                             "this)", (0.001, 1.0), read_only=True),
     }
 
 
@@ -153,9 +169,17 @@ class LiveView(Node):
             self.sources[self.blocks_name] = Source(self.blocks_name, BLOCK_TYPE, None)
         self.display = {kind: self._channel(self.resolve_topic_name(f"loadcell/display/{kind}"),
                                             WRENCH_TYPE) for kind in DISPLAY_KINDS}
+        self.best_effort = {self.resolve_topic_name(t.lstrip("/"))
+                            for t in values["best_effort"] if t.strip()}
         self.display_rate = float(values["display_rate"])
         self.reducer = WrenchReducer(self.display_rate)
         self.listeners = Listeners()
+        # the subscriptions' node: never spun, its messages are taken by self._take
+        self.reader = Node(f"{self.get_name()}_reader", namespace=self.get_namespace(),
+                           context=self.context, start_parameter_services=False,
+                           enable_rosout=False)
+        self.timer = self.create_timer(float(values["send_period"]), self._take)
+        self.timer.cancel()  # runs while a subscription exists
         self.server: Any = None
         self.forwarded = 0  # messages forwarded as is, since start
         self.spans = 0  # display windows published, since start
@@ -195,10 +219,12 @@ class LiveView(Node):
         if self.server is not None:
             self.server.stop()
             self.server = None
+        self.timer.cancel()
         for src in self.sources.values():
             if src.sub is not None:
-                self.destroy_subscription(src.sub)
+                self.reader.destroy_subscription(src.sub)
                 src.sub = None
+        self.reader.destroy_node()
 
     # --- subscriptions while someone listens -----------------------------------------------------
     def _reconcile(self) -> None:
@@ -212,36 +238,56 @@ class LiveView(Node):
                 self.reducer = WrenchReducer(self.display_rate)  # no window across a pause
             src.forward, src.reduce = forward, reduce
             if (forward or reduce) and src.sub is None:
-                src.sub = self.create_subscription(
-                    import_msg_type(src.msgtype), src.name,
-                    functools.partial(self._on_message, src), self._qos(src.name), raw=True)
+                src.sub = self.reader.create_subscription(
+                    import_msg_type(src.msgtype), src.name, _never_called, self._qos(src.name),
+                    raw=True)
                 self.get_logger().info(f"a client listens: subscribed to {src.name}")
             elif not (forward or reduce) and src.sub is not None:
-                self.destroy_subscription(src.sub)
+                self.reader.destroy_subscription(src.sub)
                 src.sub = None
                 self.get_logger().info(f"no client listens: unsubscribed from {src.name}")
+        if any(src.sub is not None for src in self.sources.values()):
+            if self.timer.is_canceled():
+                self.timer.reset()
+        else:
+            self.timer.cancel()
 
     def _qos(self, topic: str) -> QoSProfile:
-        """Reliable unless a publisher is best effort; latched when every publisher is
-        (experiment/metadata): a client then gets the last message at once."""
+        """Best effort for the ``best_effort`` topics or when a publisher is, else reliable;
+        latched when every publisher is (experiment/metadata): a client then gets the last
+        message at once."""
         offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
-        best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+        best_effort = topic in self.best_effort or any(
+            q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
         latched = bool(offered) and all(
             q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
         return QoSProfile(
-            depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
+            depth=HISTORY_DEPTH, history=HistoryPolicy.KEEP_LAST,
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
             else ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
             else DurabilityPolicy.VOLATILE)
 
-    def _on_message(self, src: Source, data: bytes) -> None:
-        now = self.get_clock().now().nanoseconds
+    def _take(self) -> None:
+        """Everything the subscriptions hold, to the server, oldest first per topic."""
+        for src in self.sources.values():
+            sub = src.sub
+            if sub is None:
+                continue
+            for _ in range(HISTORY_DEPTH):
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                self._on_message(src, data, int(info["received_timestamp"]))
+
+    def _on_message(self, src: Source, data: bytes, received_ns: int) -> None:
         if src.forward and src.channel is not None:
-            src.channel.log(data, log_time=now)
+            src.channel.log(data, log_time=received_ns)
             self.forwarded += 1
         if src.reduce:
-            self._reduce(data, now)
+            self._reduce(data, received_ns)
 
     def _reduce(self, data: bytes, now: int) -> None:
         block = self.typestore.deserialize_cdr(data, BLOCK_TYPE)
@@ -254,6 +300,10 @@ class LiveView(Node):
             self.spans += 1
 
 
+def _never_called(_data: bytes) -> None:
+    """The reader's subscriptions are taken from, not spun: their callback never runs."""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="live_view",
@@ -261,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
         "protocol (read-only; a topic is subscribed only while a client listens), plus the "
         "load cells reduced for display (loadcell/display/min|max|mean). ROS parameters: "
         "address (default 127.0.0.1), port (8765), topics, display_rate (50 Hz), "
-        "message_backlog (pass them as --ros-args -p name:=value). See docs/operating.md.")
+        "message_backlog, send_period (0.02 s), best_effort (pass them as --ros-args -p "
+        "name:=value). See docs/operating.md.")
     argv_full, _ = parse_node_args(parser, argv)
     with NodeRunner(argv_full) as runner:
         try:

@@ -69,8 +69,8 @@ def test_every_path_reads_a_field_the_live_view_advertises() -> None:
 def test_the_layout_shows_what_a_run_needs_and_opens_a_bag() -> None:
     paths = set(layout_paths(json.loads(LAYOUT.read_text())))
     needed = {"/loadcell/display/max.wrench.force.x", "/loadcell/display/min.wrench.torque.z",
-              "/loadcell/wrench.wrench.force.y", "/joint_states.position[1]",
-              "/drive/setpoints.position[0]", "/experiment/status.state",
+              "/loadcell/wrench.wrench.force.y", "/drive/state.axes[1].position",
+              "/drive/state.axes[0].position_setpoint", "/experiment/status.state",
               "/experiment/metadata.stop_reason", "/drive/state.axes[0].locked",
               "/drive/state.axes[1].state", "/loadcell/blocks.tared"}
     assert needed <= paths, needed - paths

@@ -5,13 +5,12 @@ only while a client listens, and a client's publishing refused."""
 
 from __future__ import annotations
 
-import re
 import struct
 
 import numpy as np
 import pytest
 
-from tests.harness.foxglove_client import FoxgloveClient
+from tests.harness.foxglove_client import FoxgloveClient, served_port
 from tests.harness.sim_graph import SIM_SLACK
 
 pytestmark = pytest.mark.topic
@@ -55,10 +54,10 @@ def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
     node.create_subscription(LoadCellBlock, "/loadcell/blocks", blocks.append, 1000)
     node.create_subscription(ExperimentStatus, STATUS, statuses.append, 100)
     status_pub = node.create_publisher(ExperimentStatus, STATUS, 10)  # the sequencer's part
-    found = ros_graph.wait_until(
-        lambda: re.search(r"on ws://127\.0\.0\.1:(\d+) ", live.log_text()), 30.0,
-        "the live view serving")
-    with FoxgloveClient(f"ws://127.0.0.1:{found.group(1)}") as client:
+    port = ros_graph.wait_until(lambda: served_port(live.log_text()), 30.0,
+                                "the live view serving")
+    assert "on ws://127.0.0.1:" in live.log_text()  # localhost by default
+    with FoxgloveClient(f"ws://127.0.0.1:{port}") as client:
         assert client.server_info["capabilities"] == []  # no clientPublish, services, params
         wanted = [JOINTS, STATUS, *DISPLAY.values()]
         client.pump(lambda: all(t in client.channels for t in wanted), 10.0, "advertisements")
@@ -69,10 +68,10 @@ def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
         assert client.channels[DISPLAY["max"]]["schemaName"] == "geometry_msgs/msg/WrenchStamped"
         ros_graph.wait_until(lambda: len(joints) > 10 and len(blocks) > 10, 30.0,
                              "the simulated rig streaming")
-        assert "live_view" not in subscribers(ros_graph, JOINTS)  # nobody listens yet
+        assert "live_view_reader" not in subscribers(ros_graph, JOINTS)  # nobody listens yet
 
         ids = client.subscribe(wanted)
-        ros_graph.wait_until(lambda: all("live_view" in subscribers(ros_graph, t)
+        ros_graph.wait_until(lambda: all("live_view_reader" in subscribers(ros_graph, t)
                                          for t in (JOINTS, STATUS, "/loadcell/blocks")),
                              10.0, "the live view subscribing for its client")
         sent = []
@@ -157,7 +156,7 @@ def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
 
         # nobody listens any more: the subscriptions go
         client.unsubscribe(ids.values())
-        ros_graph.wait_until(lambda: not any("live_view" in subscribers(ros_graph, t)
+        ros_graph.wait_until(lambda: not any("live_view_reader" in subscribers(ros_graph, t)
                                              for t in (JOINTS, STATUS, "/loadcell/blocks")),
                              10.0, "the live view unsubscribing")
 
