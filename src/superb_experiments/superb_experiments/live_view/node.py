@@ -85,7 +85,7 @@ def parameter_table() -> dict[str, Param]:
         "message_backlog": Param(1024, "messages queued per client; a slow client loses the "
                                  "oldest, the rig never waits for it", (16, 1000000),
                                  read_only=True),
-        "send_period": Param(0.02, "s between two takes of what the subscriptions received, "
+        "send_period": Param(0.04, "s between two takes of what the subscriptions received, "
                              "sent to the clients in one batch (the display lags by at most "
                              "this)", (0.001, 1.0), read_only=True),
     }
@@ -311,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         "protocol (read-only; a topic is subscribed only while a client listens), plus the "
         "load cells reduced for display (loadcell/display/min|max|mean). ROS parameters: "
         "address (default 127.0.0.1), port (8765), topics, display_rate (50 Hz), "
-        "message_backlog, send_period (0.02 s), best_effort (pass them as --ros-args -p "
+        "message_backlog, send_period (0.04 s), best_effort (pass them as --ros-args -p "
         "name:=value). See docs/operating.md.")
     argv_full, _ = parse_node_args(parser, argv)
     with NodeRunner(argv_full) as runner:

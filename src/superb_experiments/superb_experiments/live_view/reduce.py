@@ -65,10 +65,8 @@ class WrenchReducer:
             fy: ArrayLike, mz: ArrayLike) -> list[WrenchSpan]:
         """Add one block: its first sample's DAQ index and ROS time, ``sample_rate`` Hz and the
         three per-sample arrays of equal length; the windows it completed, oldest first."""
-        values = np.column_stack([np.asarray(fx, dtype=np.float64),
-                                  np.asarray(fy, dtype=np.float64),
-                                  np.asarray(mz, dtype=np.float64)])
-        n = values.shape[0]
+        values = np.array((fx, fy, mz), dtype=np.float64)  # (3, n): one row per component
+        n = values.shape[1]
         if n == 0:
             return []
         if not (np.isfinite(sample_rate) and sample_rate > 0):
@@ -78,22 +76,25 @@ class WrenchReducer:
         if length != self._length and self._window is not None:
             out.append(self._close())
         self._length = length
-        index = first_index + np.arange(n, dtype=np.int64)
-        windows = index // length
-        cuts = np.flatnonzero(np.diff(windows)) + 1
-        for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, n], strict=True):
-            window = int(windows[lo])
+        first_window = first_index // length
+        last_window = (first_index + n - 1) // length
+        # the block's pieces, one per window it touches (most blocks: one piece)
+        starts = [0] + [w * length - first_index for w in range(first_window + 1,
+                                                                last_window + 1)]
+        for k, lo in enumerate(starts):
+            hi = starts[k + 1] if k + 1 < len(starts) else n
+            window = first_window + k
             if self._window is not None and window != self._window:
                 out.append(self._close())
             if self._window is None:
                 self._window = window
-                self._first = first_index + int(lo)
-                self._stamp = stamp_ns + round(int(lo) * 1e9 / sample_rate)
-            part = values[lo:hi]
-            self._count += int(hi - lo)
-            self._sum += part.sum(axis=0)
-            np.minimum(self._min, part.min(axis=0), out=self._min)
-            np.maximum(self._max, part.max(axis=0), out=self._max)
+                self._first = first_index + lo
+                self._stamp = stamp_ns + round(lo * 1e9 / sample_rate)
+            part = values[:, lo:hi]
+            self._count += hi - lo
+            self._sum += part.sum(axis=1)
+            np.minimum(self._min, part.min(axis=1), out=self._min)
+            np.maximum(self._max, part.max(axis=1), out=self._max)
         return out
 
     def _close(self) -> WrenchSpan:
