@@ -90,11 +90,16 @@ def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_gr
         assert f"bringup: {name}: finalized" in out
     for name in ("sequencer", "recorder", "kinematics_node", "sim_rig"):
         assert f"{name} stopped (exit 0)" in out
-    failing = ros_graph.run("superb_experiments", "bringup", "sim", "--bags",
-                            str(tmp_path / "b"), "--log-dir", str(tmp_path / "logs2"), "--",
-                            "false", timeout=240)
+    live = tmp_path / "live.yaml"  # --live: live_view in the graph, on a free port
+    live.write_text("live_view:\n  ros__parameters:\n    port: 0\n")
+    failing = ros_graph.run("superb_experiments", "bringup", "sim", "--live", "--params-file",
+                            str(live), "--bags", str(tmp_path / "b"), "--log-dir",
+                            str(tmp_path / "logs2"), "--", "false", timeout=240)
     assert failing.returncode == 1, failing.stdout  # the command's exit code
-    assert "sim_rig stopped (exit 0)" in failing.stdout
+    assert "running: kinematics_node, recorder, sequencer, live_view" in failing.stdout
+    assert "on ws://127.0.0.1:" in (tmp_path / "logs2" / "live_view.log").read_text()
+    for name in ("live_view", "sim_rig"):
+        assert f"{name} stopped (exit 0)" in failing.stdout
 
 
 def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment(ros_graph,
