@@ -37,6 +37,7 @@ setup(
             "report = superb_experiments.report.cli:main",
             "export = superb_experiments.export.cli:main",
             "bringup = superb_experiments.bringup.cli:main",
+            "live_view = superb_experiments.live_view.node:main",
         ],
     },
 )
