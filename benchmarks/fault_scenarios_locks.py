@@ -17,7 +17,7 @@ Checked, each by the process that decides:
    ``confirmed=true`` without ``confirmed_by``, and with ``confirmed_by: simulation``, refused;
 3. sequencer started with ``auto_confirm_locks:=true``: the run is refused in its preflight;
    a change of ``auto_confirm_locks`` to true at run time refused;
-4. ``run_experiment --confirm-locks`` and ``campaign --sim``: refused (exit 2);
+4. ``run_experiment --confirm-locks`` and ``campaign --confirm-locks``: refused (exit 2);
 5. ``campaign --yes`` (no terminal): the run reaches its lock, nobody confirms it, the campaign
    stops with the reason; actuator_1 was never confirmed as locked.
 
@@ -148,18 +148,19 @@ def sc_auto_confirm_on_real_bus(b: Bench) -> tuple[bool, str]:
     done = g.run("superb_experiments", "run_experiment", "--dof", "2", "--sweep",
                  "--confirm-locks", timeout=120)
     checks.append(("run_experiment --confirm-locks", *_refused(done, "not simulated")))
-    done = g.run("superb_experiments", "campaign", "demo", "--sim", "--yes", "--only",
-                 "sweep-dof2-balanced", timeout=120)
-    checks.append(("campaign --sim", *_refused(done, "not simulated")))
-    # 5. campaign --yes: the lock is asked for, nobody at a terminal confirms it
+    done = g.run("superb_experiments", "campaign", "demo", "--sim", "--confirm-locks", "--yes",
+                 "--only", "sweep-dof2-balanced", timeout=120)
+    checks.append(("campaign --confirm-locks", *_refused(done, "not simulated")))
+    # 5. campaign --yes: the lock is asked for, nobody at a terminal confirms it (a script's
+    # standard input does not count on a real bus)
     done = g.run("superb_experiments", "campaign", "demo", "--yes", "--only",
                  "sweep-dof2-balanced", "--timeout", "180", timeout=300)
     out = f"{done.stdout}{done.stderr}"
     stopped = [line for line in done.stderr.splitlines() if "campaign: stopped:" in line]
     confirmed = [a.lock_confirmed_by for s in b.drive for a in s.axes if a.lock_confirmed_by]
     checks.append(("campaign --yes without a terminal",
-                   done.returncode != 0 and bool(stopped) and "--yes does not confirm locks"
-                   in out and not confirmed,
+                   done.returncode != 0 and bool(stopped)
+                   and "not by a script on standard input" in out and not confirmed,
                    (stopped[0] if stopped else out[-300:]) + f"; confirmed by {confirmed}"))
     failed = [name for name, ok, _ in checks if not ok]
     detail = "; ".join(f"{name}: {'ok' if ok else 'FAILED'} ({why})" for name, ok, why in checks)

@@ -21,20 +21,25 @@ CAMPAIGN="$STAMP-$PLAN"
 LOGDIR="$ROOT/log/demo/$STAMP"
 BAGS="$ROOT/bags"
 mkdir -p "$LOGDIR/ros" "$BAGS"
-export ROS_DOMAIN_ID=${DEMO_DOMAIN_ID:-$((201 + $$ % 31))}   # private: 201..231
+export ROS_DOMAIN_ID=${DEMO_DOMAIN_ID:-$((1 + $$ % 101))}   # private: 1..101 (Linux ports)
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_LOG_DIR="$LOGDIR/ros"
 export PYTHONUNBUFFERED=1
 
-# sim_rig relaxes drive_node's timeouts itself (relaxed_timeouts, docs/drives.md): the
-# simulation shares one GIL between plant, drives and nodes on a 2-core machine; the bring-up
-# gives the sequencer the simulation's conveniences (auto-confirmed locks, relaxed watchdogs).
+# The simulated graph differs from the rig's files only by superb_drivers/sim/overrides.py
+# (docs/testing.md). Nothing confirms a lock on its own: the campaign prompts for each, and a
+# scripted operator answers on its standard input (the same prompt path a person uses; only a
+# simulated drive bus accepts answers that do not come from a terminal).
 trap 'exit 130' INT TERM  # (after the bring-up in the foreground has stopped its graph)
 echo "== simulated rig graph on ROS_DOMAIN_ID=$ROS_DOMAIN_ID (logs in $LOGDIR) =="
 
 # The runs are grouped by build. sim_rig builds its plant at start-up, so each build gets a
 # fresh bring-up (the whole graph) started with that build; the campaign (--sim) also sets and
 # reads back the sim_rig 'build' parameter before the runs of a build.
+scripted_operator() {  # one answer per lock prompt: its name, recorded as who confirmed
+  local n
+  for ((n = 0; n < 1000; n++)); do echo "scripted-operator"; done
+}
 T0=$(date +%s)
 status=0
 for build in balanced unbalanced; do
@@ -47,7 +52,7 @@ for build in balanced unbalanced; do
       --as-built "${DEMO_AS_BUILT:-thesis}" --layout "${DEMO_LAYOUT:-composed}" \
       --bags "$BAGS" --log-dir "$LOGDIR/$build" -- \
       ros2 run superb_experiments campaign "$PLAN" --campaign "$CAMPAIGN" --builds "$build" \
-      --sim --yes --keep-going --retries 2; then
+      --sim --yes --keep-going --retries 2 < <(scripted_operator); then
     status=1
   fi
 done

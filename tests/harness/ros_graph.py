@@ -160,12 +160,15 @@ class RosGraph:
         return proc
 
     def run(self, package: str, executable: str, *args: str, timeout: float = 60.0,
-            prefix: Sequence[str] = ()) -> subprocess.CompletedProcess:
-        """Run an executable to completion on this graph's domain, capturing its output."""
+            prefix: Sequence[str] = (), input: str | None = None
+            ) -> subprocess.CompletedProcess:
+        """Run an executable to completion on this graph's domain, capturing its output;
+        ``input`` is its standard input (else /dev/null), e.g. :func:`scripted_operator`."""
         exe = resolve_executable(package, executable)
         return subprocess.run(
             [*prefix, str(exe), *args], env=self.env, capture_output=True, text=True,
-            timeout=timeout, stdin=subprocess.DEVNULL, check=False,
+            timeout=timeout, check=False,
+            **({"input": input} if input is not None else {"stdin": subprocess.DEVNULL}),
         )
 
     # --- the test's own node ---------------------------------------------------------------------
@@ -244,6 +247,16 @@ class RosGraph:
             f"----- {p.name} (exit {p.popen.poll()}) -----\n{p.log_text()[-6000:]}"
             for p in self.processes
         )
+
+
+SCRIPTED_OPERATOR = "scripted-operator"  # who a scripted operator says confirmed a lock
+
+
+def scripted_operator(answers: int = 500) -> str:
+    """The standard input of a scripted operator for ``run_experiment`` or ``campaign``: one
+    line per lock prompt, naming who confirms (the prompt path a person uses; accepted only on
+    a simulated drive bus)."""
+    return f"{SCRIPTED_OPERATOR}\n" * answers
 
 
 def graph_environment(domain_id: int, log_dir: Path) -> dict[str, str]:

@@ -56,8 +56,6 @@ SIM_OVERRIDES: Mapping[str, Mapping[str, SimOverride]] = {
         "drive_state_timeout": SimOverride(1.0, f"rig 0.5 s; {_LOADED_CPU}"),
     },
     "sequencer": {
-        "auto_confirm_locks": SimOverride(True, "no operator beside a simulated rig (refused "
-                                          "by the sequencer on a real bus)"),
         "drive_timeout": SimOverride(1.5, f"rig 0.5 s; {_LOADED_CPU}"),
         "loadcell_timeout": SimOverride(1.5, f"rig 0.5 s; {_LOADED_CPU}"),
         "motion_margin": SimOverride(20.0, f"rig 5 s; {_LOADED_CPU}"),

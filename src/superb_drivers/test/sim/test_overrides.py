@@ -34,7 +34,8 @@ def test_cli_args_and_is_allowed_follow_the_table() -> None:
     args = cli_args("drive_node")
     assert args[0::2] == ("-p",) * len(SIM_OVERRIDES["drive_node"])
     assert "rpdo_deadline:=0.5" in args
-    assert cli_args("sequencer").count("auto_confirm_locks:=true") == 1
+    assert "drive_timeout:=1.5" in cli_args("sequencer")
+    assert not any(a.startswith("auto_confirm") for a in cli_args("sequencer"))  # an operator
     assert cli_args("kinematics_node") == ()
     assert is_allowed("drive_node", "rpdo_deadline", 0.5) is None
     assert is_allowed("drive_node", "interface", "unix-p2p") is None  # wiring: any value

@@ -22,7 +22,8 @@ from superb_drivers.sim.overrides import cli_args
 from superb_experiments.bringup.config import RIG_FILES, rig_params_file
 
 #: the sequencer's parameters in the simulation (make demo): the simulation's overrides
-#: (superb_drivers.sim.overrides), before the caller's files so that these win
+#: (superb_drivers.sim.overrides), before the caller's files so that those win; locks are
+#: confirmed by an operator, as on the rig (the demo's is a script on the campaign's stdin)
 SIM_SEQUENCER = cli_args("sequencer")
 
 
@@ -73,7 +74,8 @@ def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
     bags_root = ("-p", f"bags_root:={bags}")
     return [
         Proc("sim_rig", "superb_drivers", "sim_rig", (),
-             (*files, "-p", "bring_up:=false", "-p", f"build:={build}",
+             (*files, "-p", "bring_up:=false", "-p", "auto_confirm_lock:=false",
+              "-p", f"build:={build}",
               "-p", f"as_built:={as_built}"), ("drive_node", "loadcell_node")),
         Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
         Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),

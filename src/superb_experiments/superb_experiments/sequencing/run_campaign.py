@@ -5,9 +5,11 @@ to fit or remove the counter-masses (stdin; ``--yes`` skips the prompt); with ``
 simulated plant is reconfigured instead by setting the ``build`` parameter of the sim_rig node
 (rcl_interfaces/SetParameters). When the sequencer waits for a lock confirmation (parameter
 ``auto_confirm_locks`` false) the operator is asked too and confirmed with drive/set_lock,
-naming who confirmed. ``--yes`` does not confirm locks: without a terminal to ask on, the
-campaign stops with the reason. Only ``--sim`` confirms them automatically, and only when
-drive/state says the drive bus is simulated (else it is refused, exit 2).
+naming who confirmed (the line typed; empty: the login). ``--yes`` does not confirm locks. On a
+real drive bus only a terminal may answer; on a simulated one a scripted operator may answer on
+standard input (``scripts/demo_campaign.sh`` does). Only ``--confirm-locks`` confirms them
+without asking, and only when drive/state says the drive bus is simulated (else it is refused,
+exit 2).
 A summary is written to ``<bags>/<campaign>/campaign.yaml``. Exit code 0 when every run
 succeeded, 1 otherwise, 2 on a bad plan, 3 without a sequencer.
 """
@@ -52,8 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--campaign", help="campaign name = bags/<campaign>/ (default: the plan's)")
     ap.add_argument("--sim", action="store_true",
                     help="simulation: reconfigure the plant's build instead of asking the "
-                    "operator to swap counter-masses; confirm locks automatically (refused "
-                    "unless drive/state says the drive bus is simulated)")
+                    "operator to swap counter-masses (the locks are still confirmed at the "
+                    "prompt, see --confirm-locks)")
+    ap.add_argument("--confirm-locks", action="store_true",
+                    help="confirm locks without asking, as \"simulation\": refused (exit 2) "
+                    "unless drive/state says the drive bus is simulated; without it the "
+                    "operator answers each lock prompt on standard input (the line names them; "
+                    "on a real bus only at a terminal)")
     ap.add_argument("--sim-node", default="sim_rig",
                     help="node whose parameter selects the simulated build (default sim_rig)")
     ap.add_argument("--sim-build-param", default="build",
@@ -217,15 +224,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("campaign: note: sim_rig builds its plant at start-up; unless it applies "
                   f"'{args.sim_build_param}' at run time, run one build per sim_rig start "
                   "(--builds; scripts/demo_campaign.sh does)", file=sys.stderr)
-        if args.sim:
-            refusal = client.auto_confirm_refusal("--sim")
+        if args.confirm_locks:
+            refusal = client.auto_confirm_refusal("--confirm-locks")
             if refusal is not None:
                 print(f"campaign: refused: {refusal}", file=sys.stderr)
                 return EXIT_REFUSED
         operator = operator_console(
-            client, auto=args.sim, require_terminal=None if not args.yes else (
-                "--yes does not confirm locks and standard input is not a terminal: run the "
-                "campaign from a terminal (the operator confirms each lock at the prompt)"))
+            client, auto=args.confirm_locks,
+            require_terminal=None if args.confirm_locks else client.terminal_required())
         build = None
         failed = 0
         for i, exp in enumerate(runs, start=1):

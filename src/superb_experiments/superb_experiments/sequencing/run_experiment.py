@@ -120,6 +120,16 @@ class ExperimentClient:
         return (f"{what} confirms locks without asking, which only the simulation may: {why}; "
                 "on a real bus the operator confirms every lock at the prompt")
 
+    def terminal_required(self, timeout: float = DRIVE_STATE_WAIT) -> str | None:
+        """Why only an operator at a terminal may answer the lock prompts (None: the drive
+        bus is simulated, so a script on standard input may): a real bus, or one whose
+        drive/state did not come within ``timeout`` s."""
+        self.spin_until(lambda: self._simulated_bus is not None, timeout)
+        if self._simulated_bus:
+            return None
+        return ("the drive bus is not simulated: a mechanical lock is confirmed by an operator "
+                "at a terminal, not by a script on standard input")
+
     @property
     def interrupted(self) -> bool:
         """A Ctrl-C or SIGTERM arrived: cancel the current run cleanly."""
@@ -251,8 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="when the sequencer waits for the operator's lock confirmation, "
                     "confirm without asking, as \"simulation\": refused (exit 2) unless "
                     "drive/state says the drive bus is simulated; without it the operator is "
-                    "prompted on the terminal (and named in the confirmation), and a closed "
-                    "stdin cancels the run")
+                    "prompted and the line typed names them in the confirmation (empty: the "
+                    "login), a closed stdin cancels the run, and on a real bus only a terminal "
+                    "may answer (a scripted operator on a pipe is for the simulation)")
     return ap
 
 
@@ -311,8 +322,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         def on_fb(fb: Any) -> None:
             line.show(fb.state, fb.progress, fb.repetition, fb.message)
 
-        code, result = client.run(spec_msg(exp), on_fb, args.timeout,
-                                  operator_console(client, args.confirm_locks))
+        operator = operator_console(
+            client, args.confirm_locks,
+            require_terminal=None if args.confirm_locks else client.terminal_required())
+        code, result = client.run(spec_msg(exp), on_fb, args.timeout, operator)
         line.end(("done: " if code == EXIT_OK else "FAILED: ") + result.message)
         for path in result.bag_paths:
             print(f"  bag: {path}")

@@ -33,6 +33,7 @@ from tests.harness.recorder_topics import (
     stop_req,
     values_equal,
 )
+from tests.harness.ros_graph import scripted_operator
 from tests.harness.sim_graph import start_sim_graph
 
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
@@ -85,12 +86,15 @@ REPLAYED = ["/loadcell/blocks", "/joint_states", "/drive/state", "/drive/setpoin
 
 def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
                                                       tmp_path: Path) -> None:
-    start_sim_graph(ros_graph, tmp_bags, as_built=AS_BUILT)
+    # nothing auto-confirmed: a scripted operator answers the campaign's lock prompts
+    start_sim_graph(ros_graph, tmp_bags, as_built=AS_BUILT, operator_timeout=60.0)
     plan = tmp_path / "simcheck.yaml"
     plan.write_text(PLAN)
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
-                        "--retries", "1", "--wait-sequencer", "60", timeout=240)
+                        "--retries", "1", "--wait-sequencer", "60", timeout=240,
+                        input=scripted_operator())
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert out.stdout.count(">>> Fit the mechanical lock") >= 4  # each run asked the operator
 
     # the default coherence gate (0.8): the simulated rig stamps everything on the nominal
     # SYNC schedule, so the chirp and the load cells share one time axis (docs/drives.md)

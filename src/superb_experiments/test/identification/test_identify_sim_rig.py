@@ -19,6 +19,7 @@ from superb_drivers.sim.as_built import load_rig_params
 from superb_experiments.analysis.campaign import analyze_campaign, profile_key
 from superb_experiments.analysis.run import AnalysisOptions
 
+from tests.harness.ros_graph import scripted_operator
 from tests.harness.sim_graph import SEQ_SLACK, require_executables
 
 pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
@@ -40,13 +41,16 @@ LOWPASS_HZ = 20.0
 
 def _start_graph(ros_graph: Any, bags: Path, as_built: str) -> Any:
     require_executables()
+    # nothing auto-confirmed: a scripted operator answers the campaign's lock prompts
     rig = ros_graph.start("superb_drivers", "sim_rig",
-                          ros_args=["-p", f"as_built:={as_built}"])
+                          ros_args=["-p", f"as_built:={as_built}", "-p",
+                                    "auto_confirm_lock:=false"])
     for package, exe, args in (
             ("superb_kinematics", "kinematics_node", []),
             ("superb_experiments", "recorder", ["-p", f"bags_root:={bags}"]),
             ("superb_experiments", "sequencer",
-             ["-p", "auto_confirm_locks:=true", "-p", f"bags_root:={bags}", *SEQ_SLACK])):
+             ["-p", "auto_confirm_locks:=false", "-p", "operator_timeout:=60.0",
+              "-p", f"bags_root:={bags}", *SEQ_SLACK])):
         if not any(p.name == exe and p.alive() for p in ros_graph.processes):
             ros_graph.start(package, exe, ros_args=args)
     return rig
@@ -56,7 +60,8 @@ def _campaign(ros_graph: Any, tmp_path: Path, name: str, builds: str) -> None:
     plan = tmp_path / f"{name}.yaml"
     plan.write_text(PLAN.format(name=name, builds=builds))
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
-                        "--retries", "2", "--wait-sequencer", "60", timeout=240)
+                        "--retries", "2", "--wait-sequencer", "60", timeout=240,
+                        input=scripted_operator())
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
 
