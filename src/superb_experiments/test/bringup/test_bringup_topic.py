@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from tests.harness.lifecycle import state
+from tests.harness.ros_graph import scripted_operator
 from tests.harness.sim_drives import DRIVE_INTERFACE, SIM_SYNC_RATE, start_sim_drives
 
 pytestmark = pytest.mark.topic
@@ -113,7 +114,8 @@ def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment(ros
         "--log-dir", str(tmp_path / "logs"), "--params-file", str(rate), "--",
         "ros2", "run", "superb_experiments", "run_experiment", "--dof", "2", "--sweep",
         "--f0", "10", "--f1", "50", "--sweep-duration", "1.5", "--amplitude", "1e-4",
-        "--campaign", "layout", "--run-id", "run", "--wait-sequencer", "60", timeout=240)
+        "--campaign", "layout", "--run-id", "run", "--wait-sequencer", "60", timeout=240,
+        input=scripted_operator())  # the bring-up's command answers the lock prompts
     out = res.stdout
     assert res.returncode == 0, out[-4000:] + res.stderr[-2000:]
     assert "graph up: drive_node active, loadcell_node active" in out
