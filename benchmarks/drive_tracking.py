@@ -97,8 +97,8 @@ def processes_rig(cfg: Any, workdir: str, priority: int) -> Iterator[Rig]:
 
     sock = os.path.join(workdir, "can.sock")
     sim = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from superb_drivers.sim_rig import "
-         "sim_drives_main; sys.exit(sim_drives_main())", "--p2p", "--socket", sock,
+        [sys.executable, "-c", "import sys; from superb_drivers.sim_rig.drives import "
+         "main; sys.exit(main())", "--p2p", "--socket", sock,
          "--locked", "actuator_1", "--realtime", str(DEVICE_PRIORITY if priority else 0)],
         stdout=subprocess.DEVNULL)
     master = CyclicMaster(cfg, BusSpec("unix-p2p", sock), priority=priority)

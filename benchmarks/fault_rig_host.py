@@ -3,12 +3,12 @@
 
     python benchmarks/fault_rig_host.py [--ros-args ...]   (started by fault_bench.Bench)
 
-Hosts sim_rig's own composition (``superb_drivers.sim_rig.serve_rig``) in this process, with the
-node ``fault_injector`` added (python-can's virtual bus is per process: the faults must be sent
-from it): ``fault/daq_gap`` and ``fault/daq_malformed`` (std_srvs/Trigger), ``fault/daq_connected``
-(std_srvs/SetBool) on the simulated DAQ, ``fault/can_malformed`` (Trigger: bad frames on the
-drives' virtual CAN bus), ``fault/drive_reboot`` (Trigger: drive 2 resets). The ROS arguments
-are sim_rig's parameters.
+Hosts sim_rig's own composition (``superb_drivers.sim_rig.node.serve_rig``) in this process,
+with the node ``fault_injector`` added (python-can's virtual bus is per process: the faults must
+be sent from it): ``fault/daq_gap`` and ``fault/daq_malformed`` (std_srvs/Trigger),
+``fault/daq_connected`` (std_srvs/SetBool) on the simulated DAQ, ``fault/can_malformed``
+(Trigger: bad frames on the drives' virtual CAN bus), ``fault/drive_reboot`` (Trigger: drive 2
+resets). The ROS arguments are sim_rig's parameters.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from rclpy.utilities import remove_ros_args
 from std_srvs.srv import SetBool, Trigger
 from superb_drivers.drive.bus import make_bus
 from superb_drivers.sim.daq import MALFORMED_KINDS
-from superb_drivers.sim_rig import serve_rig
+from superb_drivers.sim_rig.node import serve_rig
 
 __all__ = ["FaultServices", "main"]
 

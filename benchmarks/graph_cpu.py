@@ -47,7 +47,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-SIM_PERIOD = 1.0 / 500.0  # superb_drivers.sim_rig.SIM_SYNC_RATE
+SIM_PERIOD = 1.0 / 500.0  # superb_drivers.sim_rig.node.SIM_SYNC_RATE
 JOINT_PERIOD = 1.0 / 250.0  # drive_node joint_state_rate: every 2nd SYNC
 
 

@@ -31,7 +31,7 @@ import rclpy
 from geometry_msgs.msg import Point, Vector3
 from sensor_msgs.msg import JointState
 from superb_kinematics.kinematics import forward_kinematics, q_from_theta
-from superb_kinematics.kinematics_node import KinematicsNode
+from superb_kinematics.kinematics_node.node import KinematicsNode
 from superb_kinematics.params import ModelParams
 from superb_kinematics.profiles import G
 from superb_kinematics.scalar_kinematics import forward_kinematics_sample, sample_geometry

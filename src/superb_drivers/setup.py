@@ -25,12 +25,12 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "loadcell_node = superb_drivers.loadcell_node:main",
-            "sim_daq = superb_drivers.sim_daq:main",
-            "drive_node = superb_drivers.drive_node:main",
-            "sim_rig = superb_drivers.sim_rig:main",
-            "sim_drives = superb_drivers.sim_rig:sim_drives_main",
-            "sim_devices = superb_drivers.sim_devices:main",
+            "loadcell_node = superb_drivers.loadcell_node.node:main",
+            "sim_daq = superb_drivers.sim_rig.daq:main",
+            "drive_node = superb_drivers.drive_node.node:main",
+            "sim_rig = superb_drivers.sim_rig.node:main",
+            "sim_drives = superb_drivers.sim_rig.drives:main",
+            "sim_devices = superb_drivers.sim_rig.devices:main",
             "commission = superb_drivers.commissioning.cli:main",
         ],
         # python-can finds these through this group: can.Bus(interface="unix", channel=path)

@@ -25,9 +25,9 @@ setup(
     entry_points={
         "console_scripts": [
             "analyze = superb_experiments.analysis.cli:main",
-            "interface_probe = superb_experiments.interface_probe.probe:main",
+            "interface_probe = superb_experiments.interface_probe.node:main",
             "recorder = superb_experiments.recording.node:main",
-            "replay = superb_experiments.replay.player:main",
+            "replay = superb_experiments.replay.node:main",
             "recover_bag = superb_experiments.recording.recover:main",
             "merge_bag = superb_experiments.recording.merge:main",
             "sequencer = superb_experiments.sequencing.node:main",

@@ -26,7 +26,7 @@ setup(
         "console_scripts": [
             "model_report = superb_kinematics.model_report:main",
             "predict = superb_kinematics.predict:main",
-            "kinematics_node = superb_kinematics.kinematics_node:main",
+            "kinematics_node = superb_kinematics.kinematics_node.node:main",
         ],
     },
 )

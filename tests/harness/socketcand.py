@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     from superb_drivers.drive.bus import make_bus
     from superb_drivers.sim.drive import SimulatedDriveSet
     from superb_drivers.sim.plant import make_plant
-    from superb_drivers.sim_rig import start_q0
+    from superb_drivers.sim_rig.node import start_q0
     from superb_kinematics.params import load_params
 
     ap = argparse.ArgumentParser(

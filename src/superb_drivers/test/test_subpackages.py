@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-SUBPACKAGES = ("drive", "sim", "loadcell", "commissioning")
+SUBPACKAGES = ("drive", "sim", "loadcell", "commissioning", "drive_node", "loadcell_node",
+               "sim_rig", "lifecycle")
 
 
 @pytest.mark.parametrize("name", SUBPACKAGES)

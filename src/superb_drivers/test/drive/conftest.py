@@ -29,8 +29,8 @@ from superb_drivers.sim.plant import Plant, make_plant
 from tests.harness.ros_graph import wait_until
 
 _CHANNELS = itertools.count()
-SIM_DRIVES = ("import sys; from superb_drivers.sim_rig import sim_drives_main; "
-              "sys.exit(sim_drives_main())")
+SIM_DRIVES = ("import sys; from superb_drivers.sim_rig.drives import main; "
+              "sys.exit(main())")
 JOINTS = ("actuator_1", "actuator_2")
 
 

@@ -40,7 +40,8 @@ def test_master_loss_stops_the_drives(rig, wait):
     """The drive side stops on its own when the master dies (heartbeat consumer 0x1016).
 
     In one process the master "dies" by stopping its setpoint loop and heartbeat without a word
-    to the drives; the cross-process version (SIGKILL of drive_node) is in test_sim_rig.py.
+    to the drives; the cross-process version (SIGKILL of drive_node) is in
+    test/sim_rig/test_node.py.
     """
     m = rig.master
     m.command(1)

@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 import yaml
-from superb_drivers.drive_parameters import hardware_caps, parameter_table
-from superb_drivers.loadcell_parameters import PARAMETERS as LOADCELL_PARAMETERS
+from superb_drivers.drive_node.parameters import hardware_caps, parameter_table
+from superb_drivers.loadcell_node.parameters import PARAMETERS as LOADCELL_PARAMETERS
 from superb_drivers.sim.overrides import SIM_OVERRIDES, SIM_WIRING, cli_args, is_allowed
 from superb_kinematics.params import load_params
 

@@ -47,9 +47,9 @@ def rig_params_file(node: str) -> Path:
 
 
 def _factories() -> dict[str, Callable[[], Any]]:
-    from superb_drivers.drive_node import DriveNode
-    from superb_drivers.loadcell_node import LoadCellNode
-    from superb_kinematics.kinematics_node import KinematicsNode
+    from superb_drivers.drive_node.node import DriveNode
+    from superb_drivers.loadcell_node.node import LoadCellNode
+    from superb_kinematics.kinematics_node.node import KinematicsNode
 
     from superb_experiments.recording.node import Recorder
     from superb_experiments.sequencing.node import Sequencer

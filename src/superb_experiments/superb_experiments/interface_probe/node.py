@@ -133,14 +133,14 @@ class ProbeServer(Node):
         self.get_logger().info(f"serving {len(self._keep)} probe endpoints")
 
     @staticmethod
-    def _answer(srv_type: type) -> Callable[[Any, Any], Any]:
+    def _answer(srv_type: Any) -> Callable[[Any, Any], Any]:
         def callback(request: Any, _response: Any) -> Any:
             return seeded(srv_type.Response, value_key(request))
 
         return callback
 
     @staticmethod
-    def _execute(action_type: type) -> Callable[[Any], Any]:
+    def _execute(action_type: Any) -> Callable[[Any], Any]:
         def callback(goal_handle: Any) -> Any:
             goal_bytes = value_key(goal_handle.request)
             for i in range(FEEDBACK_COUNT):
@@ -195,7 +195,7 @@ class ProbeChecker(Node):
             self.destroy_publisher(pub)
             self.destroy_subscription(sub)
 
-    def check_service(self, name: str, srv_type: type, timeout: float) -> ProbeResult:
+    def check_service(self, name: str, srv_type: Any, timeout: float) -> ProbeResult:
         request = seeded(srv_type.Request, name.encode())
         expected = seeded(srv_type.Response, value_key(request))
         client = self.create_client(srv_type, f"probe/srv/{name}")
@@ -210,7 +210,7 @@ class ProbeChecker(Node):
         finally:
             self.destroy_client(client)
 
-    def check_action(self, name: str, action_type: type, timeout: float) -> ProbeResult:
+    def check_action(self, name: str, action_type: Any, timeout: float) -> ProbeResult:
         goal = seeded(action_type.Goal, name.encode())
         goal_bytes = value_key(goal)
         feedback: list[Any] = []

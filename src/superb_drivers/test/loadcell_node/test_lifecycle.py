@@ -11,7 +11,7 @@ from std_srvs.srv import SetBool
 from superb_msgs.srv import Tare
 from tests.harness.lifecycle import state, transition, wait_for_state
 
-from .test_loadcell_topics import Probe
+from .test_topics import Probe
 
 pytestmark = pytest.mark.topic
 

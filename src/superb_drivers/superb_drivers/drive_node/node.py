@@ -1,6 +1,6 @@
 """drive_node: the ROS 2 face of the CiA 402 drive master (superb_drivers.drive.front).
 
-A lifecycle (managed) node (superb_drivers.managed; docs/drives.md, "Life cycle"):
+A lifecycle (managed) node (superb_drivers.lifecycle.managed; docs/drives.md, "Life cycle"):
 
 - configure: open the bus, reset and configure the drives (SDO, PDO mapping) - a new
   master each time (``DriveMaster`` in this process or ``CyclicMaster`` in its own, both met
@@ -11,7 +11,7 @@ A lifecycle (managed) node (superb_drivers.managed; docs/drives.md, "Life cycle"
 
 While active it publishes ``joint_states`` (250 Hz), ``drive/state`` (20 Hz),
 ``drive/setpoints`` (every SYNC cycle while an axis is enabled, in batches) and ``diagnostics``
-(1 Hz) from one thread (superb_drivers.drive_topics); it serves ``drive/command``,
+(1 Hz) from one thread (superb_drivers.drive_node.topics); it serves ``drive/command``,
 ``drive/set_lock`` and the ``drive/run_profile`` action in every state, refusing them with the
 reason unless active. A drive that rebooted (its boot-up) or went silent (an E-stop) stops
 everything; the node recovers by the transitions deactivate, cleanup, configure, activate, on
@@ -37,7 +37,6 @@ from collections.abc import Callable, Collection, Mapping
 from typing import Any
 
 import can
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -49,18 +48,12 @@ from sensor_msgs.msg import JointState
 
 from superb_common import NodeParameters, NodeRunner, ParameterError
 from superb_drivers.drive.bus import is_simulated_bus, make_bus
-from superb_drivers.drive.confirmation import SIMULATION_CONFIRMER, lock_refusal
 from superb_drivers.drive.cyclic_messages import BusSpec
 from superb_drivers.drive.front import DriveMasterFront
-from superb_drivers.drive.limits import (
-    AxisLimits,
-    TrajectoryRejected,
-    model_axis_limits,
-    resample,
-)
+from superb_drivers.drive.limits import AxisLimits, model_axis_limits
 from superb_drivers.drive.master import DriveError, DriveMaster, MasterConfig
 from superb_drivers.drive.remote import MASTER_LOST, CyclicMaster
-from superb_drivers.drive_parameters import (
+from superb_drivers.drive_node.parameters import (
     PARAMETERS,
     SIMULATED_BUS,
     SIMULATION_ONLY,
@@ -68,8 +61,9 @@ from superb_drivers.drive_parameters import (
     hardware_caps,
     parameter_table,
 )
-from superb_drivers.drive_topics import DriveTopics
-from superb_drivers.managed import ManagedDriver
+from superb_drivers.drive_node.requests import DriveRequests
+from superb_drivers.drive_node.topics import DriveTopics
+from superb_drivers.lifecycle.managed import ManagedDriver
 from superb_msgs.action import RunProfile
 from superb_msgs.msg import DriveState
 from superb_msgs.srv import DriveCommand, SetAxisLock
@@ -87,12 +81,12 @@ OUTAGE_HISTORY_S = 2.0
 BUS_CONNECT_TIMEOUT_S = 1.0  # a configure attempt waits this long for a bridge (interface unix)
 
 
-# (the parameter table lives in drive_parameters; re-exported here)
+# (the parameter table lives in .parameters; re-exported here)
 __all__ = ["PARAMETERS", "SIMULATED_BUS", "SIMULATION_ONLY", "DriveNode", "check_parameters",
            "main"]
 
 
-class DriveNode(ManagedDriver):
+class DriveNode(DriveRequests, ManagedDriver):
     """ROS interface of a drive master (``DriveMasterFront``), a lifecycle node (module
     docstring)."""
 
@@ -159,7 +153,7 @@ class DriveNode(ManagedDriver):
             goal_callback=lambda _g: GoalResponse.ACCEPT,
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
 
-    # --- lifecycle transitions (superb_drivers.managed) ------------------------------------------
+    # --- lifecycle transitions (superb_drivers.lifecycle.managed) -----------------------------
     def _values(self) -> dict[str, Any]:
         return {name: self.get_parameter(name).value for name in PARAMETERS}
 
@@ -317,7 +311,7 @@ class DriveNode(ManagedDriver):
         """The master's configuration from parameter values (raises ValueError when refused)."""
         limits = self._limits(values)
         gains = [float(v) for v in values["servo_gains"]]
-        f = {name: float(values[name]) for name in (
+        f: dict[str, Any] = {name: float(values[name]) for name in (
             "sync_catch_up", "sync_catch_up_in_profile", "master_heartbeat_period",
             "drive_heartbeat_period", "drive_heartbeat_timeout", "drive_consumer_timeout",
             "rpdo_deadline", "feedback_timeout", "sdo_timeout", "state_timeout",
@@ -353,111 +347,6 @@ class DriveNode(ManagedDriver):
         self.auto_confirm = bool(values["auto_confirm_lock"])
         self.auto_recover = bool(values["auto_recover"])
 
-    # --- services and action ---------------------------------------------------------------------
-    def _active_master(self) -> tuple[DriveMasterFront | None, str]:
-        """The master while active, else None and why the request is refused."""
-        refusal = self.refusal()
-        master = self.master
-        if refusal is None and master is not None:
-            return master, ""
-        return None, refusal or f"refused: {self.get_name()} has no configured drives"
-
-    def _on_command(self, req: DriveCommand.Request, res: DriveCommand.Response
-                    ) -> DriveCommand.Response:
-        master, refusal = self._active_master()
-        if master is None:
-            res.success, res.message = False, refusal
-            self.get_logger().warning(f"drive/command {req.command} {refusal}")
-            return res
-        try:
-            res.message = master.command(int(req.command), list(req.joint_names))
-            res.success = True
-        except DriveError as exc:
-            res.success, res.message = False, str(exc)
-        self.get_logger().info(f"drive/command {req.command}: {res.message}")
-        return res
-
-    def _on_lock(self, req: SetAxisLock.Request, res: SetAxisLock.Response
-                 ) -> SetAxisLock.Response:
-        master, refusal = self._active_master()
-        if master is None:
-            res.success, res.message = False, refusal
-            self.get_logger().warning(f"drive/set_lock {req.joint_name} {refusal}")
-            return res
-        confirmed = bool(req.confirmed) or self.auto_confirm
-        who = str(req.confirmed_by).strip() if req.confirmed else (
-            SIMULATION_CONFIRMER if confirmed else "")
-        refusal = lock_refusal(self.simulated_bus, confirmed, who)
-        if refusal is not None:
-            res.success, res.message = False, refusal
-            self.get_logger().warning(f"drive/set_lock {req.joint_name} {req.lock}: {refusal}")
-            return res
-        who = who or ("(not named)" if confirmed else "")  # (a simulated bus)
-        try:
-            res.message = master.set_lock(req.joint_name, bool(req.lock), confirmed)
-            res.success = True
-        except DriveError as exc:
-            res.success, res.message = False, str(exc)
-        self._remember_locks()
-        what = "lock" if req.lock else "unlock"
-        if res.success and confirmed:
-            self.lock_confirmed_by[req.joint_name] = who
-            self.get_logger().info(f"drive/set_lock {req.joint_name} {what} confirmed by "
-                                   f"{who}: {res.message}")
-        else:
-            self.get_logger().info(f"drive/set_lock {req.joint_name} {what}: {res.message}")
-        return res
-
-    def _execute(self, goal_handle) -> RunProfile.Result:
-        traj_msg = goal_handle.request.trajectory
-        result = RunProfile.Result()
-        master, refusal = self._active_master()
-        if master is None:
-            self.get_logger().warning(f"profile {refusal}")
-            goal_handle.abort()
-            result.success, result.message = False, refusal
-            return result
-        try:
-            names = list(traj_msg.joint_names)
-            pts = traj_msg.points
-            times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in pts]
-            if any(len(p.positions) != len(names) for p in pts):
-                raise TrajectoryRejected("every point needs one position per joint name")
-            efforts = [list(p.effort) for p in pts]
-            has_ff = any(efforts)
-            if has_ff and any(len(e) != len(names) for e in efforts):
-                raise TrajectoryRejected("effort must be empty or one value per joint in every "
-                                         "point")
-            traj = resample(names, times, np.array([list(p.positions) for p in pts]),
-                            np.array(efforts) if has_ff else None, self.period)
-            run = master.start_profile(traj)
-        except (TrajectoryRejected, ValueError) as exc:
-            self.get_logger().warning(f"profile refused: {exc}")
-            goal_handle.abort()
-            result.success, result.message = False, f"refused: {exc}"
-            return result
-        self.get_logger().info(f"profile started: {traj.samples} samples on {names}")
-        feedback = RunProfile.Feedback()
-        while not run.done.wait(0.05):
-            if goal_handle.is_cancel_requested:
-                master.cancel_profile(run)
-            feedback.progress = float(run.progress)
-            feedback.tracking_error = float(run.tracking_error)
-            feedback.samples_sent = int(run.samples_sent)
-            goal_handle.publish_feedback(feedback)
-        result.success = run.success
-        result.message = run.message
-        result.max_tracking_error = float(run.max_tracking_error)
-        result.samples_sent = int(run.samples_sent)
-        if goal_handle.is_cancel_requested:
-            goal_handle.canceled()
-        elif run.success:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
-        self.get_logger().info(f"profile finished: {run.message} (max tracking error "
-                               f"{run.max_tracking_error:.2e} rad)")
-        return result
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:

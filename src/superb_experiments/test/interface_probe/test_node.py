@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from rclpy.action import ActionClient
-from superb_experiments.interface_probe.probe import (
+from superb_experiments.interface_probe.node import (
     FEEDBACK_COUNT,
     RELIABLE,
     fill,

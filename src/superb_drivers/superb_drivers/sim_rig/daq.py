@@ -33,7 +33,7 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
 from superb_common import NodeRunner
-from superb_drivers.loadcell_node import LoadCellNode
+from superb_drivers.loadcell_node.node import LoadCellNode
 from superb_drivers.sim.daq import MALFORMED_KINDS, SimDaqConfig, SimulatedDaq, sine_motion
 from superb_msgs.msg import DriveAxisState, DriveState
 
@@ -43,8 +43,9 @@ class SwitchableSine:
 
     def __init__(self, q0: np.ndarray, axis: int, amplitude: float, frequency: float,
                  moving: bool) -> None:
-        self._moving_fn = sine_motion(q0, axis, amplitude, frequency)
-        self._rest_fn = sine_motion(q0)
+        start = [float(v) for v in q0]
+        self._moving_fn = sine_motion(start, axis, amplitude, frequency)
+        self._rest_fn = sine_motion(start)
         self.moving = moving
 
     def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

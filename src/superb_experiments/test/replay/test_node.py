@@ -39,7 +39,7 @@ def test_value_comparison_sees_differences() -> None:
 
 
 def test_replay_rejects_bad_input(tmp_path: Path) -> None:
-    from superb_experiments.replay.player import main
+    from superb_experiments.replay.node import main
 
     assert main(["replay", str(tmp_path / "missing")]) == 1
     with pytest.raises(SystemExit):

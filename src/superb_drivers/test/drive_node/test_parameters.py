@@ -1,10 +1,10 @@
-"""drive_node's parameter table and checks (drive_parameters, no ROS graph)."""
+"""drive_node's parameter table and checks (drive_node.parameters, no ROS graph)."""
 
 from __future__ import annotations
 
 import math
 
-from superb_drivers.drive_parameters import (
+from superb_drivers.drive_node.parameters import (
     PARAMETERS,
     check_parameters,
     hardware_caps,

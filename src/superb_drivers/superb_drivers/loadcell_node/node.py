@@ -27,20 +27,21 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from superb_common import NodeParameters, NodeRunner, ParameterError
+from superb_drivers.lifecycle.managed import ManagedDriver
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.pipeline import Block, LoadCellPipeline
-from superb_drivers.loadcell_diagnostics import LinkView, daq_status
-from superb_drivers.loadcell_parameters import (
+from superb_drivers.loadcell_node.diagnostics import LinkView, daq_status
+from superb_drivers.loadcell_node.parameters import (
     PARAMETERS,
     check_parameters,
     default_calibration_file,
 )
-from superb_drivers.managed import ManagedDriver
+from superb_drivers.loadcell_node.tare import TareService
 from superb_msgs.msg import DriveState, LoadCellBlock
 from superb_msgs.srv import Tare
 
-# (the parameter table lives in loadcell_parameters; re-exported here)
+# (the parameter table lives in .parameters; re-exported here)
 __all__ = ["PARAMETERS", "LoadCellNode", "check_parameters", "default_calibration_file", "main"]
 
 BLOCK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
@@ -52,7 +53,7 @@ def _stamp(t: float) -> Time:
     return Time(sec=sec, nanosec=min(999_999_999, round((t - sec) * 1e9)))
 
 
-class LoadCellNode(ManagedDriver):
+class LoadCellNode(TareService, ManagedDriver):
     """The load-cell driver node, a lifecycle node; `daq` is any DaqBackend (default: CanFdDaq
     from parameters, made at each configuration).
 
@@ -140,7 +141,7 @@ class LoadCellNode(ManagedDriver):
                         fd=bool(p["fd"]), arbitration_id=int(p["arbitration_id"]),
                         bus_kwargs=kwargs)
 
-    # --- lifecycle transitions (superb_drivers.managed) ------------------------------------------
+    # --- lifecycle transitions (superb_drivers.lifecycle.managed) -----------------------------
     def configure_hardware(self) -> str | None:
         """Load the calibration, open the DAQ link, wait for its first valid frame."""
         try:
@@ -318,57 +319,6 @@ class LoadCellNode(ManagedDriver):
         self._wrench_acc = [rest] if rest.shape[0] else []
         self._wrench_acc_n = rest.shape[0]
         self._wrench_first += m * d
-
-    # --- tare ------------------------------------------------------------------------------------
-    def _on_drive_state(self, msg: DriveState) -> None:
-        v = max((abs(a.velocity) for a in msg.axes), default=0.0)
-        self._last_motion = (time.monotonic(), v)
-
-    def _motion_refusal(self) -> tuple[str, str]:
-        """(why the motion check refuses a tare outright, why the rig counts as moving): the
-        first when drive/state is missing or older than drive_state_timeout (the check cannot
-        see the rig, which is not the same as "not moving"), the second when it shows motion."""
-        if self._last_motion is None:
-            return ("refused: no drive/state received: the motion check cannot see whether the "
-                    "rig moves (is drive_node running?)", "")
-        t, v = self._last_motion
-        age = time.monotonic() - t
-        if age > self.motion_timeout:
-            return (f"refused: drive/state is stale ({age:.2f} s old, drive_state_timeout "
-                    f"{self.motion_timeout:g} s): the motion check cannot see whether the rig "
-                    "moves", "")
-        if v > self.motion_velocity:
-            return "", f"joint velocity {v:.3f} rad/s > {self.motion_velocity} rad/s"
-        return "", ""
-
-    def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
-        duration = request.duration if request.duration > 0.0 else self.tare_duration
-        pipeline = self.pipeline
-        blind, why = self._motion_refusal()
-        refusal = ("refused: the DAQ link is down" if not self._link_up else blind)
-        refusal = self.refusal() or refusal
-        if refusal or pipeline is None:
-            refusal = refusal or "refused: not configured"
-            response.success = False
-            response.message = refusal
-            response.offsets = ([float(v) for v in pipeline.tare.offsets]
-                                if pipeline is not None else [])
-            response.samples_used = 0
-            self._last_tare_message = refusal
-            self.get_logger().warning(f"tare {refusal}")
-            return response
-        with self._lock:
-            r = pipeline.tare.tare(duration, moving=bool(why), why_moving=why)
-        response.success = r.success
-        response.message = r.message
-        response.offsets = [float(v) for v in r.offsets]
-        response.samples_used = int(r.samples_used)
-        self._last_tare_message = r.message
-        if r.success:
-            self.get_logger().info(f"tare: {r.message}")
-        else:
-            self.get_logger().warning(f"tare: {r.message}")
-        return response
 
     # --- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

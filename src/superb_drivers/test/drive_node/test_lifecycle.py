@@ -17,7 +17,7 @@ from superb_drivers.sim.overrides import cli_args
 from tests.harness.lifecycle import state, transition, wait_for_state
 from tests.harness.sim_drives import drive_bus_params, start_sim_drives
 
-from .test_sim_rig import Client, trajectory
+from ..sim_rig.test_node import Client, trajectory
 
 pytestmark = pytest.mark.topic
 

@@ -8,7 +8,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 msgs = pytest.importorskip("superb_msgs.srv")
 
-from superb_kinematics.kinematics_node import KinematicsNode  # noqa: E402
+from superb_kinematics.kinematics_node.node import KinematicsNode  # noqa: E402
 
 from superb_msgs.msg import ProfileSpec  # noqa: E402
 

@@ -1,5 +1,5 @@
-"""superb_drivers.managed: the lifecycle machinery of the driver nodes, in-process with a fake
-device (no DDS traffic: a private context, the transitions called directly)."""
+"""superb_drivers.lifecycle.managed: the lifecycle machinery of the driver nodes, in-process with
+a fake device (no DDS traffic: a private context, the transitions called directly)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 import rclpy
 from rclpy.context import Context
-from superb_drivers.managed import ManagedDriver
+from superb_drivers.lifecycle.managed import ManagedDriver
 
 from tests.harness.ros_graph import allocate_domain_id
 

@@ -97,7 +97,7 @@ def test_enable_run_profile_joint_states_follow(ros_graph):
     c.setpoints.clear()
     _goal, result = c.run(trajectory("actuator_2", q0, 0.3, 0.6))
     assert result.success, result.message
-    from superb_drivers.sim_rig import SIM_SYNC_RATE
+    from superb_drivers.sim_rig.node import SIM_SYNC_RATE
 
     samples = round(0.6 * SIM_SYNC_RATE) + 1  # resampled onto the simulated rig's SYNC grid
     assert result.samples_sent == samples

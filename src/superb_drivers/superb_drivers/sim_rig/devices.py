@@ -4,7 +4,7 @@ The plant (as-built parameters), the simulated CiA 402 drives on a point-to-poin
 (``--drive-socket``: drive_node ``interface:=unix-p2p``, superb_drivers.drive.peer_bus) and the
 simulated load-cell DAQ behind a UNIX-socket CAN FD bridge (``--daq-socket``: loadcell_node
 ``interface:=unix``), with the node ``sim_rig``'s parameters and test hooks (``build`` at run
-time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig). drive_node
+time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig.node). drive_node
 (with its cyclic process) and loadcell_node run in processes of their own, at the real 1 kHz
 SYNC: ``bringup sim --layout processes`` starts this graph.
 
@@ -57,7 +57,7 @@ def main(args: Sequence[str] | None = None) -> int:
     from superb_drivers.drive.realtime import set_fifo
     from superb_drivers.sim.daq import SimulatedDaq
     from superb_drivers.sim.drive import SimulatedDriveSet
-    from superb_drivers.sim_rig import SIM_JOINTS, SimRigNode, make_rig_plant
+    from superb_drivers.sim_rig.node import SIM_JOINTS, SimRigNode, make_rig_plant
 
     argv = list(sys.argv if args is None else args)
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])

@@ -18,7 +18,7 @@ from superb_drivers.sim.overrides import cli_args
 from tests.harness.parameters import set_parameter
 from tests.harness.socketcand import drive_node_bus_params, drive_node_environment, start_daemon
 
-from .test_sim_rig import Client
+from ..sim_rig.test_node import Client
 
 pytestmark = pytest.mark.topic
 
