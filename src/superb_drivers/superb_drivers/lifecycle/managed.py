@@ -20,6 +20,12 @@
 Subclasses implement :meth:`configure_hardware` and friends (below) instead of the raw
 ``on_*`` callbacks; an exception in one is logged and counts as a failure, which leaves the node
 unconfigured with the hardware released.
+
+The transitions themselves run through rclpy's public API (``trigger_*`` and the ``on_*``
+hooks). What rclpy does not offer publicly (the current state, the available transitions, a
+say in its ``change_state`` service) is taken in one function, :func:`take_over_change_state`,
+the only use of rclpy's private lifecycle members; ``test/lifecycle/test_managed.py`` pins it
+to the rclpy versions in :data:`RCLPY_TESTED`.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import lifecycle_msgs.srv
@@ -38,6 +45,54 @@ SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
 #: s an external transition request waits for a running one (a configure attempt) to end
 TRANSITION_WAIT_S = 30.0
+#: rclpy versions whose private lifecycle members :func:`take_over_change_state` is tested with
+RCLPY_TESTED = ("7.1.5",)
+
+ChangeStateHandler = Callable[[lifecycle_msgs.srv.ChangeState.Request,
+                               lifecycle_msgs.srv.ChangeState.Response],
+                              lifecycle_msgs.srv.ChangeState.Response]
+
+
+@dataclass(frozen=True)
+class StateMachineView:
+    """Read access to a lifecycle node's state machine, and rclpy's own change_state handler.
+
+    ``current()``: (id, label) of the current state; ``transitions()``: (id, label) of the
+    transitions it has; ``serve_change_state``: rclpy's handler of the ``change_state`` service
+    (runs the requested transition)."""
+
+    current: Callable[[], tuple[int, str]]
+    transitions: Callable[[], list[tuple[int, str]]]
+    serve_change_state: ChangeStateHandler
+
+
+def take_over_change_state(node: LifecycleNodeMixin, handler: ChangeStateHandler
+                           ) -> StateMachineView:
+    """Route ``node``'s ``change_state`` service to ``handler`` and return a view of its state
+    machine; the one place that uses rclpy's private lifecycle members.
+
+    Why: ``rclpy.lifecycle.LifecycleNodeMixin`` (rclpy 7.1, Jazzy) has no public read of the
+    current state or of the available transitions, and its ``change_state`` service runs a
+    request at once on the executor thread: a request for a transition the state does not have
+    (e.g. ``activate`` while the node's own bring-up is ``configuring``) raises ``RCLError``
+    out of the service callback, and a valid one would run beside a transition of the node's
+    own. ``handler`` serialises and checks the request, then calls ``serve_change_state``.
+    Raises AttributeError when rclpy's members are not there (an rclpy version this was not
+    written for: see :data:`RCLPY_TESTED`).
+    """
+    machine = node._state_machine
+    service = node._service_change_state
+    serve: ChangeStateHandler = service.callback
+    service.callback = handler
+
+    def current() -> tuple[int, str]:
+        state_id, label = machine.current_state
+        return int(state_id), str(label)
+
+    def transitions() -> list[tuple[int, str]]:
+        return [(int(t[0]), str(t[1])) for t in machine.available_transitions]
+
+    return StateMachineView(current, transitions, serve)
 
 
 class ManagedDriver(LifecycleNodeMixin, Node):
@@ -47,8 +102,7 @@ class ManagedDriver(LifecycleNodeMixin, Node):
         Node.__init__(self, node_name, **kwargs)
         LifecycleNodeMixin.__init__(self, callback_group=ReentrantCallbackGroup())
         self._transition_lock = threading.Lock()
-        self._serve_change_state = self._service_change_state.callback
-        self._service_change_state.callback = self._on_change_state
+        self._machine = take_over_change_state(self, self._on_change_state)
         self._bringup_stop = threading.Event()
         self._bringup: threading.Thread | None = None
         self.attempts = 0  # configure attempts of the current bring-up
@@ -75,7 +129,7 @@ class ManagedDriver(LifecycleNodeMixin, Node):
     def lifecycle_state(self) -> str:
         """The current state's label: unconfigured, inactive, active, finalized, or a
         transition state (configuring, ...)."""
-        return str(self._state_machine.current_state[1])
+        return self._machine.current()[1]
 
     def refusal(self) -> str | None:
         """Why a motion or data request is refused now (None when active)."""
@@ -100,7 +154,7 @@ class ManagedDriver(LifecycleNodeMixin, Node):
             self._transition_lock.release()
 
     def _available(self) -> set[str]:
-        return {t[1] for t in self._state_machine.available_transitions}
+        return {label for _id, label in self._machine.transitions()}
 
     def _transition_locked(self, label: str) -> bool:
         if label not in self._available():
@@ -126,15 +180,14 @@ class ManagedDriver(LifecycleNodeMixin, Node):
         try:
             label = req.transition.label
             if not label:
-                by_id = {t[0]: t[1] for t in self._state_machine.available_transitions}
+                by_id = dict(self._machine.transitions())
                 label = by_id.get(req.transition.id, f"transition {req.transition.id}")
             if label not in self._available():
                 self.get_logger().warning(f"{label} refused: not a transition of state "
                                           f"{self.lifecycle_state}")
                 resp.success = False
                 return resp
-            result: lifecycle_msgs.srv.ChangeState.Response = self._serve_change_state(req, resp)
-            return result
+            return self._machine.serve_change_state(req, resp)
         finally:
             self._transition_lock.release()
 

@@ -3,6 +3,7 @@ a fake device (no DDS traffic: a private context, the transitions called directl
 
 from __future__ import annotations
 
+import importlib.metadata
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -10,8 +11,10 @@ from typing import Any
 
 import pytest
 import rclpy
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.context import Context
-from superb_drivers.lifecycle.managed import ManagedDriver
+from superb_drivers.lifecycle.managed import RCLPY_TESTED, ManagedDriver
 
 from tests.harness.ros_graph import allocate_domain_id
 
@@ -112,3 +115,33 @@ def test_recover_runs_deactivate_cleanup_configure_activate(device: FakeDevice) 
     wait_for(lambda: device.lifecycle_state == "active", 10.0, "active again")
     assert device.calls[:3] == ["deactivate", "release", "configure"]
     assert device.calls[-2:] == ["configure", "activate"]
+
+
+def test_the_rclpy_private_members_taken_over_are_those_of_a_tested_version(
+        device: FakeDevice) -> None:
+    """take_over_change_state reads rclpy's private lifecycle members: pinned to the versions
+    it was written for (a new rclpy: read its lifecycle node, then extend RCLPY_TESTED)."""
+    assert importlib.metadata.version("rclpy") in RCLPY_TESTED
+    assert device._service_change_state.callback == device._on_change_state
+    assert device._machine.current()[1] == "unconfigured"
+    labels = {label for _id, label in device._machine.transitions()}
+    assert "configure" in labels and "activate" not in labels
+
+
+def _change_state(device: FakeDevice, label: str = "", transition_id: int = 0) -> bool:
+    request = ChangeState.Request()
+    request.transition.label = label
+    request.transition.id = transition_id
+    return bool(device._on_change_state(request, ChangeState.Response()).success)
+
+
+def test_the_change_state_service_refuses_what_the_state_does_not_have(
+        device: FakeDevice) -> None:
+    assert not _change_state(device, "activate")
+    assert not _change_state(device, transition_id=Transition.TRANSITION_ACTIVATE)
+    assert device.lifecycle_state == "unconfigured" and device.calls == []
+    device.present.set()
+    assert _change_state(device, "configure")
+    assert _change_state(device, transition_id=Transition.TRANSITION_ACTIVATE)
+    assert device.lifecycle_state == "active"
+    assert device.calls == ["configure", "activate"]
