@@ -18,8 +18,7 @@ the Python process answering it was doing (``SimulatedDriveSet(stamp_tpdos=True)
 Sending never blocks, as on a bus, where a slow receiver loses frames in its own RX FIFO
 instead of holding up the sender: the socket buffer holds about 0.1 s of traffic
 (``SEND_BUFFER_BYTES``) and a frame that does not fit is dropped and counted
-(:attr:`PeerSocketBus.overruns`). Before, a starved simulated-drive process blocked the
-master's SYNC thread in ``send`` for milliseconds.
+(:attr:`PeerSocketBus.overruns`); why: docs/drives.md, "Process layout and timing".
 
 Like a CAN bus with two nodes: the listening end serves one peer at a time (a second one waits
 in the backlog until the first is gone: a restarted drive_node finds the drives once its

@@ -73,10 +73,8 @@ NODE_NAME = "drive_node"
 
 #: s of joint_states the publisher keeps for a subscriber that stopped acknowledging (a link
 #: outage between the rig and the lab host): longer than the sequencer's drive watchdog
-#: (drive_timeout, 1.5 s on a loaded machine), so an outage the run survives loses none of them
-#: on the way to the recorder (100 were 0.4 s: a 0.5 s outage lost 52). drive/state keeps 10:
-#: a full history makes Fast DDS repair a reader at once, a deeper one waits for the next
-#: heartbeat, and the sequencer's watchdog needs it back soonest (docs/lab-network.md)
+#: (``drive_timeout``), so an outage the run survives loses none of them; drive/state keeps 10
+#: messages (why both depths: docs/lab-network.md, "When the link fails")
 OUTAGE_HISTORY_S = 2.0
 BUS_CONNECT_TIMEOUT_S = 1.0  # a configure attempt waits this long for a bridge (interface unix)
 
@@ -365,7 +363,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # 4 threads: a profile action blocks one while services and the lifecycle services go on
+    # 4 threads: a running profile action holds one; services and lifecycle services go on
     with NodeRunner(argv, executor="multi", num_threads=4) as runner:
         try:
             node = runner.add(DriveNode())
@@ -373,7 +371,7 @@ def main(args: list[str] | None = None) -> int:
             print(f"drive_node: refused to start: {exc}", file=sys.stderr)
             return 2
         runner.at_stop(node.stop)
-        gc.freeze()  # start-up objects live on: keep full GC passes short (the SYNC loop)
+        gc.freeze()  # start-up objects live on: out of the full GC passes (docs/drives.md)
         if not ns.managed:
             node.bring_up(float(node.get_parameter("configure_retry_period").value))
         runner.spin()

@@ -1,9 +1,8 @@
 """The periodic topics of drive_node while it is active: ``joint_states``, ``drive/state``,
 ``drive/setpoints`` (in batches) and ``diagnostics``, published by one thread.
 
-Why a thread, not executor timers: a timer callback costs the Python executor ~0.5 ms of
-wait-set bookkeeping, which at 290 callbacks/s was the largest CPU cost of the simulated rig, and
-the publishing does not depend on the executor the node is composed into. One
+A thread, not executor timers, so that the publishing costs no executor time and does not
+depend on the executor the node is composed into (docs/drives.md, "Executor costs"). One
 :class:`DriveTopics` lives from an activation to the next deactivation, on that activation's
 master; the publishers themselves belong to the node.
 """

@@ -96,8 +96,8 @@ class LoadCellNode(TareService, ManagedDriver):
         self._wrench_pub = self.create_publisher(WrenchStamped, "loadcell/wrench", 50)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_service(Tare, "loadcell/tare", self._on_tare)
-        # motion check from drive/state (20 Hz), not joint_states (250 Hz): a subscription costs
-        # about 1 ms of executor time per message in rclpy, and the check needs no more
+        # the motion check reads drive/state (20 Hz), not joint_states (250 Hz): it needs no
+        # more, and each message costs executor time (docs/loadcells.md)
         self.create_subscription(DriveState, "drive/state", self._on_drive_state, 10)
         self._last_motion: tuple[float, float] | None = None  # (monotonic, max |velocity|)
         self._reset_stream(frame_seen=False)

@@ -29,9 +29,8 @@ from superb_common import NodeRunner
 from superb_drivers.drive.realtime import SWITCH_INTERVAL_S
 from superb_msgs.msg import DriveState
 
-# below drive_node's cyclic process (80). At 1 kHz the simulated drives need about 0.5 core:
-# under the default scheduler they fell over 0.1 s behind on 2 cores and lost frames (their
-# socket's overrun: following errors); under SCHED_FIFO the ROS processes get what is left
+#: SCHED_FIFO priority of the simulated drives' threads, below drive_node's cyclic process (80)
+#: (why they run under SCHED_FIFO: docs/drives.md, "Executor costs")
 DEFAULT_PRIORITY = 60
 
 
@@ -61,8 +60,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv if args is None else args)
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # the drives' thread gets the GIL within this of asking (default 5 ms: the DAQ's and the
-    # executor's threads held it for cycles, the TPDOs answered the wrong SYNC)
+    # the drives' thread gets the GIL within this of asking (docs/drives.md, "Executor costs")
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     with NodeRunner(argv) as runner:
         control = runner.add(SimRigNode())

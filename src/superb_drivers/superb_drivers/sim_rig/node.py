@@ -76,12 +76,10 @@ PARAMETERS: dict[str, Param] = {
                               "parameter files with the simulation's timeouts over them "
                               "(superb_drivers.sim.overrides), below what is given for them; "
                               "false: the rig's files alone", read_only=True),
-    "sync_rate": Param(SIM_SYNC_RATE, "SYNC / setpoint rate of the simulated rig, Hz. The "
-                       "hardware default is 1000 Hz (drive_node sync_rate); plant, simulated "
-                       "drives and master in one Python process lose most 1 kHz cycles on a "
-                       "2-core machine next to the recorder and sequencer, so the simulation "
-                       "runs its bus at 500 Hz by default (the servo loops still run at 10 kHz "
-                       "inside the simulated drives)", (10.0, 5000.0), read_only=True),
+    "sync_rate": Param(SIM_SYNC_RATE, "SYNC / setpoint rate of the simulated rig, Hz (the "
+                       "hardware default is drive_node's sync_rate, 1000 Hz; the simulated "
+                       "drives' servo loops run at 10 kHz either way; why 500 Hz here: "
+                       "docs/drives.md)", (10.0, 5000.0), read_only=True),
     "sync_catch_up": Param(SIM_SYNC_CATCH_UP, "s a SYNC cycle may be late and still be run "
                            "(back to back, stamped with its due time) so that the lock-stepped "
                            "plant, the setpoints, the joint states and the load cells share the "
@@ -200,6 +198,7 @@ def start_q0(params: Any, pose: str) -> tuple[float, float]:
     theta: tuple[float, ...]
     from superb_kinematics.kinematics import q_from_theta
 
+    theta: tuple[float, ...]
     if pose in START_POSES_DEG:
         theta = START_POSES_DEG[pose]
     else:
@@ -347,7 +346,8 @@ def serve_rig(argv: list[str], *, num_threads: int = 2,
     """Build the simulated rig from its parameters and spin it until a stop signal.
 
     ``extend(rig)`` may add nodes of its own (the fault-injection benchmark's fault services).
-    2 threads by default: the profile action blocks one; more threads cost CPU for nothing.
+    ``num_threads``: the executor's threads (a running profile action holds one). Returns the
+    exit status (0).
     """
     sys.setswitchinterval(5e-4)  # many threads share one GIL: keep the SYNC thread on time
     with NodeRunner(argv, executor="multi", num_threads=num_threads) as runner:
@@ -356,8 +356,8 @@ def serve_rig(argv: list[str], *, num_threads: int = 2,
         runner.at_exit(rig.close)  # destroys the rig's nodes once the executor is down
         if extend is not None:
             rig.nodes.extend(extend(rig))
-        # everything built so far lives as long as the process: exempt it from garbage
-        # collection, whose full passes over it stalled the SYNC loop by 90-110 ms
+        # everything built so far lives as long as the process: out of the full GC passes
+        # (docs/drives.md)
         gc.freeze()
         for n in rig.nodes:
             runner.add(n, owned=False)

@@ -13,7 +13,8 @@ def test_enable_run_profile_follows(rig_factory, wait):
     """The tracking of master and servo on the nominal schedule: sim_rig's lock-step (the drives
     pumped in the SYNC thread, late cycles caught up and stamped when due). On the free-running
     rig the simulated drives follow the SYNCs' real time, so a SYNC made late by a loaded test
-    machine is a hold of the drives and shows in the tracking error (5.08 mrad once in CI)."""
+    machine is a hold of the drives and shows in the tracking error (docs/testing.md, "Rates
+    and tolerances of the tests")."""
     rig = rig_factory(pumped=True, sync_catch_up=0.1)
     m = rig.master
     assert "enabled" in m.command(1)

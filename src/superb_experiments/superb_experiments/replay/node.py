@@ -103,7 +103,7 @@ class Replayer(Node):
             if stop():
                 break
             if wall0 is None:  # the clock starts with the first message in hand, not before
-                # opening the bag's segments: a slow open had compressed the first part
+                # opening the bag's segments: a slow open does not compress the first part
                 wall0 = time.monotonic() - (t_ns - t_first) / 1e9 / rate
                 next_report = wall0 + 1.0
             target = wall0 + (t_ns - t_first) / 1e9 / rate

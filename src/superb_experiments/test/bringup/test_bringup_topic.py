@@ -95,9 +95,8 @@ def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment(ros
     """``bringup sim --layout processes``: sim_devices, drive_node (with its cyclic process) and
     loadcell_node in processes of their own; a run with a locked actuator completes, its
     setpoints one per SYNC, and everything stops cleanly. drive_node at SIM_SYNC_RATE (500 Hz),
-    as the other tests against separate simulated drives: at the layout's 1 kHz, next to
-    pytest, the simulated drives fell over 0.1 s behind in 2 runs of 13 and the move to the
-    start pose failed on a following error (the 1 kHz layout is measured by graph_cpu.py)."""
+    as the other tests against separate simulated drives (why: docs/testing.md, "Rates and
+    tolerances of the tests"; the 1 kHz layout is measured by graph_cpu.py)."""
     from superb_experiments.analysis import bagsource
 
     bags = tmp_path / "b"

@@ -248,8 +248,8 @@ class KinematicsNode(Node):
             self._last = (stamp, qd1, qd2)
         except (ValueError, IndexError):
             return  # a message without our joints, non-finite or malformed, is ignored
-        # one message object, filled in place: a new EndEffectorState costs about 13 us, and
-        # publish() serialises it before returning (z stays 0)
+        # one message object, filled in place (publish() serialises it before returning; z
+        # stays 0; why: docs/architecture.md, the data path)
         out = self._out
         out.header = msg.header
         out.position.x, out.position.y = fk.x, fk.y
@@ -276,8 +276,7 @@ def main(args: list[str] | None = None) -> int:
         except (ParamsError, ParameterError) as exc:
             print(f"kinematics_node: {exc}", file=sys.stderr)
             return 2
-        # EventsExecutor (the runner's default): rclpy's default executor costs about 1 ms of
-        # CPU per joint_states message (250 Hz)
+        # EventsExecutor (the runner's default): the cheaper executor for 250 Hz joint_states
         runner.spin()
     return 0
 
