@@ -195,7 +195,8 @@ class SimRig:
 
 
 def start_q0(params: Any, pose: str) -> tuple[float, float]:
-    theta: tuple[float, ...]
+    """(q1, q2) rad of the start pose ``pose``: psi_1, psi_2 or 'theta1_deg,theta2_deg' (in
+    the angles of ``params``); ValueError for anything else."""
     from superb_kinematics.kinematics import q_from_theta
 
     theta: tuple[float, ...]
