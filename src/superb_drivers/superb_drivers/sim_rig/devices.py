@@ -4,7 +4,7 @@ The plant (as-built parameters), the simulated CiA 402 drives on a point-to-poin
 (``--drive-socket``: drive_node ``interface:=unix-p2p``, superb_drivers.drive.peer_bus) and the
 simulated load-cell DAQ behind a UNIX-socket CAN FD bridge (``--daq-socket``: loadcell_node
 ``interface:=unix``), with the node ``sim_rig``'s parameters and test hooks (``build`` at run
-time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig). drive_node
+time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig.node). drive_node
 (with its cyclic process) and loadcell_node run in processes of their own, at the real 1 kHz
 SYNC: ``bringup sim --layout processes`` starts this graph.
 
@@ -29,9 +29,8 @@ from superb_common import NodeRunner
 from superb_drivers.drive.realtime import SWITCH_INTERVAL_S
 from superb_msgs.msg import DriveState
 
-# below drive_node's cyclic process (80). At 1 kHz the simulated drives need about 0.5 core:
-# under the default scheduler they fell over 0.1 s behind on 2 cores and lost frames (their
-# socket's overrun: following errors); under SCHED_FIFO the ROS processes get what is left
+#: SCHED_FIFO priority of the simulated drives' threads, below drive_node's cyclic process (80)
+#: (why they run under SCHED_FIFO: docs/drives.md, "Executor costs")
 DEFAULT_PRIORITY = 60
 
 
@@ -57,12 +56,11 @@ def main(args: Sequence[str] | None = None) -> int:
     from superb_drivers.drive.realtime import set_fifo
     from superb_drivers.sim.daq import SimulatedDaq
     from superb_drivers.sim.drive import SimulatedDriveSet
-    from superb_drivers.sim_rig import SIM_JOINTS, SimRigNode, make_rig_plant
+    from superb_drivers.sim_rig.node import SIM_JOINTS, SimRigNode, make_rig_plant
 
     argv = list(sys.argv if args is None else args)
     ns = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # the drives' thread gets the GIL within this of asking (default 5 ms: the DAQ's and the
-    # executor's threads held it for cycles, the TPDOs answered the wrong SYNC)
+    # the drives' thread gets the GIL within this of asking (docs/drives.md, "Executor costs")
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     with NodeRunner(argv) as runner:
         control = runner.add(SimRigNode())
