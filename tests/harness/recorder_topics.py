@@ -123,6 +123,28 @@ def start_recorder(ros_graph: Any, bags: Path, *params: str, args: tuple[str, ..
     )
 
 
+@dataclasses.dataclass
+class RecorderSession:
+    """A started recorder (its process), the test node's ``FakeRig`` it subscribes to, and the
+    ``recorder/start`` and ``recorder/stop`` clients."""
+
+    process: Any
+    rig: FakeRig
+    start: Any
+    stop: Any
+
+
+def recorder_session(ros_graph: Any, bags: Path, *params: str, merge: bool = False
+                     ) -> RecorderSession:
+    """:func:`start_recorder`, a ``FakeRig`` on the test node and the service clients, returned
+    once the recorder has subscribed to every rig topic."""
+    process = start_recorder(ros_graph, bags, *params, merge=merge)
+    rig = FakeRig(ros_graph.node)
+    start, stop = recorder_clients(ros_graph.node)
+    wait_recorder_subscribed(ros_graph, rig)
+    return RecorderSession(process, rig, start, stop)
+
+
 def merge_state(run_dir: Path) -> str:
     """``merge.state`` of the run's run.yaml (``pending``, ``done``, ``failed``), or ``""``."""
     try:

@@ -1,12 +1,14 @@
 """Recording runs to crash-safe rosbag2 bags, and reading them back (docs/recording.md).
 
-Modules: ``node`` (the ``recorder`` executable: subscriptions, start/stop, metadata),
-``services`` (its start/stop services), ``writer`` (the segmented bag writer), ``drain`` (the
-wait at a stop until every publisher's last message is in), ``provenance`` (software version and
-checkout of a run), ``msgtypes`` (topic types and QoS), ``reader`` (open a run, typed reading),
-``recover`` (the ``recover_bag`` executable), ``merge`` (the ``merge_bag`` executable: a run's
-segments into one verified file), ``merge_jobs`` (the recorder's background merges),
-``benchmark`` (recorder CPU, bag sizes, loss at SIGKILL).
+Modules: ``node`` (the ``recorder`` executable, the ROS side), ``run`` (its ROS-free start,
+drain and stop decisions and the run's metadata), ``parameters`` (its parameters and command
+line), ``subscriptions`` (its raw subscriptions), ``services`` (its start/stop services),
+``writer`` (the segmented bag writer), ``drain`` (the wait at a stop until every publisher's
+last message is in), ``provenance`` (software version and checkout of a run), ``msgtypes``
+(topic types and QoS), ``reader`` (open a run, typed reading), ``recover`` (the ``recover_bag``
+executable), ``merge`` (the ``merge_bag`` executable: a run's segments into one verified
+file), ``merge_jobs`` (the recorder's background merges), ``benchmark`` (recorder CPU, bag
+sizes, loss at SIGKILL).
 
 This ``__init__`` names the ROS-free API; the node modules import rclpy and are used through
 their executables.

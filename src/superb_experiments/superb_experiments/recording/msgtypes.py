@@ -6,7 +6,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -28,6 +28,15 @@ KNOWN_TYPES = {
     "experiment/metadata": "superb_msgs/msg/RunMetadata",
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
+#: The recorder's own output (superb_msgs/RunMetadata), latched: written into the bag directly.
+METADATA_TOPIC = "experiment/metadata"
+METADATA_QOS = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 
 def import_msg_type(msgtype: str) -> Any:
     """The Python class of ``pkg/msg/Type``."""

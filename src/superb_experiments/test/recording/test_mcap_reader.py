@@ -24,14 +24,11 @@ from superb_experiments.recording.reader import open_run
 
 from tests.harness.recorder_topics import (
     BLOCK_SAMPLES,
-    FakeRig,
     committed,
-    recorder_clients,
-    start_recorder,
+    recorder_session,
     start_req,
     stop_req,
     wait_merged,
-    wait_recorder_subscribed,
 )
 
 BLOCKS = "/loadcell/blocks"
@@ -82,11 +79,9 @@ LAYOUTS = {  # name: (recorder parameters, merged at the stop, chunk compression
 def test_foxglove_mcap_decodes_every_message_of_a_recorded_run(ros_graph, tmp_bags: Path,
                                                                layout: str) -> None:
     params, merge, compression = LAYOUTS[layout]
-    start_recorder(ros_graph, tmp_bags, "-p", "segment_duration:=0.5", *params, merge=merge)
-    node = ros_graph.node
-    rig = FakeRig(node)
-    start, stop = recorder_clients(node)
-    wait_recorder_subscribed(ros_graph, rig)
+    session = recorder_session(ros_graph, tmp_bags, "-p", "segment_duration:=0.5", *params,
+                               merge=merge)
+    rig, start, stop = session.rig, session.start, session.stop
     res = ros_graph.call(start, start_req("indep", "run1", "plan: {dof: 2}\n"))
     assert res.success, res.message
     run_dir = Path(res.bag_path)

@@ -13,6 +13,7 @@ from tests.harness.recorder_topics import (
     FakeRig,
     committed,
     recorder_clients,
+    recorder_session,
     run_yaml,
     start_recorder,
     start_req,
@@ -35,11 +36,8 @@ def test_topic_entries_parse() -> None:
 
 
 def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path) -> None:
-    rec = start_recorder(ros_graph, tmp_bags, "-p", "progress_period:=1.0", merge=True)
-    node = ros_graph.node
-    rig = FakeRig(node)
-    start, stop = recorder_clients(node)
-    wait_recorder_subscribed(ros_graph, rig)
+    session = recorder_session(ros_graph, tmp_bags, "-p", "progress_period:=1.0", merge=True)
+    rig, start, stop = session.rig, session.start, session.stop
     res = ros_graph.call(start, start_req("camp", "run1", "plan: {dof: 1, build: balanced}\n"))
     assert res.success, res.message
     run_dir = Path(res.bag_path)
@@ -90,7 +88,7 @@ def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path
     assert meta["segments"] == ["run1.mcap"] and meta["merge"]["segments"] >= 5
     assert meta["merge"]["messages"] == res.messages_written
     assert not (run_dir / ".partial").exists()
-    assert "loadcell/blocks" in rec.log_text()  # progress lines name the topics
+    assert "loadcell/blocks" in session.process.log_text()  # progress lines name the topics
 
     # never overwrite: the same run again is refused and the bag is untouched
     before = sorted((p.name, p.stat().st_size) for p in run_dir.iterdir())
@@ -109,17 +107,15 @@ def test_records_every_message_with_types_and_metadata(ros_graph, tmp_bags: Path
 def test_disk_space_checks(ros_graph, tmp_bags: Path) -> None:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from superb_experiments.recording.node import METADATA_QOS
+    from superb_experiments.recording.msgtypes import METADATA_QOS
 
     from superb_msgs.msg import RunMetadata
 
-    start_recorder(ros_graph, tmp_bags, "-p", "min_free_mb:=1.0", merge=True)
     node = ros_graph.node
     announced: list[RunMetadata] = []
     node.create_subscription(RunMetadata, "experiment/metadata", announced.append, METADATA_QOS)
-    rig = FakeRig(node)
-    start, stop = recorder_clients(node)
-    wait_recorder_subscribed(ros_graph, rig)
+    session = recorder_session(ros_graph, tmp_bags, "-p", "min_free_mb:=1.0", merge=True)
+    rig, start, stop = session.rig, session.start, session.stop
     res = ros_graph.call(start, start_req("camp", "early"))
     assert res.success, res.message
     run_dir = Path(res.bag_path)

@@ -12,13 +12,10 @@ from superb_experiments.recording.reader import open_run
 from superb_experiments.recording.recover import recover
 
 from tests.harness.recorder_topics import (
-    FakeRig,
     committed,
-    recorder_clients,
+    recorder_session,
     run_yaml,
-    start_recorder,
     start_req,
-    wait_recorder_subscribed,
 )
 
 BLOCKS = "/loadcell/blocks"
@@ -26,11 +23,8 @@ BLOCKS = "/loadcell/blocks"
 
 @pytest.mark.topic
 def test_sigkill_mid_run_keeps_data_up_to_one_second_before(ros_graph, tmp_bags: Path) -> None:
-    rec = start_recorder(ros_graph, tmp_bags, "-p", "segment_duration:=0.5")
-    node = ros_graph.node
-    rig = FakeRig(node)
-    start, _ = recorder_clients(node)
-    wait_recorder_subscribed(ros_graph, rig)
+    session = recorder_session(ros_graph, tmp_bags, "-p", "segment_duration:=0.5")
+    rec, rig, start = session.process, session.rig, session.start
     res = ros_graph.call(start, start_req("crash", "run1", "note: killed on purpose\n"))
     assert res.success, res.message
     run_dir = Path(res.bag_path)
