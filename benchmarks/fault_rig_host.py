@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from std_srvs.srv import SetBool, Trigger
 from superb_drivers.drive.bus import make_bus
-from superb_drivers.sim.daq import MALFORMED_KINDS
+from superb_drivers.sim.daq_frames import MALFORMED_KINDS
 from superb_drivers.sim_rig import serve_rig
 
 __all__ = ["FaultServices", "main"]

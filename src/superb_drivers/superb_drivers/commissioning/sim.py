@@ -54,8 +54,9 @@ class SimulatedDevices:
         self.daq: SimulatedDaq | None = None
 
     def start(self) -> SimulatedDevices:
-        from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq, sine_motion
+        from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq
         from superb_drivers.sim.drive import SimulatedDriveSet
+        from superb_drivers.sim.motion import sine_motion
         from superb_drivers.sim.plant import make_plant
 
         plant = make_plant("superb", self.build)

@@ -10,7 +10,9 @@ by concern:
 - :mod:`.drive`: the drives of one bus, stepping the plant at SYNC (``SimulatedDriveSet``);
 - :mod:`.substeps`: a cycle's sub-steps of both servo loops and the plant in one loop;
 - :mod:`.overrides`: what the simulated rig sets differently from the rig's parameter files;
-- :mod:`.daq`: the simulated load-cell DAQ, its motion sources and structural modes;
+- :mod:`.daq`: the simulated load-cell DAQ (``SimulatedDaq``), sampling a motion source of
+  :mod:`.motion` through the base reactions and structural modes of :mod:`.modes`, framed by
+  :mod:`.daq_frames`;
 - :mod:`.as_built`: the as-built parameters of the simulated rig.
 
 The names are loaded on first use (PEP 562 ``__getattr__``): importing one module of this
@@ -24,18 +26,13 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from superb_drivers.sim.as_built import load_rig_params, shipped
-    from superb_drivers.sim.daq import (
-        MALFORMED_KINDS,
-        CallableMotion,
-        PlantMotion,
-        SimDaqConfig,
-        SimulatedDaq,
-        StructuralMode,
-        sine_motion,
-    )
+    from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq
+    from superb_drivers.sim.daq_frames import MALFORMED_KINDS
     from superb_drivers.sim.drive import SimulatedDriveSet
     from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, SimulatedDrive
     from superb_drivers.sim.drive_stats import DriveStats
+    from superb_drivers.sim.modes import StructuralMode
+    from superb_drivers.sim.motion import CallableMotion, PlantMotion, sine_motion
     from superb_drivers.sim.overrides import (
         COMPOSED_OVERRIDES,
         SIM_OVERRIDES,
@@ -58,13 +55,13 @@ _HOME = {
     "HARDWARE_TORQUE_LIMIT_NM": "drive_protocol",
     "SimulatedDrive": "drive_protocol",
     "SimulatedDriveSet": "drive",
-    "MALFORMED_KINDS": "daq",
-    "CallableMotion": "daq",
-    "PlantMotion": "daq",
+    "MALFORMED_KINDS": "daq_frames",
+    "CallableMotion": "motion",
+    "PlantMotion": "motion",
     "SimDaqConfig": "daq",
     "SimulatedDaq": "daq",
-    "StructuralMode": "daq",
-    "sine_motion": "daq",
+    "StructuralMode": "modes",
+    "sine_motion": "motion",
     "load_rig_params": "as_built",
     "shipped": "as_built",
     "step_drives": "substeps",

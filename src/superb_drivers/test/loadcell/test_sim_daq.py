@@ -11,7 +11,9 @@ import pytest
 from superb_drivers.loadcell.backend import CanFdDaq
 from superb_drivers.loadcell.calibration import default_calibration
 from superb_drivers.loadcell.pipeline import LoadCellPipeline
-from superb_drivers.sim.daq import CallableMotion, SimDaqConfig, SimulatedDaq, StructuralMode
+from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq
+from superb_drivers.sim.modes import StructuralMode
+from superb_drivers.sim.motion import CallableMotion
 
 _CHANNELS = itertools.count()
 Q0 = np.array([0.3, 2.2])
@@ -175,7 +177,7 @@ def test_model_reactions_through_superb_kinematics() -> None:
 def test_plant_motion_waits_for_the_plant_to_step() -> None:
     """The DAQ never samples past what the plant has simulated (a late, catching-up SYNC
     producer), unless the plant has stopped stepping for max_wait_s."""
-    from superb_drivers.sim.daq import PlantMotion
+    from superb_drivers.sim.motion import PlantMotion
     from superb_drivers.sim.plant import make_plant
 
     plant = make_plant()
