@@ -1,210 +1,46 @@
 """The experiment state machine: preflight, move to start, lock, tare, record, run, settle, unlock.
 
-ROS-free: every effect on the rig goes through a :class:`Rig` (the node implements it with
-services, actions and topics; tests with a fake). The core polls: between steps and while a
-motion or the settle time runs it checks for cancel and for faults (drive fault or silent
-drive_node, load-cell gap or silent DAQ, recorder stopped by itself) and aborts safely on the
-first one: cancel the motion, quick stop, close the bag with the reason ("aborted: ...").
+ROS-free: every effect on the rig goes through a ``rig.Rig`` (the node implements it with
+services, actions and topics; tests with a fake). The core polls (``monitor.RigMonitor``):
+between steps and while a motion or the settle time runs it checks for cancel and for faults
+and aborts safely on the first one: cancel the motion, quick stop, close the bag with the
+reason ("aborted: ...").
 """
 
 from __future__ import annotations
 
 import math
-import re
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
-from enum import StrEnum
-from typing import Any, Protocol
+from collections.abc import Callable
+from dataclasses import asdict
+from typing import Any
 
 import yaml
 
+from superb_experiments.sequencing.monitor import RigMonitor
 from superb_experiments.sequencing.planner import Motion, PlanError, Planner
+from superb_experiments.sequencing.rig import (
+    OPERATOR_FEEDBACK_PERIOD,
+    OPERATOR_WAIT,
+    STOP_WAIT_S,
+    Aborted,
+    DriveSnapshot,
+    Outcome,
+    ProfileHandle,
+    Progress,
+    Rig,
+    SequencerConfig,
+    State,
+    auto_confirm_refusal,
+)
 from superb_experiments.sequencing.spec import JOINTS, Experiment, SpecError, validate
 
-
-class State(StrEnum):
-    """superb_msgs/ExperimentStatus.state values."""
-
-    IDLE = "IDLE"
-    PREFLIGHT = "PREFLIGHT"
-    MOVING_TO_START = "MOVING_TO_START"
-    LOCKING = "LOCKING"
-    TARING = "TARING"
-    RECORDING = "RECORDING"
-    RUNNING = "RUNNING"
-    SETTLING = "SETTLING"
-    STOPPING = "STOPPING"
-    UNLOCKING = "UNLOCKING"
-    DONE = "DONE"
-    ABORTED = "ABORTED"
-
-
-# --------------------------------------------------------------------------- rig snapshots
-@dataclass(frozen=True)
-class AxisSnapshot:
-    """One axis of superb_msgs/DriveState."""
-
-    name: str
-    state: str = "OPERATION_ENABLED"
-    enabled: bool = True
-    locked: bool = False
-    lock_pending: bool = False  # asked of the operator, not confirmed (the axis is held)
-    fault: bool = False
-    fault_reason: str = ""  # the master's reason beyond the CiA 402 state (a reboot)
-    last_emcy_code: int = 0
-    position: float = 0.0
-    heartbeat_ok: bool = True
-    velocity: float = 0.0
-
-
-@dataclass(frozen=True)
-class DriveSnapshot:
-    """The newest drive/state and the rig time it arrived."""
-
-    received: float
-    armed: bool
-    running_profile: bool
-    axes: dict[str, AxisSnapshot]
-    malformed_frames: int = 0
-    simulated_bus: bool = False  # drive_node's bus leads to simulated drives (DriveState)
-
-
-@dataclass(frozen=True)
-class LoadCellSnapshot:
-    """Running counters of loadcell/blocks as seen by the sequencer."""
-
-    last_block: float | None   # rig time of the newest block (None: none yet)
-    data_until: float | None = None  # rig time up to which samples have arrived (their stamps)
-    blocks: int = 0
-    samples: int = 0
-    gap_samples: int = 0       # sum of gap_before over all blocks
-
-
-@dataclass(frozen=True)
-class Reply:
-    """Outcome of one service call on the rig."""
-
-    ok: bool
-    message: str = ""
-    bag_path: str = ""
-    data: dict[str, Any] = field(default_factory=dict)
-
-
-class ProfileHandle(Protocol):
-    """A drive/run_profile goal in flight."""
-
-    def done(self) -> bool: ...
-    def result(self) -> tuple[bool, str]: ...
-    def progress(self) -> float: ...
-    def cancel(self) -> None: ...
-
-
-class Rig(Protocol):
-    """What the sequencer needs from the rig (implemented by the node over ROS)."""
-
-    def now(self) -> float: ...
-    def wait(self, seconds: float) -> None: ...
-    def drive_state(self) -> DriveSnapshot | None: ...
-    def loadcells(self) -> LoadCellSnapshot: ...
-    def recorder_ready(self) -> bool: ...
-    def recorder_stop_reason(self, bag_path: str) -> str | None: ...
-    def free_disk_mb(self) -> float: ...
-    def drive_command(self, command: str, joints: Sequence[str]) -> Reply: ...
-    def set_lock(self, joint: str, lock: bool, confirmed: bool) -> Reply: ...
-    def tare(self, duration: float) -> Reply: ...
-    def start_recording(self, campaign: str, run_id: str, metadata_yaml: str) -> Reply: ...
-    def stop_recording(self, reason: str) -> Reply: ...
-    def start_profile(self, motion: Motion) -> ProfileHandle: ...
-
-
-# --------------------------------------------------------------------------- config / results
-@dataclass
-class SequencerConfig:
-    """Tunables of a run (the node exposes each one as a parameter)."""
-
-    auto_confirm_locks: bool = True   # simulation: locks are confirmed without an operator
-    lock_timeout: float = 5.0         # s for a lock/unlock to show in drive/state (auto)
-    operator_timeout: float = 600.0   # s to wait for the operator to confirm a lock
-    enable_timeout: float = 5.0       # s for ENABLE to show in drive/state
-    enable_attempts: int = 3          # ENABLE tries before the run is aborted
-    drive_timeout: float = 0.5        # s without drive/state = drive_node lost
-    loadcell_timeout: float = 0.5     # s without a load-cell block = DAQ disconnected
-    data_catchup_timeout: float = 2.0  # s to wait for lagging load-cell data before closing
-    preflight_window: float = 0.5     # s of gap-free load-cell blocks required before a run
-    min_free_mb: float = 500.0        # MB free on the bag disk required before a run
-    pre_roll: float = 0.3             # s recorded at rest before the motion
-    flush_time: float = 0.2           # s recorded beyond settle_time: messages still in flight
-    position_tolerance: float = 0.01  # rad between the rig and the planned start
-    settle_timeout: float = 2.0       # s for the rig to reach the start pose after the move
-    rest_velocity: float = 0.005      # rad/s below which the rig counts as at rest (tare)
-    tare_attempts: int = 3            # a tare refused (motion noise) is retried
-    default_tare_window: float = 0.5  # s, loadcell_node's tare_duration default (tare_duration 0)
-    motion_margin: float = 5.0        # s allowed beyond a motion's duration
-    poll_period: float = 0.02         # s between checks while waiting
-    startup_wait: float = 15.0        # s to wait for the first drive/state and load-cell block
-
-
-@dataclass
-class Progress:
-    state: State
-    repetition: int
-    repetitions: int
-    progress: float
-    message: str
-
-
-@dataclass
-class Outcome:
-    """Result of one experiment (superb_msgs/action/RunExperiment result)."""
-
-    success: bool
-    message: str
-    bag_paths: list[str]
-    repetitions_done: int
-    state: State
-    refused: bool = False  # failed before any motion
-
-
-def auto_confirm_refusal(snap: DriveSnapshot | None) -> str | None:
-    """Why ``auto_confirm_locks`` is refused with this drive/state (None: allowed): only on a
-    simulated drive bus; on a real one (or before drive_node has said which) the operator
-    confirms every lock."""
-    if snap is not None and snap.simulated_bus:
-        return None
-    why = ("no drive/state received yet, so the drive bus is not known to be simulated"
-           if snap is None else "drive_node's bus is not simulated (drive/state simulated_bus "
-           "false)")
-    return (f"auto_confirm_locks is simulation only: {why}; on a real bus the operator "
-            "confirms every lock (auto_confirm_locks:=false)")
-
-
-class Aborted(Exception):
-    """Stop the run; ``reason`` goes into the bag's stop reason as "aborted: <reason>"."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
-
-
-#: Feedback while the sequencer waits for the operator (the scripts parse it to prompt, with
-#: OPERATOR_RE); repeated every OPERATOR_FEEDBACK_PERIOD s with the time left.
-#: s an abort waits for the drive master's controlled stop of a cancelled profile (a ramp from
-#: 30 rad/s at 200 rad/s^2 takes 0.15 s) before it asks for a quick stop instead
-STOP_WAIT_S = 3.0
-#: how drive_node's fault reason begins when its drive master (the cyclic process) is lost
-#: (superb_drivers.drive.remote.MASTER_LOST)
-MASTER_LOST = "drive master lost"
-OPERATOR_WAIT = ("waiting for the operator to confirm the mechanical lock on {joint} {what} "
-                 "(drive/set_lock confirmed=true)")
-OPERATOR_RE = re.compile(r"waiting for the operator to confirm the mechanical lock on "
-                         r"(?P<joint>actuator_[12]) (?P<what>fitted|removed)")
-OPERATOR_FEEDBACK_PERIOD = 1.0
+__all__ = ["ExperimentRunner"]
 
 # fractions of the overall progress reached at the end of each phase
 _P_PREFLIGHT, _P_MOVE, _P_LOCK, _P_TARE, _P_REPS = 0.03, 0.15, 0.2, 0.25, 0.95
 
 
-class ExperimentRunner:
+class ExperimentRunner(RigMonitor):
     """Runs one :class:`Experiment` on a :class:`Rig`; one instance per run."""
 
     def __init__(self, rig: Rig, planner: Planner, config: SequencerConfig | None = None,
@@ -213,129 +49,12 @@ class ExperimentRunner:
                  extra_metadata: Callable[[], dict[str, Any] | None] | None = None) -> None:
         """``extra_metadata()``, asked once per run, adds to every bag's metadata (the
         simulated plant's as-built parameters: ``simulated_plant``)."""
-        self.rig = rig
+        super().__init__(rig, config, feedback, cancelled)
         self._extra_metadata = extra_metadata
         self._extra: dict[str, Any] | None = None
         self.planner = planner
-        self.cfg = config or SequencerConfig()
-        self._feedback = feedback or (lambda _p: None)
-        self._cancelled = cancelled or (lambda: False)
-        self.state = State.IDLE
-        self.repetition = 0
-        self.repetitions = 1
-        self.progress = 0.0
-        self.bag_paths: list[str] = []
-        self._recording: str | None = None   # bag being recorded
         self._profile: ProfileHandle | None = None
         self._moved = False                  # a motion was commanded (quick stop on abort)
-        self._gap_mark = 0
-        self._watch_loadcells = False
-
-    # --- feedback ------------------------------------------------------------------------------
-    def _emit(self, state: State | None = None, message: str = "",
-              progress: float | None = None) -> None:
-        if state is not None:
-            self.state = state
-        if progress is not None:
-            self.progress = max(self.progress, min(1.0, progress))
-        self._feedback(Progress(self.state, self.repetition, self.repetitions, self.progress,
-                                message))
-
-    # --- checks ----------------------------------------------------------------------------
-    def _drive(self) -> DriveSnapshot:
-        snap = self.rig.drive_state()
-        now = self.rig.now()
-        if snap is None:
-            raise Aborted("drive_node lost: no drive/state received")
-        age = now - snap.received
-        if age > self.cfg.drive_timeout:
-            raise Aborted(f"drive_node lost: no drive/state for {age:.2f} s")
-        lost = [a.fault_reason for a in snap.axes.values()
-                if a.fault_reason.startswith(MASTER_LOST)]
-        if lost:
-            raise Aborted(lost[0])
-        for name in JOINTS:
-            ax = snap.axes.get(name)
-            if ax is None:
-                raise Aborted(f"drive/state has no axis {name}")
-            if ax.fault:
-                why = f": {ax.fault_reason}" if ax.fault_reason else ""
-                raise Aborted(f"drive fault on {name} ({ax.state}, EMCY "
-                              f"0x{ax.last_emcy_code:04X}){why}")
-            if not ax.heartbeat_ok:
-                raise Aborted(f"heartbeat of {name} lost")
-        return snap
-
-    def _loadcells(self) -> LoadCellSnapshot:
-        lc = self.rig.loadcells()
-        now = self.rig.now()
-        if lc.last_block is None:
-            raise Aborted("load cells silent: no loadcell/blocks received")
-        age = now - lc.last_block
-        if age > self.cfg.loadcell_timeout:
-            raise Aborted(f"load cells silent for {age:.2f} s (DAQ disconnected?)")
-        if lc.gap_samples > self._gap_mark:
-            raise Aborted(f"load-cell gap: {lc.gap_samples - self._gap_mark} samples lost")
-        return lc
-
-    def check(self) -> None:
-        """Raise :class:`Aborted` on cancel or on any fault of the rig."""
-        if self._cancelled():
-            raise Aborted("cancelled")
-        self._drive()
-        if self._watch_loadcells:
-            self._loadcells()
-        if self._recording is not None:
-            reason = self.rig.recorder_stop_reason(self._recording)
-            if reason is not None:
-                bag, self._recording = self._recording, None  # already closed by the recorder
-                self.bag_paths.append(bag)
-                raise Aborted(f"recorder stopped the run: {reason}")
-
-    def _wait(self, seconds: float, what: str, p0: float, p1: float) -> None:
-        """Wait ``seconds`` while checking; progress goes from p0 to p1."""
-        start = self.rig.now()
-        while True:
-            self.check()
-            elapsed = self.rig.now() - start
-            if elapsed >= seconds:
-                return
-            if seconds > 0:
-                self._emit(message=what, progress=p0 + (p1 - p0) * elapsed / seconds)
-            self.rig.wait(min(self.cfg.poll_period, seconds - elapsed))
-
-    def _await_loadcell_data(self, until: float) -> None:
-        """Before the bag is closed: wait (data_catchup_timeout at most) until load-cell samples
-        up to ``until`` (rig time) have arrived. The DAQ stream lags its stamps (frames, blocks,
-        a busy host: 0.2-0.5 s measured on the simulated rig), and stopping on the clock alone
-        cut that much off the end of the settle period."""
-        deadline = self.rig.now() + self.cfg.data_catchup_timeout
-        while True:
-            self.check()
-            have = self.rig.loadcells().data_until
-            if have is None or have >= until:
-                return
-            if self.rig.now() >= deadline:
-                self._emit(message=f"load-cell data still {until - have:.2f} s behind; "
-                           "closing the bag")
-                return
-            self._emit(message=f"waiting for the load-cell data ({until - have:.2f} s behind)")
-            self.rig.wait(self.cfg.poll_period)
-
-    def _wait_for(self, cond: Callable[[DriveSnapshot], bool], timeout: float, what: str) -> None:
-        start = self.rig.now()
-        while True:
-            self.check()
-            if cond(self._drive()):
-                return
-            if self.rig.now() - start > timeout:
-                raise Aborted(f"timed out after {timeout:g} s waiting for {what}")
-            self.rig.wait(self.cfg.poll_period)
-
-    def _call(self, reply: Reply, what: str) -> Reply:
-        if not reply.ok:
-            raise Aborted(f"{what} failed: {reply.message}")
-        return reply
 
     # --- steps -------------------------------------------------------------------------------
     def _preflight(self, exp: Experiment) -> Motion:

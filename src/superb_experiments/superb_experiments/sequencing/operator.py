@@ -1,7 +1,7 @@
 """The operator at the rig, as the command-line scripts talk to them (no ROS here).
 
 While the sequencer waits for a mechanical lock to be fitted or removed, its feedback carries
-:data:`~superb_experiments.sequencing.core.OPERATOR_WAIT`. :class:`OperatorConsole` turns that
+:data:`~superb_experiments.sequencing.rig.OPERATOR_WAIT`. :class:`OperatorConsole` turns that
 into one prompt on the terminal and, once the operator answers, into the confirmation
 (``drive/set_lock confirmed=true``, through the ``confirm`` callable) naming who gave it: the
 name the operator typed, or with Enter alone their login (:func:`default_operator`,
@@ -27,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TextIO
 
-from superb_experiments.sequencing.core import OPERATOR_RE
+from superb_experiments.sequencing.rig import OPERATOR_RE
 
 #: ``confirm(joint, lock, confirmed_by)`` -> (accepted, message)
 Confirm = Callable[[str, bool, str], tuple[bool, str]]

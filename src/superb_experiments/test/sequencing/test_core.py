@@ -11,10 +11,11 @@ import pytest
 import yaml
 from superb_drivers.drive.locks import AxisLock
 from superb_drivers.drive.state import DriveError
-from superb_experiments.sequencing.core import (
+from superb_experiments.sequencing.core import ExperimentRunner
+from superb_experiments.sequencing.planner import Motion, PlanError, Planner
+from superb_experiments.sequencing.rig import (
     AxisSnapshot,
     DriveSnapshot,
-    ExperimentRunner,
     LoadCellSnapshot,
     Progress,
     Reply,
@@ -22,7 +23,6 @@ from superb_experiments.sequencing.core import (
     State,
     auto_confirm_refusal,
 )
-from superb_experiments.sequencing.planner import Motion, PlanError, Planner
 from superb_experiments.sequencing.spec import (
     CENTRE_DEG,
     JOINTS,
@@ -421,7 +421,7 @@ def test_cancel_mid_profile(planner: Planner) -> None:
 def test_an_abort_whose_stop_does_not_end_quick_stops(planner: Planner) -> None:
     """A cancel that the drive master does not end (drive_node gone, say) is followed by a
     quick stop after STOP_WAIT_S."""
-    from superb_experiments.sequencing.core import STOP_WAIT_S
+    from superb_experiments.sequencing.rig import STOP_WAIT_S
 
     times = state_times(planner)
     rig = FakeRig(planner)

@@ -7,13 +7,13 @@ import os
 from collections.abc import Iterator
 
 import pytest
-from superb_experiments.sequencing.core import OPERATOR_WAIT
 from superb_experiments.sequencing.operator import (
     AUTO_CONFIRMER,
     OperatorConsole,
     default_operator,
     parse_lock_request,
 )
+from superb_experiments.sequencing.rig import OPERATOR_WAIT
 
 FIT = OPERATOR_WAIT.format(joint="actuator_2", what="fitted") + ": 299 s left"
 REMOVE = OPERATOR_WAIT.format(joint="actuator_2", what="removed") + ": 12 s left"

@@ -10,8 +10,8 @@ import pytest
 import yaml
 from superb_experiments.sequencing import run_campaign as campaign
 from superb_experiments.sequencing import run_experiment
-from superb_experiments.sequencing.node import experiment_from_msg
 from superb_experiments.sequencing.plans import load_plan
+from superb_experiments.sequencing.ros_rig import experiment_from_msg
 from superb_experiments.sequencing.spec import SpecError
 
 PLANS = Path(__file__).resolve().parents[2] / "plans"
@@ -79,7 +79,7 @@ def test_summary_merges_parts(tmp_path: Path) -> None:
 
 
 def test_operator_prompt_pattern_matches_the_core_message() -> None:
-    from superb_experiments.sequencing.core import OPERATOR_RE, OPERATOR_WAIT
+    from superb_experiments.sequencing.rig import OPERATOR_RE, OPERATOR_WAIT
 
     for joint in ("actuator_1", "actuator_2"):
         for what in ("fitted", "removed"):
