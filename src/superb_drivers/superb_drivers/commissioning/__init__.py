@@ -1,6 +1,8 @@
 """The commissioning check (``ros2 run superb_drivers commission``), no ROS: one module per
-device kind, :mod:`.drives` (CiA 402 drives over SDO, with :mod:`.pdo` for drive_node's PDO
-mapping, :mod:`.watchdog` for the drives' own guards against a silent master and
+device kind, :mod:`.drives` (CiA 402 drives over SDO (:mod:`.sdo`), against the limits
+drive_node configures (:mod:`.limits`), with :mod:`.pdo` for drive_node's PDO
+mapping, :mod:`.watchdog` for the drives' own guards against a silent master (its tools in
+:mod:`.drive_probe`) and
 :mod:`.bus_load` for the load drive_node's cycle makes on the bus) and :mod:`.daq` (the
 load-cell DAQ through the production backend and pipeline), the results in
 :mod:`.report`, the configuration in :mod:`.settings`, simulated devices for ``--sim`` in
@@ -23,11 +25,8 @@ if TYPE_CHECKING:
         known_load_checks,
         make_backend,
     )
-    from superb_drivers.commissioning.drives import (
-        ConfiguredLimits,
-        check_drives,
-        configured_limits,
-    )
+    from superb_drivers.commissioning.drives import check_drives
+    from superb_drivers.commissioning.limits import ConfiguredLimits, configured_limits
     from superb_drivers.commissioning.report import Check, all_passed, failures, to_json, to_table
     from superb_drivers.commissioning.settings import (
         DaqSettings,
@@ -41,9 +40,9 @@ if TYPE_CHECKING:
     from superb_drivers.commissioning.watchdog import check_master_watchdog
 
 _HOME = {
-    "ConfiguredLimits": "drives",
+    "ConfiguredLimits": "limits",
     "check_drives": "drives",
-    "configured_limits": "drives",
+    "configured_limits": "limits",
     "check_master_watchdog": "watchdog",
     "check_bus_load": "bus_load",
     "KnownLoad": "daq",

@@ -21,129 +21,29 @@ and only to a drive that reports CiA 402 and matches the EDS.
 
 from __future__ import annotations
 
-import contextlib
-import importlib
 import itertools
 import math
-import queue
-import struct
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from types import ModuleType
-from typing import TypeVar
 
 import can
 import canopen
 
 from superb_drivers.commissioning import pdo, watchdog
 from superb_drivers.commissioning.bus_load import check_bus_load
+from superb_drivers.commissioning.limits import ConfiguredLimits, configured_limits
 from superb_drivers.commissioning.report import Check
+from superb_drivers.commissioning.sdo import SdoFailure, sdo_read, sdo_read_u32, sdo_write
 from superb_drivers.commissioning.settings import DriveSettings, config_dir
-from superb_drivers.drive.limits import AxisLimits, model_axis_limits
+from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.units import INT32_MAX, INT32_MIN, nm_to_permille
-
-
-def _cia402() -> ModuleType:
-    """The CiA 402 profile module (object indices): ``superb_drivers.cia402``, or
-    ``superb_drivers.drive.cia402`` once the drive package split has moved it there."""
-    for name in ("superb_drivers.drive.cia402", "superb_drivers.cia402"):
-        with contextlib.suppress(ModuleNotFoundError):
-            return importlib.import_module(name)
-    raise ImportError("superb_drivers' cia402 module not found")
-
-
-c = _cia402()
 
 CSP_BIT = 1 << 7  # 0x6502 bit 7: cyclic synchronous position
 PROFILE_CIA402 = 402
 MAX_MOTOR_SPEED = 0x6080  # rpm (CiA 402)
 MAX_PROFILE_VELOCITY = 0x607F  # velocity units (increments/s on this rig)
 QUIET_WINDOW = 0.2  # s listened for another master before anything is written
-T = TypeVar("T")
-
-
-class SdoFailure(RuntimeError):
-    """An SDO transfer that failed (abort, no answer, object not in the EDS), with its cause."""
-
-
-def _drain(node: canopen.RemoteNode) -> None:
-    """Drop SDO responses that came late, so that a retry reads its own."""
-    time.sleep(0.05)
-    with contextlib.suppress(queue.Empty):
-        while True:
-            node.sdo.responses.get_nowait()
-
-
-def _transfer(what: str, node: canopen.RemoteNode, fn: Callable[[], T]) -> T:
-    """Run one SDO transfer, once more after a lost frame; SdoFailure names the object."""
-    try:
-        try:
-            return fn()
-        except canopen.SdoCommunicationError:
-            _drain(node)
-            return fn()
-    except canopen.SdoAbortedError as exc:
-        raise SdoFailure(f"node {node.id}: SDO {what} aborted: {exc}") from exc
-    except canopen.SdoCommunicationError as exc:
-        raise SdoFailure(f"node {node.id}: no SDO response to {what} ({exc})") from exc
-    except KeyError as exc:
-        raise SdoFailure(f"node {node.id}: {what} is not in the EDS") from exc
-
-
-def _name(index: int, sub: int | None) -> str:
-    return f"0x{index:04X}" + ("" if sub is None else f":{sub}")
-
-
-def sdo_read(node: canopen.RemoteNode, index: int, sub: int | None = None) -> int | float:
-    """Read a number through the EDS's data type."""
-    def fn() -> int | float:
-        value = (node.sdo[index] if sub is None else node.sdo[index][sub]).raw
-        if not isinstance(value, int | float):
-            raise SdoFailure(f"node {node.id}: {_name(index, sub)} is not a number ({value!r})")
-        return value
-    return _transfer(f"read {_name(index, sub)}", node, fn)
-
-
-def sdo_write(node: canopen.RemoteNode, index: int, sub: int | None, value: int | float) -> None:
-    def fn() -> None:
-        (node.sdo[index] if sub is None else node.sdo[index][sub]).raw = value
-    _transfer(f"write {_name(index, sub)} = {value}", node, fn)
-
-
-def sdo_read_u32(node: canopen.RemoteNode, index: int, sub: int = 0) -> int:
-    """Read an UNSIGNED32 without the EDS (for the objects that check the EDS itself)."""
-    def fn() -> int:
-        data = node.sdo.upload(index, sub)
-        return int(struct.unpack("<I", data[:4].ljust(4, b"\0"))[0])
-    return _transfer(f"read {_name(index, sub)}", node, fn)
-
-
-@dataclass(frozen=True)
-class ConfiguredLimits:
-    """What drive_node writes to one drive (SI)."""
-
-    position_min: float
-    position_max: float
-    max_torque: float  # Nm, 0x6072
-    velocity: float  # rad/s, the master's velocity limit
-
-
-def configured_limits(settings: DriveSettings) -> dict[str, ConfiguredLimits]:
-    """The limits drive_node derives from its parameters (the model's actuator ranges minus
-    ``range_margin``, velocity and torque limits; drive_node.py and MasterConfig)."""
-    from superb_kinematics.params import load_params
-
-    axes: tuple[AxisLimits, ...] = model_axis_limits(
-        load_params(settings.params_set), velocity=settings.velocity_limit or None,
-        acceleration=settings.acceleration_limit, torque=settings.torque_limit or None,
-        margin=settings.range_margin)
-    max_torque = settings.torque_limit or min(a.torque for a in axes)
-    return {name: ConfiguredLimits(a.position_min, a.position_max, max_torque, a.velocity)
-            for name, a in zip(settings.joint_names, axes, strict=False)}
-
-
 class DriveCommissioner:
     """Runs the checks on the drives of one bus (``check()``); ``bus`` stays the caller's."""
 

@@ -9,7 +9,8 @@ import struct
 
 import canopen
 from superb_drivers.commissioning import pdo
-from superb_drivers.commissioning.drives import check_drives, configured_limits
+from superb_drivers.commissioning.drives import check_drives
+from superb_drivers.commissioning.limits import configured_limits
 from superb_drivers.commissioning.report import Check, failures
 from superb_drivers.drive.bus import make_bus
 from superb_drivers.drive.master import DriveMaster, MasterConfig
