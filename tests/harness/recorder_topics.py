@@ -214,9 +214,10 @@ def rerecord(src_run: Path, dst_root: Path, *, compression: str, merge: bool,
     """``src_run`` written again as the recorder writes a run: segments of ``segment_s`` of
     receive time through ``SegmentedBagWriter`` with ``compression``, its run.yaml beside, then
     merged into one file when ``merge``. Returns ``dst_root/<campaign>/<run_id>``."""
+    from superb_experiments.recording.layout import dump_yaml
     from superb_experiments.recording.merge import merge_run
     from superb_experiments.recording.reader import open_run, run_typestore
-    from superb_experiments.recording.writer import SegmentedBagWriter, dump_yaml
+    from superb_experiments.recording.writer import SegmentedBagWriter
 
     src_run = Path(src_run)
     dst = Path(dst_root) / src_run.parent.name / src_run.name

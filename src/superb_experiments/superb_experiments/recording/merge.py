@@ -44,7 +44,7 @@ from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from ruamel.yaml import YAML
 
-from superb_experiments.recording.writer import (
+from superb_experiments.recording.layout import (
     BAG_VERSION,
     COMPRESSIONS,
     PARTIAL_DIR,

@@ -26,6 +26,12 @@ from rclpy.utilities import remove_ros_args
 from rosbags.typesys import Stores, get_typestore
 
 from superb_common import NodeParameters, NodeRunner, ParameterError
+from superb_experiments.recording.layout import (
+    RecordingError,
+    RunExistsError,
+    dump_yaml,
+    write_text_atomic,
+)
 from superb_experiments.recording.merge import is_fault, merged_name
 from superb_experiments.recording.merge_jobs import BackgroundMerges
 from superb_experiments.recording.msgtypes import (
@@ -65,13 +71,7 @@ from superb_experiments.recording.run import (
 )
 from superb_experiments.recording.services import RecorderServices
 from superb_experiments.recording.subscriptions import RawSubscriptions
-from superb_experiments.recording.writer import (
-    RecordingError,
-    RunExistsError,
-    SegmentedBagWriter,
-    dump_yaml,
-    write_text_atomic,
-)
+from superb_experiments.recording.writer import SegmentedBagWriter
 from superb_msgs.msg import RunMetadata
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from superb_common import Param
+from superb_experiments.recording.layout import COMPRESSIONS, check_compression
 from superb_experiments.recording.msgtypes import KNOWN_TYPES, parse_topic_entry
-from superb_experiments.recording.writer import COMPRESSIONS, check_compression
 
 __all__ = ["DEFAULT_DRAIN_EXCLUDE", "DEFAULT_TOPICS", "check_parameters", "parameter_overrides",
            "parameter_table", "parse_args"]

@@ -25,9 +25,7 @@ from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import Reader, Writer
 from ruamel.yaml import YAML
 
-from superb_experiments.recording.merge import is_merged_name, settle_merge
-from superb_experiments.recording.reader import run_typestore
-from superb_experiments.recording.writer import (
+from superb_experiments.recording.layout import (
     BAG_VERSION,
     PARTIAL_DIR,
     STORAGES,
@@ -38,6 +36,8 @@ from superb_experiments.recording.writer import (
     segment_name,
     write_text_atomic,
 )
+from superb_experiments.recording.merge import is_merged_name, settle_merge
+from superb_experiments.recording.reader import run_typestore
 
 METADATA_TOPIC = "/experiment/metadata"
 RUN_METADATA = "superb_msgs/msg/RunMetadata"

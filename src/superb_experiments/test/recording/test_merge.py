@@ -15,11 +15,12 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.rosbag2.storage_mcap import McapWriter
 from ruamel.yaml import YAML
+from superb_experiments.recording.layout import RecordingError, dump_yaml
 from superb_experiments.recording.merge import MERGE_DIR, MergeError, main, merge_run
 from superb_experiments.recording.merge_jobs import BackgroundMerges
 from superb_experiments.recording.reader import open_run, run_typestore
 from superb_experiments.recording.recover import recover
-from superb_experiments.recording.writer import RecordingError, SegmentedBagWriter, dump_yaml
+from superb_experiments.recording.writer import SegmentedBagWriter
 
 BLOCKS = "/loadcell/blocks"
 N_BLOCKS = 120
