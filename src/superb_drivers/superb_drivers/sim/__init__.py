@@ -29,7 +29,8 @@ if TYPE_CHECKING:
     from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq
     from superb_drivers.sim.daq_frames import MALFORMED_KINDS
     from superb_drivers.sim.drive import SimulatedDriveSet
-    from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, SimulatedDrive
+    from superb_drivers.sim.drive_config import HARDWARE_TORQUE_LIMIT_NM
+    from superb_drivers.sim.drive_protocol import SimulatedDrive
     from superb_drivers.sim.drive_stats import DriveStats
     from superb_drivers.sim.modes import StructuralMode
     from superb_drivers.sim.motion import CallableMotion, PlantMotion, sine_motion
@@ -52,7 +53,7 @@ _HOME = {
     "CspServo": "servo",
     "ServoMode": "servo",
     "DriveStats": "drive_stats",
-    "HARDWARE_TORQUE_LIMIT_NM": "drive_protocol",
+    "HARDWARE_TORQUE_LIMIT_NM": "drive_config",
     "SimulatedDrive": "drive_protocol",
     "SimulatedDriveSet": "drive",
     "MALFORMED_KINDS": "daq_frames",

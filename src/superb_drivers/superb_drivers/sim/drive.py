@@ -30,7 +30,8 @@ import canopen
 
 from superb_drivers.drive.bus_timing import DEFAULT_BITRATE, frame_bits, frame_time
 from superb_drivers.drive.eds import default_eds_path
-from superb_drivers.sim.drive_protocol import HARDWARE_TORQUE_LIMIT_NM, SimulatedDrive
+from superb_drivers.sim.drive_config import HARDWARE_TORQUE_LIMIT_NM
+from superb_drivers.sim.drive_protocol import SimulatedDrive
 from superb_drivers.sim.drive_stats import DriveStats
 from superb_drivers.sim.plant import Plant
 from superb_drivers.sim.substeps import step_drives

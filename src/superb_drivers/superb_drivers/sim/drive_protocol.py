@@ -1,22 +1,17 @@
 """The protocol side of a simulated CiA 402 drive: a real CANopen device on the bus.
 
 :class:`SimulatedDrive` is a ``canopen.LocalNode`` built from the installed EDS
-(``config/etel_cia402.eds``). It speaks the protocol itself, as a real drive would:
-
-- object dictionary with live objects (statusword, actual values, error code) and validated
-  writes; SDO server (canopen) with aborts for unknown objects, read-only objects, wrong sizes;
-- PDOs as configured over SDO (:mod:`.drive_pdo`); RPDO deadline monitoring with the RPDO
-  event timer (0x1400 sub 5);
-- CiA 402 state machine (:mod:`superb_drivers.drive.cia402`) driven by the controlword (SDO or
-  RPDO), quick stop (0x605A option 2 or 6, ramp 0x6085), fault reaction, fault reset; EMCY on
-  faults (heartbeat loss 0x8130, RPDO deadline 0x8250, following error 0x8611 with
-  0x6065/0x6066); loss of the master (0x6007 abort connection option: 1 fault, 2 disable
-  voltage, 3 quick stop);
-- NMT: boot-up message, pre-operational -> operational, reset node / communication; heartbeat
-  producer (0x1017) and consumer (0x1016; monitoring starts at the first heartbeat received).
-
-The servo physics it drives (interpolation, PID, torque offset, ramps) is :mod:`.servo`; the
-stepping of the plant and the bus of several drives is :mod:`.drive` (``SimulatedDriveSet``).
+(``config/etel_cia402.eds``) that speaks the protocol itself, as a real drive would: object
+dictionary with live objects and validated writes (its configuration: :mod:`.drive_config`);
+SDO server with aborts for unknown or read-only objects and wrong sizes; PDOs as configured
+over SDO (:mod:`.drive_pdo`); the CiA 402 state machine (:mod:`superb_drivers.drive.cia402`)
+driven by the controlword (SDO or RPDO), quick stop (0x605A option 2 or 6, ramp 0x6085), fault
+reaction, fault reset; EMCY on faults (heartbeat loss 0x8130, RPDO deadline 0x8250, following
+error 0x8611 with 0x6065/0x6066); loss of the master (:mod:`.drive_watch`: heartbeat consumer
+0x1016, RPDO event timer 0x1400 sub 5; reaction 0x6007: 1 fault, 2 disable voltage, 3 quick
+stop); NMT: boot-up, pre-operational -> operational, reset node / communication, heartbeat
+producer 0x1017. The servo physics is :mod:`.servo`; the bus of several drives stepping the
+plant is :mod:`.drive` (``SimulatedDriveSet``).
 """
 
 from __future__ import annotations
@@ -34,14 +29,15 @@ from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.units import COUNTS_PER_RAD
+from superb_drivers.sim.drive_config import read_config
 from superb_drivers.sim.drive_pdo import PDO_OBJECTS_END, DevicePdos
 from superb_drivers.sim.drive_stats import DriveStats
+from superb_drivers.sim.drive_watch import CommWatch
 from superb_drivers.sim.plant import Plant
 from superb_drivers.sim.servo import CspServo, ServoMode
 
 LOG = logging.getLogger(__name__)
 
-HARDWARE_TORQUE_LIMIT_NM = 131.0  # ETEL RTMBi140-100 peak torque
 SDO_ABORT_VALUE_RANGE = 0x06090030
 NMT_START, NMT_STOP, NMT_RESET_NODE, NMT_RESET_COMMUNICATION = 1, 2, 129, 130
 _RAMPING = (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
@@ -65,16 +61,11 @@ class SimulatedDrive:
         self._ramp_then = State.FAULT  # the state the running stop ramp ends in
         self._fe_since: float | None = None
         self._fe_flag = False
-        self._hb_last: float | None = None
-        self._hb_lost = False
-        self._suspect_hb = False
-        self._suspect_rpdo = False
+        self.watch = CommWatch()
         self._error_code = 0
         self._cfg: dict[str, float] = {}
         self._cfg_gen = 0  # bumped by every invalidation (a build racing with one is dropped)
-        # fault injection (tests): the drive never sends its TPDOs, as one whose PDO
-        # configuration silently failed while NMT, SDO and heartbeat work
-        self.tpdos_muted = False
+        self.tpdos_muted = False  # fault injection: no TPDOs (a silently failed PDO set-up)
         self._prepared: tuple[tuple[object, ...], list[tuple[int, bytes]]] | None = None
         self.powered = True  # False between power_off and power_on: silent on the bus
         if rated_torque_nm is not None:
@@ -131,8 +122,7 @@ class SimulatedDrive:
             if mode not in (c.MODE_NONE, c.MODE_CSP):
                 raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
         elif index == c.CONSUMER_HEARTBEAT:
-            self._hb_last = None
-            self._hb_lost = False
+            self.watch.reset_heartbeat()
         if index not in (c.TARGET_POSITION, c.TORQUE_OFFSET, c.CONTROLWORD):
             # configuration may have changed: re-read at the next cycle (a new dict, never
             # cleared in place: the servo loop of another thread may hold the old one)
@@ -243,21 +233,7 @@ class SimulatedDrive:
         cfg = self._cfg
         if not cfg:
             gen = self._cfg_gen
-            rated = float(self.get(c.RATED_TORQUE)) / 1000.0
-            hb = int(self.get(c.CONSUMER_HEARTBEAT, 1))
-            cfg = dict(
-                rated=rated,
-                kp=float(self.get(c.SERVO_KP)), kd=float(self.get(c.SERVO_KD)),
-                ki=float(self.get(c.SERVO_KI)),
-                tau_max=min(HARDWARE_TORQUE_LIMIT_NM, float(self.get(c.MAX_TORQUE)) * rated / 1e3),
-                fe_window=float(self.get(c.FOLLOWING_ERROR_WINDOW)) / COUNTS_PER_RAD,
-                fe_timeout=float(self.get(c.FOLLOWING_ERROR_TIMEOUT)) / 1000.0,
-                pmin=float(self.get(c.SOFTWARE_POSITION_LIMIT, 1)) / COUNTS_PER_RAD,
-                pmax=float(self.get(c.SOFTWARE_POSITION_LIMIT, 2)) / COUNTS_PER_RAD,
-                mode=float(self.get(c.MODES_OF_OPERATION)),
-                cycle=float(self.get(c.COMM_CYCLE_PERIOD)) * 1e-6,
-                hb_consumer=float(hb),  # 0x1016 sub 1: producer id << 16 | time ms
-            )
+            cfg = read_config(self.get)
             if gen == self._cfg_gen:
                 self._cfg = cfg
         return cfg
@@ -343,40 +319,27 @@ class SimulatedDrive:
 
     # --- NMT, heartbeat consumer, RPDO deadline --------------------------------------------------
     def check_deadlines(self, now: float) -> None:
-        """Heartbeat consumer and RPDO deadline monitoring (wall clock, from the watchdog).
-
-        An expiry must be seen on two consecutive watchdog ticks: frames that are queued but not
-        yet processed (this process was descheduled) get one tick to arrive.
-        """
+        """Heartbeat consumer and RPDO deadline monitoring (:mod:`.drive_watch`; wall clock, from
+        the drive set's watchdog)."""
         if not self.powered:
             return
         hb = int(self._config()["hb_consumer"])
-        hb_time = (hb & 0xFFFF) / 1000.0
-        hb_late = (hb_time > 0 and self._hb_last is not None and not self._hb_lost
-                   and now - self._hb_last > hb_time)
-        if hb_late and self._suspect_hb:
-            self._hb_lost = True
+        if self.watch.heartbeat_lost(now, hb):
             LOG.warning("drive %d: heartbeat of node %d lost", self.id, (hb >> 16) & 0x7F)
             self._comm_lost(c.EMCY_HEARTBEAT)
-        self._suspect_hb = hb_late
-        rpdo_late = False
         pdos = self.pdos
-        if self.state == State.OPERATION_ENABLED and pdos.rpdos and pdos.last_rpdo:
-            timer = pdos.rpdos[0].event_timer_ms / 1000.0
-            rpdo_late = timer > 0 and now - pdos.last_rpdo > timer
-            if rpdo_late and self._suspect_rpdo:
-                pdos.last_rpdo = None
-                rpdo_late = False
-                self._comm_lost(c.EMCY_RPDO_TIMEOUT)
-        self._suspect_rpdo = rpdo_late
+        watched = self.state == State.OPERATION_ENABLED and pdos.rpdos and pdos.last_rpdo
+        timer = pdos.rpdos[0].event_timer_ms / 1000.0 if watched else 0.0
+        if self.watch.rpdo_lost(now, pdos.last_rpdo if watched else None, timer):
+            pdos.last_rpdo = None
+            self._comm_lost(c.EMCY_RPDO_TIMEOUT)
 
     def heartbeat_producer_id(self) -> int | None:
         hb = int(self._config()["hb_consumer"])
         return (hb >> 16) & 0x7F if hb & 0xFFFF else None
 
     def on_heartbeat(self, now: float) -> None:
-        self._hb_last = now
-        self._hb_lost = False
+        self.watch.on_heartbeat(now)
 
     def on_nmt_command(self, command: int) -> None:
         """An NMT command addressed to this drive (or to all)."""
@@ -389,7 +352,7 @@ class SimulatedDrive:
                     self.servo.ramp = None
                     self._error_code = 0
                 self.pdos.dirty = True
-                self._hb_last = None
+                self.watch.hb_last = None
                 self.boot()
         elif command == NMT_START:
             with self.lock:
@@ -423,8 +386,7 @@ class SimulatedDrive:
             self._error_code = 0
             self._fe_since, self._fe_flag = None, False
             self.pdos.dirty = True
-            self._hb_last = None
-            self._hb_lost = False
+            self.watch.reset_heartbeat()
             self.node.network.subscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
             self.powered = True
             self.node.nmt.send_command(NMT_RESET_NODE)  # INITIALISING: one boot-up message
