@@ -43,7 +43,7 @@ def cyclic_processes(pid: int) -> list[Any]:
 
 def is_cyclic_process(p: Any) -> bool:
     """Whether psutil process ``p`` is a drive master's cyclic process."""
-    from superb_drivers.drive.remote import CYCLIC_MODULE
+    from superb_drivers.drive.remote_calls import CYCLIC_MODULE
 
     return CYCLIC_MODULE in p.cmdline()
 

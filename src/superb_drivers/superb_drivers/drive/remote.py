@@ -22,19 +22,13 @@ and every axis faulted with that reason.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import logging
-import os
 import queue
-import socket
 import subprocess
-import sys
 import threading
 import time
-from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from multiprocessing.connection import Connection
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -48,46 +42,20 @@ from superb_drivers.drive.cyclic_messages import (
     Event,
     Reply,
     Report,
-    Request,
-    RunStatus,
     Start,
 )
 from superb_drivers.drive.front import DriveMasterFront, ProfileHandle
-from superb_drivers.drive.history import HIST
 from superb_drivers.drive.limits import SampledTrajectory
+from superb_drivers.drive.remote_calls import RequestChannel, spawn_cyclic_process
+from superb_drivers.drive.remote_mirror import FeedbackHistory, RemoteRun, RunTable
 from superb_drivers.drive.state import AxisStatus, DriveError, FeedbackSample, Snapshot
 
 LOG = logging.getLogger(__name__)
 
 REQUEST_TIMEOUT_S = 60.0  # a configuration resets and configures every drive over SDO
 CLOSE_TIMEOUT_S = 5.0
-CYCLIC_MODULE = "superb_drivers.drive.cyclic_process"  # what the cyclic process runs
 DEFAULT_PRIORITY = 80  # SCHED_FIFO of the cyclic process (below the kernel's IRQ threads, 50+)
 MASTER_LOST = "drive master lost"  # how the reason of a lost master begins
-
-
-@dataclass
-class RemoteRun:
-    """A profile run in the cyclic process, as :class:`.front.ProfileHandle` shows it (the
-    process' reports update it)."""
-
-    run_id: int
-    progress: float = 0.0
-    tracking_error: float = 0.0
-    max_tracking_error: float = 0.0
-    samples_sent: int = 0
-    success: bool = False
-    message: str = ""
-    done: threading.Event = field(default_factory=threading.Event)
-
-    def update(self, status: RunStatus) -> None:
-        self.progress = status.progress
-        self.tracking_error = status.tracking_error
-        self.max_tracking_error = status.max_tracking_error
-        self.samples_sent = status.samples_sent
-        if status.done and not self.done.is_set():
-            self.success, self.message = status.success, status.message
-            self.done.set()
 
 
 class CyclicMaster:
@@ -106,26 +74,11 @@ class CyclicMaster:
         self.lost = ""  # why the cyclic process is lost ('' while it reports)
         self._last_report: float | None = None  # monotonic time of the newest report
         self.on_event = on_event or (lambda msg: LOG.warning("%s", msg))
-        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([p for p in sys.path if p])
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", CYCLIC_MODULE,
-             "--fd", str(theirs.fileno()), "--priority", str(priority)],
-            # a session of its own: a signal to drive_node's process group (a SIGKILL of the
-            # group, a terminal's Ctrl-C) leaves it to stop the drives in order
-            pass_fds=(theirs.fileno(),), env=env, start_new_session=True)
-        theirs.close()
-        self._conn = Connection(ours.detach())
-        self._send_lock = threading.Lock()
-        self._ids = itertools.count(1)
-        self._pending: dict[int, tuple[threading.Event, list[Reply]]] = {}
-        self._pending_lock = threading.Lock()
+        self.process, self._conn = spawn_cyclic_process(priority)
+        self._requests = RequestChannel(self._conn, self._exit_text)
         self._snapshot: Snapshot | None = None
-        self._feedback: OrderedDict[int, FeedbackSample] = OrderedDict()
-        self._newest_feedback: FeedbackSample | None = None
-        self._runs: dict[int, RemoteRun] = {}
-        self._early: dict[int, RunStatus] = {}  # statuses of runs not yet returned
+        self._feedback = FeedbackHistory()
+        self._runs = RunTable()
         self._stats: tuple[np.ndarray, np.ndarray] | None = None  # the reports' SYNC tails
         self._configured = self._active = False
         self._closed = False
@@ -156,26 +109,19 @@ class CyclicMaster:
             if isinstance(message, Report):
                 self._take(message)
             elif isinstance(message, Reply):
-                with self._pending_lock:
-                    waiter = self._pending.pop(message.id, None)
                 if message.snapshot is not None:
                     with self._lock:
                         self._snapshot = message.snapshot
-                if waiter is not None:
-                    waiter[1].append(message)
-                    waiter[0].set()
+                self._requests.on_reply(message)
             elif isinstance(message, Event):
                 if message.snapshot is not None:  # the state the event speaks of
                     with self._lock:
                         self._snapshot = message.snapshot
                 self._events.put(message.message)
         # the process ended: nobody answers any more
-        with self._pending_lock:
-            waiters, self._pending = list(self._pending.values()), {}
-        for event, _box in waiters:
-            event.set()
+        self._requests.fail_all()
         with self._lock:
-            runs = list(self._runs.values())
+            runs = list(self._runs.runs.values())
         with contextlib.suppress(subprocess.TimeoutExpired):  # its exit code, if it ended
             self.process.wait(timeout=0.5)
         if not self._closed:
@@ -198,19 +144,12 @@ class CyclicMaster:
             if last is None:  # the process is still starting
                 continue
             silent = time.monotonic() - last
-            if silent > self.watchdog and self._unread():
+            if silent > self.watchdog and self._requests.unread():
                 continue  # reports wait in the socket: this process' reader is behind, not it
             if silent > self.watchdog:
                 self._lose(f"cyclic process {self.process.pid} sent no report for "
                            f"{silent:.2f} s (hung)")
                 return
-
-    def _unread(self) -> bool:
-        """Whether data from the cyclic process waits in the channel (read-only poll)."""
-        try:
-            return bool(self._conn.poll(0))
-        except (OSError, ValueError, EOFError):
-            return False
 
     def _lose(self, why: str) -> None:
         """The master is gone: say so once (``on_event``), fault the mirror."""
@@ -238,21 +177,8 @@ class CyclicMaster:
             self.realtime = report.realtime
             if report.periods is not None and report.lateness is not None:
                 self._stats = (np.asarray(report.periods), np.asarray(report.lateness))
-            for sample in report.feedback:
-                self._feedback[sample.sync] = sample
-                self._newest_feedback = sample
-            while len(self._feedback) > HIST:
-                self._feedback.popitem(last=False)
-            for status in report.runs:
-                run = self._runs.get(status.run_id)
-                if run is None:
-                    self._early[status.run_id] = status
-                    continue
-                run.update(status)
-                if status.done:
-                    del self._runs[status.run_id]
-            while len(self._early) > 16:  # runs whose reply never came (timed out)
-                self._early.pop(next(iter(self._early)))
+            self._feedback.add(report.feedback)
+            self._runs.update(report.runs)
         callback = self._on_setpoints
         if callback is not None:
             for stamp, positions, torques in report.setpoints:
@@ -269,27 +195,7 @@ class CyclicMaster:
         at once when the process is lost)."""
         if self.lost and method not in ("close", "deactivate"):
             raise DriveError(self.lost)
-        rid = next(self._ids)
-        waiter: tuple[threading.Event, list[Reply]] = (threading.Event(), [])
-        with self._pending_lock:
-            self._pending[rid] = waiter
-        try:
-            with self._send_lock:
-                self._conn.send(Request(rid, method, args))
-        except (OSError, ValueError) as exc:
-            with self._pending_lock:
-                self._pending.pop(rid, None)
-            raise DriveError(f"cyclic process gone ({self._exit_text()})") from exc
-        if not waiter[0].wait(timeout):
-            with self._pending_lock:
-                self._pending.pop(rid, None)
-            raise DriveError(f"cyclic process did not answer {method} in {timeout:.0f} s")
-        if not waiter[1]:
-            raise DriveError(f"cyclic process ended ({self._exit_text()}) during {method}")
-        reply = waiter[1][0]
-        if reply.error is not None:
-            raise reply.error
-        return reply.value
+        return self._requests.call(method, args, timeout)
 
     # --- life cycle ------------------------------------------------------------------------------
     def configure(self) -> CyclicMaster:
@@ -364,13 +270,7 @@ class CyclicMaster:
         """Send the whole trajectory; the process checks it (TrajectoryRejected) and runs it."""
         run_id = int(self._call("start_profile", traj))
         with self._lock:
-            run = RemoteRun(run_id)
-            early = self._early.pop(run_id, None)  # a report came before the reply
-            if early is not None:
-                run.update(early)
-            if not run.done.is_set():
-                self._runs[run_id] = run
-        return run
+            return self._runs.add(run_id)
 
     def cancel_profile(self, run: ProfileHandle) -> None:
         """Ask the process to cancel ``run``; raises DriveError when it is not a run of this
@@ -402,8 +302,6 @@ class CyclicMaster:
 
     def feedback_sample(self, at: int | None = None) -> FeedbackSample | None:
         with self._lock:
-            if at is None:
-                return self._newest_feedback
             return self._feedback.get(at)
 
     def _tail(self, k: int, last: int | None) -> np.ndarray:
