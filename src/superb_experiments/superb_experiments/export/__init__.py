@@ -1,8 +1,8 @@
 """Export recorded runs and campaigns as per-sample Parquet or CSV tables (no ROS).
 
 ``export_run`` / ``export_campaign`` (core), each topic's rows (rows), the table columns and
-writers (tables), and the
-command line ``ros2 run superb_experiments export`` (cli). docs/export.md.
+writers (tables), and the command line ``ros2 run superb_experiments export`` (cli).
+docs/export.md.
 """
 
 from superb_experiments.export.core import (
