@@ -123,6 +123,28 @@ def start_recorder(ros_graph: Any, bags: Path, *params: str, args: tuple[str, ..
     )
 
 
+@dataclasses.dataclass
+class RecorderSession:
+    """A started recorder (its process), the test node's ``FakeRig`` it subscribes to, and the
+    ``recorder/start`` and ``recorder/stop`` clients."""
+
+    process: Any
+    rig: FakeRig
+    start: Any
+    stop: Any
+
+
+def recorder_session(ros_graph: Any, bags: Path, *params: str, merge: bool = False
+                     ) -> RecorderSession:
+    """:func:`start_recorder`, a ``FakeRig`` on the test node and the service clients, returned
+    once the recorder has subscribed to every rig topic."""
+    process = start_recorder(ros_graph, bags, *params, merge=merge)
+    rig = FakeRig(ros_graph.node)
+    start, stop = recorder_clients(ros_graph.node)
+    wait_recorder_subscribed(ros_graph, rig)
+    return RecorderSession(process, rig, start, stop)
+
+
 def merge_state(run_dir: Path) -> str:
     """``merge.state`` of the run's run.yaml (``pending``, ``done``, ``failed``), or ``""``."""
     try:
@@ -192,9 +214,10 @@ def rerecord(src_run: Path, dst_root: Path, *, compression: str, merge: bool,
     """``src_run`` written again as the recorder writes a run: segments of ``segment_s`` of
     receive time through ``SegmentedBagWriter`` with ``compression``, its run.yaml beside, then
     merged into one file when ``merge``. Returns ``dst_root/<campaign>/<run_id>``."""
+    from superb_experiments.recording.layout import dump_yaml
     from superb_experiments.recording.merge import merge_run
     from superb_experiments.recording.reader import open_run, run_typestore
-    from superb_experiments.recording.writer import SegmentedBagWriter, dump_yaml
+    from superb_experiments.recording.writer import SegmentedBagWriter
 
     src_run = Path(src_run)
     dst = Path(dst_root) / src_run.parent.name / src_run.name
