@@ -64,12 +64,9 @@ from superb_drivers.sim.motion import (
     MotionArrays,
     MotionSource,
     PlantMotion,
-    sine_motion,
 )
 
-# MALFORMED_KINDS and sine_motion (homes: .daq_frames, .motion) are importable from here too:
-# superb_drivers.sim_daq imports them from here
-__all__ = ["MALFORMED_KINDS", "SimDaqConfig", "SimulatedDaq", "sine_motion"]
+__all__ = ["SimDaqConfig", "SimulatedDaq"]
 
 
 # --- configuration ------------------------------------------------------------------------------

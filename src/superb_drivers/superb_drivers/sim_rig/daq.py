@@ -34,7 +34,9 @@ from std_srvs.srv import SetBool, Trigger
 
 from superb_common import NodeRunner
 from superb_drivers.loadcell_node.node import LoadCellNode
-from superb_drivers.sim.daq import MALFORMED_KINDS, SimDaqConfig, SimulatedDaq, sine_motion
+from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq
+from superb_drivers.sim.daq_frames import MALFORMED_KINDS
+from superb_drivers.sim.motion import sine_motion
 from superb_msgs.msg import DriveAxisState, DriveState
 
 
