@@ -1,7 +1,11 @@
 """Identification of a campaign: estimate, name what cannot be estimated, recommend.
 
 The result's ``summary()`` is the ``--json`` document of docs/identification.md:
-``counter_masses``, ``identified``, ``not_identifiable``, ``predicted_after``.
+``counter_masses``, ``identified``, ``not_identifiable``, ``predicted_after``, and (issue 26)
+``counter_mass_errors`` (each counter-mass' error against its design with its verdict: "leave
+as is" when within ``LEAVE_SIGMAS`` standard deviations of zero, else "change"),
+``correlations`` (of those errors) and ``verdict`` in each ``counter_masses`` entry. Only the
+counter-masses judged "change" are moved by the recommendation.
 """
 
 from __future__ import annotations
@@ -37,6 +41,9 @@ RESIDUAL_NAMES = ("coupler_along_kgm", "coupler_across_kgm", "link3_along_kgm",
 #: (Re, Im) of the complex residuals -> along/across the counter-mass direction (the link-3
 #: counter-mass sits at -x of its frame, its left normal is -y)
 RESIDUAL_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
+LEAVE_SIGMAS = 2.0
+LEAVE = "leave as is"
+CHANGE = "change"
 WHY_SINGLE_AXIS = ("single-actuator moves with the other axis locked excite only some "
                    "combinations of the parameters; the reactions of these runs do not change "
                    "along")
@@ -51,16 +58,33 @@ class Identification:
     recommendations: list[DofRecommendation] = field(default_factory=list)
     predicted_after: dict[str, dict[str, float | None]] = field(default_factory=dict)
     runs: list[str] = field(default_factory=list)
+    #: {dof, name, error_kg, sigma_kg, verdict}: each counter-mass' error against its design
+    counter_mass_errors: list[dict[str, Any]] = field(default_factory=list)
+    correlations: dict[str, Any] = field(default_factory=dict)  # {names, matrix}
+
+    def verdict(self, dof: int, name: str) -> str | None:
+        for e in self.counter_mass_errors:
+            if e["dof"] == dof and e["name"] == name:
+                return str(e["verdict"])
+        return None
 
     def summary(self) -> dict[str, Any]:
         """The ``--json`` document."""
-        cms = [{"dof": c.dof, "name": c.name, "delta_mass_kg": c.delta_mass_kg,
-                "sigma_kg": c.sigma_kg, "position_m": c.position_m,
-                "delta_inertia_kgm2": c.delta_inertia_kgm2, "angle_deg": c.angle_deg}
-               for rec in self.recommendations for c in rec.changes]
+        cms = []
+        for rec in self.recommendations:
+            for c in rec.changes:
+                v = self.verdict(c.dof, c.name)
+                if v is None:  # no error estimate (no unbalanced runs): judge the trim itself
+                    v = LEAVE if abs(c.delta_mass_kg) <= LEAVE_SIGMAS * c.sigma_kg else CHANGE
+                cms.append({"dof": c.dof, "name": c.name, "delta_mass_kg": c.delta_mass_kg,
+                            "sigma_kg": c.sigma_kg, "position_m": c.position_m,
+                            "delta_inertia_kgm2": c.delta_inertia_kgm2,
+                            "angle_deg": c.angle_deg, "verdict": v})
         return {"counter_masses": cms, "identified": self.identified,
                 "not_identifiable": self.not_identifiable,
-                "predicted_after": self.predicted_after}
+                "predicted_after": self.predicted_after,
+                "counter_mass_errors": self.counter_mass_errors,
+                "correlations": self.correlations}
 
 
 def mass_error_map(params: ModelParams, dof: int) -> np.ndarray:
@@ -156,6 +180,9 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
             hidden.append(name)
     # the force-balance residuals of each four-bar (what the recommendation needs)
     residuals: dict[tuple[int, str], np.ndarray] = {}
+    err_rows: list[np.ndarray] = []   # (40,) each: the counter-mass errors as functionals
+    err_values: list[float] = []
+    err_keys: list[tuple[int, str]] = []
     for dof in DOFS:
         L = force_residual_matrix(params, dof) * RESIDUAL_SIGNS[:, None]
         for build in BUILDS:
@@ -196,6 +223,21 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
                         "parameter": f"counter_masses.dof{dof}.{name}.mass_error_kg",
                         "value": float(M[j] @ error),
                         "sigma": float(np.sqrt(max(cm_cov[j, j], 0.0)))})
+                    err_rows.append(M[j] @ full)
+                    err_values.append(float(M[j] @ error))
+                    err_keys.append((dof, name))
+    if err_rows:
+        R = np.stack(err_rows)
+        C = R @ est.cov @ R.T
+        sd = np.sqrt(np.clip(np.diag(C), 0.0, None))
+        corr = C / np.outer(np.where(sd > 0, sd, 1.0), np.where(sd > 0, sd, 1.0))
+        for (dof, name), value, s in zip(err_keys, err_values, sd, strict=True):
+            out.counter_mass_errors.append({
+                "dof": dof, "name": name, "error_kg": value, "sigma_kg": float(s),
+                "verdict": LEAVE if abs(value) <= LEAVE_SIGMAS * s else CHANGE})
+        out.correlations = {
+            "names": [f"counter_masses.dof{d}.{n}.mass_error_kg" for d, n in err_keys],
+            "matrix": np.round(corr, 4).tolist()}
     if hidden:
         out.not_identifiable.append({
             "name": ", ".join(hidden),
@@ -217,7 +259,8 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
         Ys = [d.Y_raw for d in data.runs if d.rows.dof == dof and d.rows.build == "balanced"]
         bb = est.block("balanced")
         unb = theta["unbalanced"] if (dof, "unbalanced") in have else None
-        rec = recommend_dof(params, dof, theta["balanced"], est.cov[bb, bb], Ys, unb)
+        allowed = tuple(out.verdict(dof, n) != LEAVE for n in ("coupler", "link3"))
+        rec = recommend_dof(params, dof, theta["balanced"], est.cov[bb, bb], Ys, unb, allowed)
         out.recommendations.append(rec)
         for note in rec.notes:
             out.not_identifiable.append({"name": f"inertia change, counter-masses of DoF {dof}",
@@ -249,6 +292,13 @@ def format_text(res: Identification) -> str:
                      "the link, counter-clockwise):")
         for rec in res.recommendations:
             for c in rec.changes:
+                if res.verdict(c.dof, c.name) == LEAVE:
+                    e = next(x for x in res.counter_mass_errors
+                             if x["dof"] == c.dof and x["name"] == c.name)
+                    lines.append(f"  DoF {c.dof} {c.name:7s}: leave as is (error "
+                                 f"{e['error_kg'] * 1e3:+.1f} +- {e['sigma_kg'] * 1e3:.1f} g, "
+                                 f"within {LEAVE_SIGMAS:g} sigma of zero)")
+                    continue
                 verb = "add" if c.delta_mass_kg >= 0 else "remove"
                 lines.append(
                     f"  DoF {c.dof} {c.name:7s}: {verb} {abs(c.delta_mass_kg) * 1e3:7.1f} +- "
@@ -263,6 +313,19 @@ def format_text(res: Identification) -> str:
                 f"{rec.moment_after_nm:.4f} N m"
                 + (f"; reductions after: force {red['force_reduction']:.2%}, moment "
                    f"{red['moment_reduction']:.2%}" if red else ""))
+    if res.counter_mass_errors:
+        lines.append("")
+        lines.append("counter-mass errors against the design (balanced minus unbalanced):")
+        for e in res.counter_mass_errors:
+            lines.append(f"  DoF {e['dof']} {e['name']:7s}: {e['error_kg'] * 1e3:+7.1f} +- "
+                         f"{e['sigma_kg'] * 1e3:.1f} g  -> {e['verdict']}")
+        names = res.correlations.get("names", [])
+        if names:
+            lines.append("  correlations: " + "; ".join(
+                f"{names[i].split('.')[1]} {names[i].split('.')[2]} / "
+                f"{names[j].split('.')[1]} {names[j].split('.')[2]} "
+                f"{res.correlations['matrix'][i][j]:+.2f}"
+                for i in range(len(names)) for j in range(i + 1, len(names))))
     if res.identified:
         lines.append("")
         lines.append("identified:")

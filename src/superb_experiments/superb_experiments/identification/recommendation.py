@@ -135,19 +135,26 @@ def _trim(params: ModelParams, dof: int, x: np.ndarray, inertias: Sequence[float
             + np.array([ml, x[2], x[3], inertias[1]]) @ basis[1])
 
 
-def solve_masses(params: ModelParams, theta: np.ndarray, dof: int) -> np.ndarray:
-    """Trims (along, across) of both counter-masses that zero the force residuals."""
-    return _masses_for(params, dof, force_residuals(params, theta, dof))[0]
+ALL = (True, True)
 
 
-def _masses_for(params: ModelParams, dof: int, r0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def solve_masses(params: ModelParams, theta: np.ndarray, dof: int,
+                 allowed: Sequence[bool] = ALL) -> np.ndarray:
+    """Trims (along, across) of the ``allowed`` counter-masses (coupler, link3) that zero the
+    force residuals (least squares when one is held); the others stay zero."""
+    return _masses_for(params, dof, force_residuals(params, theta, dof), allowed)[0]
+
+
+def _masses_for(params: ModelParams, dof: int, r0: np.ndarray, allowed: Sequence[bool] = ALL
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Trims for residuals ``r0``, and d trims / d r0 (4, 4) there."""
+    free = np.repeat(np.asarray(allowed, dtype=bool), 2)
     # the residuals are linear in (mass, along, across) of each trim: precomputed, the solve
     # costs microseconds per evaluation
     L = force_residual_matrix(params, dof)
     B = np.einsum("rp,kcp->kcr", L, _trim_basis(params, dof))  # (2, 4, 4)
-    x0, *_ = np.linalg.lstsq(np.stack((B[0, 0] + B[0, 1], B[0, 2], B[1, 0] + B[1, 1], B[1, 2]),
-                                      1), -r0, rcond=None)
+    A0 = np.stack((B[0, 0] + B[0, 1], B[0, 2], B[1, 0] + B[1, 1], B[1, 2]), 1) * free
+    x0, *_ = np.linalg.lstsq(A0, -r0, rcond=None)
     def residual(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals after trims x and their Jacobian (4, 4)."""
         f, J = r0.copy(), np.zeros((4, 4))
@@ -158,7 +165,7 @@ def _masses_for(params: ModelParams, dof: int, r0: np.ndarray) -> tuple[np.ndarr
             h = abs(m)
             dm = np.sign(m) * np.array([al, ac]) / h if h > 0 else np.array([1.0, 0.0])
             J[:, 2 * k:2 * k + 2] = np.outer(B[k, 0], dm) + B[k, 1:3].T
-        return f, J
+        return f, J * free
 
     # Gauss-Newton with step halving (the map is smooth away from a zero trim); where no exact
     # solution exists it ends at the least-squares one
@@ -201,15 +208,20 @@ def inertia_lower_bounds(params: ModelParams, dof: int) -> np.ndarray:
 
 
 def solve_inertias(params: ModelParams, theta: np.ndarray, dof: int, masses: np.ndarray,
-                   Y_moment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   Y_moment: np.ndarray, allowed: Sequence[bool] = ALL
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Extra CoM inertias (coupler, link3) that best cancel the moment rows ``Y_moment``, each
-    at least ``inertia_lower_bounds``; and which of them are free (not at their bound)."""
+    at least ``inertia_lower_bounds`` (a counter-mass not ``allowed`` keeps 0); and which of
+    them are free (not at a bound)."""
     target = -(Y_moment @ (theta + _trim(params, dof, masses)))
     cols = _inertia_columns(params, dof, Y_moment)
-    lb = inertia_lower_bounds(params, dof)
+    ok = np.asarray(allowed, dtype=bool)
+    lb = np.where(ok, inertia_lower_bounds(params, dof), 0.0)
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for free in ((True, True), (True, False), (False, True), (False, False)):
         f = np.array(free)
+        if np.any(f & ~ok):
+            continue
         x = lb.copy()
         if f.any():
             rhs = target - cols[:, ~f] @ lb[~f]
@@ -225,10 +237,11 @@ def solve_inertias(params: ModelParams, theta: np.ndarray, dof: int, masses: np.
     return best[1], best[2]
 
 
-def solve(params: ModelParams, theta: np.ndarray, dof: int, Y_moment: np.ndarray) -> np.ndarray:
+def solve(params: ModelParams, theta: np.ndarray, dof: int, Y_moment: np.ndarray,
+          allowed: Sequence[bool] = ALL) -> np.ndarray:
     """(along_c, across_c, I_c, along_l, across_l, I_l) for balanced parameters ``theta``."""
-    x = solve_masses(params, theta, dof)
-    inertia, _ = solve_inertias(params, theta, dof, x, Y_moment)
+    x = solve_masses(params, theta, dof, allowed)
+    inertia, _ = solve_inertias(params, theta, dof, x, Y_moment, allowed)
     return np.array([x[0], x[1], inertia[0], x[2], x[3], inertia[1]])
 
 
@@ -238,18 +251,19 @@ def change_vector(params: ModelParams, dof: int, u: np.ndarray) -> np.ndarray:
 
 
 def propagate(params: ModelParams, theta: np.ndarray, cov: np.ndarray, dof: int,
-              Y_moment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              Y_moment: np.ndarray, allowed: Sequence[bool] = ALL
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Solution and its covariance (6, 6) from the parameters' covariance (20, 20).
 
     The chain rule through what the solution depends on (the four force residuals, then the
     moment rows), so that the directions the runs do not excite (large or undefined variance)
     cannot leak in through numerical noise.
     """
-    u0 = solve(params, theta, dof, Y_moment)
+    u0 = solve(params, theta, dof, Y_moment, allowed)
     L = force_residual_matrix(params, dof)
     r0 = L @ theta
     x0 = np.array([u0[0], u0[1], u0[3], u0[4]])
-    _, dx_dr = _masses_for(params, dof, r0)
+    _, dx_dr = _masses_for(params, dof, r0, allowed)
     h = 1e-7
     Jx = dx_dr @ L                                          # (4, 20)
     T = np.zeros((N_PARAMS, 4))                             # d trim / d x
@@ -258,7 +272,7 @@ def propagate(params: ModelParams, theta: np.ndarray, cov: np.ndarray, dof: int,
         e[i] = h
         T[:, i] = (_trim(params, dof, x0 + e) - _trim(params, dof, x0 - e)) / (2 * h)
     cols = _inertia_columns(params, dof, Y_moment)
-    _, free = solve_inertias(params, theta, dof, x0, Y_moment)
+    _, free = solve_inertias(params, theta, dof, x0, Y_moment, allowed)
     JI = np.zeros((2, N_PARAMS))  # an inertia held at its bound does not move
     if free.any():
         JI[free] = -np.linalg.pinv(cols[:, free]) @ Y_moment @ (np.eye(N_PARAMS) + T @ Jx)
@@ -273,10 +287,12 @@ def peaks(Y: np.ndarray, theta: np.ndarray) -> tuple[float, float]:
 
 
 def recommend_dof(params: ModelParams, dof: int, theta_bal: np.ndarray, cov_bal: np.ndarray,
-                  Y_runs: Sequence[np.ndarray], theta_unb: np.ndarray | None) -> DofRecommendation:
-    """Recommendation for four-bar ``dof`` from its balanced runs' regressors ``Y_runs``."""
+                  Y_runs: Sequence[np.ndarray], theta_unb: np.ndarray | None,
+                  allowed: Sequence[bool] = ALL) -> DofRecommendation:
+    """Recommendation for four-bar ``dof`` from its balanced runs' regressors ``Y_runs``; only
+    the ``allowed`` counter-masses (coupler, link3) change."""
     Ym = np.concatenate([Y[:, 2, :] for Y in Y_runs])
-    u, cov_u = propagate(params, theta_bal, cov_bal, dof, Ym)
+    u, cov_u = propagate(params, theta_bal, cov_bal, dof, Ym, allowed)
     su = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
     fb = params.four_bars[dof - 1]
     changes = []
@@ -295,9 +311,9 @@ def recommend_dof(params: ModelParams, dof: int, theta_bal: np.ndarray, cov_bal:
             delta_inertia_kgm2=float(u[i + 2]), sigma_inertia_kgm2=float(su[i + 2])))
     notes = []
     x = np.array([u[0], u[1], u[3], u[4]])
-    _, free = solve_inertias(params, theta_bal, dof, x, Ym)
+    _, free = solve_inertias(params, theta_bal, dof, x, Ym, allowed)
     for k, name in enumerate(COUNTER_MASSES):
-        if not free[k]:
+        if not free[k] and allowed[k]:
             notes.append(f"DoF {dof} {name}: the inertia change is held at -"
                          f"{MAX_INERTIA_REMOVED:.0%} of the counter-mass' design inertia; the "
                          "moment asks for more, which is not a counter-mass inertia error")

@@ -143,10 +143,33 @@ def test_counter_mass_errors_recovered_and_balanced_after(tmp_path: Path, name: 
     # the recommendation, applied on top of the as-built (without knowing it), balances it
     path = write_overlay(tmp_path / "rec.yaml", overlay(res.recommendations, "synthetic"))
     fixed = load_as_built([_overlay(tmp_path, name, doc), str(path)]).params
+    verdicts = {(c["dof"], c["name"]): c["verdict"] for c in summary["counter_masses"]}
     for dof in (1, 2):
+        # an untouched counter-mass is left as is; one whose error is well above its sigma is
+        # changed (an error within 2 sigma may be left: the campaign cannot tell it)
+        for cm in ("coupler", "link3"):
+            truth = injected.get(f"dof{dof}", {}).get(cm, {}).get("mass_kg", 0.0)
+            _, sigma = found[f"counter_masses.dof{dof}.{cm}.mass_error_kg"]
+            if truth == 0.0:
+                assert verdicts[(dof, cm)] == "leave as is", (dof, cm)
+            elif abs(truth) > 4 * sigma:
+                assert verdicts[(dof, cm)] == "change", (dof, cm, truth, sigma)
         before, _ = _shaking_after(rig, dof)
         force, moment = _shaking_after(fixed, dof)
-        assert force >= 0.995 and force >= before, (dof, before, force)
+        if all(verdicts[(dof, cm)] == "leave as is" for cm in ("coupler", "link3")):
+            # nothing to change: the as-built stays as it is
+            assert force == pytest.approx(before, abs=1e-9)
+            assert all(c["delta_mass_kg"] == 0.0 for c in summary["counter_masses"]
+                       if c["dof"] == dof)
+            continue
+        if any(verdicts[(dof, cm)] == "leave as is" for cm in injected.get(f"dof{dof}", {})):
+            # an error this campaign could not tell from zero stays: better, not balanced
+            assert force > before, (dof, before, force)
+            continue
+        # balanced to 99.5 %, or to the design's own balance when a counter-mass is held (DoF
+        # 2's coupler counter-mass is 2.6 % heavy by design: 99.4 %)
+        design, _ = _shaking_after(NOMINAL, dof)
+        assert force >= min(0.995, design - 0.001) and force >= before, (dof, before, force)
         assert moment >= 0.99, (dof, moment)
         pred = summary["predicted_after"][f"dof{dof}"]
         assert pred["force_reduction"] > 0.995
