@@ -1,6 +1,8 @@
 """``identify``: which counter-mass to change, and by how much, from a campaign's bags (no ROS).
 
     ros2 run superb_experiments identify CAMPAIGN [--json] [--plots DIR] [--write-overlay PATH]
+    ros2 run superb_experiments identify --design [--target-sigma-g 3] [--max-runs 30]
+                                         [--noise-from CAMPAIGN] --out plan.yaml
 
 Fits the base reactions of the campaign's profile runs (balanced and unbalanced) to the model's
 inertial parameters, names what the runs cannot identify, and recommends, per counter-mass,
@@ -10,6 +12,15 @@ only. ``--write-overlay`` writes the recommendation as an as-built overlay (a ``
 section) that the simulated rig applies on top of its own (sim_rig as_built:=thesis,PATH).
 Exit code 0 with a recommendation for every DoF that has balanced runs, 2 when no profile run
 could be used.
+
+``--design`` runs nothing and reads no bags unless ``--noise-from``: it chooses the runs of an
+identification campaign (poses, accelerations, directions, repetitions) that bring every
+counter-mass' mass error to ``--target-sigma-g`` in the fewest runs, within the planner's
+workspace, torque and velocity checks and the load cells' range, prints the predicted
+uncertainties and correlations and what the plan cannot identify or separate, and writes the
+plan for ``campaign`` (``--out``). Noise: measured at rest in ``--noise-from``'s bags (before
+each run's motion), else the simulated DAQ's levels. Exit code 0 when the target is reached,
+1 when not (the plan is still written), 2 on bad input.
 """
 
 from __future__ import annotations
@@ -29,7 +40,19 @@ from superb_experiments.identification.data import DEFAULT_CUTOFF_HZ, CampaignDa
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="identify", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("campaign", help="campaign folder (runs of bags)")
+    ap.add_argument("campaign", nargs="?", help="campaign folder (runs of bags); not with "
+                    "--design")
+    ap.add_argument("--design", action="store_true", help="design an identification "
+                    "campaign instead (writes a plan, runs nothing)")
+    ap.add_argument("--target-sigma-g", type=float, default=3.0, help="--design: target "
+                    "standard deviation per counter-mass, g (default %(default)s)")
+    ap.add_argument("--max-runs", type=int, default=30, help="--design: at most this many "
+                    "runs, repetitions included (default %(default)s)")
+    ap.add_argument("--noise-from", metavar="CAMPAIGN", help="--design: measure the noise at "
+                    "rest in this campaign's bags (default: the simulated DAQ's levels)")
+    ap.add_argument("--out", metavar="PLAN", help="--design: write the plan here (YAML)")
+    ap.add_argument("--name", default="identification", help="--design: campaign name of the "
+                    "plan (default %(default)s)")
     ap.add_argument("--json", action="store_true", help="print the JSON document")
     ap.add_argument("--plots", metavar="DIR", help="write measured vs fitted reactions (PNG)")
     ap.add_argument("--write-overlay", metavar="PATH", help="write the recommendation as an "
@@ -83,8 +106,74 @@ def plot(data: CampaignData, res: Identification, params: ModelParams, out: Path
     return files
 
 
+def run_design(ns: argparse.Namespace) -> int:
+    """``--design``: choose, print, write the plan."""
+    import numpy as np
+    import yaml
+    from superb_kinematics.params import load_params
+
+    from superb_experiments.identification.design import design, format_design, noise_of
+    from superb_experiments.sequencing.plans import PlanError, parse_plan
+
+    if ns.campaign:
+        print("identify: --design takes no CAMPAIGN (use --noise-from)", file=sys.stderr)
+        return 2
+    if not ns.target_sigma_g > 0 or ns.max_runs < 1:
+        print("identify: --target-sigma-g must be > 0 and --max-runs >= 1", file=sys.stderr)
+        return 2
+    if not ns.out and not ns.json:
+        print("identify: --design needs --out PLAN (or --json)", file=sys.stderr)
+        return 2
+    params = load_params(ns.model)
+    noise = None
+    if ns.noise_from:
+        from superb_experiments.analysis.campaign import analyze_campaign
+
+        result = analyze_campaign(ns.noise_from, opts=AnalysisOptions(model_params=ns.model))
+        rest = []
+        for r in result.runs:
+            s = r.series
+            if r.motion_window_s is None or "t" not in s or len(s["t"]) == 0:
+                continue
+            t = np.asarray(s["t"])
+            pre = t < r.motion_window_s[0] - 0.05
+            if pre.sum() >= 200:
+                rest.append(np.stack([np.asarray(s[c])[pre] for c in ("fx", "fy", "mz")], -1))
+        if not rest:
+            print(f"identify: {ns.noise_from}: no run with 0.2 s at rest before its motion",
+                  file=sys.stderr)
+            return 2
+        fs = 1.0 / float(np.median(np.diff(np.asarray(result.runs[0].series["t"]))))
+        w = np.concatenate([x - x.mean(axis=0) for x in rest])
+        noise = noise_of(w, fs, ns.cutoff_hz, f"at rest in {ns.noise_from} ({len(rest)} runs)")
+    d = design(params, ns.target_sigma_g * 1e-3, ns.max_runs, noise, rcond=ns.rcond,
+               cutoff_hz=ns.cutoff_hz)
+    doc = d.plan_document(ns.name)
+    try:
+        parse_plan(doc, ns.out or "<design>")  # the campaign's own plan reading
+    except PlanError as exc:  # pragma: no cover - a design bug
+        print(f"identify: the designed plan does not parse: {exc}", file=sys.stderr)
+        return 2
+    if ns.json:
+        print(json.dumps(d.summary(), indent=2))
+    else:
+        print(format_design(d))
+    if ns.out:
+        Path(ns.out).write_text(
+            "# Designed by `identify --design` (docs/identification.md): run it with\n"
+            f"#   ros2 run superb_experiments campaign {ns.out}\n"
+            + yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+        print(f"wrote {ns.out}", file=sys.stderr)
+    return 0 if d.reached else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ns = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    if ns.design:
+        return run_design(ns)
+    if not ns.campaign:
+        print("identify: CAMPAIGN is required (or --design)", file=sys.stderr)
+        return 2
     from superb_kinematics.as_built import write_overlay
     from superb_kinematics.params import load_params
 
