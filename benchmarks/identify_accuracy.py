@@ -126,6 +126,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=26, help="seed (default 26)")
     ap.add_argument("--target-sigma-g", type=float, default=3.0)
     ap.add_argument("--max-runs", type=int, default=30)
+    ap.add_argument("--gain-error", type=float, default=None, metavar="FRACTION",
+                    help="the simulated cells' gain error bound (default: the simulated DAQ's "
+                    "+-0.1 %%); the estimation's prior follows it (uniform: bound / sqrt(3) "
+                    "per cell, sqrt(2) of that relative to the y cell)")
     ns = ap.parse_args(argv)
     if ns.overlays < 1:
         ap.error("--overlays must be >= 1")
@@ -139,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
 
     nominal = load_params()
     t0 = time.perf_counter()
-    d = design(nominal, ns.target_sigma_g * 1e-3, ns.max_runs)
+    gain_sigma = None if ns.gain_error is None else ns.gain_error / math.sqrt(3.0) * math.sqrt(2)
+    d = design(nominal, ns.target_sigma_g * 1e-3, ns.max_runs, cell_gain_sigma=gain_sigma)
     runs = d.experiments("accuracy")
     print(f"design: {d.runs} runs, predicted sigmas "
           + ", ".join(f"{s * 1e3:.2f}" for s in d.sigma_kg) + f" g "
@@ -154,8 +159,10 @@ def main(argv: list[str] | None = None) -> int:
             path.write_text(yaml.safe_dump(doc))
             plant = load_as_built(str(path)).params
             data = select_runs(nominal, simulate_campaign(plant, nominal, runs,
-                                                          seed=ns.seed * 100 + k))
-            res = identify(nominal, data)
+                                                          seed=ns.seed * 100 + k,
+                                                          gain_error=ns.gain_error))
+            res = identify(nominal, data, **({} if gain_sigma is None
+                                             else {"cell_gain_sigma": gain_sigma}))
             truth = injected(doc)
             errs = {(e["dof"], e["name"]): e for e in res.counter_mass_errors}
             recs = {(c["dof"], c["name"]): c for c in res.summary()["counter_masses"]}
@@ -200,8 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         "thesis_reaches_noise_floor": all(c["reaches_floor"]
                                           for c in thesis_out.get("closed_loop", [])),
     }
-    doc_out = {"design": d.summary(), "overlays": overlays_out, "thesis": thesis_out,
-               "goals": goals, "elapsed_s": time.perf_counter() - t0}
+    doc_out = {"gain_error": ns.gain_error, "design": d.summary(), "overlays": overlays_out,
+               "thesis": thesis_out, "goals": goals, "elapsed_s": time.perf_counter() - t0}
     if ns.json:
         print(json.dumps(doc_out, indent=2, default=float))
     else:

@@ -51,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--noise-from", metavar="CAMPAIGN", help="--design: measure the noise at "
                     "rest in this campaign's bags (default: the simulated DAQ's levels)")
     ap.add_argument("--out", metavar="PLAN", help="--design: write the plan here (YAML)")
+    ap.add_argument("--cell-gain-sigma", type=float, default=None, metavar="FRACTION",
+                    help="standard deviation of the x load cells' gains relative to the y "
+                    "cell's (default: the +-0.1 %% precision class, 8.2e-4; after a known-load "
+                    "calibration: its uncertainty)")
     ap.add_argument("--name", default="identification", help="--design: campaign name of the "
                     "plan (default %(default)s)")
     ap.add_argument("--json", action="store_true", help="print the JSON document")
@@ -118,6 +122,9 @@ def run_design(ns: argparse.Namespace) -> int:
     if ns.campaign:
         print("identify: --design takes no CAMPAIGN (use --noise-from)", file=sys.stderr)
         return 2
+    if ns.cell_gain_sigma is not None and not ns.cell_gain_sigma > 0:
+        print("identify: --cell-gain-sigma must be > 0", file=sys.stderr)
+        return 2
     if not ns.target_sigma_g > 0 or ns.max_runs < 1:
         print("identify: --target-sigma-g must be > 0 and --max-runs >= 1", file=sys.stderr)
         return 2
@@ -147,7 +154,7 @@ def run_design(ns: argparse.Namespace) -> int:
         w = np.concatenate([x - x.mean(axis=0) for x in rest])
         noise = noise_of(w, fs, ns.cutoff_hz, f"at rest in {ns.noise_from} ({len(rest)} runs)")
     d = design(params, ns.target_sigma_g * 1e-3, ns.max_runs, noise, rcond=ns.rcond,
-               cutoff_hz=ns.cutoff_hz)
+               cutoff_hz=ns.cutoff_hz, cell_gain_sigma=ns.cell_gain_sigma)
     doc = d.plan_document(ns.name)
     try:
         parse_plan(doc, ns.out or "<design>")  # the campaign's own plan reading
@@ -187,7 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"identify: {path} is not a folder", file=sys.stderr)
         return 2
     data = load_campaign(params, path, AnalysisOptions(model_params=ns.model), ns.cutoff_hz)
-    res = identify(params, data, rcond=ns.rcond)
+    from superb_experiments.identification.core import CELL_GAIN_SIGMA
+
+    res = identify(params, data, rcond=ns.rcond,
+                   cell_gain_sigma=ns.cell_gain_sigma or CELL_GAIN_SIGMA)
     if ns.json:
         print(json.dumps(res.summary(), indent=2))
     else:

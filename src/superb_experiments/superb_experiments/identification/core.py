@@ -10,10 +10,12 @@ counter-masses judged "change" are moved by the recommendation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from superb_kinematics.kinematics import geometry
 from superb_kinematics.params import ModelParams
 
 from superb_experiments.identification.data import CampaignData, coverage
@@ -42,6 +44,9 @@ RESIDUAL_NAMES = ("coupler_along_kgm", "coupler_across_kgm", "link3_along_kgm",
 #: counter-mass sits at -x of its frame, its left normal is -y)
 RESIDUAL_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
 LEAVE_SIGMAS = 2.0
+#: prior standard deviation of the x cells' gains relative to the y cell: a +-0.1 % precision
+#: (uniform; the simulated DAQ's, the rig's cells' datasheet class) is 0.058 % per cell
+CELL_GAIN_SIGMA = 0.001 / np.sqrt(3.0) * np.sqrt(2.0)
 LEAVE = "leave as is"
 CHANGE = "change"
 WHY_SINGLE_AXIS = ("single-actuator moves with the other axis locked excite only some "
@@ -87,17 +92,47 @@ class Identification:
                 "correlations": self.correlations}
 
 
-def mass_error_map(params: ModelParams, dof: int) -> np.ndarray:
-    """(2, 4): complex force residuals (Re, Im of coupler, link 3) -> the mass errors of the
-    coupler and link-3 counter-masses at their design positions that explain their along-link
-    parts (a counter-mass' mass error changes only those, exactly)."""
-    cols = np.stack([force_residuals(params, counter_mass_change(params, dof, name, 1.0, 0.0,
-                                                                   0.0), dof)
-                     for name in ("coupler", "link3")], axis=1)  # (4, 2)
-    along = cols[[0, 2]]  # Re parts
-    out = np.zeros((2, 4))
-    out[:, [0, 2]] = np.linalg.inv(along)
+def theta_m_change(params: ModelParams, dof: int, h: float = 1e-4) -> np.ndarray:
+    """(2 builds, 20): d parameters / d theta_m of four-bar ``dof`` (link 1 welded to its beam
+    at another angle, eq. 24), in the nominal frames: the beam's bodies turn, the four-bar's do
+    not (numerical, central)."""
+    geo = geometry(params)
+    frozen = tuple(replace(fb, theta_m=float(np.pi - geo.link_offset[k]))
+                   for k, fb in enumerate(params.four_bars))
+    out = np.zeros((2, len(PARAMETERS)))
+    tm = float(np.pi - geo.link_offset[dof - 1])
+    for sign in (1.0, -1.0):
+        fbs = list(frozen)
+        fbs[dof - 1] = replace(frozen[dof - 1], theta_m=tm + sign * h)
+        p = replace(params, four_bars=(fbs[0], fbs[1]))
+        for j, build in enumerate(BUILDS):
+            out[j] += sign * parameter_vector(p, build, frame=params) / (2 * h)
     return out
+
+
+@lru_cache(maxsize=16)
+def _mass_error_map(params: ModelParams, dof: int) -> np.ndarray:
+    cols = [force_residuals(params, counter_mass_change(params, dof, name, 1.0, 0.0, 0.0), dof)
+            for name in ("coupler", "link3")]
+    dtm = theta_m_change(params, dof)
+    cols.append(force_residuals(params, dtm[0] - dtm[1], dof))
+    out = np.linalg.pinv(np.stack(cols, axis=1))[:2]
+    out.setflags(write=False)
+    return out
+
+
+def mass_error_map(params: ModelParams, dof: int) -> np.ndarray:
+    """(2, 4): complex force-residual errors (Re, Im of coupler, link 3; balanced minus
+    unbalanced, against the design) -> the mass errors of the coupler and link-3 counter-masses
+    at their design positions.
+
+    Least squares over the four numbers with three unknowns: the two masses (a counter-mass'
+    mass error changes the along-link parts) and the angle at which link 1 is welded to its
+    beam (theta_m; thesis: "off by 0.2 deg"), which turns the beam's bodies in both builds, but
+    not alike: the balanced build's beams 1*, 3*, 4* turn with them, so (balanced - unbalanced)
+    changes -- partly along the links. Without that unknown 0.2 deg read as 6 g on each
+    counter-mass of its DoF (benchmarks/identify_accuracy.py)."""
+    return _mass_error_map(params, dof)
 
 
 def _null_projection(est: Estimate, functional: np.ndarray) -> float:
@@ -140,8 +175,11 @@ def _explained_null_space(est: Estimate, have: set[tuple[int, str]]
 
 
 def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
-             null_tolerance: float = 0.05) -> Identification:
-    """Identify what ``data`` supports; everything else is named in ``not_identifiable``."""
+             null_tolerance: float = 0.05, cell_gain_sigma: float = CELL_GAIN_SIGMA
+             ) -> Identification:
+    """Identify what ``data`` supports; everything else is named in ``not_identifiable``.
+    ``cell_gain_sigma``: prior standard deviation of the x cells' gains relative to the y
+    cell's (the gains are estimated with the parameters)."""
     out = Identification(campaign=data.campaign, estimate=None,
                          runs=[d.rows.id for d in data.runs])
     out.not_identifiable.extend(data.statements)
@@ -158,7 +196,7 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
                                          "why": "no usable profile runs in the campaign"})
         return out
     est = estimate([d.rows for d in data.runs], params.load_cells.x_cell_offset, rcond=rcond,
-                   null_tolerance=null_tolerance)
+                   null_tolerance=null_tolerance, extra_prior_sigma=cell_gain_sigma)
     out.estimate = est
     sig = est.sigma()
     nominal = {b: parameter_vector(params, b) for b in BUILDS}
@@ -214,7 +252,7 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
                     out.identified.append({
                         "parameter": f"counter_masses.dof{dof}.force_residual_error.{rname}",
                         "value": float(error[j]), "sigma": float(np.sqrt(max(cov[j, j], 0.0)))})
-            if ok[0] and ok[2]:
+            if all(ok):
                 # the same error as grams missing at each counter-mass' design position
                 M = mass_error_map(params, dof) @ np.diag(RESIDUAL_SIGNS)
                 cm_cov = M @ cov @ M.T

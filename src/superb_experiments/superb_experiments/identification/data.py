@@ -10,12 +10,12 @@ as-built values the simulated rig was given.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 from superb_kinematics.params import ModelParams
 
 from superb_experiments.analysis.campaign import CampaignResult, analyze_campaign
@@ -23,6 +23,9 @@ from superb_experiments.analysis.run import STATUS_OK, AnalysisOptions, RunResul
 from superb_experiments.identification.estimation import RunRows
 from superb_experiments.identification.regressor import parameter_vector, regressor
 
+#: a sweep is used when its highest frequency is at most this fraction of the low-pass (the
+#: rigid-body band: the thesis' 10-200 Hz eigenfrequency sweeps are not)
+SWEEP_BAND_FRACTION = 0.5
 DEFAULT_CUTOFF_HZ = 30.0  # below the simulated/real structural modes (91-108 Hz), above the
 # rigid-body content of the thesis profiles
 
@@ -44,11 +47,50 @@ class CampaignData:
     analysis: CampaignResult | None = None
 
 
-def _lowpass(x: np.ndarray, fs: float, cutoff: float) -> np.ndarray:
+SAMPLE_FIRST = True
+
+
+def lowpass(x: np.ndarray, fs: float, cutoff: float) -> np.ndarray:
+    """Zero-phase low-pass along axis 0: the *analog* 4th-order Butterworth's squared
+    magnitude (what filtfilt of it approximates) applied in the frequency domain.
+
+    The measured wrench (1 ms bins) and the regressor (4 ms joint grid) are filtered at
+    different rates; a digital filter's response differs between rates in its transition band
+    (30-60 Hz, where the fast moves have their content), which biased the estimate (about 1 g
+    per counter-mass at 4.5 G). The analog response is the same at every rate. The record is
+    padded with its end values (the rig is at rest there) to twice its length.
+    """
     if cutoff <= 0 or cutoff >= 0.45 * fs or x.shape[0] < 30:
         return x
-    sos = signal.butter(4, cutoff, fs=fs, output="sos")
-    return signal.sosfiltfilt(sos, x, axis=0)
+    n = x.shape[0]
+    pad = n // 2 + 16
+    xp = np.concatenate((np.repeat(x[:1], pad, axis=0), x, np.repeat(x[-1:], pad, axis=0)))
+    f = np.fft.rfftfreq(xp.shape[0], 1.0 / fs)
+    h2 = 1.0 / (1.0 + (f / cutoff) ** 8)
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    y = np.fft.irfft(np.fft.rfft(xp, axis=0) * h2.reshape(shape), n=xp.shape[0], axis=0)
+    return np.asarray(y[pad:pad + n])
+
+
+_lowpass = lowpass
+
+
+def cell_gain_columns(params: ModelParams, wrench: np.ndarray) -> np.ndarray:
+    """(n, 3, 2): change of the measured (Fx, Fy, Mz) per unit gain error of the x-low and the
+    x-high cell relative to the y cell, for the reactions ``wrench`` (n, 3).
+
+    The cells' precision (+-0.1 % on the simulated DAQ, a campaign-wide constant) scales the
+    large unbalanced reactions by up to 0.04 N: a systematic error as large as the noise, which
+    long runs do not average away. A gain common to all three cells only scales every parameter
+    alike (it cannot be told from them) and is left out.
+    """
+    d = params.load_cells.x_cell_offset
+    fx, mz = wrench[:, 0], wrench[:, 2]
+    low, high = 0.5 * (fx + mz / d), 0.5 * (fx - mz / d)
+    out = np.zeros((wrench.shape[0], 3, 2))
+    out[:, 0, 0], out[:, 2, 0] = low, low * d
+    out[:, 0, 1], out[:, 2, 1] = high, -high * d
+    return out
 
 
 def run_rows(params: ModelParams, r: RunResult, cutoff_hz: float = DEFAULT_CUTOFF_HZ
@@ -62,17 +104,24 @@ def run_rows(params: ModelParams, r: RunResult, cutoff_hz: float = DEFAULT_CUTOF
         raise ValueError(f"run {r.id}: dof {r.dof!r} / build {r.build!r} not usable")
     t, grid = np.asarray(s["t"]), np.asarray(s["model_t"])
     fs_m = 1.0 / float(np.median(np.diff(t)))
-    meas = _lowpass(np.stack((s["fx"], s["fy"], s["mz"]), -1), fs_m, cutoff_hz)
-    wrench = np.stack([np.interp(grid, t, meas[:, c]) for c in range(3)], -1)
-    Y = regressor(params, s["q"], s["qd"], s["qdd"])
+    raw = np.stack((s["fx"], s["fy"], s["mz"]), -1)
     fs_j = 1.0 / float(np.median(np.diff(grid)))
+    if SAMPLE_FIRST:
+        raw_g = np.stack([np.interp(grid, t, raw[:, c]) for c in range(3)], -1)
+        wrench = _lowpass(raw_g, fs_j, cutoff_hz)
+    else:
+        meas = _lowpass(raw, fs_m, cutoff_hz)
+        wrench = np.stack([np.interp(grid, t, meas[:, c]) for c in range(3)], -1)
+    Y = regressor(params, s["q"], s["qd"], s["qdd"])
     Yf = _lowpass(Y.reshape(Y.shape[0], -1), fs_j, cutoff_hz).reshape(Y.shape)
     lo, hi = r.window_s
     inwin = (grid >= lo) & (grid <= hi) & (grid >= t[0]) & (grid <= t[-1])
     if inwin.sum() < 20:
         raise ValueError(f"run {r.id}: fewer than 20 joint states inside its window")
-    b = wrench[inwin] - Yf[inwin] @ parameter_vector(params, r.build)
-    rows = RunRows(id=r.id, dof=int(r.dof), build=str(r.build), Y=Yf[inwin], b=b)
+    nominal = Yf[inwin] @ parameter_vector(params, r.build)
+    b = wrench[inwin] - nominal
+    rows = RunRows(id=r.id, dof=int(r.dof), build=str(r.build), Y=Yf[inwin], b=b,
+                   extra=cell_gain_columns(params, nominal))
     return RunData(rows=rows, Y_raw=Y[inwin], peak_tip_accel_g=r.peak_tip_accel_g)
 
 
@@ -82,7 +131,14 @@ def select_runs(params: ModelParams, result: CampaignResult,
     runs: list[RunData] = []
     left: list[dict[str, str]] = []
     for r in result.runs:
-        if r.kind != "profile":
+        if r.kind == "sweep":
+            f1 = float((r.profile or {}).get("chirp_f1") or math.inf)
+            if not f1 <= SWEEP_BAND_FRACTION * cutoff_hz:
+                left.append({"name": f"run {r.id}", "why": f"a sweep up to {f1:g} Hz, above "
+                             f"the rigid-body band ({SWEEP_BAND_FRACTION:g} x the "
+                             f"{cutoff_hz:g} Hz low-pass): not used"})
+                continue
+        elif r.kind != "profile":
             continue
         if r.status != STATUS_OK:
             left.append({"name": f"run {r.id}", "why": f"run {r.status}: not used"})

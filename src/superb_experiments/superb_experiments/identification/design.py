@@ -31,22 +31,31 @@ import numpy as np
 from superb_kinematics.dynamics import base_reactions, load_cell_forces
 from superb_kinematics.params import ModelParams
 
-from superb_experiments.identification.data import DEFAULT_CUTOFF_HZ, _lowpass
+from superb_experiments.identification.data import (
+    DEFAULT_CUTOFF_HZ,
+    _lowpass,
+    cell_gain_columns,
+)
 from superb_experiments.identification.estimation import BUILDS, correlation_inflation
 from superb_experiments.identification.recommendation import force_residual_matrix
-from superb_experiments.identification.regressor import N_PARAMS, regressor
+from superb_experiments.identification.regressor import N_PARAMS, parameter_vector, regressor
 from superb_experiments.sequencing.planner import PlanError, Planner
 from superb_experiments.sequencing.spec import Experiment
 
 CELL_FRACTION = 0.85
+#: the design aims below the target: the estimator states its sigma from the residuals, a few
+#: per cent off the prediction either way
+DESIGN_MARGIN = 0.95
 ACCELS_G = (1.6, 3.1, 4.5, 6.0, 8.0, 12.0)
 #: (locked-axis angle, moving range) per DoF, deg
 LOCKED_DEG = {1: (115.0, 135.0, 155.0), 2: (25.0, 45.0, 65.0)}
 RANGES_DEG = {1: ((30.0, 60.0), (22.0, 68.0)), 2: ((120.0, 150.0), (112.0, 158.0))}
 COUNTER_MASSES = ("coupler", "link3")
+N_GAINS = 2                      # the estimation's cell-gain nuisance parameters
+N_ALL = 2 * N_PARAMS + N_GAINS
 GRID_S = 4e-3
 #: weak prior (1 sigma) for the greedy scores only: kg m for first moments, kg m^2 otherwise
-PRIOR_SIGMA = (0.1, 0.01)
+PRIOR_SIGMA = (0.1, 0.01, 0.01)  # ... and for the cells' relative gain errors
 
 
 @dataclass(frozen=True)
@@ -71,9 +80,9 @@ def default_noise(params: ModelParams, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
 
 def noise_of(wrench: np.ndarray, fs: float, cutoff_hz: float, source: str) -> NoiseModel:
     """NoiseModel of a wrench record at rest (n, 3) sampled at ``fs``."""
-    x = _lowpass(wrench - wrench.mean(axis=0), fs, cutoff_hz)
+    # as data.run_rows treats a run: sampled on the joint grid, then low-passed
     step = max(round(GRID_S * fs), 1)
-    g = x[::step]
+    g = _lowpass((wrench - wrench.mean(axis=0))[::step], fs / step, cutoff_hz)
     sig = g.std(axis=0)
     infl = float(np.mean([correlation_inflation(g[:, c]) for c in range(3)]))
     return NoiseModel(sigma=(float(sig[0]), float(sig[1]), float(sig[2])), inflation=infl,
@@ -87,14 +96,27 @@ class Candidate:
     start_deg: tuple[float, float]
     goal_deg: tuple[float, float]
     accel_g: float
+    #: a sweep instead of a move: (f0 Hz, f1 Hz, duration s, amplitude rad) about start_deg
+    chirp: tuple[float, float, float, float] | None = None
 
     @property
     def label(self) -> str:
         k = self.dof - 1
+        if self.chirp is not None:
+            return (f"sweep-dof{self.dof}-{self.build}-{self.chirp[0]:g}to{self.chirp[1]:g}hz-"
+                    f"{math.degrees(self.chirp[3]):.2f}deg-at{self.start_deg[0]:g}-"
+                    f"{self.start_deg[1]:g}")
         return (f"dof{self.dof}-{self.build}-{self.accel_g:g}g-"
                 f"{self.start_deg[k]:g}to{self.goal_deg[k]:g}-at{self.start_deg[1 - k]:g}")
 
     def experiment(self, campaign: str = "design", repetitions: int = 1) -> Experiment:
+        start = (math.radians(self.start_deg[0]), math.radians(self.start_deg[1]))
+        if self.chirp is not None:
+            f0, f1, dur, amp = self.chirp
+            return Experiment(campaign=campaign, run_id=self.label, dof=self.dof,
+                              build=self.build, kind="sweep", start_theta=start, chirp_f0=f0,
+                              chirp_f1=f1, chirp_duration=dur, chirp_amplitude=amp,
+                              repetitions=repetitions)
         return Experiment(campaign=campaign, run_id=self.label, dof=self.dof, build=self.build,
                           start_theta=(math.radians(self.start_deg[0]),
                                        math.radians(self.start_deg[1])),
@@ -103,6 +125,13 @@ class Candidate:
                           peak_tip_accel_g=self.accel_g, repetitions=repetitions)
 
     def entry(self, repetitions: int) -> dict[str, Any]:
+        if self.chirp is not None:
+            f0, f1, dur, amp = self.chirp
+            return {"id": self.label, "kind": "sweep", "dof": self.dof, "build": self.build,
+                    "start_theta_deg": list(self.start_deg),
+                    "chirp": {"f0_hz": f0, "f1_hz": f1, "duration_s": dur,
+                              "amplitude_rad": round(amp, 6)},
+                    "repetitions": repetitions}
         return {"id": self.label, "dof": self.dof, "build": self.build,
                 "start_theta_deg": list(self.start_deg), "goal_theta_deg": list(self.goal_deg),
                 "peak_tip_accel_g": self.accel_g, "repetitions": repetitions}
@@ -123,11 +152,61 @@ def all_candidates(dofs: Sequence[int] = (1, 2), builds: Sequence[str] = BUILDS,
     return out
 
 
+#: sweeps: (f0, f1) Hz, well inside the rigid-body band (the estimation's low-pass), and length
+SWEEP_BANDS = ((1.0, 4.0), (2.0, 8.0))
+SWEEP_DURATION_S = 5.0
+SWEEP_CENTRES_DEG = {1: (32.0, 45.0, 58.0), 2: (122.0, 135.0, 148.0)}
+
+
+def _peak_cell(params: ModelParams, planner: Planner, exp: Experiment) -> float:
+    m = planner.plan(exp)
+    q = np.repeat(planner.q_of(exp.start_theta)[None, :], m.t.size, axis=0)
+    qd, qdd = np.zeros_like(q), np.zeros_like(q)
+    k = exp.dof - 1
+    q[:, k], qd[:, k], qdd[:, k] = m.q[:, 0], m.qd[:, 0], m.qdd[:, 0]
+    w = base_reactions(params, q, qd, qdd, exp.build, point="load_cells")
+    return max(float(np.max(np.abs(c))) for c in load_cell_forces(params, *w))
+
+
+def sweep_candidates(params: ModelParams, planner: Planner, dofs: Sequence[int] = (1, 2),
+                     builds: Sequence[str] = BUILDS) -> tuple[list[Candidate], dict[str, str]]:
+    """Sweeps about several poses, each at the largest amplitude the load cells (``CELL_FRACTION``
+    of their range), the workspace, the velocity and the torque limits allow."""
+    out: list[Candidate] = []
+    refused: dict[str, str] = {}
+    limit = CELL_FRACTION * params.load_cells.range_n
+    for dof in dofs:
+        for build in builds:
+            for locked in LOCKED_DEG[dof]:
+                for centre in SWEEP_CENTRES_DEG[dof]:
+                    pose = (centre, locked) if dof == 1 else (locked, centre)
+                    for f0, f1 in SWEEP_BANDS:
+                        amp = math.radians(30.0)
+                        cand = None
+                        for _ in range(8):
+                            c = Candidate(dof, build, pose, pose, 0.0,
+                                          chirp=(f0, f1, SWEEP_DURATION_S, amp))
+                            try:
+                                peak = _peak_cell(params, planner, c.experiment())
+                            except PlanError:
+                                amp *= 0.7
+                                continue
+                            if peak <= limit:
+                                cand = c
+                                break
+                            amp *= 0.97 * limit / peak
+                        if cand is None:
+                            refused[c.label] = "no amplitude within the limits"
+                        else:
+                            out.append(cand)
+    return out, refused
+
+
 def run_information(params: ModelParams, planner: Planner, cand: Candidate,
                     noise: NoiseModel, cutoff_hz: float = DEFAULT_CUTOFF_HZ
                     ) -> tuple[np.ndarray | None, str]:
-    """(40, 40) information of one run, or None and why it is refused (the planner's limit
-    check, or the load cells)."""
+    """(42, 42) information (the 40 parameters, the 2 cell gains) of one run, or None and why
+    it is refused (the planner's limit check, or the load cells)."""
     exp = cand.experiment()
     try:
         m = planner.plan(exp)
@@ -135,6 +214,9 @@ def run_information(params: ModelParams, planner: Planner, cand: Candidate,
         return None, f"{exc.limit}: {exc}"
     k = cand.dof - 1
     q0 = planner.q_of(exp.start_theta)
+    if cand.chirp is not None:
+        q0 = np.array(q0, dtype=float)
+        q0[k] = float(m.q[0, 0])
     t = np.arange(-0.05, m.t[-1] + 0.3, GRID_S)
     q = np.repeat(q0[None, :], t.size, axis=0)
     qd, qdd = np.zeros_like(q), np.zeros_like(q)
@@ -149,17 +231,28 @@ def run_information(params: ModelParams, planner: Planner, cand: Candidate,
                       "of their range)")
     Y = regressor(params, q, qd, qdd)
     Y = _lowpass(Y.reshape(Y.shape[0], -1), 1.0 / GRID_S, cutoff_hz).reshape(Y.shape)
-    Yw = Y / np.asarray(noise.sigma)[None, :, None]
-    info = np.einsum("nci,ncj->ij", Yw, Yw) / noise.inflation
     b = BUILDS.index(cand.build)
-    out = np.zeros((2 * N_PARAMS, 2 * N_PARAMS))
-    sl = slice(b * N_PARAMS, (b + 1) * N_PARAMS)
-    out[sl, sl] = info
-    return out, ""
+    A = np.zeros((t.size, 3, N_ALL))
+    A[:, :, b * N_PARAMS:(b + 1) * N_PARAMS] = Y
+    A[:, :, 2 * N_PARAMS:] = cell_gain_columns(params, Y @ parameter_vector(params, cand.build))
+    Aw = A / np.asarray(noise.sigma)[None, :, None]
+    return np.einsum("nci,ncj->ij", Aw, Aw) / noise.inflation, ""
+
+
+def gain_prior(sigma: float | None = None) -> np.ndarray:
+    """(42, 42): the information the estimation's prior on the cell gains adds (``sigma``:
+    relative gain standard deviation, default ``core.CELL_GAIN_SIGMA``)."""
+    from superb_experiments.identification.core import CELL_GAIN_SIGMA
+
+    s = CELL_GAIN_SIGMA if sigma is None else sigma
+    out = np.zeros((N_ALL, N_ALL))
+    out[2 * N_PARAMS:, 2 * N_PARAMS:] = np.eye(N_GAINS) / s**2
+    return out
 
 
 def target_functionals(params: ModelParams) -> tuple[list[str], np.ndarray]:
-    """Names and rows (4, 40) of the counter-mass mass errors (as ``core`` computes them)."""
+    """Names and rows (4, 42: the 40 parameters, the 2 cell gains) of the counter-mass mass
+    errors (as ``core`` computes them)."""
     from superb_experiments.identification.core import RESIDUAL_SIGNS, mass_error_map
 
     names, rows = [], []
@@ -167,9 +260,9 @@ def target_functionals(params: ModelParams) -> tuple[list[str], np.ndarray]:
         L = force_residual_matrix(params, dof) * RESIDUAL_SIGNS[:, None]
         M = mass_error_map(params, dof) @ np.diag(RESIDUAL_SIGNS)
         for j, cm in enumerate(COUNTER_MASSES):
-            g = np.zeros(2 * N_PARAMS)
+            g = np.zeros(N_ALL)
             g[:N_PARAMS] = M[j] @ L
-            g[N_PARAMS:] = -M[j] @ L
+            g[N_PARAMS:2 * N_PARAMS] = -M[j] @ L
             names.append(f"counter_masses.dof{dof}.{cm}.mass_error_kg")
             rows.append(g)
     return names, np.stack(rows)
@@ -177,7 +270,7 @@ def target_functionals(params: ModelParams) -> tuple[list[str], np.ndarray]:
 
 def predict(info: np.ndarray, G: np.ndarray, rcond: float = 1e-3
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted covariance (t, t) of the targets G (t, 40) and each target's share along the
+    """Predicted covariance (t, t) of the targets G (t, 42) and each target's share along the
     directions the estimator would not keep (0: fully identified)."""
     d = np.sqrt(np.clip(np.diag(info), 0.0, None))
     live = d > 0
@@ -279,7 +372,8 @@ def evaluate(G: np.ndarray, names: Sequence[str], info: np.ndarray, rcond: float
 def design(params: ModelParams, target_sigma_kg: float = 0.003, max_runs: int = 30,
            noise: NoiseModel | None = None, dofs: Sequence[int] = (1, 2),
            candidates: Sequence[Candidate] | None = None, rcond: float = 1e-3,
-           cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> Design:
+           cutoff_hz: float = DEFAULT_CUTOFF_HZ, sweeps: bool = True,
+           cell_gain_sigma: float | None = None) -> Design:
     """Choose runs greedily (module docstring)."""
     if not target_sigma_kg > 0:
         raise ValueError(f"target_sigma_kg must be > 0, got {target_sigma_kg!r}")
@@ -290,10 +384,17 @@ def design(params: ModelParams, target_sigma_kg: float = 0.003, max_runs: int = 
     names, G = target_functionals(params)
     sel = [i for i, n in enumerate(names) if int(n.split(".")[1][3]) in dofs]
     names, G = [names[i] for i in sel], G[sel]
-    cands = list(candidates) if candidates is not None else all_candidates(dofs)
+    refused: dict[str, str] = {}
+    if candidates is not None:
+        cands = list(candidates)
+    else:
+        cands = all_candidates(dofs)
+        if sweeps:
+            extra, no_sweep = sweep_candidates(params, planner, dofs)
+            cands += extra
+            refused.update(no_sweep)
     infos: list[np.ndarray] = []
     kept: list[Candidate] = []
-    refused: dict[str, str] = {}
     for c in cands:
         info, why = run_information(params, planner, c, noise, cutoff_hz)
         if info is None:
@@ -302,14 +403,15 @@ def design(params: ModelParams, target_sigma_kg: float = 0.003, max_runs: int = 
             infos.append(info)
             kept.append(c)
     prior = np.array([1.0 / PRIOR_SIGMA[0] ** 2 if p.endswith(("mx_kgm", "my_kgm"))
-                      else 1.0 / PRIOR_SIGMA[1] ** 2 for p in _parameter_names()])
-    total = np.zeros((2 * N_PARAMS, 2 * N_PARAMS))
+                      else 1.0 / PRIOR_SIGMA[1] ** 2 for p in _parameter_names()]
+                     + [1.0 / PRIOR_SIGMA[2] ** 2] * N_GAINS)
+    total = gain_prior(cell_gain_sigma)
     counts = [0] * len(kept)
     order: list[int] = []
-    t2 = target_sigma_kg**2
+    t2 = (DESIGN_MARGIN * target_sigma_kg) ** 2
     for _ in range(max_runs if kept else 0):
         sig, _, _ = evaluate(G, names, total, rcond)
-        if np.all(sig <= target_sigma_kg):
+        if np.all(sig <= DESIGN_MARGIN * target_sigma_kg):
             break
         best, best_score = -1, math.inf
         for i, inf in enumerate(infos):
@@ -334,13 +436,14 @@ def design(params: ModelParams, target_sigma_kg: float = 0.003, max_runs: int = 
 
 
 def evaluate_plan(params: ModelParams, runs: Sequence[Experiment], noise: NoiseModel | None = None,
-                  rcond: float = 1e-3, cutoff_hz: float = DEFAULT_CUTOFF_HZ
+                  rcond: float = 1e-3, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
+                  cell_gain_sigma: float | None = None
                   ) -> tuple[list[str], np.ndarray, np.ndarray, list[dict[str, str]]]:
     """Predicted sigmas, correlations and statements of an existing plan's profile runs."""
     noise = noise or default_noise(params, cutoff_hz)
     planner = Planner(params)
     names, G = target_functionals(params)
-    total = np.zeros((2 * N_PARAMS, 2 * N_PARAMS))
+    total = gain_prior(cell_gain_sigma)
     for exp in runs:
         if exp.kind != "profile" or exp.goal_theta is None:
             continue

@@ -7,7 +7,8 @@ the analysis would hand to the identification (``RunResult`` with its series):
   as-built set, about the load-cell reference point) along the *planned* motion (the planner's
   trajectory of the nominal model, as the drives follow it), the other axis locked;
 - the **load cells**: that wrench split onto the three cells (``dynamics.load_cell_forces``),
-  each cell's precision (gain drawn in +-``gain_error``), the environmental vibration
+  each cell's precision (gain drawn in +-``gain_error``, once per campaign as the simulated
+  rig's one DAQ does), the environmental vibration
   (band-limited 5-150 Hz, ``vibration_n`` peak = 3 sigma) and the white electrical noise at the
   DAQ rate (10 kHz): the simulated DAQ's own noise model and levels (``superb_drivers.sim.daq``
   ``SimDaqConfig``), i.e. what the simulated rig measures at rest;
@@ -64,6 +65,14 @@ def cell_noise(rng: np.random.Generator, n_bins: int, vibration_n: float | None 
     return x.reshape(n_bins, per, 3).mean(axis=1)
 
 
+def draw_gains(rng: np.random.Generator, gain_error: float | None = None) -> np.ndarray:
+    """The cells' gains, uniform in 1 +- ``gain_error`` (default the simulated DAQ's
+    precision; drawn once per DAQ)."""
+    if gain_error is None:
+        _, _, gain_error = daq_levels()
+    return 1.0 + rng.uniform(-gain_error, gain_error, 3)
+
+
 def cells_to_wrench(params: ModelParams, cells: np.ndarray) -> np.ndarray:
     """(n, 3) cells (y, x low, x high) -> (Fx, Fy, Mz about the reference point)."""
     d = params.load_cells.x_cell_offset
@@ -71,12 +80,15 @@ def cells_to_wrench(params: ModelParams, cells: np.ndarray) -> np.ndarray:
 
 
 def simulate_run(plant: ModelParams, nominal: ModelParams, exp: Experiment, run_id: str,
-                 rng: np.random.Generator, planner: Planner | None = None) -> RunResult:
-    """One profile run of ``exp`` on the ``plant`` as the analysis returns it."""
+                 rng: np.random.Generator, planner: Planner | None = None,
+                 gains: np.ndarray | None = None) -> RunResult:
+    """One run of ``exp`` on the ``plant`` as the analysis returns it; ``gains``: the cells'
+    (y, x low, x high), else drawn for this run."""
     planner = planner or Planner(nominal)
     m = planner.plan(exp)
     k = exp.dof - 1
-    q0 = planner.q_of(exp.start_theta)
+    q0 = np.array(planner.q_of(exp.start_theta), dtype=float)
+    q0[k] = float(m.q[0, 0])
     t_bins = np.arange(-PRE_S, m.t[-1] + POST_S, BIN_S) + 0.5 * BIN_S
     q = np.repeat(q0[None, :], t_bins.size, axis=0)
     qd = np.zeros_like(q)
@@ -86,8 +98,9 @@ def simulate_run(plant: ModelParams, nominal: ModelParams, exp: Experiment, run_
     qdd[:, k] = np.interp(t_bins, m.t, m.qdd[:, 0], left=0.0, right=0.0)
     w = np.stack(base_reactions(plant, q, qd, qdd, exp.build, point="load_cells"), -1)
     cells = np.stack(load_cell_forces(plant, w[:, 0], w[:, 1], w[:, 2]), -1)
-    _, _, gain_error = daq_levels()
-    cells = cells * (1.0 + rng.uniform(-gain_error, gain_error, 3)) + cell_noise(rng, t_bins.size)
+    if gains is None:
+        gains = draw_gains(rng)
+    cells = cells * gains + cell_noise(rng, t_bins.size)
     meas = cells_to_wrench(nominal, cells)
     meas -= meas[t_bins < 0.0].mean(axis=0)  # the analysis' tare (before the move)
     step = round(GRID_S / BIN_S)
@@ -96,7 +109,9 @@ def simulate_run(plant: ModelParams, nominal: ModelParams, exp: Experiment, run_
     end = float(m.t[-1])
     return RunResult(
         id=run_id, path="", campaign=exp.campaign, dof=exp.dof, build=exp.build,
-        kind="profile", profile={}, planned_peak_tip_accel_g=m.peak_tip_accel_g,
+        kind=exp.kind, profile=({"chirp_f0": exp.chirp_f0, "chirp_f1": exp.chirp_f1}
+                                if exp.kind == "sweep" else {}),
+        planned_peak_tip_accel_g=m.peak_tip_accel_g,
         peak_tip_accel_g=m.peak_tip_accel_g, samples=t_bins.size * step, sample_rate=DAQ_RATE_HZ,
         duration_s=float(t_bins[-1] - t_bins[0]), motion_window_s=(0.0, end),
         window_s=(-0.05, end + 0.3), tare_n=(0.0, 0.0, 0.0), max_force_n=0.0, max_moment_nm=0.0,
@@ -109,10 +124,11 @@ def simulate_run(plant: ModelParams, nominal: ModelParams, exp: Experiment, run_
 
 
 def simulate_campaign(plant: ModelParams, nominal: ModelParams, runs: Sequence[Experiment],
-                      seed: int = 0) -> CampaignResult:
-    """Every run and repetition of ``runs`` (profile runs only) on the ``plant``."""
+                      seed: int = 0, gain_error: float | None = None) -> CampaignResult:
+    """Every run and repetition of ``runs`` (moves and sweeps) on the ``plant``."""
     rng = np.random.default_rng(seed)
     planner = Planner(nominal)
-    out = [simulate_run(plant, nominal, exp, rid, rng, planner)
-           for exp in runs if exp.kind == "profile" for rid in exp.run_ids()]
+    gains = draw_gains(rng, gain_error)  # one simulated DAQ for the whole campaign, as on sim_rig
+    out = [simulate_run(plant, nominal, exp, rid, rng, planner, gains)
+           for exp in runs for rid in exp.run_ids()]
     return CampaignResult(runs=out, reductions=[], sweeps=[], errors=[])

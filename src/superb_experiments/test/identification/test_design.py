@@ -24,11 +24,22 @@ from superb_kinematics.as_built import load_as_built
 from superb_kinematics.params import load_params
 
 NOMINAL = load_params()
+#: x cells' gains relative to the y cell known to +-0.02 % (a known-load calibration)
+CALIBRATED = 2e-4 / np.sqrt(3.0) * np.sqrt(2.0)
 
 
 @pytest.fixture(scope="module")
 def designed():
-    return design(NOMINAL, 0.003, 30, default_noise(NOMINAL))
+    return design(NOMINAL, 0.003, 30, default_noise(NOMINAL), cell_gain_sigma=CALIBRATED)
+
+
+def test_uncalibrated_cells_set_a_floor_the_design_names() -> None:
+    """With the cells' +-0.1 % precision alone their gain errors floor the mass errors near
+    4 g: 30 runs do not reach 3 g, and the design says so instead of pretending."""
+    d = design(NOMINAL, 0.003, 30, default_noise(NOMINAL))
+    assert not d.reached and d.runs == 30
+    assert np.all(d.sigma_kg > 0.003) and np.all(d.sigma_kg < 0.006)
+    assert any(s["name"] == "target" for s in d.unidentified)
 
 
 def test_designed_plan_reaches_the_target_and_passes_preflight(designed) -> None:
@@ -44,7 +55,8 @@ def test_designed_plan_reaches_the_target_and_passes_preflight(designed) -> None
         m = planner.plan(exp)
         assert m.peak_torque_nm <= NOMINAL.actuators.torque_limit
     # the thesis campaign is predicted far short of 3 g (its 1.6 and 3.1 G at one pose)
-    _, sig, _, _ = evaluate_plan(NOMINAL, load_plan("thesis").runs, designed.noise)
+    _, sig, _, _ = evaluate_plan(NOMINAL, load_plan("thesis").runs, designed.noise,
+                                 cell_gain_sigma=CALIBRATED)
     assert np.all(sig > 2 * designed.sigma_kg)
     # every position is named as not separable from its mass
     assert sum(s["name"].endswith("position_m") for s in designed.unidentified) == 4
