@@ -42,6 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("campaign", nargs="?", help="campaign folder (runs of bags); not with "
                     "--design")
+    ap.add_argument("--expect", metavar="JSON", help="the --json document of the campaign "
+                    "the change came from: compare this campaign's measured force reductions "
+                    "with its prediction (key closed_loop)")
+    ap.add_argument("--baseline", metavar="CAMPAIGN", help="unbalanced runs from this "
+                    "campaign for the reductions (a campaign after a change runs balanced only)")
+    ap.add_argument("--lowpass-hz", type=float, default=20.0, help="--expect: the analysis' "
+                    "low-pass for the measured reductions (default %(default)s: the rigid-body "
+                    "band)")
     ap.add_argument("--design", action="store_true", help="design an identification "
                     "campaign instead (writes a plan, runs nothing)")
     ap.add_argument("--target-sigma-g", type=float, default=3.0, help="--design: target "
@@ -193,15 +201,35 @@ def main(argv: list[str] | None = None) -> int:
     if not path.is_dir():
         print(f"identify: {path} is not a folder", file=sys.stderr)
         return 2
-    data = load_campaign(params, path, AnalysisOptions(model_params=ns.model), ns.cutoff_hz)
+    previous = None
+    if ns.expect:
+        try:
+            previous = json.loads(Path(ns.expect).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            print(f"identify: --expect {ns.expect}: {exc}", file=sys.stderr)
+            return 2
+    opts = AnalysisOptions(model_params=ns.model,
+                           lowpass_hz=ns.lowpass_hz if previous is not None else 0.0)
+    data = load_campaign(params, path, opts, ns.cutoff_hz, baseline=ns.baseline)
     from superb_experiments.identification.core import CELL_GAIN_SIGMA
 
     res = identify(params, data, rcond=ns.rcond,
                    cell_gain_sigma=ns.cell_gain_sigma or CELL_GAIN_SIGMA)
+    summary = res.summary()
+    if previous is not None and data.analysis is not None:
+        from superb_experiments.identification.closed_loop import compare
+
+        summary["closed_loop"] = compare(previous, data.analysis, ns.lowpass_hz)
     if ns.json:
-        print(json.dumps(res.summary(), indent=2))
+        print(json.dumps(summary, indent=2))
     else:
         print(format_text(res))
+        for c in summary.get("closed_loop", []):
+            floor = c["noise_floor_force_reduction"]
+            print(f"closed loop DoF {c['dof']} {c['peak_tip_accel_g']} G: measured force "
+                  f"reduction {c['measured_force_reduction']:.2%}, predicted "
+                  f"{c['predicted_force_reduction']:.2%} +- {c['predicted_sigma']:.2%}, noise "
+                  f"floor {'-' if floor is None else f'{floor:.2%}'}: {c['verdict']}")
     if ns.plots and data.runs:
         for f in plot(data, res, params, Path(ns.plots)):
             print(f"wrote {f}", file=sys.stderr)

@@ -309,10 +309,36 @@ def identify(params: ModelParams, data: CampaignData, rcond: float = 1e-3,
                 "why": f"no usable unbalanced profile runs of DoF {dof}: the reduction has no "
                        "measured unbalanced reference"})
         else:
+            fs, ms = reduction_sigmas(est, rec, Ys, theta)
             out.predicted_after[f"dof{dof}"] = {
                 "force_reduction": rec.reduction(rec.force_after_n, rec.unbalanced_force_n),
-                "moment_reduction": rec.reduction(rec.moment_after_nm, rec.unbalanced_moment_nm)}
+                "moment_reduction": rec.reduction(rec.moment_after_nm, rec.unbalanced_moment_nm),
+                "force_reduction_sigma": fs, "moment_reduction_sigma": ms}
     return out
+
+
+def reduction_sigmas(est: Estimate, rec: DofRecommendation, Ys: list[np.ndarray],
+                     theta: dict[str, np.ndarray], samples: int = 200, seed: int = 0
+                     ) -> tuple[float, float]:
+    """Standard deviations of the predicted reductions after the change: the estimate's
+    covariance sampled (both builds), the recommended change held fixed (seeded)."""
+    if rec.change is None:
+        return float("nan"), float("nan")
+    ev, V = np.linalg.eigh(est.cov)
+    L = V * np.sqrt(np.clip(ev, 0.0, None))
+    draws = est.delta[None, :] + np.random.default_rng(seed).standard_normal(
+        (samples, len(ev))) @ L.T
+    bb, ub = est.block("balanced"), est.block("unbalanced")
+    nom_b, nom_u = theta["balanced"], theta["unbalanced"]
+    Yc = np.concatenate(Ys)            # (n, 3, 20)
+    red_f, red_m = [], []
+    for d in draws:
+        after = Yc @ (nom_b + d[bb] - est.delta[bb] + rec.change)
+        unb = Yc @ (nom_u + d[ub] - est.delta[ub])
+        red_f.append(1 - np.max(np.hypot(after[:, 0], after[:, 1]))
+                     / np.max(np.hypot(unb[:, 0], unb[:, 1])))
+        red_m.append(1 - np.max(np.abs(after[:, 2])) / np.max(np.abs(unb[:, 2])))
+    return float(np.std(red_f)), float(np.std(red_m))
 
 
 def format_text(res: Identification) -> str:

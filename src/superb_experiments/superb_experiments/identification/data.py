@@ -158,10 +158,12 @@ def select_runs(params: ModelParams, result: CampaignResult,
 
 def load_campaign(params: ModelParams, path: str | Path,
                   opts: AnalysisOptions | None = None,
-                  cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> CampaignData:
-    """Analyse a campaign folder's bags and select its usable profile runs."""
+                  cutoff_hz: float = DEFAULT_CUTOFF_HZ,
+                  baseline: str | Path | None = None) -> CampaignData:
+    """Analyse a campaign folder's bags (``baseline``: unbalanced runs for its reductions only)
+    and select its usable runs."""
     opts = opts or AnalysisOptions()
-    result = analyze_campaign(path, opts=opts)
+    result = analyze_campaign(path, baseline=baseline, opts=opts)
     data = select_runs(params, result, cutoff_hz)
     data.campaign = Path(path).resolve().name
     return data

@@ -61,6 +61,7 @@ class DofRecommendation:
     unbalanced_force_n: float | None   # identified unbalanced build on the same trajectories
     unbalanced_moment_nm: float | None
     notes: list[str] = field(default_factory=list)
+    change: np.ndarray | None = None   # (20,) the parameter change of the recommendation
 
     def reduction(self, after: float, unbalanced: float | None) -> float | None:
         if unbalanced is None or not unbalanced > 0:
@@ -330,7 +331,8 @@ def recommend_dof(params: ModelParams, dof: int, theta_bal: np.ndarray, cov_bal:
             fu, mu = max(fu, f), max(mu, m)  # type: ignore[type-var]
     return DofRecommendation(dof=dof, changes=changes, force_before_n=fbf, moment_before_nm=mbf,
                              force_after_n=faf, moment_after_nm=maf, unbalanced_force_n=fu,
-                             unbalanced_moment_nm=mu, notes=notes)
+                             unbalanced_moment_nm=mu, notes=notes,
+                             change=change_vector(params, dof, u))
 
 
 def overlay(recommendations: Sequence[DofRecommendation], campaign: str) -> dict:
