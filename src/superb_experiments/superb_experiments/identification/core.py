@@ -329,15 +329,14 @@ def reduction_sigmas(est: Estimate, rec: DofRecommendation, Ys: list[np.ndarray]
     draws = est.delta[None, :] + np.random.default_rng(seed).standard_normal(
         (samples, len(ev))) @ L.T
     bb, ub = est.block("balanced"), est.block("unbalanced")
-    nom_b, nom_u = theta["balanced"], theta["unbalanced"]
     Yc = np.concatenate(Ys)            # (n, 3, 20)
-    red_f, red_m = [], []
-    for d in draws:
-        after = Yc @ (nom_b + d[bb] - est.delta[bb] + rec.change)
-        unb = Yc @ (nom_u + d[ub] - est.delta[ub])
-        red_f.append(1 - np.max(np.hypot(after[:, 0], after[:, 1]))
-                     / np.max(np.hypot(unb[:, 0], unb[:, 1])))
-        red_m.append(1 - np.max(np.abs(after[:, 2])) / np.max(np.abs(unb[:, 2])))
+    # linear in the draws: the reactions of every draw in two products
+    after = (Yc @ (theta["balanced"] + rec.change))[:, :, None] + Yc @ (
+        draws[:, bb] - est.delta[bb]).T
+    unb = (Yc @ theta["unbalanced"])[:, :, None] + Yc @ (draws[:, ub] - est.delta[ub]).T
+    red_f = 1 - (np.max(np.hypot(after[:, 0], after[:, 1]), axis=0)
+                 / np.max(np.hypot(unb[:, 0], unb[:, 1]), axis=0))
+    red_m = 1 - np.max(np.abs(after[:, 2]), axis=0) / np.max(np.abs(unb[:, 2]), axis=0)
     return float(np.std(red_f)), float(np.std(red_m))
 
 
