@@ -3,8 +3,12 @@
 then the balanced run again on the same rig with the recommended overlay on top: the measured
 balanced force reduction of DoF 1 must reach 98 %.
 
-DoF 1 only, at 3.1 G (the largest acceleration the thesis could measure unbalanced), balanced
-and unbalanced: three runs in all, to keep the test's share of CI small.
+DoF 1 only, across the workspace (22 to 68 deg) at 3.5 G, balanced and unbalanced: three runs
+in all, to keep the test's share of CI small. (The load cells take an unbalanced move up to
+about 4.5 G within 85 % of their range, but the structural ringing of so fast a move can
+saturate them; the thesis' 30 to 60 deg at 3.1 G states the counter-mass errors at +-30-60 g
+from one pair of runs, and identify then rightly calls a 75 g error "leave as is" about as
+often as not; this pair: +-21-24 g predicted.)
 """
 
 from __future__ import annotations
@@ -25,15 +29,17 @@ pytestmark = [pytest.mark.topic, pytest.mark.sim_e2e]
 
 PLAN = """\
 campaign: {name}
-description: DoF 1 at 3.1 G on the as-built rig
+description: DoF 1 at 3.5 G on the as-built rig
 defaults: {{repetitions: 1, settle_time: 0.4, sample_rate: 1000.0}}
 runs:
-  - id: "dof1-3.1g-{{build}}"
+  - id: "dof1-3.5g-{{build}}"
     matrix: {{build: [{builds}]}}
     dof: 1
-    peak_tip_accel_g: 3.1
+    start_theta_deg: [22.0, 135.0]
+    goal_theta_deg: [68.0, 135.0]
+    peak_tip_accel_g: 3.5
 """
-#: the analysis' low-pass for the reductions: the rigid-body band of a 3.1 G move, not the
+#: the analysis' low-pass for the reductions: the rigid-body band of a 3.5 G move, not the
 #: simulated structural modes (91-108 Hz) nor most of the environmental vibration (5-150 Hz)
 LOWPASS_HZ = 20.0
 
@@ -97,7 +103,8 @@ def test_identify_then_rerun_with_the_recommendation(ros_graph: Any, tmp_bags: P
     # add to both, within 10 % or 2 sigma of what was taken away
     for name, removed in (("coupler", 0.075), ("link3", 0.140)):
         c = changes[name]
-        assert abs(c["delta_mass_kg"] - removed) <= max(0.1 * removed, 2 * c["sigma_kg"]), c
+        assert abs(c["delta_mass_kg"] - removed) <= max(0.1 * removed, 2 * c["sigma_kg"]), (
+            c, doc["counter_mass_errors"])
     assert "dof1" in doc["predicted_after"]
     assert any(i["name"] == "counter-masses of DoF 2" for i in doc["not_identifiable"])
 
