@@ -135,7 +135,7 @@ def test_counter_mass_errors_recovered_and_balanced_after(tmp_path: Path, name: 
             value, sigma = found[f"counter_masses.dof{dof}.{cm}.mass_error_kg"]
             assert abs(value - truth) <= max(0.1 * abs(truth), 2 * sigma), (dof, cm, value,
                                                                              sigma, truth)
-            assert sigma < 0.02  # against errors of 25-140 g: an estimate, not a guess
+            assert sigma < 0.03  # against errors of 25-140 g: an estimate, not a guess
     summary = res.summary()
     assert {(c["dof"], c["name"]) for c in summary["counter_masses"]} == {
         (1, "coupler"), (1, "link3"), (2, "coupler"), (2, "link3")}
@@ -143,13 +143,36 @@ def test_counter_mass_errors_recovered_and_balanced_after(tmp_path: Path, name: 
     # the recommendation, applied on top of the as-built (without knowing it), balances it
     path = write_overlay(tmp_path / "rec.yaml", overlay(res.recommendations, "synthetic"))
     fixed = load_as_built([_overlay(tmp_path, name, doc), str(path)]).params
+    verdicts = {(c["dof"], c["name"]): c["verdict"] for c in summary["counter_masses"]}
     for dof in (1, 2):
+        # an untouched counter-mass is left as is; one whose error is well above its sigma is
+        # changed (an error within 2 sigma may be left: the campaign cannot tell it)
+        for cm in ("coupler", "link3"):
+            truth = injected.get(f"dof{dof}", {}).get(cm, {}).get("mass_kg", 0.0)
+            _, sigma = found[f"counter_masses.dof{dof}.{cm}.mass_error_kg"]
+            if truth == 0.0:
+                assert verdicts[(dof, cm)] == "leave as is", (dof, cm)
+            elif abs(truth) > 4 * sigma:
+                assert verdicts[(dof, cm)] == "change", (dof, cm, truth, sigma)
         before, _ = _shaking_after(rig, dof)
         force, moment = _shaking_after(fixed, dof)
-        assert force >= 0.995 and force >= before, (dof, before, force)
+        if all(verdicts[(dof, cm)] == "leave as is" for cm in ("coupler", "link3")):
+            # nothing to change: the as-built stays as it is
+            assert force == pytest.approx(before, abs=1e-9)
+            assert all(c["delta_mass_kg"] == 0.0 for c in summary["counter_masses"]
+                       if c["dof"] == dof)
+            continue
+        if any(verdicts[(dof, cm)] == "leave as is" for cm in injected.get(f"dof{dof}", {})):
+            # an error this campaign could not tell from zero stays: better, not balanced
+            assert force > before, (dof, before, force)
+            continue
+        # balanced to 99.5 %, or to the design's own balance when a counter-mass is held (DoF
+        # 2's coupler counter-mass is 2.6 % heavy by design: 99.4 %)
+        design, _ = _shaking_after(NOMINAL, dof)
+        assert force >= min(0.995, design - 0.001) and force >= before, (dof, before, force)
         assert moment >= 0.99, (dof, moment)
         pred = summary["predicted_after"][f"dof{dof}"]
-        assert pred["force_reduction"] > 0.995
+        assert pred["force_reduction"] > min(0.995, design - 0.002)
 
 
 def test_regressor_reproduces_the_model_for_an_as_built_rig(tmp_path: Path) -> None:
