@@ -1,4 +1,5 @@
-"""scripts/check_imports.py: no import circle in src/ nor benchmarks/, and it finds one."""
+"""scripts/check_imports.py: no import circle in src/ nor benchmarks/ and no module over 400
+lines, and it finds a circle where there is one."""
 
 from __future__ import annotations
 
@@ -20,11 +21,12 @@ def load_checker():
     return module
 
 
-def test_the_tree_has_no_import_circle() -> None:
-    out = _check("--type-checking")
+def test_the_tree_has_no_import_circle_and_no_module_over_400_lines() -> None:
+    out = _check("--type-checking", "--max-lines", "400", "--fail-long")
     assert out.returncode == 0, out.stdout + out.stderr
     assert "src: " in out.stdout and "benchmarks: " in out.stdout
     assert "0 circle(s)" in out.stdout and "circle:" not in out.stdout
+    assert out.stdout.count("0 module(s) over 400 lines") == 2, out.stdout
 
 
 def _check(*args: str) -> subprocess.CompletedProcess[str]:

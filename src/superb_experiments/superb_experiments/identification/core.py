@@ -1,11 +1,8 @@
 """Identification of a campaign: estimate, name what cannot be estimated, recommend.
 
-The result's ``summary()`` is the ``--json`` document of docs/identification.md:
-``counter_masses``, ``identified``, ``not_identifiable``, ``predicted_after``, and (issue 26)
-``counter_mass_errors`` (each counter-mass' error against its design with its verdict: "leave
-as is" when within ``LEAVE_SIGMAS`` standard deviations of zero, else "change"),
-``correlations`` (of those errors) and ``verdict`` in each ``counter_masses`` entry. Only the
-counter-masses judged "change" are moved by the recommendation.
+The result's ``summary()`` is the ``--json`` document of docs/identification.md; each
+counter-mass' error gets a verdict: "leave as is" within ``LEAVE_SIGMAS`` standard deviations of
+zero, else "change", and only those judged "change" are moved by the recommendation.
 """
 
 from __future__ import annotations

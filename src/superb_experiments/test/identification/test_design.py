@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import yaml
 from superb_experiments.identification import identify, select_runs
+from superb_experiments.identification.candidates import Candidate
 from superb_experiments.identification.cli import main
 from superb_experiments.identification.design import (
-    Candidate,
     default_noise,
     design,
     evaluate_plan,
