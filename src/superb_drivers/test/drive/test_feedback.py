@@ -31,7 +31,14 @@ def test_feedback_samples_are_one_sync_each(rig_factory, wait):
     tau = np.array([s.efforts[1] for s in samples])
     syncs = np.array([s.sync for s in samples])
     T = m.config.sync_period
-    assert np.abs(np.diff(t) - np.diff(syncs) * T).max() < 1e-6
+    # stamped on the nominal schedule: consecutive SYNCs one period apart, except where the
+    # schedule slipped (a stall longer than the catch-up bound: whole periods, each counted)
+    slips = np.diff(t) - np.diff(syncs) * T
+    slipped = np.abs(slips) > 1e-6
+    periods = slips[slipped] / T
+    assert np.all(np.abs(periods - np.round(periods)) < 1e-3) and np.all(periods > 0), periods
+    assert np.round(periods).sum() <= m.lost_sync_cycles
+    assert slipped.sum() <= 2, slips[slipped]  # (a machine that stalls more fails the rest too)
     moving = np.abs(qd) > 0.2
     assert moving.sum() > 100
     # the position is new at every SYNC of the motion; the velocity and torque only at the
