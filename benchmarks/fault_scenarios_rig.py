@@ -249,10 +249,13 @@ def sc_cancel_near_limit(b: Bench) -> tuple[bool, str]:
 
     from superb_msgs.action import RunProfile
     from superb_msgs.srv import DriveCommand, StartRecording, StopRecording
+    from tests.harness.parameters import get_parameter
 
     speed, decel, trigger, period = 1.0, 2.0, 0.2, 1e-3
     g = b.graph
-    _lim1, lim = model_axis_limits(load_params("superb"))  # drive_node's (range_margin 0)
+    # drive_node's ranges: the model's, less its range_margin (the rig's file: 0.02 rad)
+    margin = float(get_parameter(g, "drive_node", "range_margin"))
+    _lim1, lim = model_axis_limits(load_params("superb"), margin=margin)
     rec = b.trigger("recorder/start", StartRecording, StartRecording.Request(
         campaign="faults", run_id="cancel-near-limit", metadata_yaml="scenario: cancel"))
     if not rec.success:
