@@ -48,9 +48,8 @@ STATS_DEPTH = 200_000  # cycles of SYNC period and lateness statistics kept
 
 
 def _tail(values: deque[float], last: int | None) -> np.ndarray:
-    """The last ``last`` values (all if None). The SYNC thread appends while a node thread
-    reads: iterate over a copy (``deque.copy`` is one C call under the GIL), never the deque
-    itself, which raised "deque mutated during iteration" in drive_node's diagnostics."""
+    """The last ``last`` values (all if None). Safe while the SYNC thread appends: it reads a
+    copy (``deque.copy`` is one C call under the GIL), never the deque itself."""
     snapshot = values.copy()
     if last is None or last >= len(snapshot):
         return np.array(snapshot)

@@ -9,8 +9,8 @@ RT budget) leaves the process as it was, and the report says why (:class:`Realti
   started afterwards inherit it);
 - :func:`lock_memory`: ``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page fault in the cycle;
 - :func:`freeze_gc`: everything allocated so far leaves the collector's generations
-  (``gc.freeze``) and full collections become rare: a full pass over a big heap stalled the
-  cycle by 90-110 ms.
+  (``gc.freeze``) and full collections become rare (a full pass over a big heap stalls the
+  cycle: docs/drives.md, "Simulated time").
 """
 
 from __future__ import annotations

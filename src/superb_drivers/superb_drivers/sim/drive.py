@@ -58,18 +58,15 @@ class SimulatedDriveSet:
     :meth:`pump`, which the drive master calls right after each SYNC (``DriveMaster(pace=)``,
     as sim_rig does) and the watchdog every ``WATCHDOG_PERIOD``. Pumped, the drives handle a
     cycle's RPDOs and SYNC in the master's thread in one go, in bus order, instead of a thread of
-    their own waking for every frame: in one Python process every wake-up waits for the GIL, and
-    those waits (p99 4-8 ms per SYNC on the loaded 2-core machine) made the simulated drives fall
-    behind the master.
+    their own waking for every frame (in one Python process every wake-up waits for the GIL:
+    docs/drives.md, "Simulated time").
     """
 
     WATCHDOG_PERIOD = 0.002
     TPDO_LATENCY = 5e-5  # s from a SYNC to the drives' TPDOs (a drive's hardware)
-    # no SYNC for this long = the master is gone: the plant runs on in wall-clock time. Not
-    # shorter: the Python SYNC producer stalls for 20-220 ms on a loaded machine, and
-    # free-running through a stall held the targets mid-motion (a velocity dip, a jerk of 3 G);
-    # longer than the master's catch-up bound in a profile (sim_rig, 0.5 s), which then runs the
-    # stalled cycles itself
+    # s without SYNC = the master is gone: the plant runs on in wall-clock time. Longer than
+    # the master's catch-up bound in a profile (sim_rig, 0.5 s), which runs the cycles of a
+    # stall itself (free-running through one would hold the targets mid-motion)
     FREE_RUN_AFTER = 0.6
 
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),

@@ -84,8 +84,8 @@ class PlantMotion:
     (host time a plant step began, i.e. when its SYNC was sent, and plant time at its start),
     one per step: the DAQ sees the motion
     on the same time axis as the recorded setpoints and joint states, and the DAQ's structural
-    modes ring at their true frequencies in host time. (A single offset, as before, made the
-    sampled motion hold and jump whenever the plant fell behind, which rang the modes.) The
+    modes ring at their true frequencies in host time (a single offset would make the sampled
+    motion hold and jump whenever the plant fell behind, which rings the modes). The
     source lags host time by `delay_s`, and never runs past the host time up to which the plant
     has stepped (`now()`): when the SYNC producer runs late and catches up
     (`MasterConfig.sync_catch_up`), the DAQ waits for the plant instead of sampling a state that
