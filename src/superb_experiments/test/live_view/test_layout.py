@@ -74,7 +74,7 @@ def test_the_layout_shows_what_a_run_needs_and_opens_a_bag() -> None:
               "/experiment/metadata.stop_reason", "/drive/state.axes[0].locked",
               "/drive/state.axes[1].state", "/loadcell/blocks.tared"}
     assert needed <= paths, needed - paths
-    from superb_experiments.recording.node import DEFAULT_TOPICS as RECORDED
+    from superb_experiments.recording.parameters import DEFAULT_TOPICS as RECORDED
 
     live_only = set(layout_topics()) - {f"/{t}" for t in RECORDED}
     assert live_only and live_only <= set(DISPLAY)  # only the display stream is not in a bag
