@@ -18,8 +18,9 @@ frame the master's bus sent and received, timed with exact bit stuffing and arbi
 the measured cycles, the mean load at the nominal 1 ms, and the same with every frame at its
 worst-case stuffing);
 lost_sync_cycles; the setpoint period (intervals between SYNC frames sent) p50, p99,
-p999, max; lateness (how late cycles ran past their due time); the max tracking error
-|setpoint - actual| with and without feedforward and their ratio; CPU (cores) of the cyclic
+p999, max; lateness (how late cycles ran past their due time); the tracking error
+|setpoint - actual| of every cycle of the moves, with and without feedforward: RMS, p99 and max,
+and their ratios (the maximum is the machine's longest stall); CPU (cores) of the cyclic
 process, of this process and of the simulated drives. The machine's floor: the same figures of
 a bare Python loop of 1 ms at the same priority under the same load, run just before (a
 virtual machine's host adds latency no scheduling inside it removes), and the ratio of the two
@@ -172,7 +173,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
     trajs = {ff: [resample(["actuator_2"], tr.t - tr.t[0], tr.q[:, 1:2],
                            tr.tau_ff[:, 1:2] if ff else None, cfg.sync_period) for tr in moves]
              for ff in (False, True)}
-    errors: dict[bool, list[float]] = {False: [], True: []}
+    errors: dict[bool, list[float]] = {False: [], True: []}  # every cycle's, rad
     with contextlib.ExitStack() as stack:
         workdir = stack.enter_context(tempfile.TemporaryDirectory(prefix="drive_tracking_"))
         if ns.layout == "processes":
@@ -200,7 +201,7 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
                 raise RuntimeError("profile did not finish")
             if not run_.success:
                 raise RuntimeError(f"profile failed: {run_.message}")
-            errors[ff].append(run_.max_tracking_error)
+            errors[ff].extend(run_.errors)
             master.wait_cycles(100)  # settle
             moves_done += 1
             print(f"[drive_tracking] {master.snapshot().cycles - cycles0} / {ns.cycles} "
@@ -213,7 +214,10 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         lateness = master.sync_lateness(last=cycles)
         realtime = master.realtime
         bus_load = measured_bus_load(master, cfg.sync_period, since=wall0)
-    without, with_ff = max(errors[False]), max(errors[True])
+    tracking = {name: {"max": float(np.max(e)), "rms": float(np.sqrt(np.mean(np.square(e)))),
+                       "p99": float(np.percentile(e, 99))}
+                for name, e in (("without_feedforward", errors[False]),
+                                ("with_feedforward", errors[True]))}
     nominal = cfg.sync_period
     pct = {q: float(np.percentile(periods, q)) for q in (50, 99, 99.9)}
     floor_figures = {}
@@ -238,8 +242,12 @@ def run(ns: argparse.Namespace) -> dict[str, Any]:
         "lateness_p50_s": float(np.percentile(lateness, 50)),
         "lateness_p99_s": float(np.percentile(lateness, 99)),
         "lateness_max_s": float(lateness.max()),
-        "tracking_error_max_rad": {"without_feedforward": without, "with_feedforward": with_ff},
-        "feedforward_reduction_factor": without / with_ff if with_ff > 0 else float("inf"),
+        "tracking_error_rad": tracking,
+        # without / with feedforward: RMS and p99 (the maximum is the machine's longest stall)
+        "feedforward_reduction_factor": {
+            k: tracking["without_feedforward"][k] / tracking["with_feedforward"][k]
+            if tracking["with_feedforward"][k] > 0 else float("inf")
+            for k in ("rms", "p99", "max")},
         "cpu_cores": {name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1},
         "bus_load_fraction": bus_load,
         **floor_figures,

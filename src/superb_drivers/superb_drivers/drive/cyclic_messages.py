@@ -70,6 +70,7 @@ class RunStatus:
     done: bool
     success: bool
     message: str
+    errors: tuple[float, ...] = ()  # rad, every cycle's: only in the report that says done
 
 
 @dataclass

@@ -209,7 +209,8 @@ class CyclicServer:
             done = run.done.is_set()
             report.runs.append(RunStatus(run_id, float(run.progress), float(run.tracking_error),
                                          float(run.max_tracking_error), int(run.samples_sent),
-                                         done, bool(run.success), str(run.message)))
+                                         done, bool(run.success), str(run.message),
+                                         tuple(run.errors) if done else ()))
             if done:
                 del self._runs[run_id]
         return report

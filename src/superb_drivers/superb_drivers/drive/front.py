@@ -51,6 +51,11 @@ class ProfileHandle(Protocol):
         """Largest tracking error so far (rad)."""
 
     @property
+    def errors(self) -> list[float]:
+        """The tracking error of every cycle after the first settle cycles (rad); complete once
+        :attr:`done` is set."""
+
+    @property
     def samples_sent(self) -> int:
         """Trajectory samples sent as setpoints so far."""
 

@@ -34,6 +34,7 @@ class RemoteRun:
     samples_sent: int = 0
     success: bool = False
     message: str = ""
+    errors: list[float] = field(default_factory=list)  # every cycle's, once done
     done: threading.Event = field(default_factory=threading.Event)
 
     def update(self, status: RunStatus) -> None:
@@ -43,6 +44,7 @@ class RemoteRun:
         self.samples_sent = status.samples_sent
         if status.done and not self.done.is_set():
             self.success, self.message = status.success, status.message
+            self.errors = list(status.errors)
             self.done.set()
 
 

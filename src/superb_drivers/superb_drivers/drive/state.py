@@ -118,7 +118,7 @@ class ProfileRun:
     success: bool = False
     message: str = ""
     before: list[float] = field(default_factory=list)  # setpoints sent before the last ones
-    errors: list[float] = field(default_factory=list)
+    errors: list[float] = field(default_factory=list)  # rad per cycle, see front.ProfileHandle
 
     @property
     def progress(self) -> float:

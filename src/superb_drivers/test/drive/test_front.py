@@ -40,6 +40,7 @@ class ForeignRun:
     samples_sent: int = 0
     success: bool = False
     message: str = ""
+    errors: list[float] = field(default_factory=list)
     done: threading.Event = field(default_factory=threading.Event)
 
 
@@ -148,6 +149,8 @@ def test_a_short_session_runs_the_same_through_the_front(master: DriveMasterFron
     assert run.success, run.message
     assert run.progress == pytest.approx(1.0) and run.samples_sent == traj.samples
     assert 0.0 <= run.tracking_error <= run.max_tracking_error < 0.01
+    # every cycle's error, also across the cyclic process' link
+    assert len(run.errors) > traj.samples // 2 and max(run.errors) == run.max_tracking_error
     wait_for(lambda: abs(master.snapshot().axes[1].position - (q0 + 0.1)) < 2e-3, 5.0,
              "actuator_2 at the goal")
     wait_for(lambda: len(streamed) >= traj.samples and len(record) >= traj.samples, 5.0,
