@@ -29,8 +29,9 @@ package (``units``, ``cia402``) does not load canopen and the master.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from superb_drivers.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from superb_drivers.drive.bus import MASTER_RX_DEPTH, BusBridge, UnixSocketBus, make_bus
@@ -116,14 +117,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    home = _HOME.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_exports(__name__, _HOME)

@@ -9,8 +9,7 @@ module of this package does not load the others.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from superb_drivers.lazy import lazy_exports
 
 _HOME = {
     "ManagedDriver": "managed",
@@ -21,14 +20,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    home = _HOME.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_exports(__name__, _HOME)
