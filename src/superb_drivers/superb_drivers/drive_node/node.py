@@ -285,18 +285,6 @@ class DriveNode(DriveRequests, ManagedDriver):
                 "cleanup, configure, activate (ros2 run superb_experiments bringup recover "
                 "drive_node), or set auto_recover")
 
-    def stop(self) -> None:
-        """Stop publishing and release the bus (SYNC, heartbeat; enabled drives quick-stopped);
-        a running profile ends as aborted. Idempotent; the node stays valid until destroyed
-        (process exit: the runner's stop callbacks)."""
-        self.stop_bring_up()
-        with self._transition_lock:
-            self.release_hardware()
-
-    def destroy_node(self) -> None:
-        self.stop()
-        super().destroy_node()
-
     # --- parameters ------------------------------------------------------------------------------
     def _limits(self, values: Mapping[str, Any]) -> dict[str, AxisLimits]:
         lims = model_axis_limits(self._model, velocity=float(values["velocity_limit"]) or None,

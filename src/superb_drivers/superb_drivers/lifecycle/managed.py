@@ -217,6 +217,18 @@ class ManagedDriver(LifecycleNodeMixin, Node):
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=TRANSITION_WAIT_S)
 
+    def stop(self) -> None:
+        """End the bring-up and release the hardware (:meth:`release_hardware`: drive_node runs
+        its stop to rest first). Idempotent; the node stays valid until destroyed (process exit:
+        the runner's stop callbacks)."""
+        self.stop_bring_up()
+        with self._transition_lock:
+            self.release_hardware()
+
+    def destroy_node(self) -> None:
+        self.stop()
+        super().destroy_node()
+
     def _bring_up(self, retry_period: float, recover_first: bool, stop: threading.Event) -> None:
         self.attempts = 0
         if recover_first:

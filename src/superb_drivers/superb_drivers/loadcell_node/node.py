@@ -213,17 +213,6 @@ class LoadCellNode(TareService, ManagedDriver):
         with self._lock:
             self.pipeline = None
 
-    def stop(self) -> None:
-        """Stop the worker thread (no more publishing) and the backend reader. Idempotent; the
-        node stays valid until destroyed."""
-        self.stop_bring_up()
-        with self._transition_lock:
-            self.release_hardware()
-
-    def destroy_node(self) -> None:
-        self.stop()
-        super().destroy_node()
-
     # --- data path -------------------------------------------------------------------------------
     def _run(self, stop: threading.Event) -> None:
         """Worker thread: process frames every poll_period, diagnostics every 1/diagnostics_rate.
