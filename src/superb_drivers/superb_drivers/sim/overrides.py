@@ -92,18 +92,11 @@ RIG_FILES: Mapping[str, str] = {"drive_node": "drives.yaml", "loadcell_node": "l
 
 
 def rig_file(node: str) -> Path:
-    """The rig's parameter file of ``node`` (installed share/superb_drivers/config, the source
-    tree as a fallback)."""
-    name = RIG_FILES[node]
-    try:
-        from ament_index_python.packages import get_package_share_directory
+    """The rig's parameter file of ``node``: in superb_drivers' config/, beside the drives' EDS
+    (installed, or the source tree's)."""
+    from superb_drivers.drive.eds import default_eds_path
 
-        path = Path(get_package_share_directory("superb_drivers")) / "config" / name
-        if path.is_file():
-            return path
-    except (ImportError, LookupError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[2] / "config" / name
+    return Path(default_eds_path()).parent / RIG_FILES[node]
 
 
 def sim_node_defaults(node: str, file: Path | None = None,
