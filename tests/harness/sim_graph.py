@@ -11,16 +11,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from superb_drivers.sim.overrides import SIM_OVERRIDES
+from superb_drivers.sim.overrides import cli_args
 
 #: drive_node timing slack of the fault-injection benchmarks' drive_node (beside sim_drives, not
 #: sim_rig; hardware defaults: 50 ms RPDO deadline, 200 ms heartbeats).
 SIM_SLACK = ["-p", "rpdo_deadline:=0.2", "-p", "drive_heartbeat_timeout:=0.5",
              "-p", "drive_consumer_timeout:=0.5"]
-#: The sequencer's watchdogs in the simulated graph: the simulation's overrides
-#: (superb_drivers.sim.overrides) without the lock confirmation, which each test chooses.
-SEQ_SLACK = [a for name, o in SIM_OVERRIDES["sequencer"].items() if name != "auto_confirm_locks"
-             for a in ("-p", f"{name}:={o.value}")]
+#: The sequencer's values in the simulated graph: the simulation's overrides
+#: (superb_drivers.sim.overrides; locks are not among them: each test chooses who confirms).
+SEQ_SLACK = list(cli_args("sequencer"))
 EXECUTABLES = (("superb_drivers", "sim_rig"), ("superb_kinematics", "kinematics_node"),
                ("superb_experiments", "recorder"), ("superb_experiments", "sequencer"))
 
