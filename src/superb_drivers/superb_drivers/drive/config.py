@@ -25,6 +25,22 @@ class MasterConfig:
     # lock-stepped plant while host time goes on, which the load cells see as a jolt; at rest a
     # slip is harmless, so the schedule may lag further only while moving
     sync_catch_up_in_profile: float = 0.0
+    # simulation only: the cycle lock-stepped with the simulated drives (.clock.LockStepClock):
+    # the next SYNC only once every drive answered the last one (its TPDO1), the master's
+    # watchdogs on the cycles' time, so a starved machine slows the simulation down instead of
+    # faulting it. The catch-up bounds above are then how far the stamps may lag the wall clock
+    # before they slip (no cycle is skipped). See docs/drives.md, "Simulated time".
+    lock_step: bool = False
+    # lock-step: how fast simulated time may run against the wall clock (1.0: real time at
+    # most; 0: as fast as the drives answer)
+    real_time_factor: float = 1.0
+    # s (wall clock), lock-step: no drive answered a SYNC for this long = the simulated clock
+    # stopped (the devices' process dead or hung): a safety stop that says so, then the cycle
+    # runs on the wall clock until the drives answer again
+    lock_step_guard: float = 1.0
+    # s (wall clock), lock-step: once one drive answered a SYNC, how long the others may take
+    # before the cycle goes on without them (their feedback timeout then counts)
+    lock_step_straggler: float = 0.05
     # s: a cycle is computed this long before it is due and its frames (RPDOs, SYNC) sent at
     # the due time (at most half a period is used)
     sync_lead: float = 3e-4
@@ -69,6 +85,12 @@ class MasterConfig:
         if not (0.0 <= self.sync_catch_up <= 1.0 and 0.0 <= self.sync_catch_up_in_profile <= 2.0):
             raise ValueError("sync_catch_up must be in [0, 1] s, sync_catch_up_in_profile in "
                              "[0, 2] s")
+        if not 0.0 <= self.real_time_factor <= 100.0:
+            raise ValueError("real_time_factor must be in [0, 100] (0 = uncapped)")
+        if not (0.01 <= self.lock_step_guard <= 60.0
+                and 0.0 < self.lock_step_straggler <= self.lock_step_guard):
+            raise ValueError("lock_step_guard must be in [0.01, 60] s and lock_step_straggler "
+                             "in (0, lock_step_guard]")
         self._check_stop_ramps()
 
     def _check_stop_ramps(self) -> None:

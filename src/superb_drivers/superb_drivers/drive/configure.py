@@ -17,11 +17,11 @@ import logging
 import math
 import struct
 import threading
-import time
 
 import canopen
 
 from superb_drivers.drive import cia402 as c
+from superb_drivers.drive.clock import MasterClock
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.frames import FrameMonitor
@@ -58,7 +58,9 @@ class DriveConfigurator:
     """Brings one drive after another from power-on defaults to the master's configuration."""
 
     def __init__(self, config: MasterConfig, network: canopen.Network, sdo: SdoAccess,
-                 monitor: FrameMonitor) -> None:
+                 monitor: FrameMonitor, clock: MasterClock) -> None:
+        """``clock``: the master's (its heartbeat watch starts at the configuration)."""
+        self.clock = clock
         self.config = config
         self.network = network
         self.sdo = sdo
@@ -131,7 +133,7 @@ class DriveConfigurator:
         axis.state = c.decode_statusword(axis.statusword)
         axis.position = int(r(node, c.POSITION_ACTUAL)) / cpr
         axis.position_setpoint = axis.position
-        axis.heartbeat_time = time.monotonic()
+        axis.heartbeat_time = self.clock.now()
         axis.heartbeat_ok = True
         return tpdos
 

@@ -32,10 +32,12 @@ import can
 import canopen
 import numpy as np
 
+from superb_drivers.drive.clock import LockStepClock, MasterClock
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.configure import RPDO1
 from superb_drivers.drive.history import SyncHistory
 from superb_drivers.drive.limits import setpoint_violation
+from superb_drivers.drive.lock_step import LockStepPacer
 from superb_drivers.drive.profile import ProfileRunner
 from superb_drivers.drive.state import MasterState
 from superb_drivers.drive.stops import CONTROLWORD_RPDO, StopCause, StopController
@@ -65,10 +67,13 @@ class Heartbeat:
     configure to activate, and after deactivate). Never by the kernel (python-can's
     ``send_periodic`` on SocketCAN is a kernel timer that outlives a hung process)."""
 
-    def __init__(self, config: MasterConfig, network: canopen.Network) -> None:
+    def __init__(self, config: MasterConfig, network: canopen.Network,
+                 clock: MasterClock) -> None:
+        """``clock``: the master's (in lock-step the heartbeat is due by simulated time)."""
         self.config = config
         self.network = network
-        self._last = -float("inf")  # monotonic time of the last heartbeat sent
+        self.clock = clock
+        self._last = -float("inf")  # s, master clock: the last heartbeat sent
         self._lock = threading.Lock()
         self._idle = threading.Event()  # set: the idle thread sends (the loop does not run)
         self._closed = threading.Event()
@@ -76,7 +81,7 @@ class Heartbeat:
         self.sent = 0  # heartbeats sent
 
     def due(self, now: float) -> tuple[int, bytes] | None:
-        """The heartbeat frame when one is due at ``now`` (monotonic), else None."""
+        """The heartbeat frame when one is due at ``now`` (master clock), else None."""
         with self._lock:
             if now - self._last < self.config.master_heartbeat_period:
                 return None
@@ -106,7 +111,7 @@ class Heartbeat:
         while not self._closed.is_set():
             if not self._idle.wait(0.1) or self._closed.is_set():
                 continue
-            frame = self.due(time.monotonic())
+            frame = self.due(self.clock.now())
             if frame is not None:
                 try:
                     self.network.send_message(*frame)
@@ -144,6 +149,8 @@ class SyncLoop:
         #: monotonic time the last SYNC went out (other work of the process can keep clear of
         #: the next cycle's computation and send: :meth:`quiet_delay`)
         self.last_sync_sent = 0.0
+        #: the lock-stepped schedule of the current (or last) run (.lock_step), else None
+        self.pacer: LockStepPacer | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -164,9 +171,63 @@ class SyncLoop:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        if isinstance(self.state.clock, LockStepClock):
+            self.state.clock.release()
         self.heartbeat.start_idle()
 
     def _loop(self) -> None:
+        if self.config.lock_step:
+            self._loop_lock_step()
+        else:
+            self._loop_wall()
+
+    def _loop_lock_step(self) -> None:
+        """The cycle lock-stepped with the simulated drives (:mod:`.lock_step`): each cycle at
+        its simulated time, its SYNC once the drives answered the previous one."""
+        pacer = self.pacer = LockStepPacer(
+            self.config, self.state,
+            lambda reason: self.supervisor.safety_stop(reason, StopCause.SAFETY))
+        prev_sync: float | None = None
+        while not self._stop.is_set():
+            self._sync_sent_at = None
+            t, stamp, late = pacer.next_cycle(self.state.active_run() is not None)
+            self.lateness.append(late)
+            self._run_cycle(t, stamp, None, pacer)
+            pacer.await_answers()
+            sent = self._sync_sent_at
+            if prev_sync is not None and sent is not None:
+                self.periods.append(sent - prev_sync)
+            prev_sync = sent
+            self.cycles += 1
+
+    def _run_cycle(self, now: float, stamp: float | None, due: float | None,
+                   pacer: LockStepPacer | None = None) -> None:
+        """One cycle at ``now`` (master clock): computed, its RPDOs sent, its SYNC (stamped
+        ``stamp``, None: the unix time it is sent) at the wall clock's ``due`` (None: at once),
+        then ``pace()``."""
+        try:
+            frames, setpoints = self._cycle(now)
+            # the RPDOs go out now (a drive latches them at the next SYNC); at the due time
+            # only the SYNC is sent, one frame
+            for cob_id, payload in frames:
+                self.network.send_message(cob_id, payload)
+            if due is not None:
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                self.lateness.append(max(0.0, time.monotonic() - due))
+            if pacer is not None:
+                pacer.sync_going_out()
+            self._send(setpoints, time.time() if stamp is None else stamp, now)
+            if self.pace is not None:
+                self.pace()
+        except can.CanError as exc:
+            LOG.error("CAN send failed: %s", exc)
+            self.supervisor.safety_stop(f"CAN send failed: {exc}", StopCause.SAFETY)
+        except Exception:
+            LOG.exception("setpoint cycle failed")
+
+    def _loop_wall(self) -> None:
         """Each cycle is computed ``sync_lead`` before it is due (supervision, profile sample,
         setpoint checks: the variable part) and its RPDOs sent then; the SYNC alone goes out at
         the due time, so that its punctuality does not depend on how long the computation and
@@ -193,26 +254,8 @@ class SyncLoop:
                 next_t += missed * T
             due = next_t
             next_t += T
-            try:
-                frames, setpoints = self._cycle(now)
-                # the RPDOs go out now (a drive latches them at the next SYNC); at the due time
-                # only the SYNC is sent, one frame
-                for cob_id, payload in frames:
-                    self.network.send_message(cob_id, payload)
-                delay = due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                sent_at = time.monotonic()
-                self.lateness.append(max(0.0, sent_at - due))
-                stamp = due + wall_offset if catch_up > 0 else time.time()
-                self._send(setpoints, stamp, now)
-                if self.pace is not None:
-                    self.pace()
-            except can.CanError as exc:
-                LOG.error("CAN send failed: %s", exc)
-                self.supervisor.safety_stop(f"CAN send failed: {exc}", StopCause.SAFETY)
-            except Exception:
-                LOG.exception("setpoint cycle failed")
+            # (stamped when sent, or in catch-up mode when due)
+            self._run_cycle(now, due + wall_offset if catch_up > 0 else None, due)
             sent = self._sync_sent_at
             if prev_sync is not None and sent is not None:
                 self.periods.append(sent - prev_sync)
@@ -225,7 +268,8 @@ class SyncLoop:
         m = self.cycles + 1
         self.history.begin(m, setpoints, stamp)  # the SYNC about to be sent
         self.history.mark_sent(m, time.time())
-        self._send_sync(stamp if self.config.sync_catch_up > 0 else None)
+        self._send_sync(stamp if self.config.sync_catch_up > 0 or self.config.lock_step
+                        else None)
         self.last_sync_sent = self._sync_sent_at or time.monotonic()
         axes = self.state.axes
         if self.on_setpoints is not None and (self.state.stop is not None

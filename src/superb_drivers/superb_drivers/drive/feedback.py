@@ -9,7 +9,6 @@ already stored replaces the held values of that SYNC."""
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Iterable
 
 import canopen
@@ -20,7 +19,8 @@ from superb_drivers.drive.history import HIST, SyncHistory
 from superb_drivers.drive.state import FeedbackSample, MasterState
 from superb_drivers.drive.units import permille_to_nm
 
-FEEDBACK_STALE = 0.5  # s without feedback from an axis: left out of the coherent sample
+#: s (master clock) without feedback from an axis: left out of the coherent sample
+FEEDBACK_STALE = 0.5
 
 
 class FeedbackReceiver:
@@ -33,6 +33,7 @@ class FeedbackReceiver:
     def tpdo1_callback(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
         axis = self.state.axes[k]
         state, history = self.state, self.history
+        clock = state.clock
 
         def cb(m: canopen.pdo.PdoMap) -> None:
             if len(m.data) != TPDO1.size:
@@ -43,17 +44,23 @@ class FeedbackReceiver:
                 axis.state = c.decode_statusword(sw)
                 axis.position = pos / axis.counts_per_rad
                 axis.feedback_count += 1
-                axis.feedback_sync = history.sync_of(m.timestamp) or axis.feedback_sync + 1
-                axis.feedback_time = time.monotonic()
+                if state.lock_step:
+                    axis.feedback_sync = history.newest
+                else:
+                    axis.feedback_sync = (history.sync_of(m.timestamp)
+                                          or axis.feedback_sync + 1)
+                axis.feedback_time = clock.now()
                 axis.feedback_stamp = history.stamp(axis.feedback_sync)
                 # complete at once: velocity and torque of the last TPDO2 (held)
                 history.store_feedback(axis.feedback_sync, k, axis.position, axis.velocity,
                                        axis.effort)
+            state.answered.set()  # (lock-step: the SYNC loop waits for the answers)
         return cb
 
     def tpdo2_callback(self, k: int) -> Callable[[canopen.pdo.PdoMap], None]:
         axis = self.state.axes[k]
         state, history = self.state, self.history
+        clock = state.clock
 
         def cb(m: canopen.pdo.PdoMap) -> None:
             if len(m.data) != TPDO2.size:
@@ -63,11 +70,13 @@ class FeedbackReceiver:
                 axis.velocity = vel / axis.counts_per_rad
                 axis.effort = permille_to_nm(tq, axis.rated_torque)
                 axis.velocity_count += 1
-                axis.velocity_time = time.monotonic()
+                axis.velocity_time = clock.now()
                 axis.velocity_after = axis.feedback_count
                 # a drive sends TPDO2 right after its TPDO1 of the same SYNC (a lower COB-ID:
-                # first on the bus): that SYNC's sample gets the values sampled with it
-                n = history.sync_of(m.timestamp) or axis.feedback_sync
+                # first on the bus): that SYNC's sample gets the values sampled with it (in
+                # lock-step: the drive's TPDO1 of the next SYNC cannot have come yet)
+                n = (axis.feedback_sync if state.lock_step
+                     else history.sync_of(m.timestamp) or axis.feedback_sync)
                 if n == axis.feedback_sync:
                     history.store_feedback(n, k, axis.position, axis.velocity, axis.effort)
         return cb
@@ -80,7 +89,7 @@ class FeedbackReceiver:
 
         An axis that has not answered for ``FEEDBACK_STALE`` s (a dead drive) keeps its last
         values; the others are one coherent sample."""
-        now = time.monotonic()
+        now = self.state.clock.now()
         axes = self.state.axes
         with self.state.lock:
             live = [k for k, a in enumerate(axes)

@@ -110,13 +110,14 @@ class DriveMaster:
         self.nodes: list[canopen.RemoteNode] = []  # filled by start(), shared with the services
         self.sdo = SdoAccess()
         self.history = SyncHistory(len(self.state.axes))
-        self.configurator = DriveConfigurator(config, self.network, self.sdo, self.monitor)
+        self.configurator = DriveConfigurator(config, self.network, self.sdo, self.monitor,
+                                               self.state.clock)
         self.feedback = FeedbackReceiver(self.state, self.history)
         event = on_event or (lambda msg: LOG.warning("%s", msg))
         self.stops = StopController(config, self.state, event)
         self.supervisor = Supervisor(config, self.state, self.history, self.sdo, self.nodes,
                                      event, self.stops)
-        self.heartbeat = Heartbeat(config, self.network)
+        self.heartbeat = Heartbeat(config, self.network, self.state.clock)
         self.loop = SyncLoop(config, self.network, self.state, self.history, self.supervisor,
                              ProfileRunner(config, self.state, self.supervisor.stale,
                                            lambda reason: self.stops.begin(StopCause.CANCEL,

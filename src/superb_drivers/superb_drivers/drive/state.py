@@ -1,5 +1,5 @@
 """The state the drive master's services share: per-axis status, the arming, the running profile,
-the stop in progress.
+the stop in progress, the master's clock.
 
 :class:`MasterState` is the one place it lives; every service of the master (start-up
 configuration, the SYNC cycle, supervision, commands, locks, profile runs) reads and writes it
@@ -20,6 +20,7 @@ import numpy as np
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.cia402 import State
+from superb_drivers.drive.clock import LockStepClock, MasterClock, WallClock
 from superb_drivers.drive.config import MasterConfig
 from superb_drivers.drive.limits import SampledTrajectory
 
@@ -52,12 +53,12 @@ class AxisStatus:
     lock_reference: float = 0.0
     feedback_count: int = 0  # TPDO1 frames received
     feedback_sync: int = 0  # number of the SYNC the last TPDO1 answers (0: none yet)
-    feedback_time: float = 0.0  # monotonic time of the last TPDO1
+    feedback_time: float = 0.0  # s, master clock (.clock): the last TPDO1
     feedback_stamp: float = 0.0  # stamp of that SYNC, unix time (stamp of joint_states)
     velocity_count: int = 0  # TPDO2 frames received
-    velocity_time: float = 0.0  # monotonic time of the last TPDO2
+    velocity_time: float = 0.0  # s, master clock: the last TPDO2
     velocity_after: int = 0  # feedback_count when the last TPDO2 came
-    heartbeat_time: float = 0.0
+    heartbeat_time: float = 0.0  # s, master clock: the last heartbeat
     nmt_state: int = -1  # NMT state of the last heartbeat (0x05 operational; -1: none yet)
     # why the drive can no longer be trusted whatever its CiA 402 state (a reboot lost its
     # configuration; an NMT stop); only a restart of the master clears it
@@ -199,6 +200,13 @@ class MasterState:
         self.stop: ActiveStop | None = None  # the stop in progress (.stops)
         self.stop_generation = 0  # stops begun so far (an ENABLE in progress watches it)
         self.safety_message = ""
+        #: the time base of every watchdog, timeout and stop ramp of the master (.clock)
+        self.clock: MasterClock = LockStepClock() if config.lock_step else WallClock()
+        #: lock-step: a TPDO1 answers the newest SYNC (the next waits for it), so feedback is
+        #: attributed by that, not by frame times
+        self.lock_step = config.lock_step
+        #: set by every TPDO1 received (the lock-stepped SYNC loop waits on it)
+        self.answered = threading.Event()
 
     def active_run(self) -> ProfileRun | None:
         """The profile run that is not finished yet, if any."""

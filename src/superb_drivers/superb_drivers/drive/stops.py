@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import logging
 import struct
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -117,7 +116,7 @@ class StopController:
                 state.armed = False
             if not targets:
                 return None
-            stop = ActiveStop([cause], reason, [], reaction, time.monotonic())
+            stop = ActiveStop([cause], reason, [], reaction, self.state.clock.now())
             stop.axes = self._plan(targets, reaction, stop)
             degraded = self._degrade(stop)
             stop.how = self._describe(stop)

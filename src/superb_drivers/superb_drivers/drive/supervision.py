@@ -79,7 +79,7 @@ class Supervisor:
         self._checked = [0] * n  # feedback_count of each axis at the previous check
         self._hb_late_since: list[tuple[float, int] | None] = [None] * n
         self._fb_late_since: list[tuple[float, int] | None] = [None] * n
-        self._since: float | None = None  # monotonic time supervision started (activation)
+        self._since: float | None = None  # master clock: supervision started
         self._watch_nmt = False  # heartbeats decoded (after configuration)
         self._operational = False  # the drives are meant to be OPERATIONAL (active)
 
@@ -90,7 +90,7 @@ class Supervisor:
     def start(self) -> None:
         """Start supervising (after every drive is configured and started; again after a
         deactivation)."""
-        self._since = time.monotonic()
+        self._since = self.state.clock.now()
         self._operational = True
 
     def stop_watching_operational(self) -> None:
@@ -100,12 +100,13 @@ class Supervisor:
     # --- bus callbacks (notifier thread) ---------------------------------------------------------
     def heartbeat_callback(self, k: int) -> Callable[[int, bytearray, float], None]:
         axis = self.state.axes[k]
+        clock = self.state.clock
 
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
             if len(data) != 1:
                 return  # counted as malformed by the frame monitor
             nmt = data[0] & 0x7F
-            axis.heartbeat_time = time.monotonic()
+            axis.heartbeat_time = clock.now()
             previous, axis.nmt_state = axis.nmt_state, nmt
             if not self._watch_nmt:
                 return  # configuration: the master resets and starts the drives itself
@@ -138,7 +139,7 @@ class Supervisor:
             return axis.nmt_fault
         if axis.feedback_count == 0 or axis.velocity_count == 0:
             return f"no feedback (TPDO) from {axis.joint_name} (node {axis.node_id}) yet"
-        now = time.monotonic() if now is None else now
+        now = self.state.clock.now() if now is None else now
         silent = now - last_feedback(axis)
         if silent > self.config.feedback_timeout + LATE_CONFIRM_TIME:
             return f"no feedback (TPDO) from {axis.joint_name} for {silent:.3f} s"
@@ -191,8 +192,8 @@ class Supervisor:
         return now - seen[0] >= LATE_CONFIRM_TIME and cycles - seen[1] >= LATE_CONFIRM_CYCLES
 
     def check(self, now: float, cycles: int) -> None:
-        """Check every axis before the setpoints of the next SYNC are sent. ``now``: monotonic
-        time; ``cycles``: SYNC cycles sent so far."""
+        """Check every axis before the setpoints of the next SYNC are sent. ``now``: the
+        master's clock; ``cycles``: SYNC cycles sent so far."""
         cfg = self.config
         state = self.state
         for k, axis in enumerate(state.axes):

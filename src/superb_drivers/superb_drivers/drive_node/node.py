@@ -59,6 +59,7 @@ from superb_drivers.drive_node.parameters import (
     SIMULATION_ONLY,
     check_parameters,
     hardware_caps,
+    lock_stepped,
     parameter_table,
 )
 from superb_drivers.drive_node.requests import DriveRequests
@@ -135,9 +136,11 @@ class DriveNode(DriveRequests, ManagedDriver):
         #: the locks the operator confirmed or was asked about ({joint: (locked, pending)}),
         #: kept across masters: a recovery's new master starts with them, not unlocked
         self._locks: dict[str, tuple[bool, bool]] = {}
-        if p["interface"] == SIMULATED_BUS:
+        if self.simulated_bus:
             self.get_logger().info("simulated bus: simulation-only parameters allowed ("
-                                   + ", ".join(f"{n}={p[n]!r}" for n in SIMULATION_ONLY) + ")")
+                                   + ", ".join(f"{n}={p[n]!r}" for n in SIMULATION_ONLY)
+                                   + "); the SYNC cycle "
+                                   + ("lock-stepped" if lock_stepped(p) else "on the wall clock"))
         js_depth = max(100, math.ceil(OUTAGE_HISTORY_S * float(p["joint_state_rate"])))
         self.pub_js = self.create_publisher(JointState, "joint_states", QoSProfile(depth=js_depth))
         self.pub_state = self.create_publisher(DriveState, "drive/state", 10)
@@ -302,7 +305,8 @@ class DriveNode(DriveRequests, ManagedDriver):
             "drive_heartbeat_period", "drive_heartbeat_timeout", "drive_consumer_timeout",
             "rpdo_deadline", "feedback_timeout", "sdo_timeout", "state_timeout",
             "following_error_limit", "drive_following_error_window", "lock_tolerance",
-            "start_tolerance", "quick_stop_deceleration", "cancel_deceleration")}
+            "start_tolerance", "quick_stop_deceleration", "cancel_deceleration",
+            "real_time_factor", "lock_step_guard")}
         return MasterConfig(
             joint_names=tuple(values["joint_names"]),
             node_ids=tuple(int(v) for v in values["node_ids"]), limits=limits,
@@ -311,7 +315,7 @@ class DriveNode(DriveRequests, ManagedDriver):
             max_torque=float(values["torque_limit"]) or min(lim.torque
                                                            for lim in limits.values()),
             servo_gains=tuple(gains) if len(gains) == 3 else None,  # type: ignore[arg-type]
-            **f)
+            lock_step=lock_stepped(values), **f)
 
     def _check_parameters(self, values: Mapping[str, Any], changed: Collection[str]
                           ) -> str | None:

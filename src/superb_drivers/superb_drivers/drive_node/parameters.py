@@ -15,15 +15,18 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from superb_common import Param
-from superb_drivers.drive.bus import SIMULATED_INTERFACES
+from superb_drivers.drive.bus import SIMULATED_INTERFACES, is_simulated_bus
 
 #: the python-can interface of the simulated rig's bus (sim_rig composes drive_node on it)
 SIMULATED_BUS = "virtual"
 __all__ = ["PARAMETERS", "SIMULATED_BUS", "SIMULATED_INTERFACES", "SIMULATION_ONLY",
-           "HardwareCaps", "check_parameters", "hardware_caps", "parameter_table"]
-#: parameters that only make sense against the simulated drives: on any other interface they
-#: must keep their defaults (refused at start-up and at run time)
-SIMULATION_ONLY = ("sync_catch_up", "sync_catch_up_in_profile", "auto_confirm_lock")
+           "HardwareCaps", "check_parameters", "hardware_caps", "lock_stepped",
+           "parameter_table"]
+#: parameters that only make sense against the simulated drives: on an interface that does not
+#: lead to simulated drives only (``drive.bus.is_simulated_bus``) they must keep their defaults
+#: (refused at start-up and at run time)
+SIMULATION_ONLY = ("sync_catch_up", "sync_catch_up_in_profile", "auto_confirm_lock",
+                   "real_time_factor", "lock_step_guard")
 #: read-only: fixed at start-up (the bus, the drives' identity, what is written to the drives over
 #: SDO at configuration, the publishing schedule); the others are applied at run time (the
 #: master's next cycle, or its next profile for the trajectory limits), docs/drives.md
@@ -42,13 +45,25 @@ PARAMETERS: dict[str, Param] = {
     "master_node_id": Param(127, "node id of this master's heartbeat", (1, 127), read_only=True),
     "sync_rate": Param(1000.0, "SYNC / setpoint rate, Hz (written to the drives, 0x1006)",
                        (10.0, 5000.0), read_only=True),
-    "sync_catch_up": Param(0.0, "simulation only (interface virtual), 0 = off (real bus): s a "
-                           "SYNC cycle may be late and still be sent (back to back, stamped with "
-                           "the time it was due) instead of skipped; docs/drives.md", (0.0, 1.0),
+    "sync_clock": Param("auto", "the SYNC cycle's clock: wall (the real bus), lock_step "
+                        "(simulated drives only: the next SYNC once the drives answered the "
+                        "last, the master's watchdogs on the cycles' time; docs/drives.md) or "
+                        "auto (lock_step on a simulated bus, else wall)", read_only=True,
+                        choices=("auto", "wall", "lock_step")),
+    "real_time_factor": Param(1.0, "simulation only, lock-step: how fast simulated time may "
+                              "run against the wall clock (1 = real time; 0 = as fast as the "
+                              "drives answer)", (0.0, 100.0), read_only=True),
+    "lock_step_guard": Param(1.0, "simulation only, lock-step: s of wall time without any "
+                             "drive answering a SYNC = the simulated clock stopped (a safety "
+                             "stop that says so)", (0.01, 60.0), read_only=True),
+    "sync_catch_up": Param(0.0, "simulation only, 0 = off (real bus): s a SYNC cycle may be "
+                           "late and still be sent (back to back, stamped with the time it was "
+                           "due) instead of skipped; in lock-step how far the stamps may lag "
+                           "the wall clock at rest; docs/drives.md", (0.0, 1.0),
                            read_only=True),
-    "sync_catch_up_in_profile": Param(0.0, "simulation only (interface virtual): "
-                                      "sync_catch_up while a profile runs (a slip mid-motion "
-                                      "jolts the lock-stepped plant)", (0.0, 2.0)),
+    "sync_catch_up_in_profile": Param(0.0, "simulation only: sync_catch_up while a profile "
+                                      "runs (a slip mid-motion jolts the simulated plant)",
+                                      (0.0, 2.0)),
     "joint_state_rate": Param(250.0, "joint_states rate, Hz: the feedback of every "
                               "(sync_rate / joint_state_rate)-th SYNC", (1.0, 1000.0),
                               read_only=True),
@@ -159,17 +174,26 @@ def parameter_table(caps: HardwareCaps) -> dict[str, Param]:
     return table
 
 
+def lock_stepped(values: Mapping[str, Any]) -> bool:
+    """Whether the SYNC cycle is lock-stepped with simulated drives (``sync_clock``)."""
+    clock = values["sync_clock"]
+    return clock == "lock_step" or (clock == "auto" and is_simulated_bus(values["interface"]))
+
+
 def check_parameters(values: Mapping[str, Any], _changed: Collection[str] = ()) -> str | None:
     """Why a set of drive_node parameter values is refused (None: accepted); the checks a range
     cannot express, at start-up and for every run-time change."""
     interface = values["interface"]
-    if interface != SIMULATED_BUS:
+    if not is_simulated_bus(interface):
         for name in SIMULATION_ONLY:
             default = PARAMETERS[name].default
             if values[name] != default:
                 return (f"{name} is simulation only: on interface {interface!r} it must stay "
-                        f"{default!r} (only the simulated rig's bus, interface "
-                        f"{SIMULATED_BUS!r}, may change it; docs/drives.md)")
+                        f"{default!r} (only a bus to simulated drives, interface "
+                        f"{' or '.join(SIMULATED_INTERFACES)}, may change it; docs/drives.md)")
+        if values["sync_clock"] == "lock_step":
+            return (f"sync_clock lock_step needs simulated drives: on interface {interface!r} "
+                    "the cycle runs on the wall clock (sync_clock wall or auto)")
     pairs = (("following_error_limit", "drive_following_error_window",
               "the master must stop the drives before their own following error window faults "
               "them"),

@@ -95,9 +95,12 @@ class SimulatedDriveSet:
         self._stop = threading.Event()
         self._hooks: list[Callable[[], None]] = []
         self._syncs_done = 0  # SYNC frames handled
+        self._time = 0.0  # s, the drives' clock (:meth:`now`)
+        self._tick_wall = time.monotonic()  # wall time the drives' clock was last advanced
         self._sync_time_base = 0.0  # SYNC stamp - plant time, for _follow_sync_time
         for axis, nid in enumerate(node_ids):
             drive = SimulatedDrive(nid, axis, plant, eds)
+            drive.pdos.clock = self.now
             self.network.add_node(drive.node)
             self.drives.append(drive)
         self.network.subscribe(0x80, self._on_sync)
@@ -135,6 +138,14 @@ class SimulatedDriveSet:
         timer.daemon = True
         timer.start()
 
+    def now(self) -> float:
+        """The drives' clock (s), which their watch over the master (heartbeat consumer, RPDO
+        deadline) reads: it advances with the plant, one communication period per SYNC, so a
+        master that is late (its host starved, or lock-stepped with a slower simulation) is not
+        taken for a lost one; after ``FREE_RUN_AFTER`` s without SYNC (the master gone) it runs
+        with the wall clock, so the drives then see their master lost as a real drive would."""
+        return self._time
+
     def add_cycle_hook(self, fn: Callable[[], None]) -> None:
         """Call ``fn()`` after every plant cycle (SYNC-driven or free-running)."""
         self._hooks.append(fn)
@@ -149,7 +160,7 @@ class SimulatedDriveSet:
                 d.on_nmt_command(cmd)
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        now = time.monotonic()
+        now = self._time
         producer = can_id - 0x700
         for d in self.drives:
             if d.heartbeat_producer_id() == producer and len(data) == 1:
@@ -199,11 +210,14 @@ class SimulatedDriveSet:
             sent = min(now, timestamp - (time.time() - now))
         with self._lock:
             self._last_sync_wall = now
+            plant_t = self.plant.t
             step = self._follow_sync_time(timestamp, period, sent)
             self._run_cycle(period, new_setpoint=True, send_tpdos=True, host_time=sent,
                             tpdo_stamp=timestamp + self.TPDO_LATENCY
                             if self.stamp_tpdos and timestamp > 0 else 0.0, step=step)
             self._last_step_wall = now
+            self._time += self.plant.t - plant_t
+            self._tick_wall = now
 
     MAX_HOLD_STEP = 0.05  # s: a larger disagreement is a stall (the watchdog's business)
 
@@ -288,9 +302,14 @@ class SimulatedDriveSet:
         while not self._stop.wait(self.WATCHDOG_PERIOD):
             self.pump()  # pumped mode: frames while the master is not cycling (SDO, NMT)
             now = time.monotonic()
+            with self._lock:
+                last_sync = self._last_sync_wall
+                if last_sync is None or now - last_sync >= self.FREE_RUN_AFTER:
+                    self._time += now - self._tick_wall  # the master is gone: wall clock
+                self._tick_wall = now
             for d in self.drives:
                 try:
-                    d.check_deadlines(now)
+                    d.check_deadlines(self._time)
                 except Exception as exc:
                     LOG.error("drive %d deadline check: %s", d.id, exc)
             if not self.free_run:

@@ -59,7 +59,9 @@ class DevicePdos:
         self.tpdos: list[PdoConfig] = []
         self.dirty = True  # the configuration changed: parse it again before the next cycle
         self.sync_counter = 0  # SYNCs received (transmission types 2..240 send every n-th)
-        self.last_rpdo: float | None = None  # monotonic time of the last RPDO (deadline)
+        self.last_rpdo: float | None = None  # s, on :attr:`clock`: the last RPDO (deadline)
+        #: the drive's clock (the drive set's: plant time while SYNCs come, sim/drive.py)
+        self.clock: Callable[[], float] = time.monotonic
         self._subscribed: list[int] = []
 
     def validate_write(self, index: int, subindex: int, data: bytes) -> None:
@@ -140,7 +142,7 @@ class DevicePdos:
                                 exc)
                 offset += n
             self.stats.rpdos += 1
-            self.last_rpdo = time.monotonic()
+            self.last_rpdo = self.clock()
 
     def tpdo_frames(self, sync_counter: int | None = None) -> list[tuple[int, bytes]]:
         """Sample the synchronous TPDOs due at SYNC number ``sync_counter`` (this one if None)."""

@@ -3,7 +3,7 @@ deadline (the RPDO event timer, 0x1400 sub 5), as a CiA 402 drive monitors them.
 
 An expiry must be seen on two consecutive checks: frames that are queued but not yet processed
 (the simulating process was descheduled) get one check to arrive. Times are s on one clock
-(the drive set's watchdog uses the wall clock).
+(the drive set's clock, :meth:`.drive.SimulatedDriveSet.now`: plant time while SYNCs come).
 """
 
 from __future__ import annotations
