@@ -11,6 +11,7 @@ drive_node:
     eds_path: ""                  # "" = config/etel_cia402.eds installed with the package
     master_node_id: 127           # our heartbeat COB-ID 0x77F
     sync_rate: 1000.0             # Hz, SYNC and setpoint rate
+    sync_clock: auto              # wall on a real bus; lock-stepped against simulated drives
     joint_state_rate: 250.0
     state_rate: 20.0
     params_set: superb            # model for the actuator ranges

@@ -12,9 +12,10 @@ kinds:
   still wins (sim_rig declares them as the parameters' defaults, the process layouts put them
   before the caller's arguments).
 
-The timeouts are wider than the rig's because the simulation runs on the wall clock of a shared
-machine (docs/testing.md, "The simulation's overrides"); they go once the simulation runs on
-simulated time (issue: the simulated rig on simulated time).
+The drive master's watchdogs are the rig's: its cycle is lock-stepped with the simulated drives
+(``drive.lock_step``). The request timeouts (SDO, state commands) and the other nodes' timeouts
+are still wider than the rig's, because those run on the wall clock of a shared machine
+(docs/testing.md, "The simulation's overrides") until the nodes run on /clock.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class SimOverride:
 
     value: Any
     why: str
+    #: a simulation-only parameter (drive_node refuses it on a bus to real drives)
+    simulated_bus_only: bool = False
 
 
 _LOADED_CPU = "the simulation runs on the wall clock of a shared, loaded machine"
@@ -43,10 +46,15 @@ _LOADED_CPU = "the simulation runs on the wall clock of a shared, loaded machine
 #: node name -> parameter -> value of the simulated graph (see the module docstring)
 SIM_OVERRIDES: Mapping[str, Mapping[str, SimOverride]] = {
     "drive_node": {
-        "drive_heartbeat_timeout": SimOverride(1.0, f"rig 0.2 s; {_LOADED_CPU}"),
-        "drive_consumer_timeout": SimOverride(1.0, f"rig 0.2 s; {_LOADED_CPU}"),
-        "rpdo_deadline": SimOverride(0.5, f"rig 0.05 s; {_LOADED_CPU}"),
-        "feedback_timeout": SimOverride(0.5, f"rig 0.05 s; {_LOADED_CPU}"),
+        # (the watchdogs of the cycle are the rig's: the cycle is lock-stepped with the
+        # simulated drives, sync_clock auto; docs/drives.md, "Simulated time")
+        "sync_catch_up": SimOverride(0.1, "rig 0 (simulation only): the lock-stepped cycle's "
+                                     "stamps may lag the wall clock, which the other nodes "
+                                     "still run on, by this much at rest before they slip",
+                                     simulated_bus_only=True),
+        "sync_catch_up_in_profile": SimOverride(0.5, "rig 0; as sync_catch_up, while a profile "
+                                                "runs (a slip mid-motion jolts the plant)",
+                                                simulated_bus_only=True),
         "sdo_timeout": SimOverride(2.0, "rig 0.5 s; the simulated drives answer SDOs from a "
                                    "thread that shares the CPU with the whole graph"),
         "state_timeout": SimOverride(5.0, "rig 1 s; as sdo_timeout"),
@@ -70,9 +78,6 @@ COMPOSED_OVERRIDES: Mapping[str, Mapping[str, SimOverride]] = {
     "drive_node": {
         "sync_rate": SimOverride(500.0, "rig 1000 Hz; plant, simulated drives and master share "
                                  "one Python process (sim_rig sync_rate)"),
-        "sync_catch_up": SimOverride(0.1, "rig 0: late cycles are run back to back on the "
-                                     "nominal schedule (docs/drives.md, Simulated time)"),
-        "sync_catch_up_in_profile": SimOverride(0.5, "rig 0; as sync_catch_up"),
         "auto_confirm_lock": SimOverride(True, "no operator beside sim_rig (sim_rig "
                                          "auto_confirm_lock)"),
     },
@@ -118,10 +123,13 @@ def _text(value: Any) -> str:
     return str(value)
 
 
-def cli_args(node: str) -> tuple[str, ...]:
+def cli_args(node: str, real_bus: bool = False) -> tuple[str, ...]:
     """``-p name:=value`` arguments of :data:`SIM_OVERRIDES` for ``node`` (none if it has
-    none), to go *before* the caller's own arguments (a later ``-p`` wins in rclpy)."""
+    none), to go *before* the caller's own arguments (a later ``-p`` wins in rclpy).
+    ``real_bus``: without the simulation-only ones (for a node on a bus it does not count as
+    simulated)."""
     return tuple(a for name, o in SIM_OVERRIDES.get(node, {}).items()
+                 if not (real_bus and o.simulated_bus_only)
                  for a in ("-p", f"{name}:={_text(o.value)}"))
 
 

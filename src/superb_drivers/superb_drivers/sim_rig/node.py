@@ -45,15 +45,15 @@ from sensor_msgs.msg import JointState
 from superb_common import NodeParameters, NodeRunner, Param
 from superb_drivers.drive.bus import MASTER_RX_DEPTH, make_bus
 from superb_drivers.sim.drive import SimulatedDriveSet
-from superb_drivers.sim.overrides import COMPOSED_OVERRIDES, sim_node_defaults
+from superb_drivers.sim.overrides import COMPOSED_OVERRIDES, SIM_OVERRIDES, sim_node_defaults
 from superb_drivers.sim.plant import Plant, make_plant
 
 _COMPOSED = COMPOSED_OVERRIDES["drive_node"]
 SIM_SYNC_RATE: float = _COMPOSED["sync_rate"].value  # Hz, see the sync_rate parameter
-# s: SYNC cycles up to this late are run back to back on the nominal schedule (drive_node
-# sync_catch_up); both bounds below the simulated drives' free-run threshold (FREE_RUN_AFTER)
-SIM_SYNC_CATCH_UP: float = _COMPOSED["sync_catch_up"].value
-SIM_SYNC_CATCH_UP_IN_PROFILE: float = _COMPOSED["sync_catch_up_in_profile"].value
+# s: how far the lock-stepped cycle's stamps may lag the wall clock (drive_node sync_catch_up);
+# both bounds below the simulated drives' free-run threshold (FREE_RUN_AFTER)
+SIM_SYNC_CATCH_UP: float = SIM_OVERRIDES["drive_node"]["sync_catch_up"].value
+SIM_SYNC_CATCH_UP_IN_PROFILE: float = SIM_OVERRIDES["drive_node"]["sync_catch_up_in_profile"].value
 assert SIM_SYNC_CATCH_UP_IN_PROFILE < SimulatedDriveSet.FREE_RUN_AFTER  # no free run mid-catch-up
 SIM_JOINTS = ["actuator_1", "actuator_2"]  # the simulated drives' joints, in axis order
 BUILD_SWAP_MAX_SPEED = 0.05  # rad/s: "at rest" for a counter-mass swap
@@ -80,11 +80,10 @@ PARAMETERS: dict[str, Param] = {
                        "hardware default is drive_node's sync_rate, 1000 Hz; the simulated "
                        "drives' servo loops run at 10 kHz either way; why 500 Hz here: "
                        "docs/drives.md)", (10.0, 5000.0), read_only=True),
-    "sync_catch_up": Param(SIM_SYNC_CATCH_UP, "s a SYNC cycle may be late and still be run "
-                           "(back to back, stamped with its due time) so that the lock-stepped "
-                           "plant, the setpoints, the joint states and the load cells share the "
-                           "nominal schedule; 0 = skip late cycles as on a real bus "
-                           "(docs/drives.md, Simulated time)", (0.0, 0.19), read_only=True),
+    "sync_catch_up": Param(SIM_SYNC_CATCH_UP, "s the lock-stepped cycle's stamps (setpoints, "
+                           "joint states, the load cells' plant) may lag the wall clock at rest "
+                           "before they slip (drive_node sync_catch_up; docs/drives.md, "
+                           "Simulated time)", (0.0, 0.19), read_only=True),
     "drive_node_ids": Param([1, 2], "node ids of the simulated drives", read_only=True),
     "bring_up": Param(True, "configure and activate drive_node and loadcell_node at start-up; "
                       "false: they wait for their lifecycle transitions (bringup sim sends "
@@ -247,10 +246,9 @@ def drive_node_wiring(control: SimRigNode, channel: str) -> list[Parameter]:
     parameters of the same names."""
     composed = COMPOSED_OVERRIDES["drive_node"]
     own = {"sync_rate": float(control.value("sync_rate")),
-           "sync_catch_up": float(control.value("sync_catch_up")),
-           "sync_catch_up_in_profile": composed["sync_catch_up_in_profile"].value,
            "auto_confirm_lock": bool(control.value("auto_confirm_lock"))}
     assert set(own) == set(composed)
+    own["sync_catch_up"] = float(control.value("sync_catch_up"))
     return [Parameter("interface", value="virtual"), Parameter("channel", value=channel),
             Parameter("node_ids", value=[int(v) for v in control.value("drive_node_ids")]),
             Parameter("params_set", value=control.value("params_set")),

@@ -148,7 +148,7 @@ def drives_process(tmp_path) -> Iterator[tuple[str, subprocess.Popen[str]]]:
     proc.wait(timeout=10)
 
 
-def test_in_the_rigs_layout_a_stopped_devices_process_slows_the_cycle(drives_process):
+def test_in_the_rigs_layout_a_stalled_devices_process_slows_the_cycle(drives_process):
     sock, proc = drives_process
     # the rig's watchdogs; the SDO path (configuration, state commands) is still on the wall
     # clock (sdo_timeout, state_timeout of test_remote)
@@ -168,9 +168,13 @@ def test_in_the_rigs_layout_a_stopped_devices_process_slows_the_cycle(drives_pro
         snap = master.snapshot()
         assert snap.safety_message == "", snap.safety_message
         assert all(a.enabled and not a.fault for a in snap.axes), snap.axes
-        # the devices' process gone: its clock stopped, named as such
-        proc.kill()
-        wait_for(lambda: "simulated clock stopped" in master.snapshot().safety_message, 5.0,
-                 "the stopped clock named")
+        # the devices' process hung (stopped longer than the guard): its clock stopped, named
+        # as such (a killed one is seen by the link itself: "CAN peer ... gone")
+        os.kill(proc.pid, signal.SIGSTOP)
+        try:
+            wait_for(lambda: "simulated clock stopped" in master.snapshot().safety_message,
+                     5.0, "the stopped clock named")
+        finally:
+            os.kill(proc.pid, signal.SIGCONT)
     finally:
         master.close()

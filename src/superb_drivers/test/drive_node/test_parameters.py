@@ -8,6 +8,7 @@ from superb_drivers.drive_node.parameters import (
     PARAMETERS,
     check_parameters,
     hardware_caps,
+    lock_stepped,
     parameter_table,
 )
 from superb_kinematics.params import load_params
@@ -37,8 +38,22 @@ def test_a_model_without_rotor_inertia_keeps_the_table_bounds() -> None:
     assert table["acceleration_limit"].bounds == PARAMETERS["acceleration_limit"].bounds
 
 
-def test_auto_confirm_lock_is_refused_off_the_simulated_rig() -> None:
-    assert check_parameters(defaults(auto_confirm_lock=True)) is None  # interface virtual
-    for interface in ("socketcan", "socketcand", "unix-p2p"):
-        reason = check_parameters(defaults(interface=interface, auto_confirm_lock=True))
-        assert reason is not None and "auto_confirm_lock is simulation only" in reason
+def test_simulation_only_parameters_are_refused_off_a_simulated_bus() -> None:
+    for interface in ("virtual", "unix", "unix-p2p"):  # to simulated drives only
+        for name, value in (("auto_confirm_lock", True), ("sync_catch_up", 0.1),
+                            ("real_time_factor", 0.0)):
+            assert check_parameters(defaults(interface=interface, **{name: value})) is None
+        assert check_parameters(defaults(interface=interface, sync_clock="lock_step")) is None
+    for interface in ("socketcan", "socketcand", "pcan"):
+        for name, value in (("auto_confirm_lock", True), ("sync_catch_up", 0.1),
+                            ("real_time_factor", 0.0), ("lock_step_guard", 2.0)):
+            reason = check_parameters(defaults(interface=interface, **{name: value}))
+            assert reason is not None and f"{name} is simulation only" in reason, reason
+        reason = check_parameters(defaults(interface=interface, sync_clock="lock_step"))
+        assert reason is not None and "needs simulated drives" in reason
+
+
+def test_the_cycle_is_lock_stepped_on_a_simulated_bus_only() -> None:
+    assert lock_stepped(defaults(interface="unix-p2p"))  # sync_clock auto
+    assert not lock_stepped(defaults(interface="socketcan"))
+    assert not lock_stepped(defaults(interface="virtual", sync_clock="wall"))

@@ -22,10 +22,14 @@ from ..sim_rig.test_node import Client
 
 pytestmark = pytest.mark.topic
 
-#: the simulation's overrides (superb_drivers.sim.overrides), a 100 Hz SYNC (a text protocol
-#: over TCP), quick configure retries
-PARAMS = [*cli_args("drive_node"), *drive_node_bus_params(), "-p", "sync_rate:=100.0",
-          "-p", "configure_retry_period:=0.5"]
+#: the simulation's overrides but the simulation-only ones (superb_drivers.sim.overrides), a
+#: 100 Hz SYNC (a text protocol over TCP), quick configure retries. The cycle runs on the wall
+#: clock here (not a simulated bus: no lock-step), so its watchdogs get the wall clock's slack
+#: of a TCP link on a shared machine (a feedback timeout above the 0.1 s TPDO2 period at 100 Hz)
+PARAMS = [*cli_args("drive_node", real_bus=True), *drive_node_bus_params(),
+          "-p", "sync_rate:=100.0", "-p", "configure_retry_period:=0.5",
+          "-p", "feedback_timeout:=0.5", "-p", "rpdo_deadline:=0.5",
+          "-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0"]
 
 
 def lock(ros_graph, c: Client, joint: str, fit: bool, confirmed: bool, who: str = ""):
@@ -36,6 +40,9 @@ def lock(ros_graph, c: Client, joint: str, fit: bool, confirmed: bool, who: str 
 def test_only_a_named_operator_confirms_a_lock_on_a_real_bus(ros_graph, tmp_path: Path):
     for refused_param, reason in (("auto_confirm_lock:=true", "auto_confirm_lock is simulation "
                                    "only: on interface 'socketcand'"),
+                                  ("sync_catch_up:=0.1", "sync_catch_up is simulation only"),
+                                  ("sync_clock:=lock_step", "sync_clock lock_step needs "
+                                   "simulated drives"),
                                   ("velocity_limit:=100.0", "velocity_limit")):
         refused = ros_graph.run("superb_drivers", "drive_node", "--ros-args", *PARAMS, "-p",
                                 refused_param, timeout=120)

@@ -33,13 +33,21 @@ def rig_values(node: str) -> dict[str, Any]:
 def test_cli_args_and_is_allowed_follow_the_table() -> None:
     args = cli_args("drive_node")
     assert args[0::2] == ("-p",) * len(SIM_OVERRIDES["drive_node"])
-    assert "rpdo_deadline:=0.5" in args
+    assert "sdo_timeout:=2.0" in args
+    # the cycle's watchdogs are the rig's (lock-stepped), never the simulation's
+    for watchdog in ("rpdo_deadline", "feedback_timeout", "drive_heartbeat_timeout",
+                     "drive_consumer_timeout"):
+        assert watchdog not in SIM_OVERRIDES["drive_node"], watchdog
+    # a node on a bus to real drives gets none of the simulation-only ones
+    real = cli_args("drive_node", real_bus=True)
+    assert "sync_catch_up:=0.1" in args and not any("sync_catch_up" in a for a in real)
     assert "drive_timeout:=1.5" in cli_args("sequencer")
     assert not any(a.startswith("auto_confirm") for a in cli_args("sequencer"))  # an operator
     assert cli_args("kinematics_node") == ()
-    assert is_allowed("drive_node", "rpdo_deadline", 0.5) is None
+    assert is_allowed("drive_node", "sdo_timeout", 2.0) is None
     assert is_allowed("drive_node", "interface", "unix-p2p") is None  # wiring: any value
-    assert "sim/overrides.py says 0.5" in str(is_allowed("drive_node", "rpdo_deadline", 0.2))
+    assert "sim/overrides.py says 2.0" in str(is_allowed("drive_node", "sdo_timeout", 0.7))
+    assert "not an override" in str(is_allowed("drive_node", "rpdo_deadline", 0.5))
     assert "not an override" in str(is_allowed("drive_node", "lock_tolerance", 0.01))
     assert "not an override" in str(is_allowed("kinematics_node", "rate", 1.0))
     for node, names in SIM_WIRING.items():
@@ -58,17 +66,17 @@ def test_every_override_is_a_parameter_of_its_node_and_differs_from_the_rig() ->
 @pytest.mark.topic
 def test_sim_rig_differs_from_the_rig_files_only_by_the_table_and_the_command_line_wins(
         ros_graph) -> None:
-    ros_graph.start("superb_drivers", "sim_rig", ros_args=["-p", "rpdo_deadline:=0.3"])
+    ros_graph.start("superb_drivers", "sim_rig", ros_args=["-p", "sdo_timeout:=1.5"])
     for node in ("drive_node", "loadcell_node"):
         ros_graph.wait_until(
             lambda n=node: f"/{n}/get_parameters" in dict(
                 ros_graph.node.get_service_names_and_types()), 30.0, f"{node}'s parameters")
-    # the command line wins over the simulation's 0.5 s
-    assert get_parameter(ros_graph, "drive_node", "rpdo_deadline") == pytest.approx(0.3)
+    # the command line wins over the simulation's 2 s
+    assert get_parameter(ros_graph, "drive_node", "sdo_timeout") == pytest.approx(1.5)
     refused = []
     for node in ("drive_node", "loadcell_node"):
         for name, rig_value in rig_values(node).items():
-            if node == "drive_node" and name == "rpdo_deadline":
+            if node == "drive_node" and name == "sdo_timeout":
                 continue
             value = get_parameter(ros_graph, node, name)
             if value == rig_value or (isinstance(value, float) and isinstance(rig_value, int)

@@ -323,24 +323,24 @@ def test_following_error_limit_changed_at_run_time_is_used_by_the_next_profile(r
     assert result.samples_sent > 0, result.message  # the profile started: aborted in motion
 
 
-def test_simulation_only_parameters_are_refused_off_the_simulated_bus(ros_graph, tmp_path):
-    """drive_node on the point-to-point link to sim_drives (interface unix-p2p, not virtual)."""
+def test_on_the_link_to_sim_drives_the_cycle_is_lock_stepped(ros_graph, tmp_path):
+    """drive_node on the point-to-point link to sim_drives (the rig's layout, interface
+    unix-p2p): a simulated bus, so the cycle is lock-stepped (sync_clock auto) with the rig's
+    watchdogs; the simulation-only parameters are accepted, read-only ones stay read-only, and
+    a lock still needs its confirmation (the refusals on a real bus: test_real_bus.py)."""
     from tests.harness.parameters import set_parameter
 
     sock = str(tmp_path / "can.sock")
     start_sim_drives(ros_graph, sock)
     bus = [*cli_args("drive_node"), *drive_bus_params(sock)]
-    refused = ros_graph.run("superb_drivers", "drive_node", "--ros-args", *bus,
-                            "-p", "sync_catch_up:=0.1", timeout=120)
-    assert refused.returncode == 2, refused.stdout + refused.stderr
-    assert "sync_catch_up is simulation only" in refused.stderr
-    ros_graph.start("superb_drivers", "drive_node", ros_args=bus)
+    drive = ros_graph.start("superb_drivers", "drive_node", ros_args=bus)
     c = Client(ros_graph, setpoints=False)
     ros_graph.wait_until(lambda: c.joint_states and c.states, 30.0, "joint_states, drive/state")
-    for name, value in (("auto_confirm_lock", True), ("sync_catch_up_in_profile", 0.5)):
-        res = set_parameter(ros_graph, "drive_node", name, value)
-        assert not res.successful and f"{name} is simulation only" in res.reason, res.reason
-    res = set_parameter(ros_graph, "drive_node", "sync_catch_up", 0.1)
+    assert "the SYNC cycle lock-stepped" in drive.log_text()
+    assert c.states[-1].simulated_bus
+    res = set_parameter(ros_graph, "drive_node", "sync_catch_up_in_profile", 0.4)
+    assert res.successful, res.reason
+    res = set_parameter(ros_graph, "drive_node", "sync_catch_up", 0.05)
     assert not res.successful and "read-only" in res.reason
     # an unconfirmed lock stays unconfirmed: the operator has to confirm it
     res = ros_graph.call(c.lock, c.SetAxisLock.Request(joint_name="actuator_1", lock=True,
