@@ -140,7 +140,7 @@ class SimulatedDriveSet:
 
     def now(self) -> float:
         """The drives' clock (s), which their watch over the master (heartbeat consumer, RPDO
-        deadline) reads: it advances with the plant, one communication period per SYNC, so a
+        deadline) reads: it advances one communication period per SYNC, so a
         master that is late (its host starved, or lock-stepped with a slower simulation) is not
         taken for a lost one; after ``FREE_RUN_AFTER`` s without SYNC (the master gone) it runs
         with the wall clock, so the drives then see their master lost as a real drive would."""
@@ -210,13 +210,15 @@ class SimulatedDriveSet:
             sent = min(now, timestamp - (time.time() - now))
         with self._lock:
             self._last_sync_wall = now
-            plant_t = self.plant.t
             step = self._follow_sync_time(timestamp, period, sent)
             self._run_cycle(period, new_setpoint=True, send_tpdos=True, host_time=sent,
                             tpdo_stamp=timestamp + self.TPDO_LATENCY
                             if self.stamp_tpdos and timestamp > 0 else 0.0, step=step)
             self._last_step_wall = now
-            self._time += self.plant.t - plant_t
+            # one communication period per SYNC: not the plant's hold after a late or slipped
+            # SYNC stamp, which follows the master's host time (a master lock-stepped with a
+            # slower simulation would be taken for a lost one)
+            self._time += period
             self._tick_wall = now
 
     MAX_HOLD_STEP = 0.05  # s: a larger disagreement is a stall (the watchdog's business)
