@@ -54,10 +54,20 @@ def start_sim_graph(ros_graph: Any, bags: Path, rig_prefix: Sequence[str] = (),
     ros_graph.start("superb_drivers", "sim_rig", prefix=rig_prefix, ros_args=[
         "-p", f"auto_confirm_lock:={'false' if operator else 'true'}",
         *(["-p", f"as_built:={as_built}"] if as_built else [])])
-    ros_graph.start("superb_kinematics", "kinematics_node", prefix=lab_prefix)
-    ros_graph.start("superb_experiments", "recorder", ros_args=["-p", f"bags_root:={bags}"],
-                    prefix=lab_prefix)
+    # the lab side with the rig's parameter files (then the simulation's overrides)
+    ros_graph.start("superb_kinematics", "kinematics_node", prefix=lab_prefix,
+                    ros_args=rig_file("kinematics_node"))
+    ros_graph.start("superb_experiments", "recorder", prefix=lab_prefix,
+                    ros_args=[*rig_file("recorder"), "-p", f"bags_root:={bags}"])
     locks = (["-p", "auto_confirm_locks:=false", "-p", f"operator_timeout:={operator_timeout}"]
              if operator else ["-p", "auto_confirm_locks:=true"])
-    ros_graph.start("superb_experiments", "sequencer",
-                    ros_args=[*locks, "-p", f"bags_root:={bags}", *SEQ_SLACK], prefix=lab_prefix)
+    ros_graph.start("superb_experiments", "sequencer", prefix=lab_prefix,
+                    ros_args=[*rig_file("sequencer"), *SEQ_SLACK, *locks,
+                              "-p", f"bags_root:={bags}"])
+
+
+def rig_file(node: str) -> list[str]:
+    """``--params-file`` of ``node``'s file of the real rig (superb_experiments' config/)."""
+    from superb_experiments.bringup.config import rig_params_file
+
+    return ["--params-file", str(rig_params_file(node))]

@@ -319,15 +319,13 @@ class SimulatedDrive:
 
     # --- NMT, heartbeat consumer, RPDO deadline --------------------------------------------------
     def check_deadlines(self, now: float) -> None:
-        """Heartbeat consumer and RPDO deadline monitoring (:mod:`.drive_watch`; ``now`` on the
-        drive set's clock, from its watchdog)."""
+        """Heartbeat consumer and RPDO deadline monitoring (:mod:`.drive_watch`), at ``now``."""
         if not self.powered:
             return
         hb = int(self._config()["hb_consumer"])
-        last_hb = self.watch.hb_last
-        if self.watch.heartbeat_lost(now, hb):
-            LOG.warning("drive %d: heartbeat of node %d lost (the last %.3f s ago on the drives' "
-                        "clock)", self.id, (hb >> 16) & 0x7F, now - (last_hb or now))
+        if self.watch.heartbeat_lost(now, hb):  # (the drives' clock: the drive set's)
+            LOG.warning("drive %d: heartbeat of node %d lost, the last %.3f s before", self.id,
+                        (hb >> 16) & 0x7F, now - (self.watch.hb_last or now))
             self._comm_lost(c.EMCY_HEARTBEAT)
         pdos = self.pdos
         watched = self.state == State.OPERATION_ENABLED and pdos.rpdos and pdos.last_rpdo

@@ -4,11 +4,12 @@ rig: drive_node and loadcell_node (``--managed``: they wait for the bring-up's t
 kinematics_node, recorder, sequencer, each with its file of :mod:`.config` (then the extra files
 given, which override it). sim: sim_rig (its drive_node and loadcell_node left unconfigured with
 ``bring_up:=false``, the bring-up sends their transitions as on the rig), kinematics_node,
-recorder and a sequencer with the simulation's overrides (superb_drivers.sim.overrides: locks
-confirmed automatically, wider watchdogs), as ``make demo`` runs them; files the caller adds win
-over those.
+recorder and sequencer, each with the rig's file of :mod:`.config` and the simulation's
+overrides over it (superb_drivers.sim.overrides: wider wall-clock watchdogs; locks are left to
+an operator), as ``make demo`` runs them; files the caller adds win over those.
 sim, layout processes: the simulated devices in a process of their own (sim_devices), drive_node
-(with its cyclic process) and loadcell_node in theirs as on the rig, the SYNC at the real 1 kHz.
+(with its cyclic process) and loadcell_node in theirs as on the rig, with the rig's files, the
+SYNC at the real 1 kHz, lock-stepped with the simulated drives.
 ``live``: live_view last (started last, stopped first), the Foxglove app's server
 (docs/operating.md); on the rig with its file of :mod:`.config`.
 """
@@ -22,11 +23,6 @@ from pathlib import Path
 from superb_drivers.sim.overrides import cli_args
 
 from superb_experiments.bringup.config import RIG_FILES, rig_params_file
-
-#: the sequencer's parameters in the simulation (make demo): the simulation's overrides
-#: (superb_drivers.sim.overrides), before the caller's files so that those win; locks are
-#: confirmed by an operator, as on the rig (the demo's is a script on the campaign's stdin)
-SIM_SEQUENCER = cli_args("sequencer")
 
 
 @dataclass(frozen=True)
@@ -46,6 +42,13 @@ def _files(node: str, own: Mapping[str, Path], extra: Sequence[Path]) -> tuple[s
     files = [own.get(node) or rig_params_file(node)] if node in RIG_FILES else []
     files += list(extra)
     return tuple(a for f in files for a in ("--params-file", str(f)))
+
+
+def _sim(node: str, extra: Sequence[Path]) -> tuple[str, ...]:
+    """A node's arguments in the simulated graph: the rig's file of the node, the simulation's
+    overrides of it (superb_drivers.sim.overrides), then the caller's files (which win)."""
+    return (*_files(node, {}, ()), *cli_args(node),
+            *(a for f in extra for a in ("--params-file", str(f))))
 
 
 def _live(files: tuple[str, ...], live: bool) -> list[Proc]:
@@ -84,18 +87,21 @@ def sim_graph(bags: Path, build: str = "balanced", as_built: str = "thesis",
              (*files, "-p", "bring_up:=false", "-p", "auto_confirm_lock:=false",
               "-p", f"build:={build}",
               "-p", f"as_built:={as_built}"), ("drive_node", "loadcell_node")),
-        Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
-        Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
-        Proc("sequencer", "superb_experiments", "sequencer", (),
-             (*SIM_SEQUENCER, *files, *bags_root)),
-        *_live(files, live),
+        *_sim_lab(extra, bags_root, live),
     ]
 
 
-#: drive_node and loadcell_node beside sim_devices: the simulation's overrides
-#: (superb_drivers.sim.overrides), the rest of the rig's defaults (1 kHz SYNC, cyclic process)
-SIM_DRIVE_NODE = cli_args("drive_node")
-SIM_LOADCELL_NODE = cli_args("loadcell_node")
+def _sim_lab(extra: Sequence[Path], bags_root: tuple[str, ...], live: bool) -> list[Proc]:
+    """The lab side of the simulated graph, each node with the rig's file (:func:`_sim`)."""
+    return [
+        Proc("kinematics_node", "superb_kinematics", "kinematics_node", (),
+             _sim("kinematics_node", extra)),
+        Proc("recorder", "superb_experiments", "recorder", (),
+             (*_sim("recorder", extra), *bags_root)),
+        Proc("sequencer", "superb_experiments", "sequencer", (),
+             (*_sim("sequencer", extra), *bags_root)),
+        *_live(_sim("live_view", extra), live),
+    ]
 
 
 def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
@@ -111,14 +117,10 @@ def sim_processes_graph(bags: Path, sockets: Path, build: str = "balanced",
              ("--drive-socket", str(drives), "--daq-socket", str(daq)),
              (*files, "-p", f"build:={build}", "-p", f"as_built:={as_built}")),
         Proc("drive_node", "superb_drivers", "drive_node", ("--managed",),
-             (*SIM_DRIVE_NODE, *files, "-p", "interface:=unix-p2p", "-p", f"channel:={drives}"),
-             ("drive_node",)),
+             (*_sim("drive_node", extra), "-p", "interface:=unix-p2p", "-p",
+              f"channel:={drives}"), ("drive_node",)),
         Proc("loadcell_node", "superb_drivers", "loadcell_node", ("--managed",),
-             (*SIM_LOADCELL_NODE, *files, "-p", "interface:=unix", "-p", f"channel:={daq}"),
+             (*_sim("loadcell_node", extra), "-p", "interface:=unix", "-p", f"channel:={daq}"),
              ("loadcell_node",)),
-        Proc("kinematics_node", "superb_kinematics", "kinematics_node", (), files),
-        Proc("recorder", "superb_experiments", "recorder", (), (*files, *bags_root)),
-        Proc("sequencer", "superb_experiments", "sequencer", (),
-             (*SIM_SEQUENCER, *files, *bags_root)),
-        *_live(files, live),
+        *_sim_lab(extra, bags_root, live),
     ]

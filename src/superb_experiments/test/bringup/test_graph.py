@@ -4,13 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from superb_drivers.sim.overrides import cli_args
 from superb_experiments.bringup.config import rig_params_file
-from superb_experiments.bringup.graph import (
-    SIM_SEQUENCER,
-    rig_graph,
-    sim_graph,
-    sim_processes_graph,
-)
+from superb_experiments.bringup.graph import rig_graph, sim_graph, sim_processes_graph
 
 
 def files_of(ros_args: tuple[str, ...]) -> list[str]:
@@ -45,7 +41,17 @@ def test_sim_graph_hands_the_driver_nodes_of_sim_rig_to_the_bring_up(tmp_path: P
     rig = graph[0]
     assert rig.lifecycle == ("drive_node", "loadcell_node")
     assert {"bring_up:=false", "build:=unbalanced", "as_built:=nominal"} <= set(rig.ros_args)
-    assert set(SIM_SEQUENCER) <= set(graph[-1].ros_args)
+    assert set(cli_args("sequencer")) <= set(graph[-1].ros_args)
+
+
+def test_every_node_of_the_simulated_graphs_starts_from_the_rigs_file(tmp_path: Path) -> None:
+    extra = tmp_path / "lab.yaml"
+    for graph in (sim_graph(tmp_path, extra=[extra]),
+                  sim_processes_graph(tmp_path, tmp_path, extra=[extra])):
+        for proc in graph:
+            if proc.name in ("sim_rig", "sim_devices"):
+                continue  # (sim_rig's drive_node and loadcell_node: sim_node_defaults)
+            assert files_of(proc.ros_args) == [str(rig_params_file(proc.name)), str(extra)]
 
 
 def test_the_simulated_graphs_set_nothing_but_the_simulations_overrides(tmp_path: Path) -> None:
@@ -85,7 +91,7 @@ def test_live_adds_live_view_last_with_its_files(tmp_path: Path) -> None:
     sim = sim_graph(tmp_path, extra=[extra], live=True)
     assert [p.name for p in sim] == ["sim_rig", "kinematics_node", "recorder", "sequencer",
                                      "live_view"]
-    assert files_of(sim[-1].ros_args) == [str(extra)]
+    assert files_of(sim[-1].ros_args) == [str(rig_params_file("live_view")), str(extra)]
     procs = sim_processes_graph(tmp_path, tmp_path / "sockets", live=True)
     assert procs[-1].name == "live_view" and not procs[-1].lifecycle
     assert "live_view" not in [p.name for p in sim_graph(tmp_path)]  # only when asked
