@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ExperimentSpec.msg"
   "msg/ExperimentStatus.msg"
   "msg/RunMetadata.msg"
+  "msg/LoadCellDisplayStatus.msg"
   "srv/ForwardKinematics.srv"
   "srv/InverseKinematics.srv"
   "srv/PlanProfile.srv"

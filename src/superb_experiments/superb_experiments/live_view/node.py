@@ -9,8 +9,11 @@ one client is subscribed to its channel, and its serialized messages are forward
 stamped with their reception time (DDS, system clock). The 10 kHz load-cell blocks are also
 offered reduced for display: ``loadcell/display/min``, ``/max`` and ``/mean``
 (geometry_msgs/WrenchStamped: Fx, Fy in force.x, force.y, Mz in torque.z) per window of
-``1 / display_rate`` s of samples, stamped with its first sample (:mod:`.reduce`); the full
-rate stays in the bag.
+``1 / display_rate`` s of samples, stamped with its first sample (:mod:`.reduce`), and
+``loadcell/display/status`` (superb_msgs/LoadCellDisplayStatus: the window's tare state) with
+each window, so that a layout needs no full-rate topic; the full rate stays in the bag. The
+blocks are read in place and the display messages packed (:mod:`.cdr`): no generic
+(de)serializer on that path.
 
 Read-only: the server advertises no capability (no clientPublish, services, parameters), so a
 client cannot publish, call a service or set a parameter; the server answers such a request with
@@ -47,13 +50,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from superb_common import NodeParameters, NodeRunner, Param, ParameterError, parse_node_args
+from superb_experiments.live_view.cdr import read_block, span_cdrs
 from superb_experiments.live_view.reduce import WrenchReducer
 from superb_experiments.live_view.schemas import (
     BLOCK_TYPE,
+    STATUS_TYPE,
     WRENCH_TYPE,
     UnknownTypeError,
     ros2msg,
-    span_cdrs,
 )
 from superb_experiments.recording.msgtypes import KNOWN_TYPES, import_msg_type, parse_topic_entry
 from superb_experiments.recording.reader import run_typestore
@@ -64,6 +68,8 @@ DEFAULT_TOPICS = list(KNOWN_TYPES)
 BEST_EFFORT = ["joint_states", "drive/setpoints", "loadcell/wrench", "end_effector_state"]
 BLOCKS_TOPIC = "loadcell/blocks"
 DISPLAY_KINDS = ("min", "max", "mean")
+#: the display channels (loadcell/display/<kind>) and their types
+DISPLAY_TYPES = {**{kind: WRENCH_TYPE for kind in DISPLAY_KINDS}, "status": STATUS_TYPE}
 #: messages a subscription holds between two takes (0.5 s of drive/setpoints at 1 kHz)
 HISTORY_DEPTH = 500
 
@@ -81,7 +87,8 @@ def parameter_table() -> dict[str, Param]:
         "best_effort": Param(BEST_EFFORT, "topics subscribed best effort (cheaper; a message "
                              "lost is a gap in a plot); the others reliable", read_only=True),
         "display_rate": Param(50.0, "Hz, windows of the reduced load-cell stream "
-                              "(loadcell/display/min|max|mean)", (1.0, 1000.0), read_only=True),
+                              "(loadcell/display/min|max|mean|status)", (1.0, 1000.0),
+                              read_only=True),
         "message_backlog": Param(1024, "messages queued per client; a slow client loses the "
                                  "oldest, the rig never waits for it", (16, 1000000),
                                  read_only=True),
@@ -168,7 +175,7 @@ class LiveView(Node):
         if self.blocks_name not in self.sources:
             self.sources[self.blocks_name] = Source(self.blocks_name, BLOCK_TYPE, None)
         self.display = {kind: self._channel(self.resolve_topic_name(f"loadcell/display/{kind}"),
-                                            WRENCH_TYPE) for kind in DISPLAY_KINDS}
+                                            msgtype) for kind, msgtype in DISPLAY_TYPES.items()}
         self.best_effort = {self.resolve_topic_name(t.lstrip("/"))
                             for t in values["best_effort"] if t.strip()}
         self.display_rate = float(values["display_rate"])
@@ -205,7 +212,8 @@ class LiveView(Node):
             raise ServeError(f"cannot serve on {address}:{port}: {exc}") from exc
         bound = int(self.server.port)
         self.get_logger().info(
-            f"serving {len(self._forwarded_names())} topics and loadcell/display/min|max|mean "
+            f"serving {len(self._forwarded_names())} topics and "
+            "loadcell/display/min|max|mean|status "
             f"({self.display_rate:g} Hz) on "
             f"ws://{address}:{bound} (Foxglove WebSocket, read-only); subscribing to a topic "
             "only while a client listens")
@@ -290,12 +298,16 @@ class LiveView(Node):
             self._reduce(data, received_ns)
 
     def _reduce(self, data: bytes, now: int) -> None:
-        block = self.typestore.deserialize_cdr(data, BLOCK_TYPE)
-        stamp = int(block.header.stamp.sec) * 10**9 + int(block.header.stamp.nanosec)
-        spans = self.reducer.add(int(block.first_sample_index), stamp, float(block.sample_rate),
-                                 block.fx, block.fy, block.mz)
+        try:
+            block = read_block(data)
+            spans = self.reducer.add(block.first_index, block.stamp_ns, block.sample_rate,
+                                     block.values, block.tared)
+        except ValueError as exc:  # (CdrError too) a block not displayed, not a stop
+            self.get_logger().warning(f"a load-cell block not displayed: {exc}",
+                                      throttle_duration_sec=10.0)
+            return
         for span in spans:
-            for kind, cdr in span_cdrs(self.typestore, span, block.header.frame_id).items():
+            for kind, cdr in span_cdrs(span, block.frame_id).items():
                 self.display[kind].log(cdr, log_time=now)
             self.spans += 1
 
@@ -309,7 +321,8 @@ def main(argv: list[str] | None = None) -> int:
         prog="live_view",
         description="Serve the rig's topics to the Foxglove app over the Foxglove WebSocket "
         "protocol (read-only; a topic is subscribed only while a client listens), plus the "
-        "load cells reduced for display (loadcell/display/min|max|mean). ROS parameters: "
+        "load cells reduced for display (loadcell/display/min|max|mean, and status: the "
+        "tare state). ROS parameters: "
         "address (default 127.0.0.1), port (8765), topics, display_rate (50 Hz), "
         "message_backlog, send_period (0.04 s), best_effort (pass them as --ros-args -p "
         "name:=value). See docs/operating.md.")

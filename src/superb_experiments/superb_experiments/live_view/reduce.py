@@ -5,14 +5,16 @@ hides the peaks of an impact or a saturation. :class:`WrenchReducer` cuts the sa
 windows of ``round(sample_rate / rate)`` samples aligned on the DAQ's own sample counter
 (``first_sample_index``: window k holds the samples k*L .. k*L + L - 1), so the windows depend
 neither on how the DAQ cut its blocks nor on the jitter of the blocks' ROS stamps, and gives,
-for each window once it is complete, the ROS time of its first sample, the number of samples
-and the componentwise minimum, maximum and mean. Numpy only: the live view node feeds it the
-decoded blocks (superb_msgs/LoadCellBlock) and publishes the spans.
+for each window once it is complete, the ROS time of its first sample, the number of samples,
+the componentwise minimum, maximum and mean, and whether every sample of it was tared. Numpy
+only: the live view node feeds it the blocks' samples (:func:`.cdr.read_block`) and publishes
+the spans.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,7 +27,9 @@ COMPONENTS = ("fx", "fy", "mz")
 class WrenchSpan:
     """One display window: ``stamp_ns`` the ROS time of its first sample received,
     ``first_index`` that sample's DAQ index, ``count`` samples in it (the window length unless
-    samples were missing), ``minimum`` / ``maximum`` / ``mean``: [Fx, Fy, Mz] (N, N, N m)."""
+    samples were missing), ``minimum`` / ``maximum`` / ``mean``: [Fx, Fy, Mz] (N, N, N m);
+    ``tared``: every sample of it came from a tared block (a window holding the moment of a tare
+    is not)."""
 
     stamp_ns: int
     first_index: int
@@ -33,6 +37,7 @@ class WrenchSpan:
     minimum: NDArray[np.float64]
     maximum: NDArray[np.float64]
     mean: NDArray[np.float64]
+    tared: bool
 
 
 class WrenchReducer:
@@ -42,6 +47,10 @@ class WrenchReducer:
     Samples of an earlier window (the DAQ's counter restarted) close the open window and start
     again from them: they are never merged into a window already handed out. A change of the
     sample rate (hence of the window length) closes the open window too.
+
+    Cost: a block only adds views of its samples to the open window; the minimum, maximum and
+    mean are computed once per window, when it closes (a few numpy calls per window, not per
+    block: the live view's reduction runs at 100 blocks/s).
     """
 
     def __init__(self, rate: float) -> None:
@@ -53,20 +62,23 @@ class WrenchReducer:
         self._stamp = 0
         self._first = 0
         self._count = 0
-        self._sum = np.zeros(3)
-        self._min = np.full(3, np.inf)
-        self._max = np.full(3, -np.inf)
+        self._tared = True
+        self._pieces: list[NDArray[Any]] = []  # (3, k) views of the open window's samples
 
     def window_length(self, sample_rate: float) -> int:
         """Samples per window at ``sample_rate`` Hz (at least 1)."""
         return max(1, round(sample_rate / self.rate))
 
-    def add(self, first_index: int, stamp_ns: int, sample_rate: float, fx: ArrayLike,
-            fy: ArrayLike, mz: ArrayLike) -> list[WrenchSpan]:
-        """Add one block: its first sample's DAQ index and ROS time, ``sample_rate`` Hz and the
-        three per-sample arrays of equal length; the windows it completed, oldest first."""
-        values = np.array((fx, fy, mz), dtype=np.float64)  # (3, n): one row per component
-        n = values.shape[1]
+    def add(self, first_index: int, stamp_ns: int, sample_rate: float, values: ArrayLike,
+            tared: bool = False) -> list[WrenchSpan]:
+        """Add one block: its first sample's DAQ index and ROS time, ``sample_rate`` Hz, its
+        samples ``values`` = [Fx, Fy, Mz] x n (3, n) and whether they are tared; the windows it
+        completed, oldest first. ``values`` is kept (not copied) until its windows close: do
+        not modify it meanwhile."""
+        block = np.asarray(values)
+        if block.ndim != 2 or block.shape[0] != 3:
+            raise ValueError(f"values must be [Fx, Fy, Mz] x samples (3, n), not {block.shape}")
+        n = block.shape[1]
         if n == 0:
             return []
         if not (np.isfinite(sample_rate) and sample_rate > 0):
@@ -76,35 +88,33 @@ class WrenchReducer:
         if length != self._length and self._window is not None:
             out.append(self._close())
         self._length = length
-        first_window = first_index // length
-        last_window = (first_index + n - 1) // length
-        # the block's pieces, one per window it touches (most blocks: one piece)
-        starts = [0] + [w * length - first_index for w in range(first_window + 1,
-                                                                last_window + 1)]
-        for k, lo in enumerate(starts):
-            hi = starts[k + 1] if k + 1 < len(starts) else n
-            window = first_window + k
+        lo = 0
+        while lo < n:  # the block's pieces, one per window it touches (most blocks: one)
+            index = first_index + lo
+            window = index // length
+            hi = min(n, lo + (window + 1) * length - index)
             if self._window is not None and window != self._window:
                 out.append(self._close())
             if self._window is None:
                 self._window = window
-                self._first = first_index + lo
+                self._first = index
                 self._stamp = stamp_ns + round(lo * 1e9 / sample_rate)
-            part = values[:, lo:hi]
+            self._pieces.append(block[:, lo:hi])
             self._count += hi - lo
-            self._sum += part.sum(axis=1)
-            np.minimum(self._min, part.min(axis=1), out=self._min)
-            np.maximum(self._max, part.max(axis=1), out=self._max)
+            self._tared = self._tared and bool(tared)
+            lo = hi
         return out
 
     def _close(self) -> WrenchSpan:
-        span = WrenchSpan(self._stamp, self._first, self._count, self._min.copy(),
-                          self._max.copy(), self._sum / self._count)
+        samples = np.concatenate(self._pieces, axis=1, dtype=np.float64)
+        # (the ufuncs' own reductions: the ndarray methods add a Python layer per call)
+        span = WrenchSpan(self._stamp, self._first, self._count,
+                          np.minimum.reduce(samples, axis=1), np.maximum.reduce(samples, axis=1),
+                          np.add.reduce(samples, axis=1) / self._count, self._tared)
         self._window = None
         self._count = 0
-        self._sum[:] = 0.0
-        self._min[:] = np.inf
-        self._max[:] = -np.inf
+        self._tared = True
+        self._pieces = []
         return span
 
     def flush(self) -> list[WrenchSpan]:

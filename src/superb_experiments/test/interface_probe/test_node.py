@@ -16,7 +16,7 @@ from superb_experiments.interface_probe.node import (
 
 EXPECTED = {
     "msg": {"LoadCellBlock", "DriveAxisState", "DriveState", "EndEffectorState", "ProfileSpec",
-            "ExperimentSpec", "ExperimentStatus", "RunMetadata"},
+            "ExperimentSpec", "ExperimentStatus", "RunMetadata", "LoadCellDisplayStatus"},
     "srv": {"ForwardKinematics", "InverseKinematics", "PlanProfile", "PredictReactions", "Tare",
             "DriveCommand", "SetAxisLock", "StartRecording", "StopRecording"},
     "action": {"RunProfile", "RunExperiment"},

@@ -28,7 +28,7 @@ def feed(reducer: WrenchReducer, values: np.ndarray, sizes: list[int],
     for size in sizes:
         part = values[start:start + size]
         stamp = T0 + round(start * 1e9 / RATE) + int(rng.integers(-jitter_ns, jitter_ns + 1))
-        spans += reducer.add(I0 + start, stamp, RATE, part[:, 0], part[:, 1], part[:, 2])
+        spans += reducer.add(I0 + start, stamp, RATE, part.T)
         start += size
     assert start == len(values)
     return spans
@@ -66,9 +66,9 @@ def test_block_boundaries_and_stamp_jitter_do_not_change_the_windows() -> None:
 
 def test_a_restart_of_the_counter_closes_the_window_instead_of_merging() -> None:
     reducer = WrenchReducer(100.0)
-    ones = np.ones(50)
-    assert reducer.add(5000, T0, RATE, ones, ones, ones) == []
-    spans = reducer.add(0, T0 + 10**7, RATE, -ones, -ones, -ones)  # the DAQ restarted
+    ones = np.ones((3, 50))
+    assert reducer.add(5000, T0, RATE, ones) == []
+    spans = reducer.add(0, T0 + 10**7, RATE, -ones)  # the DAQ restarted
     assert len(spans) == 1 and (spans[0].first_index, spans[0].count) == (5000, 50)
     np.testing.assert_array_equal(spans[0].maximum, [1.0, 1.0, 1.0])
     (rest,) = reducer.flush()
@@ -80,23 +80,39 @@ def test_a_restart_of_the_counter_closes_the_window_instead_of_merging() -> None
 def test_a_new_sample_rate_changes_the_window_length() -> None:
     reducer = WrenchReducer(100.0)
     assert reducer.window_length(RATE) == 100 and reducer.window_length(20.0) == 1
-    ones = np.ones(30)
-    assert reducer.add(0, T0, RATE, ones, ones, ones) == []
+    ones = np.ones((3, 30))
+    assert reducer.add(0, T0, RATE, ones) == []
     # 5 kHz: windows of 50 samples; the 10 kHz window closes, then samples 30..49 fill one
-    spans = reducer.add(30, T0 + 3_000_000, 5000.0, ones, ones, ones)
+    spans = reducer.add(30, T0 + 3_000_000, 5000.0, ones)
     assert [(s.first_index, s.count) for s in spans] == [(0, 30), (30, 20)]
-    forty = np.ones(40)
-    assert reducer.add(60, T0, 5000.0, forty, forty, forty) == []  # 50..99 open
-    spans = reducer.add(100, T0, 5000.0, ones, ones, ones)
+    assert reducer.add(60, T0, 5000.0, np.ones((3, 40))) == []  # 50..99 open
+    spans = reducer.add(100, T0, 5000.0, ones)
     assert [(s.first_index, s.count) for s in spans] == [(50, 50)]
 
 
 def test_empty_blocks_and_bad_rates() -> None:
     reducer = WrenchReducer(50.0)
-    assert reducer.add(0, T0, RATE, [], [], []) == []
+    assert reducer.add(0, T0, RATE, np.zeros((3, 0))) == []
     assert reducer.flush() == []
+    with pytest.raises(ValueError, match=r"\(3, n\)"):
+        reducer.add(0, T0, RATE, np.ones((2, 10)))
     for rate in (0.0, -5.0, float("nan")):
         with pytest.raises(ValueError, match="positive"):
             WrenchReducer(rate)
     with pytest.raises(ValueError, match="sample_rate"):
-        reducer.add(0, T0, 0.0, [1.0], [1.0], [1.0])
+        reducer.add(0, T0, 0.0, [[1.0], [1.0], [1.0]])
+
+
+def test_a_window_is_tared_when_every_sample_of_it_is() -> None:
+    reducer = WrenchReducer(50.0)  # windows of 200 samples
+    ones = np.ones((3, 100))
+    tares = [False, False, False, True, True, True, False, True]
+    spans = []
+    for k, tared in enumerate(tares):
+        spans += reducer.add(k * 100, T0 + k * 10**7, RATE, ones, tared)
+    spans += reducer.flush()
+    # windows: blocks (0, 1), (2, 3): tared at block 3, (4, 5), (6, 7): the tare lost again
+    assert [(s.first_index, s.tared) for s in spans] == [
+        (0, False), (200, False), (400, True), (600, False)]
+    (half,) = WrenchReducer(50.0).add(50, T0, RATE, np.ones((3, 200)), True)  # one block, 2 windows
+    assert (half.first_index, half.count, half.tared) == (50, 150, True)
