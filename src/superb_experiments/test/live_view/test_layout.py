@@ -1,6 +1,6 @@
 """The shipped Foxglove layout (docs/foxglove/superb_live.json): well formed, every path it reads
-a field of a channel the live view advertises, and every topic but the display stream recorded
-in the bags (the same layout opens a recorded run)."""
+a field of a channel the live view advertises, every topic but the display stream recorded in
+the bags (the same layout opens a recorded run), and no full-rate topic read."""
 
 from __future__ import annotations
 
@@ -8,8 +8,7 @@ import json
 import re
 
 from rosbags.interfaces import Nodetype
-from superb_experiments.live_view.node import DEFAULT_TOPICS, DISPLAY_KINDS
-from superb_experiments.live_view.schemas import WRENCH_TYPE
+from superb_experiments.live_view.node import DEFAULT_TOPICS, DISPLAY_TYPES
 from superb_experiments.recording.msgtypes import KNOWN_TYPES
 from superb_experiments.recording.reader import run_typestore
 
@@ -18,7 +17,9 @@ from tests.harness.foxglove_client import LAYOUT, layout_paths, layout_topics, p
 PANEL_TYPES = {"Plot", "StateTransitions", "Indicator", "RawMessages"}
 PRIMITIVES = {"bool", "string", "float32", "float64", "int8", "uint8", "int16", "uint16",
               "int32", "uint32", "int64", "uint64"}
-DISPLAY = {f"/loadcell/display/{k}": WRENCH_TYPE for k in DISPLAY_KINDS}
+DISPLAY = {f"/loadcell/display/{k}": msgtype for k, msgtype in DISPLAY_TYPES.items()}
+#: the streams at the rig's full rates (10 kHz in 100 Hz blocks, 250 Hz, one per SYNC)
+FULL_RATE = {"/loadcell/blocks", "/joint_states", "/drive/setpoints"}
 
 
 def leaves(node) -> list[str]:
@@ -72,9 +73,16 @@ def test_the_layout_shows_what_a_run_needs_and_opens_a_bag() -> None:
               "/loadcell/wrench.wrench.force.y", "/drive/state.axes[1].position",
               "/drive/state.axes[0].position_setpoint", "/experiment/status.state",
               "/experiment/metadata.stop_reason", "/drive/state.axes[0].locked",
-              "/drive/state.axes[1].state", "/loadcell/blocks.tared"}
+              "/drive/state.axes[1].state", "/loadcell/display/status.tared"}
     assert needed <= paths, needed - paths
     from superb_experiments.recording.parameters import DEFAULT_TOPICS as RECORDED
 
     live_only = set(layout_topics()) - {f"/{t}" for t in RECORDED}
     assert live_only and live_only <= set(DISPLAY)  # only the display stream is not in a bag
+
+
+def test_the_layout_reads_no_full_rate_topic() -> None:
+    """Every topic a client subscribes to is received whole by live_view (docs/graph.md)."""
+    topics = set(layout_topics())
+    assert not topics & FULL_RATE, topics & FULL_RATE
+    assert "/loadcell/display/status" in topics  # the tare state at the display rate

@@ -1,7 +1,8 @@
 """Topic-level test of ``live_view``: the simulated rig served over the Foxglove WebSocket
 protocol to a client speaking it (tests/harness/foxglove_client.py), what the client decodes
-from the advertised schemas equal to what a plain rclpy subscriber received, subscriptions made
-only while a client listens, and a client's publishing refused."""
+from the advertised schemas equal to what a plain rclpy subscriber received (the display
+windows and their tare state too, before and after a tare), subscriptions made only while a
+client listens, and a client's publishing refused."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from tests.harness.sim_graph import SIM_SLACK
 pytestmark = pytest.mark.topic
 JOINTS, STATUS = "/joint_states", "/experiment/status"
 DISPLAY = {k: f"/loadcell/display/{k}" for k in ("min", "max", "mean")}
+STATUS_DISPLAY = "/loadcell/display/status"
 DISPLAY_RATE = 50.0  # Hz
 
 
@@ -27,21 +29,24 @@ def subscribers(ros_graph, topic: str) -> list[str]:
     return [i.node_name for i in ros_graph.node.get_subscriptions_info_by_topic(topic)]
 
 
-def samples(blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every sample of the blocks received: DAQ index, time (ns), [Fx, Fy, Mz]."""
-    index, times, values = [], [], []
+def samples(blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every sample of the blocks received: DAQ index, time (ns), [Fx, Fy, Mz], tared."""
+    index, times, values, tared = [], [], [], []
     for b in blocks:
         n = b.sample_count
         index.append(b.first_sample_index + np.arange(n))
         times.append(stamp_ns(b) + np.round(np.arange(n) * 1e9 / b.sample_rate).astype(np.int64))
         values.append(np.column_stack([b.fx, b.fy, b.mz]).astype(np.float64))
-    return np.concatenate(index), np.concatenate(times), np.concatenate(values)
+        tared.append(np.full(n, bool(b.tared)))
+    return (np.concatenate(index), np.concatenate(times), np.concatenate(values),
+            np.concatenate(tared))
 
 
 def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
     from sensor_msgs.msg import JointState
 
     from superb_msgs.msg import ExperimentStatus, LoadCellBlock
+    from superb_msgs.srv import Tare
 
     ros_graph.start("superb_drivers", "sim_rig", ros_args=SIM_SLACK)
     live = ros_graph.start("superb_experiments", "live_view", ros_args=[
@@ -59,13 +64,15 @@ def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
     assert "on ws://127.0.0.1:" in live.log_text()  # localhost by default
     with FoxgloveClient(f"ws://127.0.0.1:{port}") as client:
         assert client.server_info["capabilities"] == []  # no clientPublish, services, params
-        wanted = [JOINTS, STATUS, *DISPLAY.values()]
+        wanted = [JOINTS, STATUS, *DISPLAY.values(), STATUS_DISPLAY]
         client.pump(lambda: all(t in client.channels for t in wanted), 10.0, "advertisements")
         ch = client.channels[JOINTS]
         assert (ch["encoding"], ch["schemaName"], ch["schemaEncoding"]) == (
             "cdr", "sensor_msgs/msg/JointState", "ros2msg")
         assert ch["schema"].startswith("std_msgs/Header header\n")
         assert client.channels[DISPLAY["max"]]["schemaName"] == "geometry_msgs/msg/WrenchStamped"
+        assert client.channels[STATUS_DISPLAY]["schemaName"] == \
+            "superb_msgs/msg/LoadCellDisplayStatus"
         ros_graph.wait_until(lambda: len(joints) > 10 and len(blocks) > 10, 30.0,
                              "the simulated rig streaming")
         assert "live_view_reader" not in subscribers(ros_graph, JOINTS)  # nobody listens yet
@@ -112,7 +119,7 @@ def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
 
         # the display windows: min/max/mean of the samples rclpy received in each window
         # (windows of rate / display_rate samples on the DAQ counter, stamped with the first)
-        index, times, values = samples(blocks)
+        index, times, values, _tared = samples(blocks)
         length = round(blocks[0].sample_rate / DISPLAY_RATE)
         at_time = {int(t): k for k, t in enumerate(times)}
         windows = {kind: {stamp_ns(r.msg): r.msg.wrench for r in client.of(topic)}
@@ -138,6 +145,40 @@ def test_live_view_serves_the_rig_read_only(ros_graph) -> None:
         spread = [windows["max"][s].force.x - windows["min"][s].force.x
                   for s in windows["max"] if s in windows["min"]]
         assert max(spread) > 0.0  # the windows are not single samples
+
+        # the tare state at the display rate: as loadcell_node reports it, before and after a
+        # tare (loadcell/tare, at rest), per window: tared when every sample of it was
+        assert not any(b.tared for b in blocks), "the simulated rig starts untared"
+        tare = node.create_client(Tare, "loadcell/tare")
+        req = Tare.Request()
+        req.duration = 0.3
+        res = ros_graph.call(tare, req, timeout=30.0)
+        assert res.success, res.message
+
+        def tared_windows() -> bool:
+            client.drain()
+            return sum(r.msg.tared for r in client.of(STATUS_DISPLAY)) >= 10
+
+        ros_graph.wait_until(tared_windows, 20.0, "display windows after the tare")
+        ros_graph.spin_for(0.2)
+        index, sample_times, _values, tared = samples(blocks)
+        first_of = {int(i): k for k, i in enumerate(index)}
+        seen = {False: 0, True: 0}
+        for r in client.of(STATUS_DISPLAY):
+            st = r.msg
+            k = first_of.get(int(st.first_sample_index))
+            if k is None:
+                continue  # a window of samples the rclpy subscriber did not get
+            inside = (index >= st.first_sample_index) & (
+                index < st.first_sample_index + st.sample_count)
+            if inside.sum() != st.sample_count:
+                continue  # samples missed by rclpy
+            assert stamp_ns(st) == int(sample_times[k])  # stamped with its first sample
+            assert st.tared == bool(tared[inside].all()), (st.first_sample_index, st.tared)
+            seen[bool(st.tared)] += 1
+        assert seen[False] >= 5 and seen[True] >= 5, seen
+        statuses_by_stamp = {stamp_ns(r.msg) for r in client.of(STATUS_DISPLAY)}
+        assert len(set(windows["max"]) - statuses_by_stamp) <= 1  # one with each window
 
         # publishing: refused with an error status, nothing on the ROS graph
         client.send_json({"op": "advertise", "channels": [
