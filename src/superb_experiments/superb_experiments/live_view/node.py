@@ -22,15 +22,20 @@ otherwise (docs/lab-network.md). Every parameter is read-only: what the server i
 start-up.
 
 Batches: a callback per message would wake this process and the server's threads once per
-message (about 0.2 ms of CPU each on the 2-core machine, 0.05 core for joint_states alone). So
-the subscriptions live on a second node, ``<name>_reader``, that no executor spins: every
-``send_period`` s a timer takes what each subscription holds (``take_message``, the executor's
-own call) and hands it to the server in one go. The display lags by at most ``send_period``;
-a subscription holds up to HISTORY_DEPTH messages between two takes.
+message (about 0.2 ms of CPU each on the 2-core machine, 0.05 core for joint_states alone), and
+on that machine a wake-up costs about 0.15 ms whatever it does (cold caches: seven empty takes
+cost 12 us in a loop, 0.18 ms after a 10 ms sleep). So the subscriptions live on a second node,
+``<name>_reader``, that no executor spins: every ``send_period`` s (0.1) one thread of ours
+takes what each subscription holds (``take_message``, the executor's own call) and hands it to
+the server in one go: one wake-up per batch (an executor's timer costs two: its timer thread,
+then the spinning one). The display lags by at most ``send_period``; a subscription holds up to
+HISTORY_DEPTH messages between two takes.
 
 Threads: the SDK calls the subscribe/unsubscribe listener from its own thread; the listener
-only records who listens and hands the ROS side of it (subscriptions made and destroyed) to the
-executor's thread (``create_task``), where the takes also run.
+only records who listens and wakes the take thread (``live_view-take``), which owns the ROS side
+of it: it makes and destroys the reader's subscriptions and takes from them; it sleeps without
+a timeout while nothing is subscribed. The executor spins the node itself (its parameter
+services) and nothing else.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -72,6 +78,8 @@ DISPLAY_KINDS = ("min", "max", "mean")
 DISPLAY_TYPES = {**{kind: WRENCH_TYPE for kind in DISPLAY_KINDS}, "status": STATUS_TYPE}
 #: messages a subscription holds between two takes (0.5 s of drive/setpoints at 1 kHz)
 HISTORY_DEPTH = 500
+#: s the take thread may take to finish when the node closes
+JOIN_TIMEOUT = 5.0
 
 
 def parameter_table() -> dict[str, Param]:
@@ -92,9 +100,10 @@ def parameter_table() -> dict[str, Param]:
         "message_backlog": Param(1024, "messages queued per client; a slow client loses the "
                                  "oldest, the rig never waits for it", (16, 1000000),
                                  read_only=True),
-        "send_period": Param(0.04, "s between two takes of what the subscriptions received, "
+        "send_period": Param(0.1, "s between two takes of what the subscriptions received, "
                              "sent to the clients in one batch (the display lags by at most "
-                             "this)", (0.001, 1.0), read_only=True),
+                             "this; each take wakes the process: shorter costs more CPU)",
+                             (0.001, 1.0), read_only=True),
     }
 
 
@@ -181,12 +190,14 @@ class LiveView(Node):
         self.display_rate = float(values["display_rate"])
         self.reducer = WrenchReducer(self.display_rate)
         self.listeners = Listeners()
-        # the subscriptions' node: never spun, its messages are taken by self._take
+        # the subscriptions' node: never spun, its messages are taken by the take thread
         self.reader = Node(f"{self.get_name()}_reader", namespace=self.get_namespace(),
                            context=self.context, start_parameter_services=False,
                            enable_rosout=False)
-        self.timer = self.create_timer(float(values["send_period"]), self._take)
-        self.timer.cancel()  # runs while a subscription exists
+        self.send_period = float(values["send_period"])
+        self._changed = threading.Event()  # who listens changed, or the node closes
+        self._closing = False
+        self._worker = threading.Thread(target=self._run, name="live_view-take", daemon=True)
         self.server: Any = None
         self.forwarded = 0  # messages forwarded as is, since start
         self.spans = 0  # display windows published, since start
@@ -197,12 +208,12 @@ class LiveView(Node):
         return Channel(topic, schema=schema, message_encoding="cdr", context=self.fg)
 
     # --- the server ------------------------------------------------------------------------------
-    def serve(self, schedule: Callable[[Callable[[], None]], Any]) -> int:
-        """Start the WebSocket server; ``schedule(fn)`` runs ``fn`` on the executor's thread.
-        Returns the port it listens on (ServeError: it could not start)."""
+    def serve(self) -> int:
+        """Start the WebSocket server and the take thread. Returns the port it listens on
+        (ServeError: it could not start)."""
         address = str(self.params.value("address"))
         port = int(self.params.value("port"))
-        listener = _Listener(self.listeners, lambda: schedule(self._reconcile))
+        listener = _Listener(self.listeners, self._changed.set)
         try:
             self.server = foxglove.start_server(
                 name="superb live_view", host=address, port=port, capabilities=[],
@@ -211,6 +222,7 @@ class LiveView(Node):
         except Exception as exc:  # the SDK raises its own error types (bind, address)
             raise ServeError(f"cannot serve on {address}:{port}: {exc}") from exc
         bound = int(self.server.port)
+        self._worker.start()
         self.get_logger().info(
             f"serving {len(self._forwarded_names())} topics and "
             "loadcell/display/min|max|mean|status "
@@ -223,18 +235,41 @@ class LiveView(Node):
         return {s.name for s in self.sources.values() if s.channel is not None}
 
     def close(self) -> None:
-        """Stop the server (clients are disconnected) and drop the subscriptions."""
+        """Stop the server (clients are disconnected) and the take thread, drop the
+        subscriptions."""
         if self.server is not None:
             self.server.stop()
             self.server = None
-        self.timer.cancel()
+        self._closing = True
+        self._changed.set()
+        if self._worker.is_alive():
+            self._worker.join(JOIN_TIMEOUT)
         for src in self.sources.values():
             if src.sub is not None:
                 self.reader.destroy_subscription(src.sub)
                 src.sub = None
         self.reader.destroy_node()
 
-    # --- subscriptions while someone listens -----------------------------------------------------
+    # --- the take thread: subscriptions while someone listens, batches ---------------------------
+    def _run(self) -> None:
+        """Every ``send_period`` s while subscribed (at once when who listens changed): the
+        subscriptions brought up to date, then what they hold taken and sent. An error is
+        logged, not fatal: the graph does not depend on the live view."""
+        subscribed = False
+        while True:
+            self._changed.wait(self.send_period if subscribed else None)
+            if self._closing:
+                return
+            try:
+                if self._changed.is_set():
+                    self._changed.clear()
+                    self._reconcile()
+                self._take()
+            except Exception:  # logged; the next batch tries again
+                self.get_logger().error(f"live view batch failed:\n{traceback.format_exc()}",
+                                        throttle_duration_sec=10.0)
+            subscribed = any(src.sub is not None for src in self.sources.values())
+
     def _reconcile(self) -> None:
         """Subscribe to the topics someone listens to, unsubscribe from the others."""
         wanted = self.listeners.wanted()
@@ -254,17 +289,12 @@ class LiveView(Node):
                 self.reader.destroy_subscription(src.sub)
                 src.sub = None
                 self.get_logger().info(f"no client listens: unsubscribed from {src.name}")
-        if any(src.sub is not None for src in self.sources.values()):
-            if self.timer.is_canceled():
-                self.timer.reset()
-        else:
-            self.timer.cancel()
 
     def _qos(self, topic: str) -> QoSProfile:
         """Best effort for the ``best_effort`` topics or when a publisher is, else reliable;
         latched when every publisher is (experiment/metadata): a client then gets the last
         message at once."""
-        offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+        offered = [i.qos_profile for i in self.reader.get_publishers_info_by_topic(topic)]
         best_effort = topic in self.best_effort or any(
             q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
         latched = bool(offered) and all(
@@ -324,14 +354,14 @@ def main(argv: list[str] | None = None) -> int:
         "load cells reduced for display (loadcell/display/min|max|mean, and status: the "
         "tare state). ROS parameters: "
         "address (default 127.0.0.1), port (8765), topics, display_rate (50 Hz), "
-        "message_backlog, send_period (0.04 s), best_effort (pass them as --ros-args -p "
+        "message_backlog, send_period (0.1 s), best_effort (pass them as --ros-args -p "
         "name:=value). See docs/operating.md.")
     argv_full, _ = parse_node_args(parser, argv)
     with NodeRunner(argv_full) as runner:
         try:
             node = runner.add(LiveView())
             runner.at_stop(node.close)
-            node.serve(runner.executor.create_task)
+            node.serve()
         except (ParameterError, ParameterException, UnknownTypeError, ServeError) as exc:
             print(f"live_view: refused to start: {exc}", file=sys.stderr)
             return 2
