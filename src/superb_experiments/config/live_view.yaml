@@ -6,5 +6,5 @@ live_view:
   ros__parameters:
     address: 127.0.0.1
     port: 8765
-    display_rate: 50.0            # Hz, windows of loadcell/display/min|max|mean
+    display_rate: 50.0            # Hz, windows of loadcell/display/min|max|mean|status
     message_backlog: 1024         # messages queued per client (a slow client loses the oldest)
