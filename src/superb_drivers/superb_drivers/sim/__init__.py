@@ -5,9 +5,11 @@ by concern:
 
 - :mod:`.plant`: the mechanism the drives move (the model's dynamics, a lock per axis);
 - :mod:`.servo`: a drive's cyclic synchronous position servo (pure Python);
-- :mod:`.drive_protocol`, :mod:`.drive_pdo`, :mod:`.drive_stats`, :mod:`.drive_watch`,
-  :mod:`.drive_config`: one simulated CiA 402 drive (object dictionary, NMT, heartbeat, EMCY,
-  state machine; its PDOs; its counters; its watch over the master; its configuration);
+- :mod:`.drive_protocol`, :mod:`.drive_pdo`, :mod:`.drive_live`, :mod:`.drive_stats`,
+  :mod:`.drive_watch`, :mod:`.drive_config`: one simulated CiA 402 drive (object dictionary,
+  NMT, heartbeat, EMCY, state machine; its PDOs, packed and unpacked with precompiled structs;
+  the objects its cyclic path reads without the dictionary; its counters; its watch over the
+  master; its configuration);
 - :mod:`.drive`: the drives of one bus, stepping the plant at SYNC (``SimulatedDriveSet``);
 - :mod:`.substeps`: a cycle's sub-steps of both servo loops and the plant in one loop;
 - :mod:`.overrides`: what the simulated rig sets differently from the rig's parameter files;

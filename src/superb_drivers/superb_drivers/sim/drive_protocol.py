@@ -30,6 +30,7 @@ from superb_drivers.drive.cia402 import State
 from superb_drivers.drive.eds import default_eds_path
 from superb_drivers.drive.units import COUNTS_PER_RAD
 from superb_drivers.sim.drive_config import read_config
+from superb_drivers.sim.drive_live import cyclic_layouts, live_objects
 from superb_drivers.sim.drive_pdo import PDO_OBJECTS_END, DevicePdos
 from superb_drivers.sim.drive_stats import DriveStats
 from superb_drivers.sim.drive_watch import CommWatch
@@ -56,7 +57,11 @@ class SimulatedDrive:
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.stats = DriveStats()
         self.servo = CspServo()
-        self.pdos = DevicePdos(self.node, self.get, self.stats, self.lock)
+        self._live = live_objects(self)
+        self._layouts = cyclic_layouts(self.node, (c.TARGET_POSITION, c.TORQUE_OFFSET))
+        self.pdos = DevicePdos(self.node, self.get, self.stats, self.lock, self._live,
+                               {c.CONTROLWORD: self._apply_controlword,
+                                c.TARGET_POSITION: None, c.TORQUE_OFFSET: None})
         self._cw_prev = 0
         self._ramp_then = State.FAULT  # the state the running stop ramp ends in
         self._fe_since: float | None = None
@@ -79,6 +84,14 @@ class SimulatedDrive:
         obj = self.node._find_object(index, subindex)
         return obj.decode_raw(self.node.get_data(index, subindex))
 
+    def _stored(self, index: int) -> float:
+        """A cyclic object's stored value (subindex 0, written by RPDO or SDO), unpacked from
+        the data store with its type's struct, not through the dictionary; else its default."""
+        try:
+            return float(self._layouts[index].unpack(self.node.data_store[index][0])[0])
+        except (KeyError, struct.error):
+            return float(self.get(index))
+
     def _store(self, index: int, subindex: int, value: int | float) -> None:
         obj = self.node._find_object(index, subindex)
         self.node.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
@@ -86,26 +99,8 @@ class SimulatedDrive:
     def _on_read(self, index: int, subindex: int, od: objectdictionary.ODVariable
                  ) -> int | None:
         """Live objects, computed from the device state."""
-        if index == c.STATUSWORD:
-            return self.statusword()
-        if index == c.POSITION_ACTUAL:
-            return self.plant.encoder_counts(self.axis)
-        if index == c.VELOCITY_ACTUAL:
-            return round(self.servo.velocity * COUNTS_PER_RAD)
-        if index == c.TORQUE_ACTUAL:
-            rated = self._cfg.get("rated", 40.0)
-            return max(-32768, min(32767, round(self.servo.torque_command / rated * 1000.0)))
-        if index == c.MODES_DISPLAY:
-            return int(self.get(c.MODES_OF_OPERATION))
-        if index == c.FOLLOWING_ERROR_ACTUAL:
-            return round((self.servo.target - self.plant.position(self.axis)) * COUNTS_PER_RAD)
-        if index == c.POSITION_DEMAND:
-            return round(self.servo.target * COUNTS_PER_RAD)
-        if index == c.ERROR_CODE:
-            return self._error_code
-        if index == c.ERROR_REGISTER:
-            return 0x01 if self._error_code else 0
-        return None
+        live = self._live.get(index)
+        return None if live is None else live()
 
     def _on_write(self, index: int, subindex: int, od: objectdictionary.ODVariable,
                   data: bytes) -> None:
@@ -277,8 +272,8 @@ class SimulatedDrive:
             self.stats.syncs += 1
         target, offset = None, 0.0
         if self.state == State.OPERATION_ENABLED and cfg["mode"] == c.MODE_CSP and new_setpoint:
-            target = float(self.get(c.TARGET_POSITION)) / COUNTS_PER_RAD
-            offset = float(self.get(c.TORQUE_OFFSET)) * cfg["rated"] / 1000.0
+            target = self._stored(c.TARGET_POSITION) / COUNTS_PER_RAD
+            offset = self._stored(c.TORQUE_OFFSET) * cfg["rated"] / 1000.0
         elif self.state != State.OPERATION_ENABLED:
             self.servo.follow(self.plant.position(self.axis))
         self.servo.begin_cycle(self.plant.t, period, target, offset, cfg["pmin"], cfg["pmax"])
