@@ -9,7 +9,9 @@ The modules, by concern:
 - :mod:`.tare`: the tare estimate at rest;
 - :mod:`.clock`: DAQ sample times to host times;
 - :mod:`.pipeline`: frames to calibrated blocks;
-- :mod:`.backend`: the DAQ link (``DaqBackend``, the CAN FD one ``CanFdDaq``).
+- :mod:`.backend`: the DAQ link (``DaqBackend``, the CAN FD one ``CanFdDaq``);
+- :mod:`.wire_block`, :mod:`.stream`: frames of the project's UNIX-socket links in blocks, and
+  the backend that reads the simulated devices' DAQ link so (``StreamDaq``).
 
 The names are loaded on first use (PEP 562 ``__getattr__``): importing one module of this
 package does not load the others.

@@ -31,6 +31,7 @@ from superb_drivers.lifecycle.managed import ManagedDriver
 from superb_drivers.loadcell.backend import CanFdDaq, DaqBackend, name_os_thread
 from superb_drivers.loadcell.calibration import CalibrationError, load_calibration
 from superb_drivers.loadcell.pipeline import Block, LoadCellPipeline
+from superb_drivers.loadcell.stream import StreamDaq
 from superb_drivers.loadcell_node.diagnostics import LinkView, daq_status
 from superb_drivers.loadcell_node.parameters import (
     PARAMETERS,
@@ -132,6 +133,8 @@ class LoadCellNode(TareService, ManagedDriver):
         if daq is not None:
             raise TypeError(f"not a DAQ backend: {daq!r}")
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        if p["interface"] == "unix":  # a bridge of the simulated devices: read in blocks
+            return StreamDaq(str(p["channel"]), arbitration_id=int(p["arbitration_id"]))
         kwargs: dict[str, Any] = {}
         if int(p["bitrate"]) > 0:
             kwargs["bitrate"] = int(p["bitrate"])

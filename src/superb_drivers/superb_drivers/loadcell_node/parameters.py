@@ -29,7 +29,8 @@ def default_calibration_file() -> str:
 #: pipeline is built); the others are applied at run time (docs/loadcells.md)
 PARAMETERS: dict[str, Param] = {
     "interface": Param("socketcan", "python-can interface of the DAQ link (socketcan, pcan, "
-                       "kvaser, virtual, ...)", read_only=True),
+                       "kvaser, virtual, ...; unix: the simulated devices' UNIX-socket link, "
+                       "channel = its path, read in blocks)", read_only=True),
     "channel": Param("can0", "python-can channel of the DAQ link", read_only=True),
     "fd": Param(True, "open the bus in CAN FD mode (required: 64-byte frames)", read_only=True),
     "bitrate": Param(0, "nominal (arbitration) bit rate, bit/s; 0 = interface default",

@@ -15,7 +15,7 @@ by concern:
 - :mod:`.overrides`: what the simulated rig sets differently from the rig's parameter files;
 - :mod:`.daq`: the simulated load-cell DAQ (``SimulatedDaq``), sampling a motion source of
   :mod:`.motion` through the base reactions and structural modes of :mod:`.modes`, framed by
-  :mod:`.daq_frames`;
+  :mod:`.daq_frames`, sent in blocks to another process by :mod:`.daq_link`;
 - :mod:`.as_built`: the as-built parameters of the simulated rig.
 
 The names are loaded on first use (PEP 562 ``__getattr__``): importing one module of this

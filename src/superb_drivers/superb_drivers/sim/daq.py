@@ -30,7 +30,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import can
 import numpy as np
@@ -65,6 +65,9 @@ from superb_drivers.sim.motion import (
     MotionSource,
     PlantMotion,
 )
+
+if TYPE_CHECKING:
+    from superb_drivers.sim.daq_link import DaqLink
 
 __all__ = ["SimDaqConfig", "SimulatedDaq"]
 
@@ -101,8 +104,12 @@ class SimulatedDaq:
         interface: str = "virtual",
         reactions: ReactionFn | None = None,
         calibration: Calibration | None = None,
+        link: DaqLink | None = None,
     ) -> None:
+        """``link``: send the frames in blocks on a link to another process (:mod:`.daq_link`)
+        instead of one by one on a python-can bus of ``interface`` and ``channel``."""
         self.config = cfg = config or SimDaqConfig()
+        self.link = link
         self.motion: MotionSource = (
             cast(MotionSource, motion) if hasattr(motion, "now")
             else CallableMotion(motion))
@@ -217,8 +224,9 @@ class SimulatedDaq:
     def start(self) -> None:
         if self._thread is not None:
             return
-        self._bus = can.Bus(interface=self.interface, channel=self.channel, fd=True,
-                            preserve_timestamps=True)
+        if self.link is None:
+            self._bus = can.Bus(interface=self.interface, channel=self.channel, fd=True,
+                                preserve_timestamps=True)
         self._t_start = self.motion.now()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="sim-daq", daemon=True)
@@ -366,10 +374,13 @@ class SimulatedDaq:
         return np.minimum(t + latency, time.time())
 
     def _send(self, data: np.ndarray, stamps: np.ndarray) -> int:
-        bus = self._bus
+        bus, aid = self._bus, self.config.arbitration_id
+        if self.link is not None:  # one block (the link's receiver stamps the frames)
+            sent = self.link.send_block(data, aid)
+            self.frames_sent += sent
+            return sent
         if bus is None:
             return 0
-        aid = self.config.arbitration_id
         sent = 0
         for row, ts in zip(data, stamps, strict=True):
             msg = SimFrame(arbitration_id=aid, is_extended_id=False, is_fd=True,
@@ -382,7 +393,7 @@ class SimulatedDaq:
     def _send_malformed(self) -> int:
         with self._lock:
             kinds, self._malformed = self._malformed, []
-        bus = self._bus
+        bus = self.link or self._bus
         if not kinds or bus is None:
             return 0
         for kind in kinds:

@@ -11,8 +11,8 @@ Test hooks (services of the `sim_daq` node):
   sim_daq/set_moving (std_srvs/SetBool)        switch the sine motion on/off
 loadcell_node is a lifecycle node: it brings itself up (configure retried while the DAQ is
 silent, activate) unless --managed; --daq-delay S starts the DAQ S s late (late hardware).
-With --bridge SOCKET the process hosts the DAQ alone and serves its CAN FD bus on a UNIX socket
-(superb_drivers.drive.bus.BusBridge) for a loadcell_node of its own (interface:=unix
+With --bridge SOCKET the process hosts the DAQ alone and serves its CAN FD frames on a UNIX
+socket, in blocks (superb_drivers.sim.daq_link), for a loadcell_node of its own (interface:=unix
 channel:=SOCKET), as the rig's bring-up runs it.
 Standing in for the drive node, it also publishes the synthetic motion's axis velocities on
 `drive/state` (50 Hz; --no-drive-state to disable), which loadcell_node's tare uses to refuse
@@ -160,13 +160,10 @@ def main(args: Sequence[str] | None = None) -> None:
     with NodeRunner(argv) as runner:
         runner.at_stop(daq.stop)
         if ns.bridge:
-            import can
+            from superb_drivers.sim.daq_link import DaqLink
 
-            from superb_drivers.drive.bus import BusBridge
-
-            bridge = BusBridge(ns.bridge, can.Bus(interface="virtual", channel=ns.channel,
-                                                  fd=True))
-            runner.at_exit(bridge.close)
+            daq.link = DaqLink(ns.bridge)  # its frames in blocks (sim.daq_link)
+            runner.at_exit(daq.link.close)
         else:
             node = runner.add(LoadCellNode(daq))
             runner.at_stop(node.stop)

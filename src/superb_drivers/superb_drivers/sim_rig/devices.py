@@ -2,9 +2,10 @@
 
 The plant (as-built parameters), the simulated CiA 402 drives on a point-to-point CAN link
 (``--drive-socket``: drive_node ``interface:=unix-p2p``, superb_drivers.drive.peer_bus) and the
-simulated load-cell DAQ behind a UNIX-socket CAN FD bridge (``--daq-socket``: loadcell_node
-``interface:=unix``), with the node ``sim_rig``'s parameters and test hooks (``build`` at run
-time, ``sim/force_lock_slip``, ``sim/power_cycle_drive``; superb_drivers.sim_rig.node). drive_node
+simulated load-cell DAQ behind a UNIX-socket CAN FD link, its frames sent in blocks
+(``--daq-socket``: loadcell_node ``interface:=unix``; superb_drivers.sim.daq_link), with the
+node ``sim_rig``'s parameters and test hooks (``build`` at run time, ``sim/force_lock_slip``,
+``sim/power_cycle_drive``; superb_drivers.sim_rig.node). drive_node
 (with its cyclic process) and loadcell_node run in processes of their own, at the real 1 kHz
 SYNC: ``bringup sim --layout processes`` starts this graph.
 
@@ -49,12 +50,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    import can
-
-    from superb_drivers.drive.bus import BusBridge
     from superb_drivers.drive.peer_bus import PeerSocketBus
     from superb_drivers.drive.realtime import set_fifo
     from superb_drivers.sim.daq import SimulatedDaq
+    from superb_drivers.sim.daq_link import DaqLink
     from superb_drivers.sim.drive import SimulatedDriveSet
     from superb_drivers.sim_rig.node import SIM_JOINTS, SimRigNode, make_rig_plant
 
@@ -78,11 +77,9 @@ def main(args: Sequence[str] | None = None) -> int:
             control.get_logger().info(
                 f"simulated drives' threads: SCHED_FIFO {ns.realtime}" if not refused
                 else f"simulated drives' threads: default scheduler ({refused[0]})")
-        channel = f"superb_sim_devices_daq_{id(plant)}"
-        daq = SimulatedDaq.for_plant(plant, channel=channel)
-        bridge = BusBridge(ns.daq_socket, can.Bus(interface="virtual", channel=channel,
-                                                  fd=True))
-        runner.at_exit(bridge.close)
+        link = DaqLink(ns.daq_socket)  # the DAQ's frames in blocks (sim.daq_link)
+        daq = SimulatedDaq.for_plant(plant, link=link)
+        runner.at_exit(link.close)
         runner.at_stop(daq.stop)
         control.build_followers.append(daq)
         daq.start()

@@ -1,9 +1,13 @@
-"""The simulated DAQ, read back through the production CAN FD backend and pipeline (no ROS)."""
+"""The simulated DAQ, read back through the production CAN FD backend and pipeline (no ROS):
+on a python-can virtual bus (CanFdDaq), and in blocks on the UNIX-socket link of the simulated
+devices (sim.daq_link -> loadcell.stream.StreamDaq)."""
 
 from __future__ import annotations
 
 import itertools
+import tempfile
 import time
+from pathlib import Path
 
 import can
 import numpy as np
@@ -11,7 +15,9 @@ import pytest
 from superb_drivers.loadcell.backend import CanFdDaq
 from superb_drivers.loadcell.calibration import default_calibration
 from superb_drivers.loadcell.pipeline import LoadCellPipeline
+from superb_drivers.loadcell.stream import StreamDaq
 from superb_drivers.sim.daq import SimDaqConfig, SimulatedDaq
+from superb_drivers.sim.daq_link import DaqLink
 from superb_drivers.sim.modes import StructuralMode
 from superb_drivers.sim.motion import CallableMotion
 
@@ -38,14 +44,31 @@ def wrench_model(gain: float = 0.0):
     return fn
 
 
-def rig(motion, cfg: SimDaqConfig, reactions=None):
+LINKS = ("virtual", "unix-blocks")
+
+
+def rig(motion, cfg: SimDaqConfig, reactions=None, link: str = "virtual"):
+    """The DAQ and its reader on ``link``: a virtual bus (frame by frame) or the UNIX-socket
+    link of the simulated devices (in blocks)."""
     clock = ManualClock()
     ch = f"test-sim-{next(_CHANNELS)}"
+    daq_link = None
+    if link == "unix-blocks":
+        path = str(Path(tempfile.mkdtemp(prefix="superb_daq_")) / "daq.sock")
+        daq_link = DaqLink(path)
     sim = SimulatedDaq(CallableMotion(motion, clock=clock), cfg, channel=ch,
-                       reactions=reactions or wrench_model())
-    rx = CanFdDaq(interface="virtual", channel=ch)
-    rx.start()
-    sim._bus = can.Bus(interface="virtual", channel=ch, preserve_timestamps=True)
+                       reactions=reactions or wrench_model(), link=daq_link)
+    if daq_link is None:
+        rx: CanFdDaq | StreamDaq = CanFdDaq(interface="virtual", channel=ch)
+        sim._bus = can.Bus(interface="virtual", channel=ch, preserve_timestamps=True)
+        rx.start()
+    else:
+        rx = StreamDaq(daq_link.path)
+        rx.start()
+        deadline = time.monotonic() + 5.0
+        while daq_link.client_count < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)  # the link's accept thread takes the reader on
+        assert daq_link.client_count == 1
     sim._t_start = 0.0
     pipe = LoadCellPipeline(default_calibration())
     return sim, rx, pipe, clock
@@ -71,13 +94,17 @@ def at_rest(t: np.ndarray):
 
 def close(sim, rx) -> None:
     rx.stop()
-    sim._bus.shutdown()
-    sim._bus = None
+    if sim.link is not None:
+        sim.link.close()
+    else:
+        sim._bus.shutdown()
+        sim._bus = None
 
 
-def test_rest_signal_vibration_preload_and_rate() -> None:
+@pytest.mark.parametrize("link", LINKS)
+def test_rest_signal_vibration_preload_and_rate(link: str) -> None:
     cfg = SimDaqConfig(modes=[], clock_ppm=0.0)
-    sim, rx, pipe, clock = rig(at_rest, cfg)
+    sim, rx, pipe, clock = rig(at_rest, cfg, link=link)
     try:
         blocks = run_for(sim, rx, pipe, clock, 2.0)
     finally:
@@ -88,6 +115,9 @@ def test_rest_signal_vibration_preload_and_rate() -> None:
     std = forces.std(axis=0)
     assert np.all(std > 0.4 / 3 * 0.7) and np.all(std < 0.4 / 3 * 1.3)
     assert pipe.counter.stats.gaps == 0 and pipe.stats.saturated_samples == 0
+    # every sample, in order: each block starts where the one before ended
+    assert all(b.first_index == a.first_index + a.sample_count and not b.gap_before
+               for a, b in itertools.pairwise(blocks))
     # 24-bit quantisation: counts are integers of the nominal 1e-5 N/count
     raw = np.concatenate([b.raw for b in blocks])
     assert raw.dtype == np.int32 and np.abs(raw).max() < 2**23
@@ -113,8 +143,9 @@ def test_saturation_is_flagged_above_the_range() -> None:
     assert pipe.stats.status_flags["adc_overrange"] > 0
 
 
-def test_injected_gap_malformed_frames_and_disconnect_are_visible() -> None:
-    sim, rx, pipe, clock = rig(at_rest, SimDaqConfig(modes=[]))
+@pytest.mark.parametrize("link", LINKS)
+def test_injected_gap_malformed_frames_and_disconnect_are_visible(link: str) -> None:
+    sim, rx, pipe, clock = rig(at_rest, SimDaqConfig(modes=[]), link=link)
     try:
         run_for(sim, rx, pipe, clock, 0.2)
         sim.inject_gap(37)
