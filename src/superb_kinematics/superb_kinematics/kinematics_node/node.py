@@ -2,7 +2,9 @@
 
 Services: ``forward_kinematics``, ``inverse_kinematics``, ``plan_profile``, ``predict_reactions``
 (superb_msgs). Publishes ``end_effector_state`` from each ``joint_states`` message, computed
-with the scalar ``scalar_kinematics.forward_kinematics_sample``. Bad requests answer
+with the scalar ``scalar_kinematics.forward_kinematics_sample``; the ``joint_states`` of every
+``joint_states_period`` are taken in one go by a thread of their own, not one by one by the
+executor (:mod:`.drain`; why: docs/architecture.md, "The data path"). Bad requests answer
 success=false with a reason; no request can stop the node.
 """
 
@@ -30,6 +32,7 @@ from superb_kinematics.kinematics import (
     q_from_theta,
     singularity_margin,
 )
+from superb_kinematics.kinematics_node.drain import SubscriptionDrain
 from superb_kinematics.params import ParamsError, load_params
 from superb_kinematics.profiles import (
     G,
@@ -50,6 +53,9 @@ def _finite(*values: ArrayLike) -> bool:
     return all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in values)
 
 
+#: joint_states kept until taken: 0.4 s at 250 Hz, whichever way they are taken
+JOINT_STATES_DEPTH = 100
+
 #: the model is read-only (loaded at start-up); the joint names may change at run time
 PARAMETERS = {
     "params": Param("superb", "parameter set: superb, ds4 or a YAML file path", read_only=True),
@@ -57,6 +63,10 @@ PARAMETERS = {
                                   "printed", read_only=True, choices=("corrected", "printed")),
     "joint_names": Param(["actuator_1", "actuator_2"], "joint_states names of actuator 1 (q1) "
                          "and actuator 2 (q2); used from the next message or plan"),
+    "joint_states_period": Param(0.02, "s between two takes of the joint_states received "
+                                 "meanwhile (each gives its end_effector_state; the latency "
+                                 "added); 0 = each message by the executor as it comes",
+                                 (0.0, 0.1), read_only=True),
 }
 
 
@@ -85,8 +95,21 @@ class KinematicsNode(Node):
         self._last: tuple[float, float, float] | None = None  # (stamp s, qd1, qd2) for qdd
         self._pub = self.create_publisher(EndEffectorState, "end_effector_state", 10)
         self._out = EndEffectorState()  # reused by every joint_states message
-        self.create_subscription(JointState, "joint_states", self._on_joint_states, 10)
+        period = float(p["joint_states_period"])
+        self._drain: SubscriptionDrain | None = None
+        if period > 0:
+            self._drain = SubscriptionDrain(self, JointState, "joint_states",
+                                            self._on_joint_states, period,
+                                            JOINT_STATES_DEPTH).start()
+        else:
+            self.create_subscription(JointState, "joint_states", self._on_joint_states,
+                                     JOINT_STATES_DEPTH)
         self.get_logger().info(f"kinematics_node serving params={self.model.name}")
+
+    def destroy_node(self) -> None:
+        if self._drain is not None:
+            self._drain.close()
+        super().destroy_node()
 
     # --- services -----------------------------------------------------------------------
     def _apply_joint_names(self, values: Mapping[str, Any], _changed: Any) -> None:

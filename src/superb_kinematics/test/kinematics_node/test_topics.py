@@ -102,3 +102,37 @@ def test_services_and_end_effector_state(ros_graph) -> None:
         return bool(states) and abs(states[-1].theta[0] - theta2[0]) < 1e-9
 
     ros_graph.wait_until(renamed_state_received, 20, "end_effector_state from the new names")
+
+
+@pytest.mark.parametrize("period", [0.02, 0.0])
+def test_every_joint_state_gives_its_end_effector_state_in_order(ros_graph, period) -> None:
+    """A burst of joint_states, taken in batches (the drain, joint_states_period) or one by one
+    by the executor (0): one end_effector_state each, in the order sent, with its stamp."""
+    from rclpy.qos import QoSProfile
+
+    ros_graph.start("superb_kinematics", "kinematics_node",
+                    ros_args=["-p", f"joint_states_period:={period}"])
+    node = ros_graph.node
+    q = q_from_theta(load_params("superb"), np.radians([45.0, 135.0])).tolist()
+    states: list[EndEffectorState] = []
+    node.create_subscription(EndEffectorState, "end_effector_state", states.append,
+                             QoSProfile(depth=200))
+    pub = node.create_publisher(JointState, "joint_states", QoSProfile(depth=200))
+
+    def probe_received() -> bool:  # discovery: until one message goes through
+        msg = JointState(name=["actuator_1", "actuator_2"], position=q, velocity=[0.0, 0.0])
+        pub.publish(msg)
+        return bool(states)
+
+    ros_graph.wait_until(probe_received, 20, "a first end_effector_state")
+    ros_graph.spin_for(0.2)
+    states.clear()
+    burst = 40
+    for k in range(burst):
+        msg = JointState(name=["actuator_1", "actuator_2"], position=q, velocity=[0.0, 0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 100, 1000 * (k + 1)
+        pub.publish(msg)
+    ros_graph.wait_until(lambda: len(states) >= burst, 20, f"{burst} end_effector_states")
+    ros_graph.spin_for(0.2)
+    assert [(s.header.stamp.sec, s.header.stamp.nanosec) for s in states] == [
+        (100, 1000 * (k + 1)) for k in range(burst)]
