@@ -268,11 +268,6 @@ class SimulatedDriveSet:
             with d.lock:
                 d.begin_cycle(period, new_setpoint)
         self._step_plant(period if step is None else step, host_time)
-        if send_tpdos:
-            for d in drives:
-                with d.lock:
-                    if d.powered and d.node.nmt.state == "OPERATIONAL":
-                        d.prepare_tpdos()
         for fn in self._hooks:
             fn()
 

@@ -71,7 +71,6 @@ class SimulatedDrive:
         self._cfg: dict[str, float] = {}
         self._cfg_gen = 0  # bumped by every invalidation (a build racing with one is dropped)
         self.tpdos_muted = False  # fault injection: no TPDOs (a silently failed PDO set-up)
-        self._prepared: tuple[tuple[object, ...], list[tuple[int, bytes]]] | None = None
         self.powered = True  # False between power_off and power_on: silent on the bus
         if rated_torque_nm is not None:
             self.node.data_store.setdefault(c.RATED_TORQUE, {})[0] = struct.pack(
@@ -240,27 +239,12 @@ class SimulatedDrive:
     # --- cyclic behaviour (called by SimulatedDriveSet) ------------------------------------------
     def tpdo_frames(self) -> list[tuple[int, bytes]]:
         """Sample the synchronous TPDOs due at the SYNC being handled, before
-        :meth:`begin_cycle` counts it (none while ``tpdos_muted``): the ones
-        :meth:`prepare_tpdos` sampled when nothing they report has changed since, else now."""
-        prepared, self._prepared = self._prepared, None
-        if (prepared is not None and prepared[0] == self._sample_key()
-                and not self.pdos.dirty):
-            frames = prepared[1]
-        else:
-            frames = self.pdos.tpdo_frames(self.pdos.sync_counter + 1)
+        :meth:`begin_cycle` counts it (none while ``tpdos_muted``): packed from the live values
+        in one call per PDO (:mod:`.drive_pdo`), so the SYNC is answered at once, as a drive's
+        hardware does (sampling them ahead of the SYNC, to spare the object dictionary's 0.1 ms a
+        drive, cost more than the packing once that had gone)."""
+        frames = self.pdos.tpdo_frames(self.pdos.sync_counter + 1)
         return [] if self.tpdos_muted else frames
-
-    def prepare_tpdos(self) -> None:
-        """Sample now the TPDOs of the next SYNC (the plant has just been stepped to it), so that
-        the SYNC is answered at once, as a drive's hardware does, instead of after the object
-        dictionary reads of a Python simulation (0.1 ms a drive, 0.3-1 ms with the wake-up: the
-        master would take a late answer for the next SYNC's)."""
-        self._prepared = (self._sample_key(), self.pdos.tpdo_frames(self.pdos.sync_counter + 1))
-
-    def _sample_key(self) -> tuple[object, ...]:
-        """What the sampled TPDOs depend on beyond the plant step: state, position, servo."""
-        return (self.statusword(), self.plant.t, self.plant.position(self.axis),
-                self.servo.target, self.servo.velocity, self.servo.torque_command, self.powered)
 
     def begin_cycle(self, period: float, new_setpoint: bool) -> None:
         """At SYNC (new_setpoint) or a free-running cycle: latch the target for this cycle."""

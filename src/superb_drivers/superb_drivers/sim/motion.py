@@ -72,6 +72,21 @@ def sine_motion(q0: Sequence[float], axis: int | None = None, amplitude: float =
     return fn
 
 
+def _columns_of(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+                ) -> np.ndarray | None:
+    """The (n, 7) float array whose columns t, q, qd, qdd are (the plant's chunk:
+    ``Plant._emit_chunk`` slices one fresh array), or None: then they are stacked."""
+    base = t.base
+    if not (isinstance(base, np.ndarray) and base.dtype == np.float64
+            and base.flags.c_contiguous and base.shape == (t.size, 7)):
+        return None
+    start = base.ctypes.data
+    for part, column in ((t, 0), (q, 1), (qd, 3), (qdd, 5)):
+        if part.base is not base or part.ctypes.data - start != 8 * column:
+            return None
+    return base
+
+
 class PlantMotion:
     """Motion of the simulated plant, recorded through its chunk listener (one call per plant
     step, i.e. per SYNC, with the states of all its sub-steps; the per-sub-step listener for a
@@ -123,7 +138,9 @@ class PlantMotion:
             self._plant.remove_step_listener(self._on_step)
 
     def _on_chunk(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
-        block = np.column_stack((t, q, qd, qdd))
+        block = _columns_of(t, q, qd, qdd)
+        if block is None:
+            block = np.column_stack((t, q, qd, qdd))
         # the step began (plant time t_start) when its SYNC was sent (Plant.step_host_time)
         mono = float(getattr(self._plant, "step_host_time", time.monotonic()))
         t_start = float(t[0]) - (float(t[1] - t[0]) if t.size > 1 else 0.0)
