@@ -1,6 +1,7 @@
 """kinematics_node: the ROS node of the mechanism model (``kinematics_node`` executable).
 
-- :mod:`.node`: ``KinematicsNode`` and ``main``.
+- :mod:`.node`: ``KinematicsNode`` and ``main``;
+- :mod:`.drain`: ``SubscriptionDrain``, joint_states taken in batches off the executor.
 
 The ROS-free model it serves is the rest of :mod:`superb_kinematics`.
 
