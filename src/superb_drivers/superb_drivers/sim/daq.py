@@ -4,10 +4,8 @@ For the motion of a source (``.motion``: the plant of the simulated rig, or a sy
 it computes the base reactions at the DAQ's sample rate, passes them through the structure's
 modes (``.modes``), maps the wrench onto the three cells, and adds what the thesis reports of
 the real rig: environmental vibration (~0.4 N peak), cell gain error (+-0.1 %), pre-tension of
-the rods, saturation of the cells at their range, 24-bit quantisation and a DAQ clock a few
-tens of ppm off. Samples leave as CAN FD frames in the layout of
-``superb_drivers.loadcell.frames`` (``.daq_frames``), so the production load-cell node reads
-them through its CAN FD path.
+the rods, saturation, 24-bit quantisation and a DAQ clock tens of ppm off. Samples leave as CAN
+FD frames of ``superb_drivers.loadcell.frames`` (``.daq_frames``) for the load-cell node.
 
 Time: the DAQ runs free on host monotonic time (the time axis of its motion source, `now()`);
 sample k is taken at t_start + k / f_true, f_true = sample_rate * (1 + clock_ppm * 1e-6). Frames
@@ -30,7 +28,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import can
 import numpy as np
@@ -65,6 +63,9 @@ from superb_drivers.sim.motion import (
     MotionSource,
     PlantMotion,
 )
+
+if TYPE_CHECKING:
+    from superb_drivers.sim.daq_link import DaqLink
 
 __all__ = ["SimDaqConfig", "SimulatedDaq"]
 
@@ -101,8 +102,11 @@ class SimulatedDaq:
         interface: str = "virtual",
         reactions: ReactionFn | None = None,
         calibration: Calibration | None = None,
+        link: DaqLink | None = None,
     ) -> None:
+        """``link``: frames in blocks to another process (:mod:`.daq_link`), not one by one."""
         self.config = cfg = config or SimDaqConfig()
+        self.link = link
         self.motion: MotionSource = (
             cast(MotionSource, motion) if hasattr(motion, "now")
             else CallableMotion(motion))
@@ -217,8 +221,9 @@ class SimulatedDaq:
     def start(self) -> None:
         if self._thread is not None:
             return
-        self._bus = can.Bus(interface=self.interface, channel=self.channel, fd=True,
-                            preserve_timestamps=True)
+        if self.link is None:
+            self._bus = can.Bus(interface=self.interface, channel=self.channel, fd=True,
+                                preserve_timestamps=True)
         self._t_start = self.motion.now()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="sim-daq", daemon=True)
@@ -366,10 +371,12 @@ class SimulatedDaq:
         return np.minimum(t + latency, time.time())
 
     def _send(self, data: np.ndarray, stamps: np.ndarray) -> int:
-        bus = self._bus
+        bus, aid = self._bus, self.config.arbitration_id
+        if self.link is not None:  # one block (the link's receiver stamps the frames)
+            self.frames_sent += (sent := self.link.send_block(data, aid))
+            return sent
         if bus is None:
             return 0
-        aid = self.config.arbitration_id
         sent = 0
         for row, ts in zip(data, stamps, strict=True):
             msg = SimFrame(arbitration_id=aid, is_extended_id=False, is_fd=True,
@@ -382,7 +389,7 @@ class SimulatedDaq:
     def _send_malformed(self) -> int:
         with self._lock:
             kinds, self._malformed = self._malformed, []
-        bus = self._bus
+        bus = self.link or self._bus
         if not kinds or bus is None:
             return 0
         for kind in kinds:
