@@ -7,20 +7,34 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import canopen
 
 from superb_drivers.drive import cia402 as c
 from superb_drivers.drive.units import COUNTS_PER_RAD
-
-if TYPE_CHECKING:
-    from superb_drivers.sim.drive_protocol import SimulatedDrive
-
-__all__ = ["cyclic_layouts", "live_objects"]
+from superb_drivers.sim.plant import Plant
+from superb_drivers.sim.servo import CspServo
 
 
-def live_objects(drive: SimulatedDrive) -> dict[int, Callable[[], int]]:
+class LiveDrive(Protocol):
+    """What :func:`live_objects` reads of a simulated drive (``drive_protocol.SimulatedDrive``,
+    which imports this module: a protocol, not an import back)."""
+
+    axis: int
+    plant: Plant
+    servo: CspServo
+    _cfg: dict[str, float]
+    _error_code: int
+
+    def statusword(self) -> int: ...
+
+    def get(self, index: int, subindex: int = 0) -> int | float: ...
+
+__all__ = ["LiveDrive", "cyclic_layouts", "live_objects"]
+
+
+def live_objects(drive: LiveDrive) -> dict[int, Callable[[], int]]:
     """Index (subindex 0) -> the object's value now, computed from ``drive``'s state, in the
     object's units (counts, per mille of the rated torque, ...)."""
     axis, plant, servo = drive.axis, drive.plant, drive.servo
