@@ -186,7 +186,9 @@ def main(argv: list[str] | None = None) -> int:
     params = load_params("superb")
     plant = make_plant(params, "balanced", start_q0(params, ns.start_pose))
     channel = f"superb_socketcand_{id(plant)}"
-    drives: Any = SimulatedDriveSet(plant, make_bus("virtual", channel), (1, 2)).start()
+    # (drive_node on a bus it does not count as simulated runs on the wall clock: so do these)
+    drives: Any = SimulatedDriveSet(plant, make_bus("virtual", channel), (1, 2),
+                                    clock="wall").start()
     daemon = SocketcandDaemon(make_bus("virtual", channel))
     Path(ns.port_file).write_text(str(daemon.port), encoding="utf-8")
     print(f"socketcand: simulated drives 1, 2 on {CHANNEL} at 127.0.0.1:{daemon.port}",

@@ -62,8 +62,9 @@ class SimulatedDevices:
         plant = make_plant("superb", self.build)
         if self._want_drives:
             bus = can.Bus(interface="virtual", channel=self.drive_channel)
+            # (the drives' own clock: the check times their watchdogs on the wall clock)
             self.drives = SimulatedDriveSet(plant, bus, self.node_ids, eds=self.eds,
-                                            free_run=False).start()
+                                            free_run=False, clock="wall").start()
         if self._want_daq:
             rest = [float(q) for q in plant.state().q]  # at rest at the plant's pose
             self.daq = SimulatedDaq(sine_motion(rest), SimDaqConfig(build=self.build),

@@ -72,12 +72,19 @@ class SimulatedDriveSet:
     def __init__(self, plant: Plant, bus: can.BusABC, node_ids: tuple[int, ...] = (1, 2),
                  eds: str | Path | None = None, free_run: bool = True,
                  pumped: bool = False, stamp_tpdos: bool = False,
-                 bitrate: float = DEFAULT_BITRATE) -> None:
-        """``stamp_tpdos``: send each TPDO stamped with the time it would have been received
+                 bitrate: float = DEFAULT_BITRATE, clock: str = "sync") -> None:
+        """``clock``: what the drives' watch over the master runs on (:meth:`now`): "sync" for a
+        master lock-stepped with them, "wall" (a real drive's own clock) for a master on the
+        wall clock that is itself under test (the commissioning check).
+
+        ``stamp_tpdos``: send each TPDO stamped with the time it would have been received
         from a drive's hardware (a bus that carries the sender's stamp: ``drive.peer_bus``),
         not when this process got round to it: the end of the SYNC frame, ``TPDO_LATENCY``,
         then the TPDOs of all drives one after another in arbitration order, each stamped
         with the end of its frame at ``bitrate`` bit/s (``drive.bus_timing``)."""
+        if clock not in ("sync", "wall"):
+            raise ValueError(f"clock must be 'sync' or 'wall', not {clock!r}")
+        self.wall_clock = clock == "wall"
         self.plant = plant
         self.stamp_tpdos = stamp_tpdos
         self.bitrate = bitrate
@@ -140,10 +147,11 @@ class SimulatedDriveSet:
 
     def now(self) -> float:
         """The drives' clock (s), which their watch over the master (heartbeat consumer, RPDO
-        deadline) reads: it advances one communication period per SYNC, so a
-        master that is late (its host starved, or lock-stepped with a slower simulation) is not
-        taken for a lost one; after ``FREE_RUN_AFTER`` s without SYNC (the master gone) it runs
-        with the wall clock, so the drives then see their master lost as a real drive would."""
+        deadline) reads. ``clock="sync"``: one communication period per SYNC, so a master that
+        is late (its host starved, or lock-stepped with a slower simulation) is not taken for a
+        lost one; after ``FREE_RUN_AFTER`` s without SYNC (the master gone) the wall clock, so
+        the drives then see their master lost as a real drive would. ``"wall"``: the wall
+        clock throughout."""
         return self._time
 
     def add_cycle_hook(self, fn: Callable[[], None]) -> None:
@@ -218,8 +226,9 @@ class SimulatedDriveSet:
             # one communication period per SYNC: not the plant's hold after a late or slipped
             # SYNC stamp, which follows the master's host time (a master lock-stepped with a
             # slower simulation would be taken for a lost one)
-            self._time += period
-            self._tick_wall = now
+            if not self.wall_clock:
+                self._time += period
+                self._tick_wall = now
 
     MAX_HOLD_STEP = 0.05  # s: a larger disagreement is a stall (the watchdog's business)
 
@@ -301,8 +310,9 @@ class SimulatedDriveSet:
             now = time.monotonic()
             with self._lock:
                 last_sync = self._last_sync_wall
-                if last_sync is None or now - last_sync >= self.FREE_RUN_AFTER:
-                    self._time += now - self._tick_wall  # the master is gone: wall clock
+                if (self.wall_clock or last_sync is None
+                        or now - last_sync >= self.FREE_RUN_AFTER):
+                    self._time += now - self._tick_wall  # (sync clock: the master is gone)
                 self._tick_wall = now
             for d in self.drives:
                 try:
