@@ -45,12 +45,9 @@ from tests.harness.sim_drives import (  # noqa: E402
 )
 from tests.harness.sim_graph import SEQ_SLACK, SIM_SLACK  # noqa: E402
 
-#: drive_node on a bridge: sim_rig's relaxed_timeouts (a shared, loaded CPU: heartbeats 1 s,
-#: RPDO deadline and feedback 0.5 s), quick configure retries
-DRIVE_SLACK = ["-p", "drive_heartbeat_timeout:=1.0", "-p", "drive_consumer_timeout:=1.0",
-               "-p", "rpdo_deadline:=0.5", "-p", "feedback_timeout:=0.5",
-               "-p", "sdo_timeout:=2.0", "-p", "state_timeout:=5.0",
-               "-p", "configure_retry_period:=0.5"]
+#: drive_node on a bridge: the simulation's overrides (the cycle's watchdogs the rig's: it is
+#: lock-stepped), quick configure retries
+DRIVE_SLACK = [*SIM_SLACK, "-p", "configure_retry_period:=0.5"]
 
 
 def _lab_side(b: Bench) -> None:

@@ -21,9 +21,9 @@ every setpoint is checked against the actuator ranges, the velocity and the acce
   lifecycle transitions: the new master still holds it locked, ENABLE leaves it disabled and it
   does not move.
 
-The timeouts are those of the other bridge scenarios (``tests.harness.sim_graph.SIM_SLACK``:
-heartbeat and consumer 0.5 s, RPDO deadline 0.2 s; SYNC at 500 Hz), not yet the real rig's: the
-simulation runs on the wall clock (see the simulated-time issue).
+The timeouts are those of the other bridge scenarios (``tests.harness.sim_graph.SIM_SLACK``: the
+simulation's overrides): the cycle's watchdogs are the real rig's (lock-stepped with the
+simulated drives), the SYNC the rig's 1 kHz.
 
 Run alone: ``source scripts/env.sh && python benchmarks/fault_scenarios_stops.py [--json]
 [NAME ...]``.

@@ -11,15 +11,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from superb_drivers.sim.overrides import COMPOSED_OVERRIDES
+import yaml
+from superb_drivers.sim.overrides import rig_file
 
 SIM_DRIVES_ARGS = ("--p2p",)
-#: drive_node's SYNC against them: 500 Hz, as sim_rig's. At 1 kHz the simulated drives need
-#: 0.45 core; next to the cyclic process (0.4) and the graph of a scenario they fell over 0.1 s
-#: behind, lost frames (their socket's overrun) and the axes their setpoints (following errors,
-#: SDO requests unanswered). The 1 kHz cycle is measured by benchmarks/drive_tracking.py and
-#: the processes layout of the simulated rig.
-SIM_SYNC_RATE = COMPOSED_OVERRIDES["drive_node"]["sync_rate"].value
+#: drive_node's SYNC against them: the rig's (config/drives.yaml, 1 kHz). Its cycle is
+#: lock-stepped with them (sync_clock auto), so drives that fall behind slow the cycle down
+#: instead of losing frames or setpoints; before the lock-step these tests ran at 500 Hz.
+SIM_SYNC_RATE: float = float(yaml.safe_load(rig_file("drive_node").read_text())
+                             ["drive_node"]["ros__parameters"]["sync_rate"])
 DRIVE_INTERFACE = "unix-p2p"
 
 
@@ -30,8 +30,7 @@ def sim_drives_args(sock: str, *extra: str) -> list[str]:
 
 def drive_bus_params(sock: str) -> list[str]:
     """drive_node's ``--ros-args`` to join those drives."""
-    return ["-p", f"interface:={DRIVE_INTERFACE}", "-p", f"channel:={sock}",
-            "-p", f"sync_rate:={SIM_SYNC_RATE}"]
+    return ["-p", f"interface:={DRIVE_INTERFACE}", "-p", f"channel:={sock}"]
 
 
 def cyclic_processes(pid: int) -> list[Any]:

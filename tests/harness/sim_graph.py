@@ -13,10 +13,9 @@ from typing import Any
 
 from superb_drivers.sim.overrides import cli_args
 
-#: drive_node timing slack of the fault-injection benchmarks' drive_node (beside sim_drives, not
-#: sim_rig; hardware defaults: 50 ms RPDO deadline, 200 ms heartbeats).
-SIM_SLACK = ["-p", "rpdo_deadline:=0.2", "-p", "drive_heartbeat_timeout:=0.5",
-             "-p", "drive_consumer_timeout:=0.5"]
+#: drive_node's values beside sim_drives (the fault-injection benchmarks): the simulation's
+#: overrides (superb_drivers.sim.overrides); its cycle's watchdogs are the rig's (lock-stepped).
+SIM_SLACK = list(cli_args("drive_node"))
 #: The sequencer's values in the simulated graph: the simulation's overrides
 #: (superb_drivers.sim.overrides; locks are not among them: each test chooses who confirms).
 SEQ_SLACK = list(cli_args("sequencer"))

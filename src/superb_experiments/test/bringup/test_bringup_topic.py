@@ -72,7 +72,9 @@ def test_rig_bringup_waits_for_late_devices_then_runs_and_stops_cleanly(ros_grap
 
 
 def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_graph, tmp_path):
-    res = ros_graph.run("superb_experiments", "bringup", "sim", "--bags", str(tmp_path / "b"),
+    # the composed layout (sim_rig); the default, the rig's layout, in the next test
+    res = ros_graph.run("superb_experiments", "bringup", "sim", "--layout", "composed",
+                        "--bags", str(tmp_path / "b"),
                         "--log-dir", str(tmp_path / "logs"), "--",
                         "ros2", "run", "superb_experiments", "bringup", "state", timeout=240)
     out = res.stdout
@@ -86,7 +88,8 @@ def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_gr
         assert f"{name} stopped (exit 0)" in out
     live = tmp_path / "live.yaml"  # --live: live_view in the graph, on a free port
     live.write_text("live_view:\n  ros__parameters:\n    port: 0\n")
-    failing = ros_graph.run("superb_experiments", "bringup", "sim", "--live", "--params-file",
+    failing = ros_graph.run("superb_experiments", "bringup", "sim", "--layout", "composed",
+                            "--live", "--params-file",
                             str(live), "--bags", str(tmp_path / "b"), "--log-dir",
                             str(tmp_path / "logs2"), "--", "false", timeout=240)
     assert failing.returncode == 1, failing.stdout  # the command's exit code
@@ -100,17 +103,14 @@ def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment(ros
                                                                               tmp_path):
     """``bringup sim --layout processes``: sim_devices, drive_node (with its cyclic process) and
     loadcell_node in processes of their own; a run with a locked actuator completes, its
-    setpoints one per SYNC, and everything stops cleanly. drive_node at SIM_SYNC_RATE (500 Hz),
-    as the other tests against separate simulated drives (why: docs/testing.md, "Rates and
-    tolerances of the tests"; the 1 kHz layout is measured by graph_cpu.py)."""
+    setpoints one per SYNC, and everything stops cleanly: the rig's files, the SYNC at the rig's
+    1 kHz, lock-stepped with the simulated drives."""
     from superb_experiments.analysis import bagsource
 
     bags = tmp_path / "b"
-    rate = tmp_path / "rate.yaml"
-    rate.write_text(f"drive_node:\n  ros__parameters:\n    sync_rate: {SIM_SYNC_RATE}\n")
     res = ros_graph.run(
         "superb_experiments", "bringup", "sim", "--layout", "processes", "--bags", str(bags),
-        "--log-dir", str(tmp_path / "logs"), "--params-file", str(rate), "--",
+        "--log-dir", str(tmp_path / "logs"), "--",
         "ros2", "run", "superb_experiments", "run_experiment", "--dof", "2", "--sweep",
         "--f0", "10", "--f1", "50", "--sweep-duration", "1.5", "--amplitude", "1e-4",
         "--campaign", "layout", "--run-id", "run", "--wait-sequencer", "60", timeout=240,
@@ -122,7 +122,7 @@ def test_sim_bringup_with_every_device_in_its_own_process_runs_an_experiment(ros
                  "sim_devices"):
         assert f"{name} stopped (exit 0)" in out, out[-3000:]
     drive_log = next((tmp_path / "logs").glob("*drive_node*")).read_text()
-    assert "cyclic process" in drive_log
+    assert "cyclic process" in drive_log and "the SYNC cycle lock-stepped" in drive_log
     src = bagsource.open_run(bags / "layout" / "run")
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
               for _t, _ns, m in src.messages(["drive/setpoints"])]
