@@ -177,7 +177,7 @@ def run(idle_s: float, settle_s: float, experiment: list[str], layout: str = "co
                 procs = start_processes_graph(graph, bags, log_dir, live)
                 live_log = log_dir / "bringup" / "live_view.log"
             else:
-                start_sim_graph(graph, bags)
+                start_sim_graph(graph, bags, layout="composed")
                 if live:
                     live_log = graph.start("superb_experiments", "live_view",
                                            ros_args=["-p", "port:=0"]).log_path

@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
 # `make demo`, campaign stage (exec'd by scripts/demo.sh with scripts/env.sh sourced):
-# the sim bring-up (`bringup sim`, the rig's layout: sim_devices, drive_node with its cyclic
-# process at 1 kHz, loadcell_node, kinematics_node, recorder, sequencer, each with the rig's file;
-# drive_node and loadcell_node configured and activated over their lifecycle services;
-# DEMO_LAYOUT=composed: sim_rig's one process at 500 Hz instead) on a private ROS domain,
+# the sim bring-up (`bringup sim`: sim_rig, kinematics_node, recorder, sequencer, each with the
+# rig's file; drive_node and loadcell_node configured and activated over their lifecycle
+# services; DEMO_LAYOUT=processes: the rig's layout at 1 kHz instead) on a private ROS domain,
 # once per build, runs the thesis campaign into bags/<timestamp>-thesis/ (bags/latest -> it);
 # then the analysis prints the results table and `report` writes the campaign report
 # bags/<campaign>/report.html (docs/report.md). Logs: log/demo/<timestamp>/. The bring-up stops
@@ -52,7 +51,7 @@ for build in balanced unbalanced; do
   fi
   echo "== bringup sim (build $build) =="
   if ! ros2 run superb_experiments bringup sim --build "$build" \
-      --as-built "${DEMO_AS_BUILT:-thesis}" --layout "${DEMO_LAYOUT:-processes}" \
+      --as-built "${DEMO_AS_BUILT:-thesis}" --layout "${DEMO_LAYOUT:-composed}" \
       --bags "$BAGS" --log-dir "$LOGDIR/$build" -- \
       ros2 run superb_experiments campaign "$PLAN" --campaign "$CAMPAIGN" --builds "$build" \
       --sim --yes --keep-going --retries 2 < <(scripted_operator); then

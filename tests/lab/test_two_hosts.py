@@ -204,7 +204,7 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
     lab: Lab | None = None
     try:
         start_sim_graph(graph, bags, rig_prefix=hosts.rig.prefix(),
-                        lab_prefix=hosts.lab.prefix())
+                        lab_prefix=hosts.lab.prefix(), layout="composed")
         # read when the node is made
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)

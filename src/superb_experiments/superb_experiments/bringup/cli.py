@@ -65,11 +65,12 @@ def parse_args(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
                     help="sim: the simulated rig's build")
     ap.add_argument("--as-built", default="thesis",
                     help="sim: as-built overlay of the simulated plant ('' = nominal)")
-    ap.add_argument("--layout", choices=("processes", "composed"), default="processes",
-                    help="sim: processes (the rig's layout, the default) = sim_devices, "
-                    "drive_node (with its cyclic process) and loadcell_node in processes of "
-                    "their own, the rig's files, 1 kHz SYNC; composed = sim_rig, devices and "
-                    "driver nodes in one process (500 Hz SYNC); both lock-stepped")
+    ap.add_argument("--layout", choices=("composed", "processes"), default="composed",
+                    help="sim: composed = sim_rig, devices and driver nodes in one process "
+                    "(500 Hz SYNC); processes = the rig's layout: sim_devices, drive_node (with "
+                    "its cyclic process) and loadcell_node in processes of their own, the rig's "
+                    "files, 1 kHz SYNC (its load cells stamped on receipt: docs/operating.md); "
+                    "both lock-stepped")
     ap.add_argument("--live", action="store_true",
                     help="also start live_view: the graph's topics served read-only to the "
                     "Foxglove app (ws://127.0.0.1:8765 unless its parameters say otherwise; "

@@ -87,7 +87,10 @@ REPLAYED = ["/loadcell/blocks", "/joint_states", "/drive/state", "/drive/setpoin
 def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_bags: Path,
                                                       tmp_path: Path) -> None:
     # nothing auto-confirmed: a scripted operator answers the campaign's lock prompts
-    start_sim_graph(ros_graph, tmp_bags, as_built=AS_BUILT, operator_timeout=60.0)
+    # composed: in the processes layout the load cells are stamped on receipt, on the wall clock,
+    # and a sweep's FRF against the lock-stepped setpoints found a spurious mode (docs/operating.md)
+    start_sim_graph(ros_graph, tmp_bags, as_built=AS_BUILT, operator_timeout=60.0,
+                    layout="composed")
     plan = tmp_path / "simcheck.yaml"
     plan.write_text(PLAN)
     out = ros_graph.run("superb_experiments", "campaign", str(plan), "--sim", "--yes",
@@ -144,7 +147,8 @@ def test_reductions_peaks_and_modes_from_simulated_rig_bags(ros_graph: Any, tmp_
 
     # replay round trip: only the recorder stays; the unbalanced run is replayed and recorded
     for proc in ros_graph.processes:
-        if proc.name in ("sim_rig", "kinematics_node", "sequencer"):
+        if proc.name in ("sim_rig", "sim_devices", "drive_node", "loadcell_node",
+                         "kinematics_node", "sequencer"):
             proc.stop()
     original = Path(unbal.path)
     start, stop = recorder_clients(ros_graph.node)

@@ -72,7 +72,7 @@ def test_rig_bringup_waits_for_late_devices_then_runs_and_stops_cleanly(ros_grap
 
 
 def test_sim_bringup_reports_every_state_runs_a_command_and_stops_cleanly(ros_graph, tmp_path):
-    # the composed layout (sim_rig); the default, the rig's layout, in the next test
+    # the composed layout (sim_rig, the default); the rig's layout in the next test
     res = ros_graph.run("superb_experiments", "bringup", "sim", "--layout", "composed",
                         "--bags", str(tmp_path / "b"),
                         "--log-dir", str(tmp_path / "logs"), "--",
