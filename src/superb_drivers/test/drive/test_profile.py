@@ -130,7 +130,9 @@ def _cancel_near_the_limit(rig, wait, remaining: float):
 def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait):
     """At 5 rad/s, 0.05 rad before the end of the range, ``cancel_deceleration`` (200 rad/s^2,
     0.0625 rad) would run past it: a harder ramp (up to the quick-stop one) stops inside."""
-    rig = rig_factory(quick_stop_deceleration=1000.0)
+    # lock-stepped (drive/lock_step.py): on the wall clock a late SYNC of the loaded machine at
+    # 5 rad/s was a following error beyond 0.05 rad, a safety stop instead of the cancel
+    rig = rig_factory(pumped=True, lock_step=True, quick_stop_deceleration=1000.0)
     run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.05)
     assert not run.success, run.message
     assert run.message.startswith("cancelled: controlled stop done ("), run.message
@@ -144,7 +146,7 @@ def test_cancel_at_speed_near_the_limit_stops_inside_the_range(rig_factory, wait
 def test_cancel_that_no_ramp_can_stop_in_range_quick_stops_and_says_so(rig_factory, wait):
     """At 5 rad/s even the quick-stop ramp (500 rad/s^2: 0.025 rad) does not stop within 0.02
     rad: the drive's own quick stop goes out with the next SYNC, and the run says why."""
-    rig = rig_factory(quick_stop_deceleration=500.0)
+    rig = rig_factory(pumped=True, lock_step=True, quick_stop_deceleration=500.0)
     run, sent, lim = _cancel_near_the_limit(rig, wait, remaining=0.02)
     assert not run.success
     assert "no controlled stop of actuator_2" in run.message and "quick stop" in run.message
