@@ -36,7 +36,7 @@ from can.interfaces.virtual import VirtualBus
 
 from superb_drivers.drive.bus_load import BusLoadMeter
 from superb_drivers.drive.bus_timing import DEFAULT_BITRATE
-from superb_drivers.drive.wire import FRAME, pack_frame, unpack_frame
+from superb_drivers.drive.wire import FRAME, connect_unix, pack_frame, unpack_frame
 
 LOG = logging.getLogger(__name__)
 
@@ -55,17 +55,7 @@ class UnixSocketBus(can.BusABC):
 
     def __init__(self, channel: str, connect_timeout: float = 5.0, **kwargs: Any) -> None:
         self.channel_info = f"unix bridge {channel}"
-        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        deadline = time.monotonic() + connect_timeout
-        while True:
-            try:
-                self._sock.connect(channel)
-                break
-            except (FileNotFoundError, ConnectionRefusedError):
-                if time.monotonic() > deadline:
-                    raise can.CanInitializationError(
-                        f"no CAN bridge listening on {channel}") from None
-                time.sleep(0.05)
+        self._sock = connect_unix(channel, socket.SOCK_STREAM, connect_timeout, "bridge")
         self._send_lock = threading.Lock()
         self._rx = b""
         super().__init__(channel=channel, **kwargs)

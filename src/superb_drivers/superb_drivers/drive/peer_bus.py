@@ -42,7 +42,7 @@ import can
 
 from superb_drivers.drive.bus_load import BusLoadMeter
 from superb_drivers.drive.bus_timing import DEFAULT_BITRATE
-from superb_drivers.drive.wire import FRAME, pack_frame, unpack_frame
+from superb_drivers.drive.wire import FRAME, connect_unix, pack_frame, unpack_frame
 
 #: a frame on the link: the sender's transmit time (unix s; 0: none) and the bridge's record
 STAMP = struct.Struct("<d")
@@ -104,19 +104,7 @@ class PeerSocketBus(can.BusABC):
 
     @staticmethod
     def _connect(path: str, timeout: float) -> socket.socket:
-        deadline = time.monotonic() + timeout
-        while True:
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-            try:
-                sock.connect(path)
-            except (FileNotFoundError, ConnectionRefusedError):
-                sock.close()
-                if time.monotonic() > deadline:
-                    raise can.CanInitializationError(
-                        f"no CAN peer listening on {path}") from None
-                time.sleep(0.05)
-                continue
-            return _open(sock)
+        return _open(connect_unix(path, socket.SOCK_SEQPACKET, timeout, "peer"))
 
     @property
     def connected(self) -> bool:

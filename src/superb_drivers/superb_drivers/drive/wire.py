@@ -11,13 +11,34 @@ This module imports nothing else of the package: both links share it.
 
 from __future__ import annotations
 
+import socket
 import struct
 import time
 
 import can
 
-__all__ = ["FRAME", "F_BRS", "F_ERROR", "F_EXTENDED", "F_FD", "F_REMOTE", "pack_frame",
-           "unpack_frame"]
+__all__ = ["FRAME", "F_BRS", "F_ERROR", "F_EXTENDED", "F_FD", "F_REMOTE", "connect_unix",
+           "pack_frame", "unpack_frame"]
+
+RETRY_S = 0.05  # s between connection attempts while the other side is not listening yet
+
+
+def connect_unix(path: str, kind: int, timeout: float, what: str) -> socket.socket:
+    """A UNIX socket of ``kind`` (``socket.SOCK_STREAM``, ``SOCK_SEQPACKET``) connected to
+    ``path``, retried every ``RETRY_S`` for up to ``timeout`` s while nothing listens there
+    (``can.CanInitializationError`` "no CAN ``what`` listening on ``path``" after it)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        sock = socket.socket(socket.AF_UNIX, kind)
+        try:
+            sock.connect(path)
+            return sock
+        except (FileNotFoundError, ConnectionRefusedError):
+            sock.close()
+            if time.monotonic() > deadline:
+                raise can.CanInitializationError(
+                    f"no CAN {what} listening on {path}") from None
+            time.sleep(RETRY_S)
 
 FRAME = struct.Struct("<IBB2x64s")  # id, flags, length, data -> 72 bytes
 F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS = 1, 2, 4, 8, 16

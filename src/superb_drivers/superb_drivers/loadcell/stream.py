@@ -28,6 +28,8 @@ from collections import deque
 import can
 import numpy as np
 
+from superb_drivers.drive.wire import connect_unix
+
 from .backend import name_os_thread
 from .frames import DEFAULT_ARBITRATION_ID, FrameBatch
 from .wire_block import RECORD_BYTES, WIRE_DTYPE, batch_from_records
@@ -66,18 +68,7 @@ class StreamDaq:
         return self._error
 
     def _connect(self, timeout: float) -> socket.socket:
-        deadline = time.monotonic() + timeout
-        while True:
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            try:
-                sock.connect(self.channel)
-                return sock
-            except (FileNotFoundError, ConnectionRefusedError):
-                sock.close()
-                if time.monotonic() > deadline:
-                    raise can.CanInitializationError(
-                        f"no CAN bridge listening on {self.channel}") from None
-                time.sleep(0.05)
+        return connect_unix(self.channel, socket.SOCK_STREAM, timeout, "bridge")
 
     def start(self) -> None:
         """Connect (waits up to ``connect_timeout`` s for the bridge; CanInitializationError
